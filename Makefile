@@ -1,0 +1,30 @@
+# Two entry points for a fresh machine (see README):
+#   make demo   - create .venv, install cablehaptics, run the demo on the simulated device
+#   make test   - create .venv, install cablehaptics with its test extras, run ruff and pytest
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e ".[test,rigid,dask]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/cablehaptics demo --out runs/demo
+
+test: $(STAMP)
+	$(BIN)/ruff check src tests
+	$(BIN)/python -m pytest -n 2 -q; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 1; fi; exit $$rc
+
+bench: $(STAMP)
+	$(BIN)/cablehaptics bench --json bench.json
+
+clean:
+	rm -rf $(VENV) build dist src/*.egg-info

@@ -1,0 +1,1 @@
+"""The command-line interface: argument parsing only; all work is done by library functions."""

@@ -1,0 +1,79 @@
+"""The device interface: the one boundary between the control loop and a device.
+
+A simulated device and every hardware driver implement :class:`Device`. The runtime talks to a
+device only through these methods, so it cannot tell a simulation from hardware.
+
+Conventions (see :mod:`cablehaptics.device.spec` for the drive-train signs):
+
+- Cable lengths come from the encoders: rho_i = rho_i0 + (length paid out since initialisation)
+  [m].
+- Cable velocities rho_dot_i [m/s] are positive when cable i pays out (gets longer).
+- The force is the one the user applies to the handle, as the sensor reports it, in the base frame
+  [N] (a driver rotates the sensor's own frame into the base frame).
+- Torques are motor winding torques [N m]: positive winds cable in, i.e. pulls.
+
+One control period is: ``read_*`` (sample), compute, ``command_torques``, then ``advance(dt)``.
+A simulated device integrates its physics over ``dt`` in ``advance``; a hardware device's time
+passes by itself, so its ``advance`` only books the period (the runtime paces to the wall clock).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+__all__ = ["Device"]
+
+
+class Device(ABC):
+    """Abstract device: encoders, force sensor, motors and a clock."""
+
+    #: Whether ``advance`` integrates a model (True) or real time passes by itself (False).
+    simulated: bool = False
+
+    @property
+    @abstractmethod
+    def n_cables(self) -> int:
+        """Number of cables m."""
+
+    @abstractmethod
+    def read_cable_lengths(self) -> list[float]:
+        """Encoder cable lengths rho_i [m], m floats."""
+
+    @abstractmethod
+    def read_cable_velocities(self) -> list[float]:
+        """Cable length rates rho_dot_i [m/s], as the drives estimate them, m floats."""
+
+    @abstractmethod
+    def read_force(self) -> tuple[float, float, float]:
+        """Force applied by the user on the handle, base frame [N], as the sensor reads it."""
+
+    @abstractmethod
+    def command_torques(self, torques: Sequence[float]) -> None:
+        """Command winding torques tau_i [N m] (positive pulls), held until the next command."""
+
+    @abstractmethod
+    def advance(self, dt: float) -> None:
+        """Let the device move on by one control period dt [s]."""
+
+    @abstractmethod
+    def time(self) -> float:
+        """Device clock [s]: simulated time, or seconds since the device was opened."""
+
+    def diagnostics(self) -> dict[str, object]:
+        """Extra signals for the log, by name (floats or tuples of floats); empty by default.
+
+        A simulated device reports its ground truth here (true position, cable tensions, applied
+        torques, the hand's force); a hardware driver may report drive currents or temperatures.
+        The control loop never uses these values, only the log does.
+        """
+        return {}
+
+    def close(self) -> None:  # noqa: B027 - optional hook, a no-op by default
+        """Release the hardware; commands zero torque first on hardware drivers."""
+
+    def __enter__(self) -> Device:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

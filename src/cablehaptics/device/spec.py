@@ -1,0 +1,377 @@
+"""The device specification: geometry plus the reel, actuator, cable and sensor parameters.
+
+Sign conventions for the drive train (stated once, used by the controller, the plant and drivers):
+
+- The reel angle theta [rad] increases when the reel **pays cable out**, so the cable length is
+  rho = rho_0 + radius * (theta - theta_0) and rho_dot = radius * theta_dot.
+- A **positive motor torque winds the cable in**, that is, it pulls. In steady state a torque tau
+  [N m] holds the cable at the tension t = tau / radius [N]. Tensions are positive when the cable
+  pulls; a cable can never push, so t >= 0 always.
+- The reel's equation of motion is therefore
+  I theta_ddot = radius * t - tau - b theta_dot - tau_c sign(theta_dot)
+  (the cable pulls cable off the drum, the motor winds it back on).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..config import Table, load_toml
+from ..errors import ConfigurationError
+from ..kinematics.mechanism import Mechanism
+
+__all__ = [
+    "ActuatorSpec",
+    "CableSpec",
+    "DeviceSpec",
+    "PlatformSpec",
+    "ReelSpec",
+    "SensorSpec",
+    "load_device",
+    "paper_device",
+]
+
+
+@dataclass(frozen=True)
+class PlatformSpec:
+    """The moving platform.
+
+    Attributes:
+        mass: Platform mass without the handle [kg].
+    """
+
+    mass: float = 0.25
+
+    def __post_init__(self) -> None:
+        _positive("platform.mass", self.mass, "kg")
+
+
+@dataclass(frozen=True)
+class ReelSpec:
+    """One reel (all reels are alike).
+
+    Attributes:
+        radius: Drum radius [m]; rho_dot = radius * theta_dot.
+        rotor_inertia: Motor rotor plus drum inertia about the reel axis [kg m^2].
+        viscous_friction: Viscous friction coefficient [N m s/rad].
+        coulomb_friction: Coulomb (dry) friction torque [N m].
+        encoder_counts_per_turn: Encoder counts per drum turn (after quadrature decoding).
+    """
+
+    radius: float = 0.02
+    rotor_inertia: float = 6.0e-5
+    viscous_friction: float = 2.0e-4
+    coulomb_friction: float = 4.0e-3
+    encoder_counts_per_turn: int = 16384
+
+    def __post_init__(self) -> None:
+        _positive("reel.radius", self.radius, "m")
+        _positive("reel.rotor_inertia", self.rotor_inertia, "kg m^2")
+        _non_negative("reel.viscous_friction", self.viscous_friction, "N m s/rad")
+        _non_negative("reel.coulomb_friction", self.coulomb_friction, "N m")
+        if (
+            isinstance(self.encoder_counts_per_turn, bool)
+            or not isinstance(self.encoder_counts_per_turn, int)
+            or self.encoder_counts_per_turn < 1
+        ):
+            raise ConfigurationError(
+                "reel.encoder_counts_per_turn", self.encoder_counts_per_turn, "an integer >= 1"
+            )
+
+    @property
+    def length_per_count(self) -> float:
+        """Cable length per encoder count [m]."""
+        return 2.0 * math.pi * self.radius / self.encoder_counts_per_turn
+
+
+@dataclass(frozen=True)
+class ActuatorSpec:
+    """The motors' limits.
+
+    Attributes:
+        max_torque: Largest winding torque a motor may be commanded [N m].
+        min_tension: Least tension any cable is commanded [N]; tau_min = min_tension * radius.
+    """
+
+    max_torque: float = 2.0
+    min_tension: float = 5.0
+
+    def __post_init__(self) -> None:
+        _positive("actuator.max_torque", self.max_torque, "N m")
+        _non_negative("actuator.min_tension", self.min_tension, "N")
+
+
+@dataclass(frozen=True)
+class CableSpec:
+    """The cables.
+
+    Attributes:
+        max_stretch: Axial strain at the maximum tension (dimensionless); sets the axial stiffness
+            EA = max_tension / max_stretch [N].
+        linear_density: Mass per unit length [kg/m].
+        damping_ratio: Damping ratio of the axial cable mode in simulation.
+    """
+
+    max_stretch: float = 0.005
+    linear_density: float = 0.0015
+    damping_ratio: float = 0.05
+
+    def __post_init__(self) -> None:
+        _positive("cable.max_stretch", self.max_stretch, "")
+        _non_negative("cable.linear_density", self.linear_density, "kg/m")
+        _non_negative("cable.damping_ratio", self.damping_ratio, "")
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """The force sensor under the handle.
+
+    Attributes:
+        range: Largest force it reads on each axis [N]; beyond it the reading saturates.
+        noise_std: Standard deviation of white noise on each axis [N].
+        bias: Constant offset, base frame [N], 3 numbers.
+        bandwidth: Cut-off of its first-order low-pass [Hz].
+        handle_mass: Mass of the handle above the sensor [kg]; the sensor reads the hand's force
+            minus handle_mass times the platform's acceleration.
+    """
+
+    range: float = 200.0
+    noise_std: float = 0.05
+    bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    bandwidth: float = 500.0
+    handle_mass: float = 0.05
+
+    def __post_init__(self) -> None:
+        _positive("sensor.range", self.range, "N")
+        _non_negative("sensor.noise_std", self.noise_std, "N")
+        _positive("sensor.bandwidth", self.bandwidth, "Hz")
+        _non_negative("sensor.handle_mass", self.handle_mass, "kg")
+        b = tuple(self.bias)
+        if len(b) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in b):
+            raise ConfigurationError("sensor.bias", self.bias, "3 finite numbers [N]")
+        object.__setattr__(self, "bias", tuple(float(v) for v in b))
+
+
+@dataclass(frozen=True)
+class DeviceSpec:
+    """Everything known about one device.
+
+    Attributes:
+        mechanism: Geometry and kinematics (anchors a_i and attachments r_i).
+        initial_lengths: Cable lengths rho_i0 at encoder initialisation [m], shape (m,), or
+            ``None`` if unknown (before calibration).
+        platform, reel, actuator, cable, sensor: The component parameters.
+        name: A label for reports.
+    """
+
+    mechanism: Mechanism
+    initial_lengths: NDArray[np.float64] | None = None
+    platform: PlatformSpec = field(default_factory=PlatformSpec)
+    reel: ReelSpec = field(default_factory=ReelSpec)
+    actuator: ActuatorSpec = field(default_factory=ActuatorSpec)
+    cable: CableSpec = field(default_factory=CableSpec)
+    sensor: SensorSpec = field(default_factory=SensorSpec)
+    name: str = "device"
+
+    def __post_init__(self) -> None:
+        if self.initial_lengths is not None:
+            rho = np.asarray(self.initial_lengths, dtype=float)
+            if rho.shape != (self.n_cables,) or not np.all(np.isfinite(rho)) or np.any(rho <= 0):
+                raise ConfigurationError(
+                    "geometry.initial_lengths",
+                    np.asarray(self.initial_lengths).tolist(),
+                    f"{self.n_cables} positive lengths [m], one per cable",
+                )
+            rho.setflags(write=False)
+            object.__setattr__(self, "initial_lengths", rho)
+        if self.actuator.min_tension >= self.max_tension:
+            raise ConfigurationError(
+                "actuator.min_tension",
+                self.actuator.min_tension,
+                f"less than the maximum tension max_torque / radius = {self.max_tension:g} N",
+            )
+
+    # ------------------------------------------------------------------ derived values
+    @property
+    def n_cables(self) -> int:
+        """Number of cables m."""
+        return self.mechanism.n_cables
+
+    @property
+    def max_tension(self) -> float:
+        """Largest cable tension the motors can hold, max_torque / radius [N]."""
+        return self.actuator.max_torque / self.reel.radius
+
+    @property
+    def min_torque(self) -> float:
+        """tau_min of eq. (23): the winding torque that holds the minimum tension [N m]."""
+        return self.actuator.min_tension * self.reel.radius
+
+    @property
+    def cable_stiffness_ea(self) -> float:
+        """Axial stiffness EA of every cable [N]: strain = tension / EA."""
+        return self.max_tension / self.cable.max_stretch
+
+    def home_position(self) -> NDArray[np.float64]:
+        """Platform position at encoder initialisation [m], base frame, from initial_lengths.
+
+        Raises:
+            ConfigurationError: If the spec has no initial lengths.
+        """
+        if self.initial_lengths is None:
+            raise ConfigurationError(
+                "geometry.initial_lengths", None, "initial lengths to locate the home pose"
+            )
+        return self.mechanism.forward_kinematics(self.initial_lengths)
+
+    def with_geometry(
+        self, anchors: ArrayLike, initial_lengths: ArrayLike | None = None
+    ) -> DeviceSpec:
+        """A copy with new anchors (and initial lengths), for example after calibration."""
+        mech = Mechanism(anchors, self.mechanism.attachments)
+        return replace(self, mechanism=mech, initial_lengths=initial_lengths)
+
+    # ------------------------------------------------------------------ I/O
+    @classmethod
+    def from_dict(cls, data: Any, source: str | None = None) -> DeviceSpec:
+        """Build and validate a spec from parsed TOML (see ``data/paper_device.toml``).
+
+        Raises:
+            ConfigurationError: Naming the first bad field.
+        """
+        root = Table(data, "", source)
+        name = root.string("name", "device")
+        geo = root.table("geometry", required=True)
+        anchors = geo.matrix("anchors", unit="m")
+        attachments = geo.matrix("attachments", unit="m")
+        lengths = geo.raw("initial_lengths", None)
+        if lengths is not None:
+            lengths = geo.vector("initial_lengths", length=len(anchors), unit="m")
+        geo.finish()
+        try:
+            mech = Mechanism(anchors, attachments)
+        except ConfigurationError as exc:
+            raise ConfigurationError(
+                f"geometry.{exc.field}", exc.value, exc.expected, source=source
+            ) from None
+        parts: dict[str, Any] = {}
+        for key, kind, fields in _SECTIONS:
+            t = root.table(key)
+            values = {}
+            for fname, unit in fields:
+                if not t.has(fname):
+                    continue
+                if fname == "encoder_counts_per_turn":
+                    values[fname] = t.integer(fname, minimum=1)
+                elif fname == "bias":
+                    values[fname] = t.vector(fname, unit=unit)
+                else:
+                    values[fname] = t.number(fname, unit=unit)
+            t.finish()
+            try:
+                parts[key] = kind(**values)
+            except ConfigurationError as exc:
+                raise ConfigurationError(
+                    exc.field, exc.value, exc.expected, source=source
+                ) from None
+        root.finish()
+        try:
+            return cls(mechanism=mech, initial_lengths=lengths, name=name, **parts)
+        except ConfigurationError as exc:
+            raise ConfigurationError(exc.field, exc.value, exc.expected, source=source) from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The spec as plain data, the inverse of :meth:`from_dict`."""
+        geometry: dict[str, Any] = {
+            "anchors": self.mechanism.anchors.tolist(),
+            "attachments": self.mechanism.attachments.tolist(),
+        }
+        if self.initial_lengths is not None:
+            geometry["initial_lengths"] = self.initial_lengths.tolist()
+        out: dict[str, Any] = {"name": self.name, "geometry": geometry}
+        for key, _kind, fields in _SECTIONS:
+            part = getattr(self, key)
+            out[key] = {
+                f: (list(getattr(part, f)) if f == "bias" else getattr(part, f)) for f, _ in fields
+            }
+        return out
+
+    def to_toml(self, path: str | Path) -> None:
+        """Write the spec as a device TOML file, loadable by :func:`load_device`."""
+        import tomli_w
+
+        Path(path).write_text(tomli_w.dumps(self.to_dict()))
+
+
+_SECTIONS = (
+    ("platform", PlatformSpec, (("mass", "kg"),)),
+    (
+        "reel",
+        ReelSpec,
+        (
+            ("radius", "m"),
+            ("rotor_inertia", "kg m^2"),
+            ("viscous_friction", "N m s/rad"),
+            ("coulomb_friction", "N m"),
+            ("encoder_counts_per_turn", ""),
+        ),
+    ),
+    ("actuator", ActuatorSpec, (("max_torque", "N m"), ("min_tension", "N"))),
+    (
+        "cable",
+        CableSpec,
+        (("max_stretch", ""), ("linear_density", "kg/m"), ("damping_ratio", "")),
+    ),
+    (
+        "sensor",
+        SensorSpec,
+        (
+            ("range", "N"),
+            ("noise_std", "N"),
+            ("bias", "N"),
+            ("bandwidth", "Hz"),
+            ("handle_mass", "kg"),
+        ),
+    ),
+)
+
+
+def load_device(path: str | Path) -> DeviceSpec:
+    """Load and validate a device spec from a TOML file.
+
+    Raises:
+        ConfigurationError: If the file is missing, malformed, or a field is missing or invalid;
+            the message names the file and the field.
+    """
+    return DeviceSpec.from_dict(load_toml(path), source=str(path))
+
+
+def paper_device() -> DeviceSpec:
+    """The paper's device: Table I anchors, Table II initial lengths, and documented defaults."""
+    text = resources.files("cablehaptics").joinpath("data/paper_device.toml").read_text()
+    import tomllib
+
+    return DeviceSpec.from_dict(tomllib.loads(text), source="paper_device.toml")
+
+
+def _positive(name: str, value: Any, unit: str) -> None:
+    if not isinstance(value, int | float) or isinstance(value, bool) or not value > 0:
+        raise ConfigurationError(name, value, f"a positive number{f' [{unit}]' if unit else ''}")
+    if not math.isfinite(value):
+        raise ConfigurationError(name, value, "a finite number")
+
+
+def _non_negative(name: str, value: Any, unit: str) -> None:
+    if not isinstance(value, int | float) or isinstance(value, bool) or not value >= 0:
+        raise ConfigurationError(
+            name, value, f"a non-negative number{f' [{unit}]' if unit else ''}"
+        )
+    if not math.isfinite(value):
+        raise ConfigurationError(name, value, "a finite number")

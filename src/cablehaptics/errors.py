@@ -1,0 +1,106 @@
+"""The exception hierarchy of cablehaptics.
+
+Every error the library raises on purpose derives from :class:`CableHapticsError`, so that a caller
+can catch the library's errors in one clause. Errors about bad input also derive from
+:class:`ValueError`. Each error carries its data as attributes and says them in its message: the
+field, the value and what was expected.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = [
+    "CableHapticsError",
+    "CalibrationError",
+    "ConfigurationError",
+    "DeviceError",
+    "KinematicsError",
+    "SafetyError",
+]
+
+
+class CableHapticsError(Exception):
+    """Base class of every error raised by cablehaptics."""
+
+
+class ConfigurationError(CableHapticsError, ValueError):
+    """A device spec, scene, script or argument is malformed.
+
+    Attributes:
+        field: Dotted name of the offending field, for example ``"geometry.anchors"``.
+        value: The value that was given (possibly abbreviated).
+        expected: What would have been accepted.
+        source: The file the field came from, or ``None`` for values given in code.
+    """
+
+    def __init__(
+        self,
+        field: str,
+        value: Any,
+        expected: str,
+        *,
+        source: str | None = None,
+    ) -> None:
+        self.field = field
+        self.value = value
+        self.expected = expected
+        self.source = source
+        shown = _abbreviate(value)
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{field} = {shown}: expected {expected}")
+
+
+class KinematicsError(CableHapticsError):
+    """Forward kinematics did not converge, or a pose is outside the model's domain.
+
+    Attributes:
+        lengths: The cable lengths that were given [m], or ``None``.
+        residual: RMS cable-length residual at the last iterate [m], or ``None``.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        lengths: Any = None,
+        residual: float | None = None,
+    ) -> None:
+        self.lengths = lengths
+        self.residual = residual
+        super().__init__(message)
+
+
+class CalibrationError(CableHapticsError):
+    """Calibration data are unusable, or the identification did not converge.
+
+    Attributes:
+        status: Solver status code, when the solver ran, else ``None``.
+        cost: Last value of the cost function, when the solver ran, else ``None``.
+    """
+
+    def __init__(self, message: str, *, status: int | None = None, cost: float | None = None):
+        self.status = status
+        self.cost = cost
+        super().__init__(message)
+
+
+class DeviceError(CableHapticsError):
+    """A device (simulated or hardware) failed to read or to accept a command."""
+
+
+class SafetyError(CableHapticsError):
+    """The safety supervisor stopped the loop.
+
+    Attributes:
+        event: Name of the event that stopped the loop, for example ``"cable_slack"``.
+    """
+
+    def __init__(self, message: str, *, event: str) -> None:
+        self.event = event
+        super().__init__(message)
+
+
+def _abbreviate(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

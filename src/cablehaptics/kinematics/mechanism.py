@@ -1,0 +1,488 @@
+"""The cable mechanism: geometry, cable lengths, the Jacobian and forward kinematics (Section II).
+
+Frames and conventions (stated once, used everywhere in cablehaptics):
+
+- The **base frame** is fixed to the frame of the device, with origin O. In the paper's device it is
+  the frame of Table I (a_2 at the origin, a_1 on +y); z points up, so virtual gravity is along -z.
+- ``anchors`` a_i are the points where cable i leaves its reel, in the base frame [m].
+- ``attachments`` r_i are the points where cable i meets the platform, relative to the platform
+  reference point P (the handle), in the platform frame [m]. The platform's orientation is taken as
+  constant and equal to the base frame's (the paper's assumption), so r_i is also a base-frame
+  offset.
+- The platform position p is the base-frame position of P [m].
+- Cable i's length is rho_i = |p + r_i - a_i| (eq. 1). The cable-side unit vector
+  u_i = (p + r_i - a_i) / rho_i points from the anchor to the platform; the Jacobian's rows are
+  u_i^T (eq. 4), so rho_dot = J p_dot (eq. 3).
+- A cable with tension t_i >= 0 (positive when it pulls) applies the force -t_i u_i to the platform,
+  so the cables together apply W t with the structure matrix W = -J^T.
+
+Forward kinematics depends only on the *effective anchors* b_i = a_i - r_i, since
+rho_i = |p - b_i|. It is a small nonlinear least-squares problem solved by Gauss-Newton in plain
+Python floats (faster than numpy for 3 unknowns), started from the exact linear solution of the
+differences of squared lengths when no guess is given.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConfigurationError, KinematicsError
+
+__all__ = ["ForwardKinematicsResult", "Mechanism"]
+
+#: Relative tolerance on the tetrahedral volume below which effective anchors count as coplanar.
+_COPLANAR_RTOL = 1e-6
+#: Smallest distance [m] between two anchors (or two attachments) that counts as distinct.
+_DUPLICATE_TOL = 1e-6
+#: Early-exit thresholds of the Gauss-Newton loop: squared step [m^2] and mean squared residual
+#: [m^2] below which quadratic convergence makes the next step negligible.
+_QUADRATIC_STEP2 = 1e-12
+_QUADRATIC_EE = 1e-8
+
+
+@dataclass(frozen=True)
+class ForwardKinematicsResult:
+    """Outcome of one forward-kinematics solve.
+
+    Attributes:
+        position: Least-squares platform position p in the base frame [m], shape (3,).
+        residual: RMS of rho_i(p) - lengths_i over the cables [m]; zero for consistent lengths.
+        residuals: Per-cable residual rho_i(p) - lengths_i [m], shape (m,).
+        iterations: Gauss-Newton iterations taken.
+    """
+
+    position: NDArray[np.float64]
+    residual: float
+    residuals: NDArray[np.float64]
+    iterations: int
+
+
+class Mechanism:
+    """Geometry and kinematics of a point-positioning cable mechanism with m >= 4 cables.
+
+    Args:
+        anchors: Anchor points a_i in the base frame [m], shape (m, 3).
+        attachments: Attachment points r_i relative to P, in the platform frame [m], shape (m, 3).
+
+    Raises:
+        ConfigurationError: If the shapes are wrong, a value is not finite, two anchors or two
+            attachments coincide, or the effective anchors a_i - r_i are coplanar, in which case no
+            pose can be fully constrained by cables that only pull.
+    """
+
+    def __init__(self, anchors: ArrayLike, attachments: ArrayLike) -> None:
+        a = _points("anchors", anchors)
+        r = _points("attachments", attachments)
+        if r.shape[0] != a.shape[0]:
+            raise ConfigurationError(
+                "attachments",
+                f"{r.shape[0]} points",
+                f"one attachment per anchor ({a.shape[0]} points)",
+            )
+        _check_distinct("anchors", a)
+        _check_distinct("attachments", r)
+        b = a - r
+        _check_spatial("anchors - attachments", b)
+        self._anchors = a
+        self._attachments = r
+        self._effective = b
+        self._effective.setflags(write=False)
+        self._anchors.setflags(write=False)
+        self._attachments.setflags(write=False)
+        # Plain-float copies for the per-step code path.
+        self._bx = [float(v) for v in b[:, 0]]
+        self._by = [float(v) for v in b[:, 1]]
+        self._bz = [float(v) for v in b[:, 2]]
+        self._b_rows = list(zip(self._bx, self._by, self._bz, strict=True))
+        self._center = tuple(float(v) for v in a.mean(axis=0))
+        self._linear = _LinearInitialiser(b)
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def n_cables(self) -> int:
+        """Number of cables m."""
+        return self._anchors.shape[0]
+
+    @property
+    def anchors(self) -> NDArray[np.float64]:
+        """Anchor points a_i in the base frame [m], shape (m, 3), read-only."""
+        return self._anchors
+
+    @property
+    def attachments(self) -> NDArray[np.float64]:
+        """Attachment points r_i in the platform frame [m], shape (m, 3), read-only."""
+        return self._attachments
+
+    @property
+    def effective_anchors(self) -> NDArray[np.float64]:
+        """Effective anchors b_i = a_i - r_i in the base frame [m], shape (m, 3), read-only."""
+        return self._effective
+
+    @property
+    def center(self) -> NDArray[np.float64]:
+        """Centroid of the anchors in the base frame [m], shape (3,)."""
+        return np.array(self._center)
+
+    def __repr__(self) -> str:
+        return f"Mechanism(n_cables={self.n_cables})"
+
+    # ------------------------------------------------------------------ eq. (1)
+    def cable_lengths(self, position: ArrayLike) -> NDArray[np.float64]:
+        """Cable lengths at one or many platform positions, eq. (1).
+
+        Args:
+            position: Platform position p in the base frame [m], shape (..., 3).
+
+        Returns:
+            Cable lengths rho [m], shape (..., m).
+        """
+        p = _positions(position)
+        out = np.empty((*p.shape[:-1], self.n_cables))
+        px, py, pz = p[..., 0], p[..., 1], p[..., 2]
+        # One pass per cable over contiguous coordinates avoids a (..., m, 3) temporary.
+        for i, (bx, by, bz) in enumerate(self._b_rows):
+            dx = px - bx
+            dy = py - by
+            dz = pz - bz
+            np.sqrt(dx * dx + dy * dy + dz * dz, out=out[..., i])
+        return out
+
+    def cable_vectors(self, position: ArrayLike) -> NDArray[np.float64]:
+        """Vectors from each anchor to its attachment, p + r_i - a_i [m], shape (..., m, 3)."""
+        p = _positions(position)
+        return p[..., None, :] - self._effective
+
+    # ------------------------------------------------------------------ eq. (4)
+    def jacobian(self, position: ArrayLike) -> NDArray[np.float64]:
+        """The Jacobian J of eq. (4), with rho_dot = J p_dot.
+
+        Args:
+            position: Platform position p in the base frame [m], shape (3,) or (..., 3).
+
+        Returns:
+            J with rows (p + r_i - a_i)^T / rho_i, shape (m, 3) (or (..., m, 3) for batches).
+
+        Raises:
+            KinematicsError: If p lies on an effective anchor, where J is undefined.
+        """
+        v = self.cable_vectors(position)
+        rho = np.sqrt(np.einsum("...ij,...ij->...i", v, v))
+        if np.any(rho == 0.0):
+            raise KinematicsError(
+                "jacobian: platform position coincides with an effective anchor a_i - r_i; "
+                "the cable direction is undefined there"
+            )
+        return v / rho[..., None]
+
+    def structure_matrix(self, position: ArrayLike) -> NDArray[np.float64]:
+        """The structure matrix W = -J^T, shape (3, m): cable tensions t [N] give the force W t [N].
+
+        Args:
+            position: Platform position p in the base frame [m], shape (3,).
+        """
+        return -self.jacobian(position).T
+
+    def condition_number(self, position: ArrayLike) -> NDArray[np.float64] | float:
+        """2-norm condition number of J at p (dexterity: 1 is isotropic, large is near-singular).
+
+        Args:
+            position: Platform position p in the base frame [m], shape (3,) or (..., 3).
+        """
+        s = np.linalg.svd(self.jacobian(position), compute_uv=False)
+        cond = s[..., 0] / s[..., -1]
+        return float(cond) if np.ndim(cond) == 0 else cond
+
+    # ------------------------------------------------------------------ forward kinematics
+    def forward_kinematics(
+        self,
+        lengths: ArrayLike,
+        guess: ArrayLike | None = None,
+        *,
+        tol: float = 1e-10,
+        max_iterations: int = 50,
+        max_residual: float = 1e-2,
+    ) -> NDArray[np.float64]:
+        """Platform position from cable lengths: the least-squares inverse of eq. (1).
+
+        Args:
+            lengths: Cable lengths rho [m], shape (m,).
+            guess: Starting position in the base frame [m], shape (3,), for example the last pose
+                (warm start). ``None`` starts from the exact linear solution of the differences of
+                squared lengths, which converges from anywhere in the workspace.
+            tol: Convergence threshold on the Gauss-Newton step [m].
+            max_iterations: Gauss-Newton iterations before giving up.
+            max_residual: Largest RMS length residual [m] accepted; a larger one means the lengths
+                cannot belong to this mechanism and raises.
+
+        Returns:
+            Platform position p in the base frame [m], shape (3,).
+
+        Raises:
+            KinematicsError: If the lengths are malformed, the iteration does not converge, or the
+                least-squares residual exceeds ``max_residual``; the message names the lengths and
+                the residual.
+        """
+        return self.solve_forward_kinematics(
+            lengths, guess, tol=tol, max_iterations=max_iterations, max_residual=max_residual
+        ).position
+
+    def solve_forward_kinematics(
+        self,
+        lengths: ArrayLike,
+        guess: ArrayLike | None = None,
+        *,
+        tol: float = 1e-10,
+        max_iterations: int = 50,
+        max_residual: float = 1e-2,
+    ) -> ForwardKinematicsResult:
+        """Like :meth:`forward_kinematics`, returning the residuals and iteration count too."""
+        rho = _lengths(lengths, self.n_cables)
+        if guess is None:
+            start = self._linear(rho)
+        else:
+            g = np.asarray(guess, dtype=float)
+            if g.shape != (3,) or not np.all(np.isfinite(g)):
+                raise KinematicsError(
+                    f"forward_kinematics: guess = {g.tolist()!r}: expected 3 finite numbers [m]"
+                )
+            start = (float(g[0]), float(g[1]), float(g[2]))
+        x, y, z, rms, iterations, converged = self.fk_floats(
+            rho.tolist(), start[0], start[1], start[2], tol, max_iterations
+        )
+        if not converged:
+            raise KinematicsError(
+                f"forward_kinematics did not converge in {max_iterations} iterations for "
+                f"lengths {rho.tolist()!r} [m]; RMS residual {rms:.3e} m",
+                lengths=rho,
+                residual=rms,
+            )
+        if rms > max_residual:
+            raise KinematicsError(
+                f"forward_kinematics: lengths {rho.tolist()!r} [m] are inconsistent with this "
+                f"mechanism: RMS residual {rms:.3e} m exceeds max_residual = {max_residual:.3e} m",
+                lengths=rho,
+                residual=rms,
+            )
+        p = np.array([x, y, z])
+        return ForwardKinematicsResult(
+            position=p,
+            residual=rms,
+            residuals=self.cable_lengths(p) - rho,
+            iterations=iterations,
+        )
+
+    def fk_floats(
+        self,
+        lengths: Sequence[float],
+        x: float,
+        y: float,
+        z: float,
+        tol: float = 1e-10,
+        max_iterations: int = 50,
+    ) -> tuple[float, float, float, float, int, bool]:
+        """Gauss-Newton forward kinematics on plain floats: the per-step code path.
+
+        No input checking is done here; callers in the control loop pass m finite lengths.
+
+        Args:
+            lengths: Cable lengths rho [m], m floats.
+            x, y, z: Starting platform position in the base frame [m].
+            tol: Convergence threshold on the step length [m].
+            max_iterations: Iteration limit.
+
+        Returns:
+            ``(x, y, z, rms_residual, iterations, converged)`` with the position in the base frame
+            [m] and the RMS length residual [m].
+        """
+        bx, by, bz = self._bx, self._by, self._bz
+        m = len(bx)
+        tol2 = tol * tol
+        sqrt = math.sqrt
+        for iteration in range(1, max_iterations + 1):
+            # Normal equations (J^T J) dp = -J^T e, accumulated in floats.
+            a11 = a12 = a13 = a22 = a23 = a33 = 0.0
+            g1 = g2 = g3 = 0.0
+            ee = 0.0
+            for i in range(m):
+                dx = x - bx[i]
+                dy = y - by[i]
+                dz = z - bz[i]
+                rho = sqrt(dx * dx + dy * dy + dz * dz)
+                if rho == 0.0:
+                    return x, y, z, math.inf, iteration, False
+                inv = 1.0 / rho
+                ux = dx * inv
+                uy = dy * inv
+                uz = dz * inv
+                e = rho - lengths[i]
+                a11 += ux * ux
+                a12 += ux * uy
+                a13 += ux * uz
+                a22 += uy * uy
+                a23 += uy * uz
+                a33 += uz * uz
+                g1 += ux * e
+                g2 += uy * e
+                g3 += uz * e
+                ee += e * e
+            # Solve the symmetric 3x3 system by its adjugate (Cramer's rule).
+            c11 = a22 * a33 - a23 * a23
+            c12 = a13 * a23 - a12 * a33
+            c13 = a12 * a23 - a13 * a22
+            det = a11 * c11 + a12 * c12 + a13 * c13
+            if not det > 1e-14:
+                return x, y, z, math.inf, iteration, False
+            c22 = a11 * a33 - a13 * a13
+            c23 = a12 * a13 - a11 * a23
+            c33 = a11 * a22 - a12 * a12
+            inv_det = 1.0 / det
+            sx = -(c11 * g1 + c12 * g2 + c13 * g3) * inv_det
+            sy = -(c12 * g1 + c22 * g2 + c23 * g3) * inv_det
+            sz = -(c13 * g1 + c23 * g2 + c33 * g3) * inv_det
+            x += sx
+            y += sy
+            z += sz
+            step2 = sx * sx + sy * sy + sz * sz
+            if step2 <= tol2 or (step2 <= _QUADRATIC_STEP2 and ee <= _QUADRATIC_EE * m):
+                # Converged: either the step is below tol, or the lengths are consistent to
+                # 0.1 mm and the step below 1 um, where Gauss-Newton's quadratic convergence
+                # leaves an error of order step^2 / rho, far below tol. The residual reported is
+                # that of the iterate one step before the answer.
+                return x, y, z, sqrt(ee / m), iteration, True
+        else:
+            # Slow (linear) convergence on inconsistent lengths: accept a nanometre step.
+            converged = math.isfinite(x + y + z) and step2 <= 1e-18
+            rms = self._rms(lengths, x, y, z) if math.isfinite(x + y + z) else math.inf
+            return x, y, z, rms, max_iterations, converged
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def _rms(self, lengths: Sequence[float], x: float, y: float, z: float) -> float:
+        total = 0.0
+        for (bx, by, bz), length in zip(self._b_rows, lengths, strict=True):
+            e = math.sqrt((x - bx) ** 2 + (y - by) ** 2 + (z - bz) ** 2) - length
+            total += e * e
+        return math.sqrt(total / len(self._b_rows))
+
+    def initial_position(self, lengths: ArrayLike) -> NDArray[np.float64]:
+        """Linear least-squares position from differences of squared lengths [m], shape (3,).
+
+        Exact for consistent lengths; the starting point of cold forward kinematics.
+        """
+        return np.array(self._linear(_lengths(lengths, self.n_cables)))
+
+    def contains(self, position: ArrayLike) -> NDArray[np.bool_] | bool:
+        """Whether p lies strictly inside the convex hull of the effective anchors.
+
+        Inside that hull, and only there, cables that can only pull can hold the platform against
+        any small force (the controllable workspace of a point mechanism).
+
+        Args:
+            position: Platform position in the base frame [m], shape (3,) or (..., 3).
+        """
+        return self._hull_contains(_positions(position))
+
+    def _hull_contains(self, p: NDArray[np.float64]) -> NDArray[np.bool_] | bool:
+        from scipy.spatial import Delaunay
+
+        if not hasattr(self, "_delaunay"):
+            self._delaunay = Delaunay(self._effective)
+        inside = self._delaunay.find_simplex(p) >= 0
+        return bool(inside) if np.ndim(inside) == 0 else inside
+
+
+class _LinearInitialiser:
+    """Exact solution of rho_i^2 - rho_0^2 = linear in p, in the least-squares sense.
+
+    |p - b_i|^2 - |p - b_0|^2 = -2 (b_i - b_0) . p + |b_i|^2 - |b_0|^2, so
+    2 (b_i - b_0) . p = |b_i|^2 - |b_0|^2 - (rho_i^2 - rho_0^2), for i = 1..m-1.
+    """
+
+    def __init__(self, b: NDArray[np.float64]) -> None:
+        self._a = 2.0 * (b[1:] - b[0])
+        self._sq = np.einsum("ij,ij->i", b, b)
+        self._pinv = np.linalg.pinv(self._a)
+
+    def __call__(self, rho: NDArray[np.float64]) -> tuple[float, float, float]:
+        r2 = rho * rho
+        rhs = self._sq[1:] - self._sq[0] - (r2[1:] - r2[0])
+        p = self._pinv @ rhs
+        return float(p[0]), float(p[1]), float(p[2])
+
+
+def _points(field: str, value: ArrayLike) -> NDArray[np.float64]:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(field, value, "an m x 3 array of numbers [m]") from exc
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ConfigurationError(
+            field, value, f"an m x 3 array of points [m], got shape {arr.shape}"
+        )
+    if arr.shape[0] < 4:
+        raise ConfigurationError(
+            field,
+            value,
+            f"at least 4 points (m >= 4 cables are needed to hold a point), got {arr.shape[0]}",
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ConfigurationError(field, value, "finite coordinates [m]")
+    return arr
+
+
+def _check_distinct(field: str, pts: NDArray[np.float64]) -> None:
+    d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
+    i, j = np.triu_indices(len(pts), k=1)
+    close = d[i, j] < _DUPLICATE_TOL
+    if np.any(close):
+        k = int(np.argmax(close))
+        raise ConfigurationError(
+            f"{field}[{i[k]}], {field}[{j[k]}]",
+            pts[i[k]].tolist(),
+            "distinct points: these two coincide",
+        )
+
+
+def _check_spatial(field: str, b: NDArray[np.float64]) -> None:
+    centred = b - b.mean(axis=0)
+    s = np.linalg.svd(centred, compute_uv=False)
+    scale = max(float(s[0]), 1e-300)
+    if s[2] / scale < _COPLANAR_RTOL:
+        raise ConfigurationError(
+            field,
+            b.tolist(),
+            "points that span 3-D space: these are coplanar (or collinear), so cables that only "
+            "pull cannot fully constrain the platform anywhere",
+        )
+
+
+def _positions(position: ArrayLike) -> NDArray[np.float64]:
+    p = np.asarray(position, dtype=float)
+    if p.ndim == 0 or p.shape[-1] != 3:
+        raise ConfigurationError("position", p.shape, "an array of shape (..., 3) [m]")
+    return p
+
+
+def _lengths(lengths: ArrayLike, m: int) -> NDArray[np.float64]:
+    try:
+        rho = np.asarray(lengths, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise KinematicsError(
+            f"forward_kinematics: lengths = {lengths!r}: expected {m} numbers [m]", lengths=lengths
+        ) from exc
+    if rho.shape != (m,):
+        raise KinematicsError(
+            f"forward_kinematics: lengths of shape {rho.shape}: expected shape ({m},) [m]",
+            lengths=rho,
+        )
+    if not np.all(np.isfinite(rho)) or np.any(rho < 0.0):
+        raise KinematicsError(
+            f"forward_kinematics: lengths = {rho.tolist()!r}: expected finite, non-negative "
+            "lengths [m]",
+            lengths=rho,
+        )
+    return rho
