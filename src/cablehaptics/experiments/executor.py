@@ -1,0 +1,155 @@
+"""Executors: run many independent experiment runs, locally or on a Dask cluster.
+
+An experiment that sweeps parameters (the Z-width map, the stepped-sine Bode plot) expresses its
+work as one picklable, module-level function applied to a list of picklable tasks, and hands both
+to an :class:`Executor`. Three executors share this interface:
+
+- :class:`SerialExecutor` runs the tasks one after another in this process;
+- :class:`ProcessExecutor` runs them on a local process pool, all cores by default;
+- :class:`DaskExecutor` runs them on a Dask distributed cluster given by its scheduler address
+  (``tcp://host:8786``, or the address of a ``LocalCluster``), so that a lab can spread a large
+  sweep over many machines. Dask is an optional extra (``pip install cablehaptics[dask]``).
+
+Results always come back in task order, whatever order the workers finish in.
+"""
+
+from __future__ import annotations
+
+import os
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, TypeVar
+
+from ..errors import ConfigurationError, DeviceError
+
+__all__ = ["DaskExecutor", "Executor", "ProcessExecutor", "SerialExecutor", "make_executor"]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+class Executor(ABC):
+    """Maps a function over independent tasks; results in task order."""
+
+    #: Short label for reports, for example ``"process(2)"``.
+    name: str = "executor"
+
+    @abstractmethod
+    def map(self, function: Callable[[T], R], tasks: Iterable[T]) -> list[R]:
+        """Apply ``function`` to every task and return the results in task order.
+
+        Args:
+            function: A module-level (picklable) function of one task.
+            tasks: Picklable task descriptions.
+        """
+
+    def close(self) -> None:  # noqa: B027 - optional hook
+        """Release workers or connections (no-op by default)."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class SerialExecutor(Executor):
+    """Runs the tasks one by one in this process (debugging, or a single task)."""
+
+    name = "serial"
+
+    def map(self, function: Callable[[T], R], tasks: Iterable[T]) -> list[R]:
+        return [function(task) for task in tasks]
+
+
+class ProcessExecutor(Executor):
+    """A local process pool.
+
+    Args:
+        workers: Number of worker processes; ``None`` uses every core (``os.cpu_count()``).
+    """
+
+    def __init__(self, workers: int | None = None) -> None:
+        if workers is None:
+            workers = os.cpu_count() or 1
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ConfigurationError("workers", workers, "a positive integer number of processes")
+        self.workers = workers
+        self.name = f"process({workers})"
+
+    def map(self, function: Callable[[T], R], tasks: Iterable[T]) -> list[R]:
+        items = list(tasks)
+        if not items:
+            return []
+        if self.workers == 1 or len(items) == 1:
+            return [function(task) for task in items]
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(items))) as pool:
+            return list(pool.map(function, items))
+
+
+class DaskExecutor(Executor):
+    """A Dask distributed cluster, through its scheduler.
+
+    Args:
+        address: Scheduler address, for example ``"tcp://10.0.0.5:8786"``; or ``None`` with
+            ``client`` given.
+        client: An existing ``distributed.Client`` to use (not closed by :meth:`close`).
+        timeout: Seconds to wait for the scheduler when connecting.
+
+    Raises:
+        ConfigurationError: If neither or both of ``address`` and ``client`` are given, or Dask is
+            not installed.
+        DeviceError: If the scheduler cannot be reached.
+    """
+
+    def __init__(
+        self, address: str | None = None, *, client: Any = None, timeout: float = 10.0
+    ) -> None:
+        if (address is None) == (client is None):
+            raise ConfigurationError(
+                "address", address, "exactly one of a scheduler address or a Client"
+            )
+        try:
+            import distributed
+        except ImportError as exc:  # pragma: no cover - dask is installed in the dev env
+            raise ConfigurationError(
+                "dask", address, "dask[distributed] installed (pip install cablehaptics[dask])"
+            ) from exc
+        self._owns_client = client is None
+        if client is None:
+            if not isinstance(address, str) or not address:
+                raise ConfigurationError("address", address, "a scheduler address string")
+            try:
+                client = distributed.Client(address, timeout=timeout)
+            except (OSError, TimeoutError) as exc:
+                raise DeviceError(
+                    f"cannot reach the Dask scheduler at {address!r}: {exc}"
+                ) from exc
+        self.client = client
+        self.address = address or getattr(client.scheduler, "address", "client")
+        self.name = f"dask({self.address})"
+
+    def map(self, function: Callable[[T], R], tasks: Iterable[T]) -> list[R]:
+        items = list(tasks)
+        if not items:
+            return []
+        # pure=False: identical tasks are still run (seeded runs may legitimately repeat).
+        futures = self.client.map(function, items, pure=False)
+        return list(self.client.gather(futures))
+
+    def close(self) -> None:
+        if self._owns_client:
+            self.client.close()
+
+
+def make_executor(dask: str | None = None, workers: int | None = None) -> Executor:
+    """The executor for a command line: Dask if an address is given, else a local pool.
+
+    Args:
+        dask: Dask scheduler address, or ``None`` for local processes.
+        workers: Local worker processes (``None``: every core); ignored with ``dask``.
+    """
+    if dask is not None:
+        return DaskExecutor(dask)
+    return ProcessExecutor(workers)
