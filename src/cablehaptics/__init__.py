@@ -26,7 +26,21 @@ from .errors import (
     KinematicsError,
     SafetyError,
 )
-from .kinematics import ForwardKinematicsResult, Mechanism
+from .kinematics import (
+    ForceBall,
+    ForcePolytope,
+    ForwardKinematicsResult,
+    Mechanism,
+    TensionDistribution,
+    WorkspaceMap,
+    WorkspaceSummary,
+    condition_number_map,
+    distribute_tensions,
+    is_wrench_feasible,
+    renderable_force_radius,
+    workspace_map,
+    workspace_summary,
+)
 
 __version__ = "0.1.0"
 
@@ -39,6 +53,8 @@ __all__ = [
     "Device",
     "DeviceError",
     "DeviceSpec",
+    "ForceBall",
+    "ForcePolytope",
     "ForwardKinematicsResult",
     "KinematicsError",
     "Mechanism",
@@ -46,7 +62,16 @@ __all__ = [
     "ReelSpec",
     "SafetyError",
     "SensorSpec",
+    "TensionDistribution",
+    "WorkspaceMap",
+    "WorkspaceSummary",
     "__version__",
+    "condition_number_map",
+    "distribute_tensions",
+    "is_wrench_feasible",
     "load_device",
     "paper_device",
+    "renderable_force_radius",
+    "workspace_map",
+    "workspace_summary",
 ]

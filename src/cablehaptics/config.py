@@ -25,7 +25,8 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file.
 
     Raises:
-        ConfigurationError: If the file is missing or is not valid TOML.
+        ConfigurationError: If the file is missing, unreadable (a directory, no permission) or is
+            not valid TOML.
     """
     p = Path(path)
     try:
@@ -33,6 +34,8 @@ def load_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except FileNotFoundError as exc:
         raise ConfigurationError("file", str(p), "an existing TOML file") from exc
+    except OSError as exc:
+        raise ConfigurationError("file", str(p), f"a readable TOML file ({exc.strerror})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigurationError("file", str(p), f"valid TOML ({exc})", source=str(p)) from exc
 

@@ -1,0 +1,95 @@
+"""``cablehaptics device [--config FILE]``: show a device's geometry and its workspace summary."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from ..device import DeviceSpec, load_device, paper_device
+from ..kinematics import ForceBall, WorkspaceSummary, workspace_summary
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``device`` subcommand."""
+    parser = subparsers.add_parser(
+        "device",
+        help="show the device geometry and its workspace summary",
+        description=(
+            "Print the device's geometry (anchors, attachments, initial lengths) and a workspace "
+            "summary: volume, condition-number range, and the largest force renderable in every "
+            "direction at the centre. Without --config, the paper's device."
+        ),
+    )
+    parser.add_argument("--config", metavar="FILE", help="device TOML file (default: paper device)")
+    parser.add_argument(
+        "--force",
+        type=float,
+        default=10.0,
+        metavar="N",
+        help="force [N] the cables must render in every direction, on top of holding the "
+        "platform and handle, for the wrench-feasible volume (default 10)",
+    )
+    parser.add_argument(
+        "--resolution",
+        type=float,
+        default=0.05,
+        metavar="M",
+        help="grid cell size [m] of the workspace map (default 0.05)",
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load the device, summarise its workspace and print both."""
+    spec = load_device(args.config) if args.config else paper_device()
+    force_set = ForceBall.holding(spec.platform.mass + spec.sensor.handle_mass, args.force)
+    summary = workspace_summary(
+        spec.mechanism,
+        force_set,
+        min_tension=spec.actuator.min_tension,
+        max_tension=spec.max_tension,
+        resolution=args.resolution,
+    )
+    print(format_report(spec, summary, args.config or "built-in paper device"))
+    return 0
+
+
+def format_report(spec: DeviceSpec, summary: WorkspaceSummary, source: str) -> str:
+    """The text printed by ``cablehaptics device``."""
+    mech = spec.mechanism
+    lines = [
+        f"device: {spec.name} ({source})",
+        f"cables: m = {spec.n_cables}",
+        "geometry (base frame [m]):",
+        "  cable   anchor a_i                   attachment r_i (platform frame)   rho_i0",
+    ]
+    rho0 = spec.initial_lengths
+    for i in range(spec.n_cables):
+        length = f"{rho0[i]:.4f}" if rho0 is not None else "-"
+        lines.append(
+            f"  {i + 1:>5}   {_vec(mech.anchors[i]):<28} {_vec(mech.attachments[i]):<33} {length}"
+        )
+    if rho0 is not None:
+        lines.append(f"home position (from rho_i0): {_vec(spec.home_position())} m")
+    fs = summary.force_set
+    lines += [
+        f"tensions: {summary.min_tension:g} .. {summary.max_tension:g} N",
+        "workspace summary:",
+        f"  centre (anchors' centroid):      {_vec(summary.center)} m",
+        f"  controllable volume (hull):      {summary.hull_volume:.4f} m^3",
+        f"  wrench-feasible volume:          {summary.feasible_volume:.4f} m^3 "
+        f"(any {fs.radius:g} N force around {_vec(fs.center, 2)} N, grid {summary.resolution:g} m)",
+        f"  condition number of J:           {summary.condition_number_min:.3f} .. "
+        f"{summary.condition_number_max:.3f} (feasible cells); "
+        f"{summary.condition_number_center:.3f} at the centre",
+        f"  largest force in every direction at the centre: {summary.max_force_center:.2f} N",
+    ]
+    return "\n".join(lines)
+
+
+def _vec(v: Any, digits: int = 4) -> str:
+    return "(" + ", ".join(f"{x:.{digits}f}" for x in np.asarray(v, dtype=float)) + ")"
