@@ -1,0 +1,25 @@
+"""The virtual environment (Section IV-B): shapes, penalty contacts and scenes.
+
+A shape has a signed distance g (negative inside) and a unit outward normal n; its contact force is
+eq. (25), f_c = -K_c n g while g < 0, and its normal damping c_w n n^T enters eq. (26). A
+:class:`Scene` sums the contacts of its objects and holds the non-contact force f_g and the virtual
+mass m_p and damping c of the admittance model.
+"""
+
+from .box import Box
+from .plane import Plane
+from .scene import Scene, SceneContact, builtin_scene, builtin_scene_names, load_scene
+from .shape import Shape
+from .sphere import Sphere
+
+__all__ = [
+    "Box",
+    "Plane",
+    "Scene",
+    "SceneContact",
+    "Shape",
+    "Sphere",
+    "builtin_scene",
+    "builtin_scene_names",
+    "load_scene",
+]

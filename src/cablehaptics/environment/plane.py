@@ -1,0 +1,77 @@
+"""A half-space: the virtual floor or wall, g(p) = n . (p - point)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from numpy.typing import ArrayLike
+
+from ..errors import ConfigurationError
+from .shape import Shape, _vector
+
+__all__ = ["Plane"]
+
+
+class Plane(Shape):
+    """The half-space behind a plane; its inside is where n . (p - point) < 0.
+
+    Args:
+        point: A point of the plane in the base frame [m], shape (3,).
+        normal: Outward normal in the base frame, shape (3,), any non-zero length (normalised).
+        stiffness: Contact stiffness K_c [N/m].
+        damping: Normal contact damping c_w [N s/m].
+        name: A label.
+
+    Raises:
+        ConfigurationError: If a vector is malformed or the normal is zero.
+    """
+
+    kind = "plane"
+
+    def __init__(
+        self,
+        point: ArrayLike,
+        normal: ArrayLike,
+        stiffness: float = 2.0e4,
+        damping: float = 100.0,
+        name: str = "plane",
+    ) -> None:
+        super().__init__(stiffness, damping, name)
+        self._point = _vector("point", point, "m")
+        nx, ny, nz = _vector("normal", normal, "")
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if not length > 1e-12:
+            raise ConfigurationError("normal", [nx, ny, nz], "a non-zero vector")
+        self._normal = (nx / length, ny / length, nz / length)
+        px, py, pz = self._point
+        nx, ny, nz = self._normal
+        self._offset = nx * px + ny * py + nz * pz
+
+    @property
+    def point(self) -> tuple[float, float, float]:
+        """A point of the plane, base frame [m]."""
+        return self._point
+
+    @property
+    def unit_normal(self) -> tuple[float, float, float]:
+        """The unit outward normal n (base frame), the same everywhere."""
+        return self._normal
+
+    @property
+    def offset(self) -> float:
+        """n . point [m]: g(p) = n . p - offset."""
+        return self._offset
+
+    def contact_floats(self, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+        """``(g, nx, ny, nz)`` at P = (x, y, z) [m, base frame]."""
+        nx, ny, nz = self._normal
+        return nx * x + ny * y + nz * z - self._offset, nx, ny, nz
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "type": self.kind,
+            **self._common_dict(),
+            "point": list(self._point),
+            "normal": list(self._normal),
+        }

@@ -1,0 +1,396 @@
+"""A virtual scene: objects, the non-contact force and the virtual mass and damping (Section IV-B).
+
+The force on the virtual object is eq. (24), f = f_s + f_g + f_c: the user's force f_s from the
+sensor, a constant non-contact force f_g (the virtual object's weight, base frame, along -z), and
+the sum over objects of the penalty contacts f_c = -K_c n g(p) of eq. (25). Each object in contact
+also adds c_w n n^T to the admittance damping matrix, eq. (26), so that several contacts add up:
+C = c 1 + sum_k c_w,k n_k n_k^T.
+
+Scene files are TOML::
+
+    name = "box_sphere"
+    description = "Fig. 7: ..."
+    mass = 0.5                      # m_p, the virtual mass [kg]
+    damping = 4.0                   # c, the free-space damping [N s/m]
+    gravity_force = [0.0, 0.0, 0.0] # f_g, base frame [N]
+
+    [[objects]]
+    type = "box"                    # "plane", "sphere" or "box"
+    name = "box"
+    center = [0.40, 0.70, 0.95]     # [m]
+    size = [0.14, 0.14, 0.14]       # [m]
+    stiffness = 2.0e4               # K_c [N/m]
+    damping = 100.0                 # c_w [N s/m]
+    edge_exponent = 2.0             # optional, boxes only: eq. (27)'s p
+
+Planes take ``point`` and ``normal``, spheres ``center`` and ``radius``. Errors name the file, the
+object and the field, for example ``objects[2].radius``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..config import Table, load_toml
+from ..errors import ConfigurationError
+from .box import Box
+from .plane import Plane
+from .shape import Shape, _number, _vector
+from .sphere import Sphere
+
+__all__ = ["Scene", "SceneContact", "builtin_scene", "builtin_scene_names", "load_scene"]
+
+_BUILTIN = ("free", "box_sphere", "floor", "corner")
+_KINDS = ("plane", "sphere", "box")
+
+
+@dataclass(frozen=True)
+class SceneContact:
+    """The environment's share of the admittance model at one point.
+
+    Attributes:
+        force: Summed contact force f_c of eq. (25), base frame [N], shape (3,).
+        damping_matrix: Summed contact damping sum_k c_w,k n_k n_k^T of eq. (26) [N s/m],
+            shape (3, 3); zero out of contact. The free-space c 1 is not included.
+        penetration: Deepest penetration max_k(-g_k) over the objects in contact [m], 0 if none.
+        objects: Names of the objects in contact, in scene order (empty out of contact).
+    """
+
+    force: NDArray[np.float64]
+    damping_matrix: NDArray[np.float64]
+    penetration: float
+    objects: tuple[str, ...]
+
+    @property
+    def in_contact(self) -> bool:
+        """Whether any object is penetrated (g < 0)."""
+        return bool(self.objects)
+
+
+class Scene:
+    """Several objects, the non-contact force and the admittance parameters of one scene.
+
+    Args:
+        objects: The shapes; their contacts add up.
+        gravity_force: The constant non-contact force f_g, base frame [N] (for gravity,
+            (0, 0, -m_p g)).
+        mass: The virtual mass m_p of eq. (16) [kg], > 0.
+        damping: The free-space damping c of eq. (16) [N s/m], >= 0.
+        name: A label.
+        description: Free text for reports.
+
+    Raises:
+        ConfigurationError: If a parameter is out of range, an object is not a :class:`Shape`,
+            or two objects share a name.
+    """
+
+    def __init__(
+        self,
+        objects: Iterable[Shape] = (),
+        gravity_force: ArrayLike = (0.0, 0.0, 0.0),
+        mass: float = 0.5,
+        damping: float = 4.0,
+        name: str = "scene",
+        description: str = "",
+    ) -> None:
+        objs = tuple(objects)
+        seen: set[str] = set()
+        for i, obj in enumerate(objs):
+            if not isinstance(obj, Shape):
+                raise ConfigurationError(f"objects[{i}]", obj, "a Plane, Sphere or Box")
+            if obj.name in seen:
+                raise ConfigurationError(
+                    f"objects[{i}].name", obj.name, "a name no other object of the scene has"
+                )
+            seen.add(obj.name)
+        self._objects = objs
+        self._gravity = _vector("gravity_force", gravity_force, "N")
+        self._mass = _number("mass", mass, "kg", positive=True)
+        self._damping = _number("damping", damping, "N s/m", positive=False)
+        if not isinstance(name, str):
+            raise ConfigurationError("name", name, "a string")
+        if not isinstance(description, str):
+            raise ConfigurationError("description", description, "a string")
+        self._name = name
+        self._description = description
+        self._compiled = tuple(_compile(obj) for obj in objs)
+
+    # ------------------------------------------------------------------ parameters
+    @property
+    def objects(self) -> tuple[Shape, ...]:
+        """The shapes of the scene."""
+        return self._objects
+
+    @property
+    def gravity_force(self) -> tuple[float, float, float]:
+        """The non-contact force f_g, base frame [N]."""
+        return self._gravity
+
+    @property
+    def mass(self) -> float:
+        """Virtual mass m_p [kg]."""
+        return self._mass
+
+    @property
+    def damping(self) -> float:
+        """Free-space damping c [N s/m]."""
+        return self._damping
+
+    @property
+    def name(self) -> str:
+        return self._name
+
+    @property
+    def description(self) -> str:
+        return self._description
+
+    def __repr__(self) -> str:
+        return (
+            f"Scene(name={self._name!r}, objects={len(self._objects)}, mass={self._mass!r}, "
+            f"damping={self._damping!r}, gravity_force={self._gravity!r})"
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Scene):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def object(self, name: str) -> Shape:
+        """The object called ``name``.
+
+        Raises:
+            ConfigurationError: If there is none.
+        """
+        for obj in self._objects:
+            if obj.name == name:
+                return obj
+        raise ConfigurationError("name", name, f"one of {[o.name for o in self._objects]}")
+
+    def with_objects(self, objects: Iterable[Shape]) -> Scene:
+        """A copy with other objects (same f_g, m_p, c and name)."""
+        return Scene(
+            objects, self._gravity, self._mass, self._damping, self._name, self._description
+        )
+
+    def with_edge_exponent(self, edge_exponent: float | None) -> Scene:
+        """A copy whose boxes all use ``edge_exponent`` (``None``: nearest-face normals).
+
+        For Fig. 6: ``builtin_scene("corner").with_edge_exponent(None)`` gives case (a).
+        """
+        return self.with_objects(
+            o.with_edge_exponent(edge_exponent) if isinstance(o, Box) else o
+            for o in self._objects
+        )
+
+    # ------------------------------------------------------------------ contact
+    def contact(self, x: float, y: float, z: float) -> SceneContact:
+        """The summed contact at P = (x, y, z) [m, base frame], as arrays.
+
+        Raises:
+            ConfigurationError: If a coordinate is not a finite number.
+        """
+        x, y, z = _vector("position", (x, y, z), "m")
+        fx, fy, fz, sxx, sxy, sxz, syy, syz, szz, depth, _ = self.contact_floats(x, y, z)
+        names = tuple(o.name for o in self._objects if o.contact_floats(x, y, z)[0] < 0.0)
+        return SceneContact(
+            force=np.array([fx, fy, fz]),
+            damping_matrix=np.array([[sxx, sxy, sxz], [sxy, syy, syz], [sxz, syz, szz]]),
+            penetration=depth,
+            objects=names,
+        )
+
+    def total_force(self, position: ArrayLike, sensor_force: ArrayLike) -> NDArray[np.float64]:
+        """Eq. (24), f = f_s + f_g + f_c, base frame [N], shape (3,).
+
+        Args:
+            position: Point P in the base frame [m], shape (3,).
+            sensor_force: The user's force f_s on the handle, base frame [N], shape (3,).
+        """
+        x, y, z = _vector("position", position, "m")
+        sx, sy, sz = _vector("sensor_force", sensor_force, "N")
+        fx, fy, fz = self.contact_floats(x, y, z)[:3]
+        gx, gy, gz = self._gravity
+        return np.array([sx + gx + fx, sy + gy + fy, sz + gz + fz])
+
+    def contact_floats(self, x: float, y: float, z: float) -> tuple:
+        """The summed contact on plain floats: the per-step code path.
+
+        Objects with a bounding sphere are skipped, without evaluating them, when P lies outside
+        it (a squared-distance test).
+
+        Args:
+            x, y, z: Point P in the base frame [m].
+
+        Returns:
+            ``(fx, fy, fz, sxx, sxy, sxz, syy, syz, szz, penetration, count)``: the summed
+            contact force f_c of eq. (25) [N, base frame]; the six distinct entries of
+            sum_k c_w,k n_k n_k^T of eq. (26) [N s/m]; the deepest penetration [m] (>= 0); the
+            number of objects in contact.
+        """
+        fx = fy = fz = sxx = sxy = sxz = syy = syz = szz = depth = 0.0
+        count = 0
+        for bounded, a, b, c, d, contact, stiffness, cw in self._compiled:
+            if bounded:
+                ex = x - a
+                ey = y - b
+                ez = z - c
+                if ex * ex + ey * ey + ez * ez >= d:
+                    continue
+                g, nx, ny, nz = contact(x, y, z)
+                if not g < 0.0:
+                    continue
+            else:
+                g = a * x + b * y + c * z - d
+                if not g < 0.0:
+                    continue
+                nx = a
+                ny = b
+                nz = c
+            k = -stiffness * g  # eq. (25): f_c = -K_c n g, g < 0
+            fx += k * nx
+            fy += k * ny
+            fz += k * nz
+            # eq. (26): c_w n n^T
+            wx = cw * nx
+            wy = cw * ny
+            sxx += wx * nx
+            sxy += wx * ny
+            sxz += wx * nz
+            syy += wy * ny
+            syz += wy * nz
+            szz += cw * nz * nz
+            if -g > depth:
+                depth = -g
+            count += 1
+        return fx, fy, fz, sxx, sxy, sxz, syy, syz, szz, depth, count
+
+    # ------------------------------------------------------------------ I/O
+    def to_dict(self) -> dict[str, Any]:
+        """The scene as plain data, the inverse of :meth:`from_dict`."""
+        return {
+            "name": self._name,
+            "description": self._description,
+            "mass": self._mass,
+            "damping": self._damping,
+            "gravity_force": list(self._gravity),
+            "objects": [o.to_dict() for o in self._objects],
+        }
+
+    def to_toml(self, path: str | Path) -> None:
+        """Write the scene as a TOML file, loadable by :func:`load_scene`."""
+        import tomli_w
+
+        Path(path).write_text(tomli_w.dumps(self.to_dict()))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> Scene:
+        """Build and validate a scene from parsed TOML (see the module docstring).
+
+        Raises:
+            ConfigurationError: Naming the file, the object and the field of the first problem.
+        """
+        root = Table(data, "", source)
+        name = root.string("name", "scene")
+        description = root.string("description", "")
+        mass = root.number("mass", unit="kg", minimum=0.0, exclusive_minimum=True)
+        damping = root.number("damping", unit="N s/m", minimum=0.0)
+        gravity = root.vector("gravity_force", (0.0, 0.0, 0.0), unit="N")
+        objects = [_read_object(t) for t in root.tables("objects")]
+        root.finish()
+        try:
+            return cls(objects, gravity, mass, damping, name, description)
+        except ConfigurationError as exc:
+            raise ConfigurationError(exc.field, exc.value, exc.expected, source=source) from None
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Load and validate a scene TOML file.
+
+    Raises:
+        ConfigurationError: If the file is missing or malformed, or a field is missing or
+            invalid; the message names the file, the object and the field.
+    """
+    return Scene.from_dict(load_toml(path), source=str(path))
+
+
+def builtin_scene_names() -> tuple[str, ...]:
+    """Names accepted by :func:`builtin_scene`."""
+    return _BUILTIN
+
+
+def builtin_scene(name: str) -> Scene:
+    """One of the paper's scenes, shipped in ``cablehaptics/data/scenes``.
+
+    - ``free``: free space (Section IV-B.1).
+    - ``box_sphere``: a box with flat faces and sharp edges next to a sphere (Fig. 7).
+    - ``floor``: a horizontal floor under virtual gravity, the bouncing ball (Fig. 8).
+    - ``corner``: the top edge of a box with the weighted normal, Fig. 6(b); use
+      ``.with_edge_exponent(None)`` for Fig. 6(a).
+
+    Raises:
+        ConfigurationError: If ``name`` is not one of them.
+    """
+    if name not in _BUILTIN:
+        raise ConfigurationError("scene", name, f"one of {list(_BUILTIN)}")
+    import tomllib
+
+    text = resources.files("cablehaptics").joinpath(f"data/scenes/{name}.toml").read_text()
+    return Scene.from_dict(tomllib.loads(text), source=f"{name}.toml")
+
+
+def _read_object(t: Table) -> Shape:
+    kind = t.string("type", choices=_KINDS)
+    common = {
+        "name": t.string("name", kind),
+        "stiffness": t.number("stiffness", unit="N/m", minimum=0.0, exclusive_minimum=True),
+        "damping": t.number("damping", unit="N s/m", minimum=0.0),
+    }
+    if kind == "plane":
+        obj: Any = (Plane, {"point": t.vector("point", unit="m"), "normal": t.vector("normal")})
+    elif kind == "sphere":
+        radius = t.number("radius", unit="m", minimum=0.0, exclusive_minimum=True)
+        obj = (Sphere, {"center": t.vector("center", unit="m"), "radius": radius})
+    else:
+        args = {"center": t.vector("center", unit="m"), "size": t.vector("size", unit="m")}
+        if t.has("edge_exponent"):
+            args["edge_exponent"] = t.number(
+                "edge_exponent", minimum=0.0, exclusive_minimum=True
+            )
+        obj = (Box, args)
+    t.finish()
+    cls, args = obj
+    try:
+        return cls(**args, **common)
+    except ConfigurationError as exc:
+        raise ConfigurationError(
+            t.name(exc.field), exc.value, exc.expected, source=t.source
+        ) from None
+
+
+def _compile(obj: Shape) -> tuple:
+    """The per-object row of :meth:`Scene.contact_floats`.
+
+    ``(True, cx, cy, cz, r^2, contact, K_c, c_w)`` for bounded objects (bounding sphere of radius
+    r), ``(False, nx, ny, nz, offset, None, K_c, c_w)`` for planes (g = n . p - offset).
+    """
+    if isinstance(obj, Plane):
+        nx, ny, nz = obj.unit_normal
+        return (False, nx, ny, nz, obj.offset, None, obj.stiffness, obj.damping)
+    bound = obj.bounding_sphere
+    if bound is None:
+        # An unbounded shape other than a plane: always evaluate it.
+        return (True, 0.0, 0.0, 0.0, math.inf, obj.contact_floats, obj.stiffness, obj.damping)
+    (cx, cy, cz), r = bound
+    # A hair beyond r so that a point on the bounding sphere is still evaluated.
+    r2 = (r * (1.0 + 1e-12)) ** 2
+    return (True, cx, cy, cz, r2, obj.contact_floats, obj.stiffness, obj.damping)
