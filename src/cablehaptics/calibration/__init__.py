@@ -1,0 +1,28 @@
+"""Self-calibration from encoders alone (Section III):
+ steps 1 and 2, diagnostics, synthetic data.
+"""
+
+from .diagnostics import jacobian_condition_number, outlier_poses
+from .gauge import Gauge
+from .initial_estimate import InitialEstimate, initial_estimate, initial_positions
+from .problem import CalibrationProblem, minimum_poses
+from .result import CalibrationResult
+from .solver import calibrate
+from .synthetic import SyntheticCalibrationData, synthesize
+from .uncertainty import cramer_rao_covariance
+
+__all__ = [
+    "CalibrationProblem",
+    "CalibrationResult",
+    "Gauge",
+    "InitialEstimate",
+    "SyntheticCalibrationData",
+    "calibrate",
+    "cramer_rao_covariance",
+    "initial_estimate",
+    "initial_positions",
+    "jacobian_condition_number",
+    "minimum_poses",
+    "outlier_poses",
+    "synthesize",
+]

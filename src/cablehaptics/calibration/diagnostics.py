@@ -1,0 +1,82 @@
+"""Diagnostics of a calibration: the condition number of H and the outlier poses (Section III)."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse.linalg import LinearOperator, eigsh
+from scipy.stats import chi2
+
+from .problem import CalibrationProblem
+from .schur import ReducedNormalEquations
+
+__all__ = ["DENSE_CONDITION_LIMIT", "jacobian_condition_number", "outlier_poses"]
+
+#: Largest number of entries of H for which its condition number is taken from a dense SVD.
+DENSE_CONDITION_LIMIT = 2_000_000
+
+
+def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64]) -> float:
+    """2-norm condition number of the gauge-reduced Jacobian H at x (eqs. 13-14), unweighted.
+
+    H has n m rows and 4m + 3n - 6 columns (the six prescribed anchor components removed, which
+    is what makes H full-rank), and the raw units of the residual: the paper reports about 1e3 for
+    the squared residual with n > 15. For small problems (``n m (4m + 3n - 6) <=``
+    :data:`DENSE_CONDITION_LIMIT`) it is the ratio of the extreme singular values of the dense H.
+    For larger ones it is sqrt(lambda_max / lambda_min) of H^T H, both eigenvalues estimated by
+    Lanczos (ARPACK ``eigsh``): lambda_max on H^T H applied through the sparse H, and
+    1 / lambda_min as the largest eigenvalue of (H^T H)^-1 applied through the pose-eliminated
+    solver, so no n-sized factorisation is formed.
+    """
+    e, g, c = problem.terms(x)
+    rows, cols = problem.n_poses * problem.n_cables, problem.n_parameters
+    h = problem.jacobian_from_terms(g, c)
+    if rows * cols <= DENSE_CONDITION_LIMIT:
+        s = np.linalg.svd(h.toarray(), compute_uv=False)
+        return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    ne = ReducedNormalEquations(problem, e, g, c)
+    G, n = ne.n_geometry, problem.n_poses
+    ht = sp.csr_matrix(h.T)
+
+    def normal(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return ht @ (h @ v)
+
+    def inverse(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        xg, xp = ne.solve(v[:G], v[G:].reshape(n, 3))
+        return np.concatenate([xg, xp.ravel()])
+
+    v0 = np.ones(cols)
+    big = eigsh(LinearOperator((cols, cols), matvec=normal, dtype=float), k=1, which="LA",
+                v0=v0, tol=1e-6, return_eigenvectors=False)
+    inv_big = eigsh(LinearOperator((cols, cols), matvec=inverse, dtype=float), k=1, which="LA",
+                    v0=v0, tol=1e-6, return_eigenvectors=False)
+    return float(np.sqrt(big[0] * inv_big[0]))
+
+
+def outlier_poses(
+    length_residuals: NDArray[np.float64], *, probability: float = 0.01
+) -> NDArray[np.int64]:
+    """Poses whose length residuals are outliers.
+
+    Each pose's statistic is s_j = sum_i e_ij^2 [m^2]. For Gaussian noise of standard deviation
+    sigma, s_j / sigma^2 is about chi-square with m - 3 degrees of freedom (m residuals, 3 pose
+    unknowns). sigma^2 is estimated robustly, as median(s_j) over the chi-square median, and a
+    pose is an outlier when s_j / sigma^2 exceeds the chi-square quantile 1 - probability / n
+    (a Bonferroni bound: about ``probability`` false alarms per calibration).
+
+    Args:
+        length_residuals: Residuals [m], shape (n, m).
+        probability: Family-wise false-alarm probability.
+
+    Returns:
+        Indices of the outlier poses, ascending.
+    """
+    n, m = length_residuals.shape
+    dof = max(m - 3, 1)
+    s = np.einsum("nm,nm->n", length_residuals, length_residuals)
+    scale = float(np.median(s)) / chi2.median(dof)
+    if not scale > 0.0:
+        return np.zeros(0, dtype=np.int64)
+    threshold = chi2.isf(probability / n, dof)
+    return np.flatnonzero(s / scale > threshold).astype(np.int64)

@@ -1,0 +1,229 @@
+"""Step 1 of the self-calibration (Section III): anchors and initial lengths from anchor visits.
+
+The platform is held at each anchor A_k in turn and the encoders are read: ``visits[k, i]`` is
+Delta rho_i (the change of cable i's length since the encoders were initialised) with the platform
+at anchor k [m].
+
+What "held at anchor A_k" means fixes the platform position p_k at the visit (``visit_point``):
+
+- ``"attachment"`` (default): cable k's attachment point touches its anchor, p_k + r_k = a_k, so
+  cable k is fully wound in (rho_k = 0), and cable i then spans
+  rho_ik = |p_k + r_i - a_i| = |b_k - b_i|, the distance between the *effective anchors*
+  b = a - r. Visits k and i measure the same distance, so their average is an unbiased estimate.
+- ``"handle"``: the handle point P is brought to the anchor, p_k = a_k, so cable k spans |r_k| and
+  cable i spans |a_k - a_i + r_i|. Visits k and i measure |d + r_i| and |d - r_k| with
+  d = a_k - a_i; their average is |a_k - a_i| only up to O(|r|), a first-order approximation.
+
+The estimate, for either convention:
+
+1. rho_k0 = L_k - visits[k, k], where L_k is cable k's length at its own anchor (0 or |r_k|).
+2. rho_ik = visits[k, i] + rho_i0; the two estimates of each pair's distance are averaged,
+   D_ik = (rho_ik + rho_ki) / 2.
+3. The points are placed from D by classical multidimensional scaling and moved into the gauge
+   frame (origin, +y axis, x = 0 plane; the mirror image is chosen so the remaining anchors have
+   x > 0).
+4. Optionally (``refine=True``, the default) the 4m - 6 free parameters are polished by least
+   squares on the m^2 visit readings with the exact visit model above; this removes the O(|r|)
+   error of the ``"handle"`` convention and the gauge approximations of step 3.
+
+Step 2 starts every pose from forward kinematics on this geometry, :func:`initial_positions`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+
+from ..errors import CalibrationError, ConfigurationError
+from .gauge import Gauge
+
+__all__ = ["VISIT_POINTS", "InitialEstimate", "initial_estimate", "initial_positions"]
+
+VisitPoint = Literal["attachment", "handle"]
+#: The visit conventions offered.
+VISIT_POINTS: tuple[str, ...] = ("attachment", "handle")
+
+
+@dataclass(frozen=True)
+class InitialEstimate:
+    """The outcome of step 1.
+
+    Attributes:
+        anchors: Anchor estimates a_i in the gauge frame [m], shape (m, 3).
+        initial_lengths: Initial cable length estimates rho_i0 [m], shape (m,).
+        distances: Averaged pair distances D_ik [m], shape (m, m), symmetric, zero diagonal
+            (between effective anchors for ``"attachment"``, anchors for ``"handle"``).
+        visit_rms: RMS of the visit-model residuals at the estimate [m].
+    """
+
+    anchors: NDArray[np.float64]
+    initial_lengths: NDArray[np.float64]
+    distances: NDArray[np.float64]
+    visit_rms: float
+
+
+def visit_positions(
+    anchors: NDArray[np.float64], attachments: NDArray[np.float64], visit_point: str
+) -> NDArray[np.float64]:
+    """Platform positions p_k at the anchor visits [m], base frame, shape (m, 3)."""
+    if visit_point == "attachment":
+        return anchors - attachments
+    if visit_point == "handle":
+        return np.array(anchors, dtype=float)
+    raise ConfigurationError("visit_point", visit_point, f"one of {list(VISIT_POINTS)}")
+
+
+def predicted_visits(
+    anchors: NDArray[np.float64],
+    initial_lengths: NDArray[np.float64],
+    attachments: NDArray[np.float64],
+    visit_point: str,
+) -> NDArray[np.float64]:
+    """Encoder readings the visit model predicts, shape (m, m): row k is the visit to anchor k."""
+    p = visit_positions(anchors, attachments, visit_point)
+    b = anchors - attachments
+    v = p[:, None, :] - b[None, :, :]
+    lengths = np.sqrt(np.einsum("kij,kij->ki", v, v))
+    return lengths - initial_lengths[None, :]
+
+
+def initial_estimate(
+    visits: ArrayLike,
+    attachments: ArrayLike,
+    *,
+    gauge: Gauge | None = None,
+    visit_point: VisitPoint = "attachment",
+    refine: bool = True,
+) -> InitialEstimate:
+    """Anchors and initial lengths from the readings at the anchors (step 1).
+
+    Args:
+        visits: ``visits[k, i]`` = Delta rho_i with the platform at anchor k [m], shape (m, m).
+        attachments: Attachment points r_i in the platform frame [m], shape (m, 3).
+        gauge: The frame to place the anchors in (default: the paper's).
+        visit_point: ``"attachment"`` or ``"handle"``, see the module docstring.
+        refine: Polish the closed-form estimate on the visit model by least squares.
+
+    Raises:
+        ConfigurationError: If the shapes are wrong or a value is not finite.
+        CalibrationError: If the distances cannot be embedded in 3-D space.
+    """
+    r = np.array(attachments, dtype=float)
+    m = r.shape[0]
+    v = np.array(visits, dtype=float)
+    if v.shape != (m, m):
+        raise ConfigurationError("visits", v.shape, f"an m x m = {m} x {m} array [m]")
+    if not np.all(np.isfinite(v)):
+        raise ConfigurationError("visits", v.tolist(), "finite readings [m]")
+    gauge = gauge if gauge is not None else Gauge()
+    gauge.check(m)
+    own = np.zeros(m) if visit_point == "attachment" else np.linalg.norm(r, axis=1)
+    visit_positions(r, r, visit_point)  # validates visit_point
+    rho0 = own - np.diag(v)  # step 1
+    lengths = v + rho0[None, :]  # lengths[k, i]: cable i at anchor k
+    distances = 0.5 * (lengths + lengths.T)  # step 2: average the two estimates
+    np.fill_diagonal(distances, 0.0)
+    points = _classical_mds(distances)  # effective anchors (attachment) or anchors (handle)
+    anchors = _to_gauge(points, r, gauge, visit_point)
+    if refine:
+        anchors, rho0 = _refine(anchors, rho0, v, r, gauge, visit_point)
+    rms = float(np.sqrt(np.mean((predicted_visits(anchors, rho0, r, visit_point) - v) ** 2)))
+    return InitialEstimate(anchors, rho0, distances, rms)
+
+
+def _classical_mds(distances: NDArray[np.float64]) -> NDArray[np.float64]:
+    m = distances.shape[0]
+    centring = np.eye(m) - np.full((m, m), 1.0 / m)
+    gram = -0.5 * centring @ (distances**2) @ centring
+    values, vectors = np.linalg.eigh(gram)
+    order = np.argsort(values)[::-1][:3]
+    top = values[order]
+    if not np.all(top > 1e-9 * max(abs(values).max(), 1e-300)):
+        raise CalibrationError(
+            "step 1: the averaged anchor distances do not span 3-D space (eigenvalues "
+            f"{top.tolist()} of the Gram matrix); check the visits file"
+        )
+    return vectors[:, order] * np.sqrt(top)
+
+
+def _to_gauge(points, r, gauge: Gauge, visit_point: str) -> NDArray[np.float64]:
+    offset = r if visit_point == "attachment" else np.zeros_like(r)
+    for _attempt in range(2):
+        rotation, _origin, mirrored = gauge.frame_transform(points + offset)
+        if not mirrored:
+            break
+        points = points * np.array([-1.0, 1.0, 1.0])
+    anchors_est = points + offset
+    o = anchors_est[gauge.origin]
+    placed = (points - o) @ rotation.T + offset
+    # The rotation aligned the anchor estimates, the offsets r_i are fixed in the platform frame:
+    # set the prescribed components exactly (a first-order approximation when r != 0).
+    placed[~gauge.free_mask(len(points))] = 0.0
+    return placed
+
+
+def _refine(anchors, rho0, visits, r, gauge: Gauge, visit_point: str):
+    mask = gauge.free_mask(len(r))
+    fixed = np.zeros_like(anchors)
+
+    def unpack(x):
+        a = fixed.copy()
+        a[mask] = x[: mask.sum()]
+        return a, x[mask.sum() :]
+
+    def fun(x):
+        a, rho = unpack(x)
+        return (predicted_visits(a, rho, r, visit_point) - visits).ravel()
+
+    x0 = np.concatenate([anchors[mask], rho0])
+    sol = least_squares(fun, x0, method="trf", x_scale=1.0, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    a, rho = unpack(sol.x)
+    return a, np.array(rho)
+
+
+def initial_positions(
+    anchors: ArrayLike,
+    attachments: ArrayLike,
+    lengths: ArrayLike,
+    *,
+    iterations: int = 20,
+    tol: float = 1e-12,
+) -> NDArray[np.float64]:
+    """Forward kinematics of many poses at once: least-squares p_j from cable lengths.
+
+    Vectorised over poses: the exact linear solution of the differences of squared lengths, then
+    Gauss-Newton on |p - b_i| - rho_i with b_i = a_i - r_i.
+
+    Args:
+        anchors: Anchors a_i in the base frame [m], shape (m, 3).
+        attachments: Attachments r_i in the platform frame [m], shape (m, 3).
+        lengths: Cable lengths rho_ij [m], shape (n, m).
+        iterations: Gauss-Newton iteration limit.
+        tol: Stop when every step is below this [m].
+
+    Returns:
+        Platform positions p_j in the base frame [m], shape (n, 3).
+    """
+    b = np.asarray(anchors, dtype=float) - np.asarray(attachments, dtype=float)
+    rho = np.asarray(lengths, dtype=float)
+    a = 2.0 * (b[1:] - b[0])
+    sq = np.einsum("ij,ij->i", b, b)
+    r2 = rho * rho
+    rhs = (sq[1:] - sq[0])[None, :] - (r2[:, 1:] - r2[:, :1])
+    p = rhs @ np.linalg.pinv(a).T
+    for _ in range(iterations):
+        v = p[:, None, :] - b[None, :, :]
+        dist = np.sqrt(np.einsum("nmk,nmk->nm", v, v))
+        u = v / np.maximum(dist, 1e-12)[..., None]
+        e = dist - rho
+        jtj = np.einsum("nmk,nml->nkl", u, u)
+        jte = np.einsum("nmk,nm->nk", u, e)
+        step = -np.linalg.solve(jtj, jte[..., None])[..., 0]
+        p = p + step
+        if float(np.abs(step).max()) <= tol:
+            break
+    return p

@@ -1,0 +1,301 @@
+"""Levenberg-Marquardt with the poses eliminated by a Schur complement (method ``"schur"``).
+
+Given the geometry (anchors and initial lengths), each pose p_j enters only its own m residuals,
+so the normal matrix H^T H of eqs. (13)-(14) is an *arrowhead*: a small dense geometry block V
+(4m - 6 square), one 3 x 3 block U_j per pose, and the coupling blocks W_j (4m - 6 x 3). Eliminating
+the poses leaves the reduced system
+
+    S dg = -(b_g - sum_j W_j U_j^-1 b_j),   S = V - sum_j W_j U_j^-1 W_j^T,
+
+then dp_j = -U_j^-1 (b_j + W_j^T dg). One iteration costs O(n m (4m)^2) flops in a few batched numpy
+calls and O(n m) memory, against a sparse QR or LSMR on the full (n m) x (4m + 3n - 6) Jacobian.
+S^-1 is also exactly the geometry block of (H^T H)^-1, which gives the covariance of the identified
+geometry without forming any n-sized matrix.
+
+Robust losses are handled by iteratively reweighted least squares: with z = (e / f_scale)^2 the
+weights are rho'(z), whose fixed point is a stationary point of the robust cost
+0.5 f_scale^2 sum rho(z) (the same cost scipy's ``least_squares`` minimises).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import cho_factor, cho_solve
+
+from ..errors import CalibrationError, ConfigurationError
+from .problem import CalibrationProblem
+
+__all__ = ["LOSSES", "BlockSolveResult", "ReducedNormalEquations", "loss_cost", "loss_weights",
+           "solve_schur"]
+
+#: Loss functions accepted (the names of scipy's ``least_squares``).
+LOSSES: tuple[str, ...] = ("linear", "soft_l1", "huber", "cauchy")
+
+
+def loss_cost(e: NDArray[np.float64], loss: str, f_scale: float) -> float:
+    """The robust cost 0.5 f_scale^2 sum rho((e / f_scale)^2) (0.5 sum e^2 for ``"linear"``)."""
+    if loss == "linear":
+        return 0.5 * float(np.einsum("i,i->", e.ravel(), e.ravel()))
+    z = (e / f_scale) ** 2
+    if loss == "soft_l1":
+        rho = 2.0 * (np.sqrt(1.0 + z) - 1.0)
+    elif loss == "huber":
+        rho = np.where(z <= 1.0, z, 2.0 * np.sqrt(z) - 1.0)
+    elif loss == "cauchy":
+        rho = np.log1p(z)
+    else:
+        raise ConfigurationError("loss", loss, f"one of {list(LOSSES)}")
+    return 0.5 * f_scale * f_scale * float(rho.sum())
+
+
+def loss_weights(e: NDArray[np.float64], loss: str, f_scale: float) -> NDArray[np.float64] | None:
+    """IRLS weights rho'(z), z = (e / f_scale)^2; ``None`` for the linear loss (all ones)."""
+    if loss == "linear":
+        return None
+    z = (e / f_scale) ** 2
+    if loss == "soft_l1":
+        return 1.0 / np.sqrt(1.0 + z)
+    if loss == "huber":
+        return np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1.0)))
+    if loss == "cauchy":
+        return 1.0 / (1.0 + z)
+    raise ConfigurationError("loss", loss, f"one of {list(LOSSES)}")
+
+
+class ReducedNormalEquations:
+    """The blocks of H^T Q H and H^T Q e for one iterate, with Q = diag(weights).
+
+    Args:
+        problem: The calibration problem (for its gauge layout).
+        e, g, c: Residuals and derivatives from :meth:`CalibrationProblem.terms`.
+        weights: Per-residual weights, shape (n, m), or ``None`` for ones.
+    """
+
+    def __init__(
+        self,
+        problem: CalibrationProblem,
+        e: NDArray[np.float64],
+        g: NDArray[np.float64],
+        c: NDArray[np.float64],
+        weights: NDArray[np.float64] | None = None,
+    ) -> None:
+        n, m = e.shape
+        mask = problem.free_anchor_mask
+        # Position of each free geometry parameter in the per-cable local layout (a_x, a_y, a_z,
+        # rho_0) flattened over cables, in the order of the parameter vector.
+        local = np.arange(4 * m).reshape(m, 4)
+        self._select = np.concatenate([local[:, :3][mask], local[:, 3]])
+        jl = np.concatenate([-g, c[..., None]], axis=2)  # (n, m, 4): d e_ij / d(a_i, rho_i0)
+        wjl = jl if weights is None else jl * weights[..., None]
+        we = e if weights is None else e * weights
+        blocks = np.einsum("nmk,nml->mkl", wjl, jl)  # (m, 4, 4), one block per cable
+        big = np.zeros((4 * m, 4 * m))
+        for i in range(m):
+            big[4 * i : 4 * i + 4, 4 * i : 4 * i + 4] = blocks[i]
+        sel = self._select
+        self.V = big[np.ix_(sel, sel)]
+        self.W = np.einsum("nmk,nml->nmkl", wjl, g).reshape(n, 4 * m, 3)[:, sel, :]
+        wg = g if weights is None else g * weights[..., None]
+        self.U = np.einsum("nmk,nml->nkl", wg, g)
+        self.b_geometry = np.einsum("nmk,nm->mk", jl, we).reshape(4 * m)[sel]
+        self.b_poses = np.einsum("nmk,nm->nk", g, we)
+        self.n_poses = n
+        self.n_geometry = len(sel)
+        self._factor: tuple | None = None
+        self._factor_damping: float | None = None
+
+    @property
+    def gradient_norm(self) -> float:
+        """Infinity norm of the gradient H^T Q e."""
+        return float(max(np.abs(self.b_geometry).max(), np.abs(self.b_poses).max()))
+
+    def _factorise(self, damping: float) -> None:
+        if self._factor is not None and self._factor_damping == damping:
+            return
+        U = self.U
+        V = self.V
+        if damping > 0.0:
+            du = np.diagonal(U, axis1=1, axis2=2)
+            U = U.copy()
+            idx = np.arange(3)
+            U[:, idx, idx] += damping * np.maximum(du, 1e-12 * max(float(du.max()), 1e-300))
+            dv = np.diag(V)
+            V = V + np.diag(damping * np.maximum(dv, 1e-12 * max(float(dv.max()), 1e-300)))
+        det = np.linalg.det(U)
+        if not np.all(np.abs(det) > 0.0) or not np.all(np.isfinite(det)):
+            bad = int(np.argmin(np.abs(np.nan_to_num(det, nan=0.0))))
+            raise CalibrationError(
+                f"pose {bad} is not determined by its cable lengths (singular 3 x 3 block "
+                "of H^T H): is the platform on an anchor or are the cables coplanar there?"
+            )
+        u_inv = np.linalg.inv(U)
+        y = np.matmul(self.W, u_inv)  # (n, G, 3)
+        s = V - np.tensordot(y, self.W, axes=([0, 2], [0, 2]))
+        try:
+            chol = cho_factor(s)
+        except np.linalg.LinAlgError as exc:
+            raise CalibrationError(
+                "the reduced geometry system is singular: the poses do not identify the "
+                "geometry (too few or too close together, or a wrong gauge)"
+            ) from exc
+        self._factor = (u_inv, y, chol, s)
+        self._factor_damping = damping
+
+    def solve(
+        self,
+        rhs_geometry: NDArray[np.float64],
+        rhs_poses: NDArray[np.float64],
+        damping: float = 0.0,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Solve (H^T Q H + damping diag(H^T Q H)) [xg; xp] = [rg; rp] by pose elimination.
+
+        Args:
+            rhs_geometry: Right-hand side of the geometry rows, shape (G,).
+            rhs_poses: Right-hand side of the pose rows, shape (n, 3).
+            damping: Marquardt damping factor (0 for the plain normal equations).
+
+        Returns:
+            ``(xg (G,), xp (n, 3))``.
+        """
+        self._factorise(damping)
+        u_inv, y, chol, _s = self._factor
+        xg = cho_solve(chol, rhs_geometry - np.einsum("ngk,nk->g", y, rhs_poses))
+        xp = np.einsum(
+            "nkl,nl->nk", u_inv, rhs_poses - np.einsum("ngk,g->nk", self.W, xg)
+        )
+        return xg, xp
+
+    def geometry_covariance(self) -> NDArray[np.float64]:
+        """S^-1, the geometry block of (H^T Q H)^-1 (the covariance for unit noise), (G, G)."""
+        self._factorise(0.0)
+        return cho_solve(self._factor[2], np.eye(self.n_geometry))
+
+    def pose_variances(self, geometry_covariance: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Diagonal of the pose blocks of (H^T Q H)^-1, shape (n, 3) (unit noise).
+
+        The pose block j of the inverse is U_j^-1 + Y_j^T S^-1 Y_j with Y_j = W_j U_j^-1.
+        """
+        self._factorise(0.0)
+        u_inv, y, _chol, _s = self._factor
+        diag_u = np.diagonal(u_inv, axis1=1, axis2=2)
+        return diag_u + np.einsum("ngk,gh,nhk->nk", y, geometry_covariance, y)
+
+
+@dataclass(frozen=True)
+class BlockSolveResult:
+    """Outcome of :func:`solve_schur`, mirroring scipy's ``OptimizeResult``.
+
+    Attributes:
+        x: Final parameter vector.
+        cost: Final (robust) cost 0.5 sum rho(e^2).
+        status: 0 iteration limit, 1 gradient tolerance, 2 cost tolerance, 3 step tolerance.
+        message: A sentence describing ``status``.
+        iterations: Accepted plus rejected Levenberg-Marquardt steps.
+        nfev: Residual evaluations.
+    """
+
+    x: NDArray[np.float64]
+    cost: float
+    status: int
+    message: str
+    iterations: int
+    nfev: int
+
+    @property
+    def success(self) -> bool:
+        return self.status > 0
+
+
+def solve_schur(
+    problem: CalibrationProblem,
+    x0: NDArray[np.float64],
+    *,
+    loss: str = "linear",
+    f_scale: float = 1.0,
+    ftol: float = 1e-10,
+    xtol: float = 1e-10,
+    gtol: float = 1e-12,
+    max_iterations: int = 100,
+    progress: Callable[[int, float], None] | None = None,
+) -> BlockSolveResult:
+    """Minimise the calibration cost by Levenberg-Marquardt with the poses eliminated.
+
+    Args:
+        problem: Residuals and layout.
+        x0: Starting parameter vector.
+        loss: One of :data:`LOSSES`.
+        f_scale: Soft margin between inliers and outliers of a robust loss, in the residual's
+            unit ([m] for ``"length"``, [m^2] for ``"squared"``).
+        ftol: Stop when the relative cost reduction of an accepted step is below this.
+        xtol: Stop when the step is below ``xtol * (xtol + |x|)``.
+        gtol: Stop when the gradient's infinity norm is below ``gtol`` times the cost's scale.
+        max_iterations: Limit on Levenberg-Marquardt steps.
+        progress: Called as ``progress(iteration, cost)`` after each accepted step.
+    """
+    x = np.array(x0, dtype=float)
+    e, g, c = problem.terms(x)
+    cost = loss_cost(e, loss, f_scale)
+    nfev = 1
+    damping = 1e-4
+    nu = 2.0
+    status = 0
+    iterations = 0
+    while iterations < max_iterations:
+        ne = ReducedNormalEquations(problem, e, g, c, loss_weights(e, loss, f_scale))
+        if ne.gradient_norm <= gtol * max(1.0, 2.0 * cost):
+            status = 1
+            break
+        accepted = False
+        while iterations < max_iterations:
+            iterations += 1
+            try:
+                dg, dp = ne.solve(-ne.b_geometry, -ne.b_poses, damping)
+            except CalibrationError:
+                damping *= nu
+                nu *= 2.0
+                continue
+            step = np.concatenate([dg, dp.ravel()])
+            x_new = x + step
+            e_new, g_new, c_new = problem.terms(x_new)
+            nfev += 1
+            cost_new = loss_cost(e_new, loss, f_scale)
+            # Predicted reduction of the damped Gauss-Newton model (Nielsen's gain ratio).
+            b = np.concatenate([ne.b_geometry, ne.b_poses.ravel()])
+            diag = np.concatenate(
+                [np.diag(ne.V), np.diagonal(ne.U, axis1=1, axis2=2).ravel()]
+            )
+            predicted = 0.5 * float(step @ (damping * diag * step - b))
+            actual = cost - cost_new
+            if np.isfinite(cost_new) and actual > 0.0:
+                ratio = actual / predicted if predicted > 0.0 else 1.0
+                damping *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+                nu = 2.0
+                small_step = np.linalg.norm(step) <= xtol * (xtol + np.linalg.norm(x))
+                small_cost = actual <= ftol * cost
+                x, e, g, c, cost = x_new, e_new, g_new, c_new, cost_new
+                accepted = True
+                if progress is not None:
+                    progress(iterations, cost)
+                if small_cost:
+                    status = 2
+                elif small_step:
+                    status = 3
+                break
+            if np.linalg.norm(step) <= xtol * (xtol + np.linalg.norm(x)):
+                status = 3
+                break
+            damping *= nu
+            nu *= 2.0
+        if status or not accepted:
+            break
+    messages = {
+        0: f"the iteration limit ({max_iterations}) was reached",
+        1: "the gradient tolerance was satisfied",
+        2: "the relative cost reduction fell below ftol",
+        3: "the step fell below xtol",
+    }
+    return BlockSolveResult(x, cost, status, messages[status], iterations, nfev)
