@@ -1,6 +1,4 @@
-"""Self-calibration from encoders alone (Section III):
- steps 1 and 2, diagnostics, synthetic data.
-"""
+"""Self-calibration from encoders alone (Section III): steps 1-2, diagnostics, synthetic data."""
 
 from .diagnostics import jacobian_condition_number, outlier_poses
 from .gauge import Gauge
