@@ -1,0 +1,359 @@
+"""The simulated device: a plant, encoders, a force sensor and motors behind the Device interface.
+
+:class:`SimulatedDevice` is what the runtime drives when there is no hardware. One control period
+is ``read_*`` -> ``command_torques`` -> ``advance(control_dt)``: ``advance`` integrates the plant
+over the period (``substeps`` physics steps), then latches the encoders and samples the force
+sensor, so every ``read_*`` within a period returns the same sample.
+
+Fault injection (for the safety supervisor's tests): :meth:`SimulatedDevice.schedule_fault`
+with the contract's names. A fault takes effect at the first period boundary at or after its
+``at_time``: reads made when ``time() >= at_time`` see it.
+
+==================  ============================================================================
+``sensor_nan``      the force reads (nan, nan, nan)
+``sensor_stale``    the force reading freezes at its last value before ``at_time``
+``sensor_saturated`` each axis reads +-range (the sign of the true reading)
+``encoder_jump``    cable ``cable``'s encoder jumps by ``size`` [m] (rounded to whole counts)
+``cable_slack``     cable ``cable`` is cut: detached from the platform, it never pulls again
+==================  ============================================================================
+
+Sensor faults accept ``duration`` [s] (default: until the end of the run); cables are numbered
+from 0, like ``read_cable_lengths()``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..device.interface import Device
+from ..device.spec import DeviceSpec
+from ..errors import ConfigurationError, DeviceError
+from .encoder import Encoders
+from .hand import HandModel, load_hand_script
+from .lumped import LumpedPlant
+from .plant import Plant
+from .reel import clip_torque
+from .sensor import ForceSensor
+
+__all__ = ["FAULTS", "PLANTS", "Fault", "SimulatedDevice"]
+
+#: The fault names of the contract.
+FAULTS = ("sensor_nan", "sensor_stale", "sensor_saturated", "encoder_jump", "cable_slack")
+#: The plant models.
+PLANTS = ("lumped", "rigid")
+
+_SENSOR_FAULTS = ("sensor_nan", "sensor_stale", "sensor_saturated")
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+@dataclass
+class Fault:
+    """One scheduled fault.
+
+    Attributes:
+        name: One of :data:`FAULTS`.
+        at_time: When it takes effect [s].
+        params: Its parameters (``cable``, ``size`` [m], ``duration`` [s]).
+        applied: Whether it has taken effect.
+        held: The frozen reading of a ``sensor_stale`` fault [N].
+    """
+
+    name: str
+    at_time: float
+    params: dict[str, Any] = field(default_factory=dict)
+    applied: bool = False
+    held: tuple[float, float, float] | None = None
+
+    @property
+    def end_time(self) -> float:
+        """When a sensor fault ends [s] (inf: never)."""
+        duration = self.params.get("duration")
+        return math.inf if duration is None else self.at_time + duration
+
+
+class SimulatedDevice(Device):
+    """A simulated cable haptic device implementing :class:`~cablehaptics.device.Device`.
+
+    Args:
+        spec: The device to simulate.
+        plant: ``"lumped"`` (point mass, fast, the default) or ``"rigid"`` (6-DOF MuJoCo platform
+            that can rotate; needs the ``rigid`` extra).
+        hand: A :class:`HandModel`, the path of a hand script TOML file, or ``None`` (no hand).
+        start_position: Platform point P at t = 0, base frame [m]; ``None`` is
+            ``spec.home_position()``.
+        control_dt: Control period [s]; ``advance`` must be called with it.
+        substeps: Physics steps per control period (10: 10 kHz physics in a 1 kHz loop).
+        seed: Seed of the sensor noise.
+        gravity: Whether real gravity (-z, 9.81 m/s^2) acts on the platform and handle.
+        velocity_filter_hz: Extra low-pass on the encoder velocity estimate [Hz], or ``None``.
+        initial_tension: Least cable tension of the start pretension [N]; ``None`` uses
+            ``spec.actuator.min_tension``. Until the first command, the motors hold it.
+        friction: Whether the reels' viscous and Coulomb friction act.
+        cable_damping: Whether the cables' axial damping acts.
+        start_velocity: Platform velocity at t = 0, base frame [m/s].
+        **plant_options: Passed to the plant (for the rigid plant: ``platform_inertia``,
+            ``start_rotation``).
+
+    Raises:
+        ConfigurationError: On an unknown plant, a bad option, or a start pose the cables cannot
+            hold.
+    """
+
+    simulated = True
+
+    def __init__(
+        self,
+        spec: DeviceSpec,
+        *,
+        plant: str = "lumped",
+        hand: HandModel | str | Path | None = None,
+        start_position: Sequence[float] | None = None,
+        control_dt: float = 1e-3,
+        substeps: int = 10,
+        seed: int = 0,
+        gravity: bool = True,
+        velocity_filter_hz: float | None = None,
+        initial_tension: float | None = None,
+        friction: bool = True,
+        cable_damping: bool = True,
+        start_velocity: Sequence[float] = (0.0, 0.0, 0.0),
+        **plant_options: Any,
+    ) -> None:
+        if plant not in PLANTS:
+            raise ConfigurationError("plant", plant, f"one of {list(PLANTS)}")
+        if start_position is None:
+            start_position = spec.home_position()
+        p0 = [float(v) for v in np.asarray(start_position, dtype=float).ravel()]
+        if isinstance(hand, str | Path):
+            hand = load_hand_script(hand)
+        if hand is not None and not isinstance(hand, HandModel):
+            raise ConfigurationError("hand", hand, "a HandModel, a hand script path, or None")
+        bound = hand.bound(p0) if hand is not None else None
+        common = dict(
+            hand=bound,
+            control_dt=control_dt,
+            substeps=substeps,
+            gravity=gravity,
+            start_velocity=start_velocity,
+            initial_tension=initial_tension,
+            friction=friction,
+            cable_damping=cable_damping,
+        )
+        self._plant: Plant
+        if plant == "lumped":
+            if plant_options:
+                name = sorted(plant_options)[0]
+                raise ConfigurationError(
+                    name, plant_options[name], "no such option for the lumped plant"
+                )
+            self._plant = LumpedPlant(spec, p0, **common)
+        else:
+            from .rigid import RigidPlant
+
+            self._plant = RigidPlant(spec, p0, **common, **plant_options)
+        self.plant_name = plant
+        self.hand = bound
+        self.control_dt = float(control_dt)
+        self._spec = replace(spec, initial_lengths=np.array(self._plant.start_lengths))
+        self._encoders = Encoders(
+            self._plant.start_lengths,
+            spec.reel.length_per_count,
+            self.control_dt,
+            velocity_filter_hz,
+        )
+        self._sensor = ForceSensor(spec.sensor, seed)
+        self._max_torque = spec.actuator.max_torque
+        self._commanded = list(self._plant.initial_torques)
+        self._applied = [clip_torque(t, self._max_torque) for t in self._commanded]
+        self._faults: list[Fault] = []
+        self._sensor_faults: list[Fault] = []
+        self._closed = False
+        self._sample()
+
+    # ------------------------------------------------------------------ Device interface
+    @property
+    def n_cables(self) -> int:
+        """Number of cables m."""
+        return self._plant.n_cables
+
+    @property
+    def spec(self) -> DeviceSpec:
+        """The simulated spec, with ``initial_lengths`` = the true lengths at the start pose."""
+        return self._spec
+
+    @property
+    def plant(self) -> Plant:
+        """The plant (ground truth; the control loop must not use it)."""
+        return self._plant
+
+    def read_cable_lengths(self) -> list[float]:
+        """Encoder cable lengths rho_i [m]: initial lengths + paid-out length, quantised."""
+        return self._encoders.lengths()
+
+    def read_cable_velocities(self) -> list[float]:
+        """Count-difference cable velocities rho_dot_i over the last period [m/s]."""
+        return self._encoders.velocities()
+
+    def read_force(self) -> tuple[float, float, float]:
+        """The sensor's reading of the user's force on the handle, base frame [N]."""
+        reading = self._reading
+        if self._sensor_faults:
+            now = self._plant.time
+            for fault in self._sensor_faults:
+                if fault.at_time <= now + _EPS and now < fault.end_time - _EPS:
+                    if fault.name == "sensor_nan":
+                        return _NAN3
+                    if fault.name == "sensor_stale":
+                        return fault.held  # type: ignore[return-value]
+                    r = self._sensor.spec.range
+                    return tuple(math.copysign(r, v) for v in reading)  # type: ignore[return-value]
+        return reading
+
+    def command_torques(self, torques: Sequence[float]) -> None:
+        """Command winding torques tau_i [N m] (positive pulls), held over the next period.
+
+        The drives deliver them clipped to +-``actuator.max_torque``.
+
+        Raises:
+            DeviceError: If the number of torques is wrong or one is not finite.
+        """
+        m = self._plant.n_cables
+        if len(torques) != m:
+            raise DeviceError(f"command_torques: got {len(torques)} torques: expected {m} [N m]")
+        limit = self._max_torque
+        applied = []
+        for i in range(m):
+            t = float(torques[i])
+            if not math.isfinite(t):
+                raise DeviceError(
+                    f"command_torques: torques[{i}] = {t!r}: expected a finite torque [N m]"
+                )
+            applied.append(limit if t > limit else (-limit if t < -limit else t))
+        self._commanded = [float(t) for t in torques]
+        self._applied = applied
+
+    def advance(self, dt: float) -> None:
+        """Integrate the plant over one control period dt [s] (must equal ``control_dt``).
+
+        Raises:
+            DeviceError: If dt differs from ``control_dt`` or the device is closed.
+        """
+        if self._closed:
+            raise DeviceError("advance: the simulated device is closed")
+        if abs(dt - self.control_dt) > 1e-9 * self.control_dt:
+            raise DeviceError(
+                f"advance: dt = {dt!r} s: expected the control period {self.control_dt!r} s"
+            )
+        self._plant.step(self._applied)
+        if self._faults:
+            self._apply_due_faults()
+        self._sample()
+
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return self._plant.time
+
+    def diagnostics(self) -> dict[str, object]:
+        """Ground truth for the log: ``true_position`` (3) [m], ``true_velocity`` (3) [m/s],
+        ``true_acceleration`` (3) [m/s^2], ``true_cable_lengths`` (m) [m], ``tensions`` (m) [N],
+        ``applied_torques`` (m) [N m], ``commanded_torques`` (m) [N m], ``hand_force`` (3) [N],
+        ``reel_rates`` (m) [rad/s], ``sensor_true_force`` (3) [N] (the low-passed force before
+        bias, noise and saturation), and for the rigid plant ``platform_rotation`` (9, row-major
+        R) and ``platform_tilt`` [rad]. All vectors in the base frame."""
+        out = self._plant.diagnostics()
+        out["commanded_torques"] = tuple(self._commanded)
+        out["sensor_true_force"] = self._plant.sensor_state
+        return out
+
+    def close(self) -> None:
+        """Stop the simulation; further ``advance`` calls raise."""
+        self._closed = True
+
+    # ------------------------------------------------------------------ faults
+    def schedule_fault(self, name: str, at_time: float, **params: Any) -> Fault:
+        """Schedule a fault (see the module docstring for names and parameters).
+
+        Args:
+            name: One of :data:`FAULTS`.
+            at_time: Simulated time at which it takes effect [s].
+            **params: ``cable`` (0-based index) and ``size`` [m] for ``encoder_jump``;
+                ``cable`` for ``cable_slack``; optional ``duration`` [s] for sensor faults.
+
+        Raises:
+            ConfigurationError: Naming the bad name or parameter.
+        """
+        if name not in FAULTS:
+            raise ConfigurationError("fault", name, f"one of {list(FAULTS)}")
+        if not isinstance(at_time, int | float) or not math.isfinite(at_time) or at_time < 0:
+            raise ConfigurationError("at_time", at_time, "a time >= 0 [s]")
+        allowed = {
+            "encoder_jump": {"cable", "size"},
+            "cable_slack": {"cable"},
+        }.get(name, {"duration"})
+        for key in params:
+            if key not in allowed:
+                raise ConfigurationError(
+                    f"{name}.{key}", params[key], f"one of the parameters {sorted(allowed)}"
+                )
+        if name in ("encoder_jump", "cable_slack"):
+            cable = params.get("cable")
+            m = self.n_cables
+            if isinstance(cable, bool) or not isinstance(cable, int) or not 0 <= cable < m:
+                raise ConfigurationError(
+                    f"{name}.cable", cable, f"a cable index 0..{m - 1} (0-based)"
+                )
+        if name == "encoder_jump":
+            size = params.get("size")
+            if isinstance(size, bool) or not isinstance(size, int | float) or not (
+                math.isfinite(size) and size != 0.0
+            ):
+                raise ConfigurationError(f"{name}.size", size, "a finite, non-zero jump [m]")
+        duration = params.get("duration")
+        if duration is not None and (
+            isinstance(duration, bool)
+            or not isinstance(duration, int | float)
+            or not duration > 0
+        ):
+            raise ConfigurationError(f"{name}.duration", duration, "a positive duration [s]")
+        fault = Fault(name, float(at_time), dict(params))
+        self._faults.append(fault)
+        if name in _SENSOR_FAULTS:
+            self._sensor_faults.append(fault)
+        self._apply_due_faults()
+        return fault
+
+    @property
+    def faults(self) -> list[Fault]:
+        """Every scheduled fault, applied or pending."""
+        return list(self._faults)
+
+    def _apply_due_faults(self) -> None:
+        now = self._plant.time
+        for fault in self._faults:
+            if fault.applied or fault.at_time > now + _EPS:
+                continue
+            fault.applied = True
+            if fault.name == "sensor_stale":
+                fault.held = self._reading
+            elif fault.name == "encoder_jump":
+                self._encoders.jump(fault.params["cable"], fault.params["size"])
+            elif fault.name == "cable_slack":
+                self._plant.cut_cable(fault.params["cable"])
+
+    def _sample(self) -> None:
+        self._encoders.sample(self._plant.paid_out)
+        # a stale fault due now freezes the reading of the previous sample
+        for fault in self._sensor_faults:
+            if fault.name == "sensor_stale" and fault.held is None:
+                fault.held = self._reading
+        self._reading = self._sensor.read(self._plant.sensor_state)
+
+
+#: Time tolerance for "at or after at_time" [s].
+_EPS = 1e-9

@@ -1,0 +1,366 @@
+"""The human hand holding the handle: an arm impedance following a script, or a force script.
+
+An impedance hand (``mode="position"``) is a mass-spring-damper in the base frame,
+
+    f_hand = K (x_t(t) - p) + B (v_t(t) - p_dot) - m_hand p_ddot,
+
+that pulls the handle toward a scripted target x_t(t) with velocity v_t(t). The hand's mass
+moves with the handle (it grips it), so the plant adds m_hand to the moving mass and the sensor
+reads f_hand minus the handle's own inertia. The arm's weight is carried by the person and does
+not load the device. Defaults are mid-range published values for a relaxed-to-moderately
+co-contracted human arm at the hand:
+
+- stiffness K = 300 N/m: Mussa-Ivaldi, Hogan and Bizzi, "Neural, mechanical, and geometric factors
+  subserving arm posture in humans", J. Neurosci. 5(10), 1985 (about 200-700 N/m); Tsuji,
+  Morasso, Goto and Ito, "Human hand impedance characteristics during maintained posture",
+  Biol. Cybern. 72, 1995 (about 100-600 N/m);
+- damping B = 10 N s/m: Tsuji et al. 1995 (about 5-20 N s/m);
+- mass m_hand = 1.5 kg: Tsuji et al. 1995 (about 1-2 kg of apparent hand mass).
+
+A force hand (``mode="force"``) applies a scripted force f(t) [N] regardless of the motion: a
+pure force source, without mass or impedance.
+
+Scripts are any Python callable of time t [s] returning 3 floats (a target position [m] or a
+force [N], base frame), a :class:`WaypointScript`, or a TOML file read by
+:func:`load_hand_script`::
+
+    # hand.toml
+    mode = "position"          # "position" (impedance hand) or "force"
+    relative = true            # positions are offsets from the device's start pose
+    interpolation = "smooth"   # "linear", or "smooth" (minimum-jerk between waypoints)
+    stiffness = 300.0          # [N/m], optional
+    damping = 10.0             # [N s/m], optional
+    mass = 1.5                 # [kg], optional
+    [[waypoints]]
+    t = 0.0                    # [s], strictly increasing
+    position = [0.0, 0.0, 0.0] # [m] ("force = [...]" [N] in force mode)
+    [[waypoints]]
+    t = 1.0
+    position = [0.1, 0.0, 0.0]
+
+Before the first waypoint and after the last one the script holds the end value.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..config import Table, load_toml
+from ..errors import ConfigurationError
+
+__all__ = [
+    "DEFAULT_HAND_DAMPING",
+    "DEFAULT_HAND_MASS",
+    "DEFAULT_HAND_STIFFNESS",
+    "HandModel",
+    "WaypointScript",
+    "load_hand_script",
+]
+
+#: Default arm stiffness at the hand [N/m] (Mussa-Ivaldi et al. 1985; Tsuji et al. 1995).
+DEFAULT_HAND_STIFFNESS = 300.0
+#: Default arm damping at the hand [N s/m] (Tsuji et al. 1995).
+DEFAULT_HAND_DAMPING = 10.0
+#: Default apparent hand mass [kg] (Tsuji et al. 1995).
+DEFAULT_HAND_MASS = 1.5
+
+Vector = tuple[float, float, float]
+Script = Callable[[float], Sequence[float]]
+
+_INTERPOLATIONS = ("linear", "smooth")
+_MODES = ("position", "force")
+_FD_STEP = 1e-5
+
+
+class WaypointScript:
+    """A piecewise trajectory through waypoints (positions [m] or forces [N], base frame).
+
+    Args:
+        times: Waypoint times [s], strictly increasing, at least one.
+        values: One 3-vector per waypoint.
+        interpolation: ``"linear"`` or ``"smooth"``: the minimum-jerk profile
+            s = 10 u^3 - 15 u^4 + 6 u^5 between waypoints, at rest at every waypoint (Flash and
+            Hogan, J. Neurosci. 5(7), 1985).
+
+    Calling it at t gives the value; :meth:`rate` gives its exact time derivative.
+    """
+
+    def __init__(
+        self,
+        times: Sequence[float],
+        values: Sequence[Sequence[float]],
+        interpolation: str = "smooth",
+    ) -> None:
+        ts = [float(t) for t in times]
+        if not ts or any(not math.isfinite(t) for t in ts):
+            raise ConfigurationError("waypoints.t", list(times), "at least one finite time [s]")
+        for i in range(1, len(ts)):
+            if not ts[i] > ts[i - 1]:
+                raise ConfigurationError(
+                    f"waypoints[{i}].t", ts[i], f"a time > {ts[i - 1]:g} s (strictly increasing)"
+                )
+        if len(values) != len(ts):
+            raise ConfigurationError(
+                "waypoints", f"{len(values)} values", f"one 3-vector per time ({len(ts)})"
+            )
+        vals: list[Vector] = []
+        for i, v in enumerate(values):
+            if len(v) != 3 or any(not math.isfinite(float(x)) for x in v):
+                raise ConfigurationError(f"waypoints[{i}]", list(v), "3 finite numbers")
+            vals.append((float(v[0]), float(v[1]), float(v[2])))
+        if interpolation not in _INTERPOLATIONS:
+            raise ConfigurationError("interpolation", interpolation, f"one of {_INTERPOLATIONS}")
+        self.times = ts
+        self.values = vals
+        self.interpolation = interpolation
+
+    def _segment(self, t: float) -> tuple[int, float, float]:
+        ts = self.times
+        if t <= ts[0] or len(ts) == 1:
+            return 0, 0.0, 0.0
+        if t >= ts[-1]:
+            return len(ts) - 2, 1.0, 0.0
+        lo, hi = 0, len(ts) - 1
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if ts[mid] <= t:
+                lo = mid
+            else:
+                hi = mid
+        span = ts[lo + 1] - ts[lo]
+        u = (t - ts[lo]) / span
+        if self.interpolation == "linear":
+            return lo, u, 1.0 / span
+        s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+        ds = 30.0 * u * u * (1.0 - u) * (1.0 - u) / span
+        return lo, s, ds
+
+    def __call__(self, t: float) -> Vector:
+        """The value at time t [s]."""
+        i, s, _ = self._segment(t)
+        a = self.values[i]
+        b = self.values[min(i + 1, len(self.values) - 1)]
+        return (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), a[2] + s * (b[2] - a[2]))
+
+    def rate(self, t: float) -> Vector:
+        """The time derivative at t [unit/s]."""
+        i, _, ds = self._segment(t)
+        a = self.values[i]
+        b = self.values[min(i + 1, len(self.values) - 1)]
+        return (ds * (b[0] - a[0]), ds * (b[1] - a[1]), ds * (b[2] - a[2]))
+
+    def shifted(self, origin: Sequence[float]) -> WaypointScript:
+        """The same script with every value offset by ``origin``."""
+        ox, oy, oz = (float(v) for v in origin)
+        vals = [(x + ox, y + oy, z + oz) for x, y, z in self.values]
+        return WaypointScript(self.times, vals, self.interpolation)
+
+
+def _axes(name: str, value: float | Sequence[float], unit: str) -> Vector:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        vals = (float(value),) * 3
+    else:
+        try:
+            vals = tuple(float(v) for v in value)  # type: ignore[union-attr]
+        except (TypeError, ValueError):
+            vals = ()
+    if len(vals) != 3 or any(not math.isfinite(v) or v < 0.0 for v in vals):
+        raise ConfigurationError(
+            name, value, f"a non-negative number or 3 non-negative numbers (x, y, z) [{unit}]"
+        )
+    return vals  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class HandModel:
+    """A scripted human hand on the handle.
+
+    Attributes:
+        script: Callable of time t [s] giving the target position x_t [m] (position mode) or the
+            applied force [N] (force mode), base frame.
+        mode: ``"position"`` (impedance hand) or ``"force"`` (force source).
+        stiffness: Arm stiffness K per base axis (x, y, z) [N/m]; a number means isotropic.
+        damping: Arm damping B per base axis [N s/m].
+        mass: Apparent hand mass that moves with the handle [kg] (position mode only).
+        relative: Whether script positions are offsets from the device's start pose.
+    """
+
+    script: Script
+    mode: str = "position"
+    stiffness: Any = DEFAULT_HAND_STIFFNESS
+    damping: Any = DEFAULT_HAND_DAMPING
+    mass: float = DEFAULT_HAND_MASS
+    relative: bool = False
+    _origin: Vector = field(default=(0.0, 0.0, 0.0), repr=False)
+
+    def __post_init__(self) -> None:
+        if self.mode not in _MODES:
+            raise ConfigurationError("hand.mode", self.mode, f"one of {list(_MODES)}")
+        if not callable(self.script):
+            raise ConfigurationError(
+                "hand.script", self.script, "a callable of time t [s] returning 3 floats"
+            )
+        object.__setattr__(self, "stiffness", _axes("hand.stiffness", self.stiffness, "N/m"))
+        object.__setattr__(self, "damping", _axes("hand.damping", self.damping, "N s/m"))
+        if (
+            not isinstance(self.mass, int | float)
+            or isinstance(self.mass, bool)
+            or not math.isfinite(self.mass)
+            or self.mass < 0.0
+        ):
+            raise ConfigurationError("hand.mass", self.mass, "a non-negative number [kg]")
+        object.__setattr__(self, "mass", float(self.mass) if self.mode == "position" else 0.0)
+        value = self.script(0.0)
+        if len(value) != 3 or not all(math.isfinite(float(v)) for v in value):
+            raise ConfigurationError(
+                "hand.script", list(value), "a callable returning 3 finite floats at t = 0"
+            )
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def following(
+        cls,
+        target: Script | Sequence[tuple[float, Sequence[float]]],
+        *,
+        stiffness: Any = DEFAULT_HAND_STIFFNESS,
+        damping: Any = DEFAULT_HAND_DAMPING,
+        mass: float = DEFAULT_HAND_MASS,
+        relative: bool = False,
+        interpolation: str = "smooth",
+    ) -> HandModel:
+        """An impedance hand tracking ``target``: a callable, or ``[(t, (x, y, z)), ...]``."""
+        return cls(_script(target, interpolation), "position", stiffness, damping, mass, relative)
+
+    @classmethod
+    def pushing(
+        cls,
+        force: Script | Sequence[tuple[float, Sequence[float]]],
+        *,
+        interpolation: str = "linear",
+    ) -> HandModel:
+        """A force hand applying ``force`` [N]: a callable, or ``[(t, (fx, fy, fz)), ...]``."""
+        return cls(_script(force, interpolation), "force", 0.0, 0.0, 0.0)
+
+    @classmethod
+    def holding(cls, position: Sequence[float] | None = None, **impedance: Any) -> HandModel:
+        """An impedance hand holding still at ``position`` [m] (default: the start pose)."""
+        if position is None:
+            return cls.following(lambda t: (0.0, 0.0, 0.0), relative=True, **impedance)
+        p = tuple(float(v) for v in position)
+        return cls.following(lambda t: p, **impedance)
+
+    def bound(self, start_position: Sequence[float]) -> HandModel:
+        """This hand placed at a device whose start pose is ``start_position`` [m]."""
+        origin = tuple(float(v) for v in start_position) if self.relative else (0.0, 0.0, 0.0)
+        return HandModel(
+            self.script, self.mode, self.stiffness, self.damping, self.mass, self.relative,
+            origin,  # type: ignore[arg-type]
+        )
+
+    # ------------------------------------------------------------------ evaluation
+    def target(self, t: float) -> Vector:
+        """Target position [m] (position mode) or force [N] (force mode) at t [s], base frame."""
+        v = self.script(t)
+        o = self._origin
+        return (float(v[0]) + o[0], float(v[1]) + o[1], float(v[2]) + o[2])
+
+    def target_rate(self, t: float) -> Vector:
+        """Time derivative of :meth:`target` [m/s or N/s]: exact for waypoints, else by finite
+        differences."""
+        rate = getattr(self.script, "rate", None)
+        if rate is not None:
+            return rate(t)
+        a = self.script(t + _FD_STEP)
+        b = self.script(t - _FD_STEP)
+        h = 0.5 / _FD_STEP
+        return ((a[0] - b[0]) * h, (a[1] - b[1]) * h, (a[2] - b[2]) * h)
+
+    def force(
+        self,
+        t: float,
+        position: Sequence[float],
+        velocity: Sequence[float],
+        acceleration: Sequence[float] = (0.0, 0.0, 0.0),
+    ) -> Vector:
+        """Force of the hand on the handle, base frame [N].
+
+        Args:
+            t: Time [s].
+            position: Handle position p, base frame [m].
+            velocity: Handle velocity, base frame [m/s].
+            acceleration: Handle acceleration, base frame [m/s^2] (for the hand's inertia).
+        """
+        if self.mode == "force":
+            return self.target(t)
+        x = self.target(t)
+        v = self.target_rate(t)
+        k, b, m = self.stiffness, self.damping, self.mass
+        return tuple(
+            k[i] * (x[i] - position[i]) + b[i] * (v[i] - velocity[i]) - m * acceleration[i]
+            for i in range(3)
+        )  # type: ignore[return-value]
+
+
+def _script(target: Any, interpolation: str) -> Script:
+    if callable(target):
+        return target
+    try:
+        times = [float(t) for t, _ in target]
+        values = [tuple(v) for _, v in target]
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(
+            "hand.script", target, "a callable of t, or a list of (t, (x, y, z)) waypoints"
+        ) from exc
+    return WaypointScript(times, values, interpolation)
+
+
+def load_hand_script(path: str | Path) -> HandModel:
+    """Read a hand script TOML file (format in the module docstring).
+
+    Raises:
+        ConfigurationError: Naming the file and the first bad field.
+    """
+    source = str(path)
+    root = Table(load_toml(path), "", source)
+    mode = root.string("mode", "position", choices=_MODES)
+    relative = root.raw("relative", False)
+    if not isinstance(relative, bool):
+        raise root.error("relative", relative, "true or false")
+    interpolation = root.string(
+        "interpolation", "smooth" if mode == "position" else "linear", choices=_INTERPOLATIONS
+    )
+    stiffness = _number_or_vector(root, "stiffness", DEFAULT_HAND_STIFFNESS, "N/m")
+    damping = _number_or_vector(root, "damping", DEFAULT_HAND_DAMPING, "N s/m")
+    mass = root.number("mass", DEFAULT_HAND_MASS, unit="kg", minimum=0.0)
+    key = "position" if mode == "position" else "force"
+    unit = "m" if mode == "position" else "N"
+    tables = root.tables("waypoints")
+    if not tables:
+        raise root.error("waypoints", "<missing>", "at least one [[waypoints]] table")
+    times: list[float] = []
+    values: list[Vector] = []
+    for i, wp in enumerate(tables):
+        t = wp.number("t", unit="s")
+        if times and not t > times[-1]:
+            raise wp.error("t", t, f"a time > {times[-1]:g} s (waypoint times strictly increase)")
+        times.append(t)
+        values.append(wp.vector(key, unit=unit))
+        wp.finish()
+        del i
+    root.finish()
+    script = WaypointScript(times, values, interpolation)
+    try:
+        return HandModel(script, mode, stiffness, damping, mass, relative)
+    except ConfigurationError as exc:
+        raise ConfigurationError(exc.field, exc.value, exc.expected, source=source) from None
+
+
+def _number_or_vector(root: Table, key: str, default: float, unit: str) -> Any:
+    value = root.raw(key, default)
+    if isinstance(value, list):
+        return root.vector(key, length=3, unit=unit)
+    return root.number(key, default, unit=unit, minimum=0.0)
