@@ -267,8 +267,8 @@ ATTACH = 0.01 * np.arange(12.0).reshape(4, 3)
         (np.r_[PAPER_ANCHORS[:3], PAPER_ANCHORS[:1]], ATTACH, r"anchors\[0\]", "coincide"),
         (
             [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0.5, 0.5, 0]],
-            [[0.01, 0, 0], [0.02, 0, 0], [0.03, 0, 0], [0.04, 0, 0], [0.05, 0, 0]],
-            "anchors - attachments",
+            [[0.01, 0, 0.1], [0.02, 0, 0.2], [0.03, 0, 0.3], [0.04, 0, 0.4], [0.05, 0, 0.5]],
+            "anchors",
             "coplanar",
         ),
     ],
@@ -276,7 +276,7 @@ ATTACH = 0.01 * np.arange(12.0).reshape(4, 3)
 def test_mechanism_rejects_bad_geometry(anchors, attachments, field, match):
     with pytest.raises(ConfigurationError, match=match) as info:
         Mechanism(anchors, attachments)
-    assert info.value.field.startswith(field.replace("\\", "")) or field in info.value.field
+    assert info.value.field.startswith(field.replace("\\", ""))
 
 
 def test_duplicate_attachments_are_rejected():

@@ -71,8 +71,8 @@ class Mechanism:
 
     Raises:
         ConfigurationError: If the shapes are wrong, a value is not finite, two anchors or two
-            attachments coincide, or the effective anchors a_i - r_i are coplanar, in which case no
-            pose can be fully constrained by cables that only pull.
+            attachments coincide, or the anchors a_i or the effective anchors a_i - r_i are
+            coplanar, in which case no pose can be fully constrained by cables that only pull.
     """
 
     def __init__(self, anchors: ArrayLike, attachments: ArrayLike) -> None:
@@ -86,6 +86,10 @@ class Mechanism:
             )
         _check_distinct("anchors", a)
         _check_distinct("attachments", r)
+        # Coplanar anchors are rejected even if a platform of finite size lifts the effective
+        # anchors off the plane: the workspace would be a sliver as thin as the platform, held
+        # only thanks to the constant-orientation assumption, which fails there.
+        _check_spatial("anchors", a)
         b = a - r
         _check_spatial("anchors - attachments", b)
         self._anchors = a
