@@ -121,7 +121,38 @@ class Scene:
             raise ConfigurationError("description", description, "a string")
         self._name = name
         self._description = description
-        self._compiled = tuple(_compile(obj) for obj in objs)
+        self._compile()
+
+    def _compile(self) -> None:
+        """Per-object rows for :meth:`contact_floats`.
+
+        Planes: ``(nx, ny, nz, offset, K_c, c_w)`` with g = n . p - offset. Bounded objects:
+        ``(cx, cy, cz, r^2, radius, contact, K_c, c_w)`` with their bounding sphere (centre,
+        squared radius) and their ``contact_floats``; spheres have ``contact=None`` and are
+        evaluated inline with their ``radius``.
+        """
+        planes = []
+        bounded = []
+        for obj in self._objects:
+            if isinstance(obj, Plane):
+                nx, ny, nz = obj.unit_normal
+                planes.append((nx, ny, nz, obj.offset, obj.stiffness, obj.damping))
+                continue
+            bound = obj.bounding_sphere
+            if isinstance(obj, Sphere):
+                (cx, cy, cz), r = bound
+                bounded.append((cx, cy, cz, r * r, r, None, obj.stiffness, obj.damping))
+                continue
+            if bound is None:
+                # An unbounded shape other than a plane: always evaluate it.
+                (cx, cy, cz), r2 = (0.0, 0.0, 0.0), math.inf
+            else:
+                (cx, cy, cz), r = bound
+                # A hair beyond r, so that a point on the bounding sphere is still evaluated.
+                r2 = r * r * (1.0 + 1e-12)
+            bounded.append((cx, cy, cz, r2, 0.0, obj.contact_floats, obj.stiffness, obj.damping))
+        self._planes = tuple(planes)
+        self._bounded = tuple(bounded)
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -239,29 +270,50 @@ class Scene:
         """
         fx = fy = fz = sxx = sxy = sxz = syy = syz = szz = depth = 0.0
         count = 0
-        for bounded, a, b, c, d, contact, stiffness, cw in self._compiled:
-            if bounded:
-                ex = x - a
-                ey = y - b
-                ez = z - c
-                if ex * ex + ey * ey + ez * ez >= d:
-                    continue
+        for a, b, c, d, stiffness, cw in self._planes:
+            g = a * x + b * y + c * z - d
+            if g < 0.0:
+                k = -stiffness * g  # eq. (25): f_c = -K_c n g, g < 0
+                fx += k * a
+                fy += k * b
+                fz += k * c
+                wx = cw * a  # eq. (26): c_w n n^T
+                wy = cw * b
+                sxx += wx * a
+                sxy += wx * b
+                sxz += wx * c
+                syy += wy * b
+                syz += wy * c
+                szz += cw * c * c
+                if -g > depth:
+                    depth = -g
+                count += 1
+        for cx, cy, cz, r2, radius, contact, stiffness, cw in self._bounded:
+            ex = x - cx
+            ey = y - cy
+            ez = z - cz
+            d2 = ex * ex + ey * ey + ez * ez
+            if d2 >= r2:
+                continue
+            if contact is None:
+                # A sphere: inside its bounding sphere is inside it; g = |p - c| - r.
+                d = math.sqrt(d2)
+                g = d - radius
+                if d == 0.0:
+                    nx, ny, nz = 0.0, 0.0, 1.0
+                else:
+                    nx = ex / d
+                    ny = ey / d
+                    nz = ez / d
+            else:
                 g, nx, ny, nz = contact(x, y, z)
                 if not g < 0.0:
                     continue
-            else:
-                g = a * x + b * y + c * z - d
-                if not g < 0.0:
-                    continue
-                nx = a
-                ny = b
-                nz = c
-            k = -stiffness * g  # eq. (25): f_c = -K_c n g, g < 0
+            k = -stiffness * g  # eq. (25)
             fx += k * nx
             fy += k * ny
             fz += k * nz
-            # eq. (26): c_w n n^T
-            wx = cw * nx
+            wx = cw * nx  # eq. (26)
             wy = cw * ny
             sxx += wx * nx
             sxy += wx * ny
@@ -377,20 +429,3 @@ def _read_object(t: Table) -> Shape:
         ) from None
 
 
-def _compile(obj: Shape) -> tuple:
-    """The per-object row of :meth:`Scene.contact_floats`.
-
-    ``(True, cx, cy, cz, r^2, contact, K_c, c_w)`` for bounded objects (bounding sphere of radius
-    r), ``(False, nx, ny, nz, offset, None, K_c, c_w)`` for planes (g = n . p - offset).
-    """
-    if isinstance(obj, Plane):
-        nx, ny, nz = obj.unit_normal
-        return (False, nx, ny, nz, obj.offset, None, obj.stiffness, obj.damping)
-    bound = obj.bounding_sphere
-    if bound is None:
-        # An unbounded shape other than a plane: always evaluate it.
-        return (True, 0.0, 0.0, 0.0, math.inf, obj.contact_floats, obj.stiffness, obj.damping)
-    (cx, cy, cz), r = bound
-    # A hair beyond r so that a point on the bounding sphere is still evaluated.
-    r2 = (r * (1.0 + 1e-12)) ** 2
-    return (True, cx, cy, cz, r2, obj.contact_floats, obj.stiffness, obj.damping)

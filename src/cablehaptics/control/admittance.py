@@ -1,0 +1,338 @@
+"""The admittance model of Section IV-A: a virtual mass and damper driven by the force f.
+
+The model is eqs. (15)-(16), f = M xdd + C xd with M = m_p 1. In free space C = c 1; in contact
+each object adds c_w n n^T, eq. (26), so C = c 1 + S with S a sum of rank-1 terms.
+
+Exact step (``method="exact"``). For f held constant over the step dt, eq. (19) integrates in
+closed form. With A = C / m_p,
+
+    v(t + dt) = v + Phi (f - C v) / m_p,   Phi = int_0^dt exp(-A s) ds = phi(A),
+
+with the scalar function phi(a) = (1 - exp(-a dt)) / a (phi(0) = dt, so c = 0 is allowed). Since
+C is symmetric, Phi acts on each eigenvector of C with phi of its eigenvalue over m_p:
+
+- free space, C = c 1: Phi = phi(c / m_p) 1, so v(t + dt) = f/c + (v - f/c) exp(-c dt / m_p);
+- one contact, C = c 1 + c_w n n^T: the eigenvalues are c (on the plane normal to n) and c + c_w
+  (along n), so Phi = phi1 (1 - n n^T) + phi2 n n^T = phi1 1 + (phi2 - phi1) S / c_w, with
+  phi1 = phi(c / m_p), phi2 = phi((c + c_w) / m_p) and c_w = trace(S): no normal needed;
+- several contacts (S of rank 2 or 3), or any symmetric C: the 3x3 eigen-decomposition of C by
+  cyclic Jacobi rotations on floats (:func:`symmetric_eigen`), then Phi = sum_k phi_k e_k e_k^T.
+
+Semi-implicit Euler (``method="semi_implicit"``), for comparison: the damping is taken at the end
+of the step, (m_p 1 + dt C) v(t + dt) = m_p v + dt f. It is unconditionally stable but only first
+order accurate; its error for c dt / m_p = 0.008 (1 kHz, the paper scenes) is 0.4 % per step of
+the velocity change.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConfigurationError
+
+__all__ = ["AdmittanceModel", "symmetric_eigen"]
+
+_METHODS = ("exact", "semi_implicit")
+#: Relative asymmetry |C - C^T| / |C| above which a damping matrix is rejected.
+_SYMMETRY_RTOL = 1e-9
+
+
+class AdmittanceModel:
+    """The virtual mass-damper of eqs. (15)-(19), stepped with the force held over each step.
+
+    Args:
+        mass: Virtual mass m_p [kg], > 0.
+        damping: Free-space damping c [N s/m], >= 0.
+        method: ``"exact"`` (closed-form integration of eq. (19)) or ``"semi_implicit"``.
+        velocity: Initial velocity, base frame [m/s], shape (3,).
+
+    Raises:
+        ConfigurationError: If a parameter is out of range or the method is unknown.
+    """
+
+    def __init__(
+        self,
+        mass: float,
+        damping: float,
+        *,
+        method: str = "exact",
+        velocity: ArrayLike = (0.0, 0.0, 0.0),
+    ) -> None:
+        self._mass = _scalar("mass", mass, "kg", positive=True)
+        self._c = _scalar("damping", damping, "N s/m", positive=False)
+        if method not in _METHODS:
+            raise ConfigurationError("method", method, f"one of {list(_METHODS)}")
+        self._method = method
+        self._exact = method == "exact"
+        self._vx, self._vy, self._vz = _vec3("velocity", velocity, "m/s")
+        self._cached_dt = math.nan
+        self._free_gain = 0.0
+        self._phi_free = 0.0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def mass(self) -> float:
+        """Virtual mass m_p [kg]."""
+        return self._mass
+
+    @property
+    def damping(self) -> float:
+        """Free-space damping c [N s/m]."""
+        return self._c
+
+    @property
+    def method(self) -> str:
+        """``"exact"`` or ``"semi_implicit"``."""
+        return self._method
+
+    @property
+    def velocity(self) -> NDArray[np.float64]:
+        """Current velocity xd of the virtual object, base frame [m/s], shape (3,)."""
+        return np.array([self._vx, self._vy, self._vz])
+
+    @property
+    def velocity_floats(self) -> tuple[float, float, float]:
+        """Current velocity, base frame [m/s], as floats."""
+        return self._vx, self._vy, self._vz
+
+    def reset(self, velocity: ArrayLike = (0.0, 0.0, 0.0)) -> None:
+        """Set the velocity, base frame [m/s], shape (3,)."""
+        self._vx, self._vy, self._vz = _vec3("velocity", velocity, "m/s")
+
+    # ------------------------------------------------------------------ stepping
+    def step(
+        self, force: ArrayLike, dt: float, damping: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """Advance by dt with the force held constant, eq. (19).
+
+        Args:
+            force: Resultant force f on the virtual object, base frame [N], shape (3,).
+            dt: Time step [s], > 0.
+            damping: The full damping matrix C for this step [N s/m], shape (3, 3), symmetric and
+                positive semi-definite; ``None`` for the free-space c 1.
+
+        Returns:
+            The new velocity, base frame [m/s], shape (3,).
+
+        Raises:
+            ConfigurationError: If the force, dt or damping matrix is malformed.
+        """
+        fx, fy, fz = _vec3("force", force, "N")
+        dt = _scalar("dt", dt, "s", positive=True)
+        if damping is None:
+            return np.array(self.step_floats(fx, fy, fz, dt))
+        cm = _damping_matrix(damping)
+        c = self._c
+        s = (cm[0][0] - c, cm[0][1], cm[0][2], cm[1][1] - c, cm[1][2], cm[2][2] - c)
+        return np.array(self.step_floats(fx, fy, fz, dt, *s, rank=3))
+
+    def step_floats(
+        self,
+        fx: float,
+        fy: float,
+        fz: float,
+        dt: float,
+        sxx: float = 0.0,
+        sxy: float = 0.0,
+        sxz: float = 0.0,
+        syy: float = 0.0,
+        syz: float = 0.0,
+        szz: float = 0.0,
+        rank: int = 0,
+    ) -> tuple[float, float, float]:
+        """One step on plain floats: the per-step code path (no input checking).
+
+        The damping matrix is C = c 1 + S, with S given by its six distinct entries (the contact
+        terms sum_k c_w,k n_k n_k^T of eq. (26), as :meth:`Scene.contact_floats` returns them).
+
+        Args:
+            fx, fy, fz: Force f, base frame [N].
+            dt: Time step [s].
+            sxx, sxy, sxz, syy, syz, szz: The entries of S [N s/m].
+            rank: 0 if S = 0 (free space), 1 if S = c_w n n^T with a unit n (one contact), any
+                other value for a general symmetric S.
+
+        Returns:
+            The new velocity ``(vx, vy, vz)``, base frame [m/s].
+        """
+        vx = self._vx
+        vy = self._vy
+        vz = self._vz
+        m = self._mass
+        c = self._c
+        if dt != self._cached_dt:
+            self._cache(dt)
+        if rank == 0 or (rank == 1 and sxx + syy + szz == 0.0):
+            if self._exact:
+                # Phi = phi(c/m) 1: v + phi/m (f - c v)
+                k = self._free_gain
+                vx += k * (fx - c * vx)
+                vy += k * (fy - c * vy)
+                vz += k * (fz - c * vz)
+            else:
+                k = dt / (m + dt * c)
+                vx += k * (fx - c * vx)
+                vy += k * (fy - c * vy)
+                vz += k * (fz - c * vz)
+        elif not self._exact:
+            vx, vy, vz = _semi_implicit(vx, vy, vz, fx, fy, fz, m, c, dt, sxx, sxy, sxz, syy,
+                                        syz, szz)
+        else:
+            # Residual force w = f - C v [N], with C = c 1 + S, eq. (17) times m_p.
+            wx = fx - c * vx - (sxx * vx + sxy * vy + sxz * vz)
+            wy = fy - c * vy - (sxy * vx + syy * vy + syz * vz)
+            wz = fz - c * vz - (sxz * vx + syz * vy + szz * vz)
+            inv_m = 1.0 / m
+            if rank == 1:
+                cw = sxx + syy + szz
+                phi1 = self._phi_free
+                phi2 = _phi((c + cw) * inv_m, dt)
+                k1 = phi1 * inv_m
+                k2 = (phi2 - phi1) * inv_m / cw
+                vx += k1 * wx + k2 * (sxx * wx + sxy * wy + sxz * wz)
+                vy += k1 * wy + k2 * (sxy * wx + syy * wy + syz * wz)
+                vz += k1 * wz + k2 * (sxz * wx + syz * wy + szz * wz)
+            else:
+                lam, vec = symmetric_eigen(c + sxx, sxy, sxz, c + syy, syz, c + szz)
+                for k in range(3):
+                    ex, ey, ez = vec[k]
+                    gain = _phi(lam[k] * inv_m, dt) * inv_m * (ex * wx + ey * wy + ez * wz)
+                    vx += gain * ex
+                    vy += gain * ey
+                    vz += gain * ez
+        self._vx = vx
+        self._vy = vy
+        self._vz = vz
+        return vx, vy, vz
+
+    def _cache(self, dt: float) -> None:
+        self._cached_dt = dt
+        self._phi_free = _phi(self._c / self._mass, dt)
+        self._free_gain = self._phi_free / self._mass
+
+
+def _phi(a: float, dt: float) -> float:
+    """phi(a) = int_0^dt exp(-a s) ds = (1 - exp(-a dt)) / a [s], with phi(0) = dt."""
+    if a == 0.0:
+        return dt
+    return -math.expm1(-a * dt) / a
+
+
+def _semi_implicit(vx, vy, vz, fx, fy, fz, m, c, dt, sxx, sxy, sxz, syy, syz, szz):
+    """Solve (m 1 + dt C) v' = m v + dt f by the adjugate of the symmetric 3x3 matrix."""
+    a11 = m + dt * (c + sxx)
+    a22 = m + dt * (c + syy)
+    a33 = m + dt * (c + szz)
+    a12 = dt * sxy
+    a13 = dt * sxz
+    a23 = dt * syz
+    bx = m * vx + dt * fx
+    by = m * vy + dt * fy
+    bz = m * vz + dt * fz
+    c11 = a22 * a33 - a23 * a23
+    c12 = a13 * a23 - a12 * a33
+    c13 = a12 * a23 - a13 * a22
+    c22 = a11 * a33 - a13 * a13
+    c23 = a12 * a13 - a11 * a23
+    c33 = a11 * a22 - a12 * a12
+    inv = 1.0 / (a11 * c11 + a12 * c12 + a13 * c13)
+    return (
+        (c11 * bx + c12 * by + c13 * bz) * inv,
+        (c12 * bx + c22 * by + c23 * bz) * inv,
+        (c13 * bx + c23 * by + c33 * bz) * inv,
+    )
+
+
+def symmetric_eigen(
+    axx: float, axy: float, axz: float, ayy: float, ayz: float, azz: float
+) -> tuple[tuple[float, float, float], tuple[tuple[float, float, float], ...]]:
+    """Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations, on floats.
+
+    Robust for repeated eigenvalues (the usual case here: c 1 plus one or two rank-1 terms);
+    converges quadratically, to machine precision in a few sweeps.
+
+    Args:
+        axx, axy, axz, ayy, ayz, azz: The six distinct entries of the matrix.
+
+    Returns:
+        ``(eigenvalues, eigenvectors)``: three eigenvalues (unsorted) and the three matching unit
+        eigenvectors, each a 3-tuple, mutually orthogonal.
+    """
+    a = [[axx, axy, axz], [axy, ayy, ayz], [axz, ayz, azz]]
+    v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    scale = axx * axx + ayy * ayy + azz * azz + 2.0 * (axy * axy + axz * axz + ayz * ayz)
+    for _sweep in range(32):
+        off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2]
+        if off <= 1e-36 * scale or off == 0.0:
+            break
+        for p, q in ((0, 1), (0, 2), (1, 2)):
+            apq = a[p][q]
+            if apq == 0.0:
+                continue
+            theta = (a[q][q] - a[p][p]) / (2.0 * apq)
+            t = math.copysign(1.0, theta) / (abs(theta) + math.hypot(theta, 1.0))
+            cos = 1.0 / math.sqrt(t * t + 1.0)
+            sin = t * cos
+            for k in range(3):  # A <- A P
+                akp = a[k][p]
+                akq = a[k][q]
+                a[k][p] = cos * akp - sin * akq
+                a[k][q] = sin * akp + cos * akq
+            for k in range(3):  # A <- P^T A
+                apk = a[p][k]
+                aqk = a[q][k]
+                a[p][k] = cos * apk - sin * aqk
+                a[q][k] = sin * apk + cos * aqk
+            a[p][q] = a[q][p] = 0.0
+            for k in range(3):  # V <- V P
+                vkp = v[k][p]
+                vkq = v[k][q]
+                v[k][p] = cos * vkp - sin * vkq
+                v[k][q] = sin * vkp + cos * vkq
+    values = (a[0][0], a[1][1], a[2][2])
+    vectors = tuple((v[0][k], v[1][k], v[2][k]) for k in range(3))
+    return values, vectors
+
+
+def _scalar(field: str, value, unit: str, *, positive: bool) -> float:
+    ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
+    if ok:
+        v = float(value)
+        ok = math.isfinite(v) and (v > 0.0 if positive else v >= 0.0)
+    if not ok:
+        what = "a positive" if positive else "a non-negative"
+        raise ConfigurationError(field, value, f"{what} finite number [{unit}]")
+    return v
+
+
+def _vec3(field: str, value, unit: str) -> tuple[float, float, float]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(field, value, f"3 finite numbers [{unit}]") from None
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ConfigurationError(field, value, f"3 finite numbers [{unit}]")
+    return float(arr[0]), float(arr[1]), float(arr[2])
+
+
+def _damping_matrix(value) -> list[list[float]]:
+    expected = "a symmetric positive semi-definite 3x3 matrix [N s/m]"
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError("damping", value, expected) from None
+    if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
+        raise ConfigurationError("damping", value, expected)
+    size = float(np.abs(arr).max())
+    if float(np.abs(arr - arr.T).max()) > _SYMMETRY_RTOL * size:
+        raise ConfigurationError("damping", arr.tolist(), expected + " (it is not symmetric)")
+    sym = 0.5 * (arr + arr.T)
+    lam, _ = symmetric_eigen(sym[0, 0], sym[0, 1], sym[0, 2], sym[1, 1], sym[1, 2], sym[2, 2])
+    if min(lam) < -_SYMMETRY_RTOL * size:
+        raise ConfigurationError(
+            "damping", arr.tolist(), expected + f" (it has the eigenvalue {min(lam):.3g})"
+        )
+    return sym.tolist()
