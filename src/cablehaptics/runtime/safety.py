@@ -1,0 +1,476 @@
+"""The safety supervisor: it sits between the controller and the device and owns the torques.
+
+Every control step the loop asks the supervisor twice: :meth:`SafetySupervisor.check_inputs`
+with the raw readings (before the controller), and :meth:`SafetySupervisor.command` with the
+controller's output (after it); the second returns the torques actually sent to the device. The
+loop also reports overruns (:meth:`~SafetySupervisor.on_overrun`) and operator stops
+(:meth:`~SafetySupervisor.request_stop`, wired to SIGINT).
+
+Only what a real device can observe is used: encoder lengths and rates, the force sensor, the
+controller's forward kinematics (its position and RMS length residual) and its torques. Ground
+truth from a simulator's diagnostics is never looked at.
+
+Behaviours (mode numbers are logged in the ``supervisor_mode`` column):
+
+====== ===== ==================================================================================
+mode   value what the motors do
+====== ===== ==================================================================================
+normal 0     the controller's torques, clipped defensively to [tau_min, tau_max]
+ramp   1     ramp linearly from the last torques to tau_min over ``ramp_time``, then hold there
+hold   2     tau_min on every cable at once: cables stay taut, the handle renders no force
+stop   3     ramp linearly from the last torques to zero over ``ramp_time``, then end the loop
+====== ===== ==================================================================================
+
+Faults (see :data:`FAULTS`), each logged as an event with the behaviour it triggered:
+
+===================== ============================================================ ==========
+event                 detected when                                                behaviour
+===================== ============================================================ ==========
+``sensor_nan``        a force component, cable length or rate is NaN or infinite    hold
+``sensor_stale``      the force reading is bit-identical for ``stale_steps`` steps   hold
+                      (a live sensor's noise always flickers its last bits)
+``sensor_saturated``  a force component is at ``saturation_fraction`` of the range   hold
+``encoder_jump``      a length changes by more than ``max_cable_speed * dt +``       stop
+                      ``jump_margin`` in one step (position is lost: re-home)
+``workspace_exit``    the FK position leaves the hull of the effective anchors       ramp
+                      shrunk by ``workspace_margin`` (or the optional box)
+``cable_slack``       the FK RMS residual exceeds ``slack_residual`` for             stop
+                      ``slack_steps`` steps (a slack or detached cable stops
+                      following the platform and its reel winds in), or a cable
+                      winds in faster than ``max_cable_speed``
+``torque_saturation`` the unsaturated torque exceeds tau_max (logged at onset);       log, ramp
+                      sustained for ``saturation_timeout`` it ramps down
+``loop_overrun``      a real-time period's work ended after its deadline (logged);   log, stop
+                      ``overrun_limit`` consecutive overruns stop the loop
+``controller_error``  the controller raised, or returned a non-finite torque         stop
+``operator_stop``     Ctrl-C (SIGINT) or :meth:`request_stop`                        stop
+===================== ============================================================ ==========
+
+Faults latch: once a behaviour other than normal is active the supervisor never returns to normal
+by itself (call :meth:`SafetySupervisor.reset` after the cause is cleared); a later fault can only
+escalate (ramp < hold < stop). Each kind of event is logged at each onset, at most
+``max_events_per_kind`` times a run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..device.spec import DeviceSpec
+from ..errors import ConfigurationError
+
+__all__ = ["FAULTS", "MODE_NAMES", "Fault", "SafetySupervisor"]
+
+NORMAL = 0
+RAMP = 1
+HOLD = 2
+STOP = 3
+#: Supervisor mode names by value (the ``supervisor_mode`` log column).
+MODE_NAMES = {NORMAL: "normal", RAMP: "ramp", HOLD: "hold", STOP: "stop"}
+_ACTION_MODE = {"log": NORMAL, "ramp": RAMP, "hold": HOLD, "stop": STOP}
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One kind of fault and its defined behaviour.
+
+    Attributes:
+        name: Event name, for example ``"encoder_jump"``.
+        action: ``"hold"``, ``"ramp"``, ``"stop"`` or ``"log"`` (logged, command unchanged).
+        description: What detects it.
+    """
+
+    name: str
+    action: str
+    description: str
+
+
+#: Every fault the supervisor detects, by event name.
+FAULTS: dict[str, Fault] = {
+    f.name: f
+    for f in (
+        Fault("sensor_nan", "hold", "a force, length or rate reading is not finite"),
+        Fault("sensor_stale", "hold", "the force reading did not change for stale_steps steps"),
+        Fault("sensor_saturated", "hold", "a force component reached the sensor's range"),
+        Fault("encoder_jump", "stop", "a cable length jumped faster than max_cable_speed"),
+        Fault("workspace_exit", "ramp", "the platform left the workspace (hull minus margin)"),
+        Fault("cable_slack", "stop", "FK residual above slack_residual, or a reel runs away"),
+        Fault("torque_saturation", "log", "a torque demand exceeded tau_max"),
+        Fault("torque_saturation_sustained", "ramp", "torque saturated for saturation_timeout"),
+        Fault("loop_overrun", "log", "a real-time period ended after its deadline"),
+        Fault("loop_overrun_sustained", "stop", "overrun_limit consecutive overruns"),
+        Fault("controller_error", "stop", "the controller raised or gave non-finite torques"),
+        Fault("operator_stop", "stop", "Ctrl-C (SIGINT) or request_stop()"),
+    )
+}
+
+
+class SafetySupervisor:
+    """Checks every reading and every command, and applies the defined safe behaviours.
+
+    Args:
+        spec: The device: tau_min, tau_max, the sensor's range, the encoder resolution and the
+            workspace (hull of the effective anchors) come from it.
+        dt: Control period [s].
+        workspace_margin: Distance inside the anchors' hull below which the platform counts as
+            having left the workspace [m].
+        workspace_box: Optional ``(lower, upper)`` corners of an axis-aligned box the platform
+            must stay in, base frame [m]; checked in addition to the hull.
+        saturation_fraction: Fraction of ``sensor.range`` at which a reading counts as saturated.
+        stale_steps: Steps with a bit-identical force reading that make it stale; ``None``
+            disables the check (for a noiseless simulated sensor).
+        max_cable_speed: Fastest plausible cable speed [m/s] (a hand rarely exceeds 2 m/s).
+        jump_margin: Extra length change allowed per step [m]; default 10 encoder counts.
+        slack_residual: FK RMS residual above which a cable counts as slack [m].
+        slack_steps: Consecutive steps of excess residual that make a slack cable.
+        saturation_timeout: Time a torque may stay saturated before ramping down [s].
+        overrun_limit: Consecutive overruns that stop the loop.
+        ramp_time: Duration of the ramps of the ``ramp`` and ``stop`` behaviours [s].
+        max_events_per_kind: Most events logged per kind in a run (later ones are counted).
+
+    Attributes:
+        mode: Current behaviour (0 normal, 1 ramp, 2 hold, 3 stop).
+        finished: True once a stop ramp has reached zero torque: the loop must end.
+        events: Every event logged, in order.
+        counts: Number of onsets of each kind of event, logged or not.
+        stop_reason: Name of the event that triggered the stop, or ``None``.
+        event_sink: Called with each event dict as it is logged (the loop sets it to the log).
+    """
+
+    def __init__(
+        self,
+        spec: DeviceSpec,
+        *,
+        dt: float = 1e-3,
+        workspace_margin: float = 0.02,
+        workspace_box: tuple[ArrayLike, ArrayLike] | None = None,
+        saturation_fraction: float = 0.98,
+        stale_steps: int | None = 50,
+        max_cable_speed: float = 3.0,
+        jump_margin: float | None = None,
+        slack_residual: float = 2e-3,
+        slack_steps: int = 3,
+        saturation_timeout: float = 0.5,
+        overrun_limit: int = 10,
+        ramp_time: float = 0.2,
+        max_events_per_kind: int = 100,
+    ) -> None:
+        _check_positive("dt", dt)
+        _check_non_negative("workspace_margin", workspace_margin)
+        if not (isinstance(saturation_fraction, int | float) and 0 < saturation_fraction <= 1):
+            raise ConfigurationError(
+                "saturation_fraction", saturation_fraction, "a number in (0, 1]"
+            )
+        if stale_steps is not None:
+            _check_count("stale_steps", stale_steps)
+        _check_positive("max_cable_speed", max_cable_speed)
+        if jump_margin is None:
+            jump_margin = 10.0 * spec.reel.length_per_count
+        _check_non_negative("jump_margin", jump_margin)
+        _check_positive("slack_residual", slack_residual)
+        _check_count("slack_steps", slack_steps)
+        _check_positive("saturation_timeout", saturation_timeout)
+        _check_count("overrun_limit", overrun_limit)
+        _check_positive("ramp_time", ramp_time)
+        _check_count("max_events_per_kind", max_events_per_kind)
+
+        self.spec = spec
+        self.n_cables = spec.n_cables
+        self.dt = float(dt)
+        self.tau_min = float(spec.min_torque)
+        self.tau_max = float(spec.actuator.max_torque)
+        self.force_limit = float(saturation_fraction * spec.sensor.range)
+        self.stale_steps = stale_steps
+        self.max_cable_speed = float(max_cable_speed)
+        self.jump = float(max_cable_speed * dt + jump_margin)
+        self.slack_residual = float(slack_residual)
+        self.slack_steps = int(slack_steps)
+        self.saturation_steps = max(1, round(saturation_timeout / dt))
+        self.overrun_limit = int(overrun_limit)
+        self.ramp_steps = max(1, round(ramp_time / dt))
+        self.max_events_per_kind = int(max_events_per_kind)
+        self.workspace_margin = float(workspace_margin)
+        # Inside the hull shrunk by the margin iff n.p + d + margin <= 0 on every facet.
+        self._facets = [
+            (a, b, c, d + self.workspace_margin)
+            for a, b, c, d in _hull_facets(spec.mechanism.effective_anchors)
+        ]
+        self._box = None if workspace_box is None else _box(workspace_box)
+        self.event_sink: Callable[[dict[str, Any]], None] | None = None
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Re-arm: back to normal, counters and the event list cleared."""
+        self.mode = NORMAL
+        self.finished = False
+        self.stop_reason: str | None = None
+        self.events: list[dict[str, Any]] = []
+        self.counts: dict[str, int] = {}
+        self._hold = (self.tau_min,) * self.n_cables
+        self._zero = (0.0,) * self.n_cables
+        self._last_torques: tuple[float, ...] = self._hold
+        self._ramp_from: tuple[float, ...] = self._hold
+        self._ramp_to: tuple[float, ...] = self._hold
+        self._ramp_k = 0
+        self._last_lengths: Sequence[float] | None = None
+        self._last_force: tuple[float, float, float] | None = None
+        self._same_force = 0
+        self._slack_count = 0
+        self._saturated = 0
+        self._overruns = 0
+        self._active: set[str] = set()
+        self._t = 0.0
+        self._step = 0
+
+    @property
+    def mode_name(self) -> str:
+        """The current behaviour's name."""
+        return MODE_NAMES[self.mode]
+
+    # ------------------------------------------------------------------ per-step checks
+    def check_inputs(
+        self,
+        t: float,
+        lengths: Sequence[float],
+        velocities: Sequence[float],
+        force: Sequence[float],
+    ) -> bool:
+        """Check one step's readings; returns whether they may be given to the controller.
+
+        Args:
+            t: Device time [s].
+            lengths: Encoder cable lengths [m], m floats.
+            velocities: Cable rates [m/s], m floats.
+            force: Sensor force on the handle, base frame [N], 3 floats.
+
+        Returns:
+            False if a reading is not finite (the controller must not see it), else True.
+        """
+        self._t = t
+        self._step += 1
+        fx, fy, fz = force
+        lim = self.force_limit
+        ok = True
+        # A NaN fails every comparison, so one chained test covers NaN, inf and saturation.
+        if not (-lim < fx < lim and -lim < fy < lim and -lim < fz < lim):
+            if math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz):
+                self._onset("sensor_saturated", {"force": [fx, fy, fz], "limit": lim})
+            else:
+                self._onset("sensor_nan", {"force": [fx, fy, fz]})
+                ok = False
+        else:
+            self._active.discard("sensor_saturated")
+        if self.stale_steps is not None:
+            if force == self._last_force:
+                self._same_force += 1
+                if self._same_force >= self.stale_steps:
+                    self._onset("sensor_stale", {"force": [fx, fy, fz], "steps": self._same_force})
+            else:
+                self._same_force = 0
+                self._last_force = (fx, fy, fz)
+                self._active.discard("sensor_stale")
+        s = sum(lengths) + sum(velocities)
+        if not (s - s == 0.0):  # NaN or inf in some length or rate
+            self._onset("sensor_nan", {"lengths": list(lengths), "velocities": list(velocities)})
+            return False
+        if ok and self._active:
+            self._active.discard("sensor_nan")
+        last = self._last_lengths
+        if last is not None:
+            jump = self.jump
+            for i in range(self.n_cables):
+                d = lengths[i] - last[i]
+                if not -jump < d < jump:
+                    self._onset(
+                        "encoder_jump", {"cable": i + 1, "change": d, "threshold": jump}
+                    )
+                    break
+        self._last_lengths = lengths
+        vmin = -self.max_cable_speed
+        for i in range(self.n_cables):
+            if velocities[i] < vmin:
+                self._onset(
+                    "cable_slack",
+                    {"cable": i + 1, "velocity": velocities[i], "reason": "reel runs away"},
+                )
+                break
+        return ok
+
+    def command(self, t: float, output: Any | None) -> tuple[float, ...]:
+        """The torques to send this step, given the controller's output.
+
+        Args:
+            t: Device time [s].
+            output: The controller's ``ControlOutput`` for this step, or ``None`` if it was not
+                stepped (non-finite readings, or it raised).
+
+        Returns:
+            Winding torques [N m], m floats, positive pulls.
+        """
+        if output is not None:
+            torques = output.torques
+            x, y, z = output.position
+            for a, b, c, d in self._facets:
+                if a * x + b * y + c * z + d > 0.0:
+                    self._onset("workspace_exit", {"position": [x, y, z]})
+                    break
+            else:
+                box = self._box
+                if box is not None and not (
+                    box[0] <= x <= box[3] and box[1] <= y <= box[4] and box[2] <= z <= box[5]
+                ):
+                    self._onset("workspace_exit", {"position": [x, y, z], "box": list(box)})
+                else:
+                    self._active.discard("workspace_exit")
+            if output.fk_residual > self.slack_residual:
+                self._slack_count += 1
+                if self._slack_count >= self.slack_steps:
+                    self._onset(
+                        "cable_slack",
+                        {"fk_residual": output.fk_residual, "threshold": self.slack_residual},
+                    )
+            else:
+                self._slack_count = 0
+            if max(output.torques_unsaturated) > self.tau_max:
+                self._saturated += 1
+                if self._saturated == 1:
+                    self._onset("torque_saturation", {"torques": list(output.torques_unsaturated)})
+                elif self._saturated == self.saturation_steps:
+                    self._onset(
+                        "torque_saturation_sustained",
+                        {"seconds": self._saturated * self.dt},
+                    )
+            else:
+                self._saturated = 0
+                self._active.discard("torque_saturation")
+                self._active.discard("torque_saturation_sustained")
+            s = sum(torques)
+            if not (s - s == 0.0):
+                self._onset("controller_error", {"torques": list(torques)})
+        mode = self.mode
+        if mode == NORMAL:
+            lo, hi = self.tau_min, self.tau_max
+            for v in torques:
+                if not lo <= v <= hi:
+                    torques = tuple(min(max(u, lo), hi) for u in torques)
+                    break
+            self._last_torques = torques
+            return torques
+        if mode == HOLD:
+            return self._hold
+        # ramp or stop: linear from the torques at onset to the target.
+        k = self._ramp_k = self._ramp_k + 1
+        n = self.ramp_steps
+        if k >= n:
+            if mode == STOP:
+                self.finished = True
+            return self._ramp_to
+        f = k / n
+        return tuple(a + (b - a) * f for a, b in zip(self._ramp_from, self._ramp_to, strict=True))
+
+    def controller_failed(self, t: float, error: BaseException) -> None:
+        """Report that the controller raised this step (triggers ``controller_error``)."""
+        self._t = t
+        self._onset("controller_error", {"error": f"{type(error).__name__}: {error}"})
+
+    def on_overrun(self, t: float, lateness: float) -> None:
+        """Report a real-time overrun: the period's work ended ``lateness`` after its deadline."""
+        self._t = t
+        self._overruns += 1
+        self._active.discard("loop_overrun")
+        self._onset("loop_overrun", {"late_by": lateness})
+        if self._overruns >= self.overrun_limit:
+            self._onset("loop_overrun_sustained", {"consecutive": self._overruns})
+
+    def on_period_ok(self) -> None:
+        """Report a real-time period that met its deadline (resets the overrun streak)."""
+        self._overruns = 0
+
+    def request_stop(self, t: float, reason: str = "operator_stop") -> None:
+        """Ask for a stop: ramp the torques to zero, then end the loop."""
+        self._t = t
+        self._onset(reason if reason in FAULTS else "operator_stop", {"reason": reason})
+
+    # ------------------------------------------------------------------ internals
+    def _onset(self, name: str, detail: dict[str, Any]) -> None:
+        if name in self._active:
+            return
+        self._active.add(name)
+        count = self.counts.get(name, 0) + 1
+        self.counts[name] = count
+        action = FAULTS[name].action
+        mode = _ACTION_MODE[action]
+        escalated = mode > self.mode
+        if escalated:
+            self._enter(mode, name)
+        if count <= self.max_events_per_kind:
+            event = {
+                "t": self._t,
+                "step": self._step - 1,
+                "name": name,
+                "action": action,
+                "escalated": escalated,
+                "mode": MODE_NAMES[self.mode],
+                "detail": detail,
+            }
+            self.events.append(event)
+            if self.event_sink is not None:
+                self.event_sink(event)
+
+    def _enter(self, mode: int, reason: str) -> None:
+        self.mode = mode
+        self._ramp_k = 0
+        self._ramp_from = self._last_torques
+        if mode == STOP:
+            self._ramp_to = self._zero
+            self.stop_reason = reason
+        else:
+            self._ramp_to = self._hold
+
+
+def _hull_facets(points: ArrayLike) -> list[tuple[float, float, float, float]]:
+    """Facets (nx, ny, nz, d) of the convex hull, outward unit normals: inside iff n.p + d < 0."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(np.asarray(points, dtype=float))
+    eq = np.unique(np.round(hull.equations, 12), axis=0)
+    return [tuple(float(v) for v in row) for row in eq]  # type: ignore[misc]
+
+
+def _box(box: tuple[ArrayLike, ArrayLike]) -> tuple[float, ...]:
+    try:
+        lo = np.asarray(box[0], dtype=float)
+        hi = np.asarray(box[1], dtype=float)
+    except (TypeError, ValueError, IndexError) as exc:
+        raise ConfigurationError("workspace_box", box, "(lower, upper) corners [m]") from exc
+    if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite(lo) & np.isfinite(hi)):
+        raise ConfigurationError("workspace_box", box, "two corners of 3 finite numbers [m]")
+    if not np.all(lo < hi):
+        raise ConfigurationError("workspace_box", box, "lower < upper on every axis")
+    return (*lo.tolist(), *hi.tolist())
+
+
+def _check_positive(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+        raise ConfigurationError(name, value, "a positive number")
+    if not math.isfinite(value):
+        raise ConfigurationError(name, value, "a finite positive number")
+
+
+def _check_non_negative(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
+        raise ConfigurationError(name, value, "a non-negative number")
+    if not math.isfinite(value):
+        raise ConfigurationError(name, value, "a finite non-negative number")
+
+
+def _check_count(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigurationError(name, value, "an integer >= 1")
