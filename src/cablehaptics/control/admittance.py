@@ -325,7 +325,7 @@ def _damping_matrix(value) -> list[list[float]]:
     except (TypeError, ValueError):
         raise ConfigurationError("damping", value, expected) from None
     if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
-        raise ConfigurationError("damping", value, expected)
+        raise ConfigurationError("damping", arr.tolist(), expected)
     size = float(np.abs(arr).max())
     if float(np.abs(arr - arr.T).max()) > _SYMMETRY_RTOL * size:
         raise ConfigurationError("damping", arr.tolist(), expected + " (it is not symmetric)")
