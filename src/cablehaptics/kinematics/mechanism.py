@@ -146,15 +146,24 @@ class Mechanism:
             Cable lengths rho [m], shape (..., m).
         """
         p = _positions(position)
-        out = np.empty((*p.shape[:-1], self.n_cables))
-        px, py, pz = p[..., 0], p[..., 1], p[..., 2]
-        # One pass per cable over contiguous coordinates avoids a (..., m, 3) temporary.
+        # Coordinates as contiguous rows and one in-place pass per cable into a contiguous row of
+        # an (m, N) buffer: no (N, m, 3) temporary and no strided access (~2x faster at 1e6
+        # points than strided per-cable temporaries; bitwise the same result).
+        q = np.ascontiguousarray(p.reshape(-1, 3).T)
+        buf = np.empty((self.n_cables, q.shape[1]))
+        d = np.empty(q.shape[1])
         for i, (bx, by, bz) in enumerate(self._b_rows):
-            dx = px - bx
-            dy = py - by
-            dz = pz - bz
-            np.sqrt(dx * dx + dy * dy + dz * dz, out=out[..., i])
-        return out
+            acc = buf[i]
+            np.subtract(q[0], bx, out=d)
+            np.multiply(d, d, out=acc)
+            np.subtract(q[1], by, out=d)
+            d *= d
+            acc += d
+            np.subtract(q[2], bz, out=d)
+            d *= d
+            acc += d
+            np.sqrt(acc, out=acc)
+        return np.ascontiguousarray(buf.T).reshape(*p.shape[:-1], self.n_cables)
 
     def cable_vectors(self, position: ArrayLike) -> NDArray[np.float64]:
         """Vectors from each anchor to its attachment, p + r_i - a_i [m], shape (..., m, 3)."""
