@@ -13,7 +13,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[test,rigid,dask]"
+	$(BIN)/python -m pip install --quiet -e ".[test,rigid,dask,fast]"
 	touch $(STAMP)
 
 demo: $(STAMP)
