@@ -48,9 +48,9 @@ def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64
 
     v0 = np.ones(cols)
     big = eigsh(LinearOperator((cols, cols), matvec=normal, dtype=float), k=1, which="LA",
-                v0=v0, tol=1e-6, return_eigenvectors=False)
+                v0=v0, tol=1e-3, ncv=8, return_eigenvectors=False)
     inv_big = eigsh(LinearOperator((cols, cols), matvec=inverse, dtype=float), k=1, which="LA",
-                    v0=v0, tol=1e-6, return_eigenvectors=False)
+                    v0=v0, tol=1e-3, ncv=8, return_eigenvectors=False)
     return float(np.sqrt(big[0] * inv_big[0]))
 
 

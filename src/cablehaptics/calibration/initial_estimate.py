@@ -40,6 +40,7 @@ from scipy.optimize import least_squares
 
 from ..errors import CalibrationError, ConfigurationError
 from .gauge import Gauge
+from .schur import apply_3x3, gram_3x3, inverse_3x3
 
 __all__ = ["VISIT_POINTS", "InitialEstimate", "initial_estimate", "initial_positions"]
 
@@ -190,8 +191,8 @@ def initial_positions(
     attachments: ArrayLike,
     lengths: ArrayLike,
     *,
-    iterations: int = 20,
-    tol: float = 1e-12,
+    iterations: int = 10,
+    tol: float = 1e-9,
 ) -> NDArray[np.float64]:
     """Forward kinematics of many poses at once: least-squares p_j from cable lengths.
 
@@ -220,9 +221,8 @@ def initial_positions(
         dist = np.sqrt(np.einsum("nmk,nmk->nm", v, v))
         u = v / np.maximum(dist, 1e-12)[..., None]
         e = dist - rho
-        jtj = np.einsum("nmk,nml->nkl", u, u)
-        jte = np.einsum("nmk,nm->nk", u, e)
-        step = -np.linalg.solve(jtj, jte[..., None])[..., 0]
+        jte = np.stack([(u[..., k] * e).sum(axis=1) for k in range(3)], axis=1)
+        step = -apply_3x3(inverse_3x3(gram_3x3(u, u))[0], jte)
         p = p + step
         if float(np.abs(step).max()) <= tol:
             break

@@ -155,14 +155,14 @@ class CalibrationProblem:
         v = positions[:, None, :] - b[None, :, :]
         measured = self.measurements + rho0
         if self.residual == "length":
-            dist = np.sqrt(np.einsum("nmk,nmk->nm", v, v))
+            dist = np.sqrt((v * v).sum(axis=2))
             e = dist - measured
             with np.errstate(divide="ignore", invalid="ignore"):
                 g = v / dist[..., None]
             g = np.nan_to_num(g, nan=0.0, posinf=0.0, neginf=0.0)
             c = np.full_like(e, -1.0)
         else:
-            e = np.einsum("nmk,nmk->nm", v, v) - measured * measured  # eq. (9)
+            e = (v * v).sum(axis=2) - measured * measured  # eq. (9)
             g = 2.0 * v  # eq. (14)
             c = -2.0 * measured  # eq. (14)
         return e, g, c

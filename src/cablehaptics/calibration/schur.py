@@ -29,8 +29,17 @@ from scipy.linalg import cho_factor, cho_solve
 from ..errors import CalibrationError, ConfigurationError
 from .problem import CalibrationProblem
 
-__all__ = ["LOSSES", "BlockSolveResult", "ReducedNormalEquations", "loss_cost", "loss_weights",
-           "solve_schur"]
+__all__ = [
+    "LOSSES",
+    "BlockSolveResult",
+    "ReducedNormalEquations",
+    "apply_3x3",
+    "gram_3x3",
+    "inverse_3x3",
+    "loss_cost",
+    "loss_weights",
+    "solve_schur",
+]
 
 #: Loss functions accepted (the names of scipy's ``least_squares``).
 LOSSES: tuple[str, ...] = ("linear", "soft_l1", "huber", "cauchy")
@@ -69,6 +78,9 @@ def loss_weights(e: NDArray[np.float64], loss: str, f_scale: float) -> NDArray[n
 class ReducedNormalEquations:
     """The blocks of H^T Q H and H^T Q e for one iterate, with Q = diag(weights).
 
+    The coupling blocks are stored geometry-major, ``W[g, j, :]`` = row g of W_j, shape (G, n, 3),
+    so that every sum over poses is one BLAS product on a contiguous (G, 3n) view.
+
     Args:
         problem: The calibration problem (for its gauge layout).
         e, g, c: Residuals and derivatives from :meth:`CalibrationProblem.terms`.
@@ -88,21 +100,24 @@ class ReducedNormalEquations:
         # Position of each free geometry parameter in the per-cable local layout (a_x, a_y, a_z,
         # rho_0) flattened over cables, in the order of the parameter vector.
         local = np.arange(4 * m).reshape(m, 4)
-        self._select = np.concatenate([local[:, :3][mask], local[:, 3]])
+        sel = np.concatenate([local[:, :3][mask], local[:, 3]])
         jl = np.concatenate([-g, c[..., None]], axis=2)  # (n, m, 4): d e_ij / d(a_i, rho_i0)
         wjl = jl if weights is None else jl * weights[..., None]
         we = e if weights is None else e * weights
-        blocks = np.einsum("nmk,nml->mkl", wjl, jl)  # (m, 4, 4), one block per cable
+        # (m, 4, 4), one block per cable: sum over poses of wjl^T jl, as one batched matmul.
+        blocks = np.matmul(wjl.transpose(1, 2, 0), jl.transpose(1, 0, 2))
         big = np.zeros((4 * m, 4 * m))
         for i in range(m):
             big[4 * i : 4 * i + 4, 4 * i : 4 * i + 4] = blocks[i]
-        sel = self._select
         self.V = big[np.ix_(sel, sel)]
-        self.W = np.einsum("nmk,nml->nmkl", wjl, g).reshape(n, 4 * m, 3)[:, sel, :]
+        gt = g.transpose(1, 0, 2)  # (m, n, 3)
+        cable = sel // 4
+        comp = sel % 4
+        self.W = wjl[:, cable, comp].T[:, :, None] * gt[cable]  # (G, n, 3)
         wg = g if weights is None else g * weights[..., None]
-        self.U = np.einsum("nmk,nml->nkl", wg, g)
-        self.b_geometry = np.einsum("nmk,nm->mk", jl, we).reshape(4 * m)[sel]
-        self.b_poses = np.einsum("nmk,nm->nk", g, we)
+        self.U = gram_3x3(wg, g)
+        self.b_geometry = (jl * we[..., None]).sum(axis=0).reshape(4 * m)[sel]
+        self.b_poses = np.stack([(g[..., k] * we).sum(axis=1) for k in range(3)], axis=1)
         self.n_poses = n
         self.n_geometry = len(sel)
         self._factor: tuple | None = None
@@ -125,16 +140,23 @@ class ReducedNormalEquations:
             U[:, idx, idx] += damping * np.maximum(du, 1e-12 * max(float(du.max()), 1e-300))
             dv = np.diag(V)
             V = V + np.diag(damping * np.maximum(dv, 1e-12 * max(float(dv.max()), 1e-300)))
-        det = np.linalg.det(U)
-        if not np.all(np.abs(det) > 0.0) or not np.all(np.isfinite(det)):
-            bad = int(np.argmin(np.abs(np.nan_to_num(det, nan=0.0))))
+        u_inv, det = inverse_3x3(U)
+        scale = np.einsum("nii->n", U) ** 3
+        if not np.all(det > 1e-14 * scale) or not np.all(np.isfinite(det)):
+            bad = int(np.argmin(np.nan_to_num(det / np.maximum(scale, 1e-300), nan=-1.0)))
             raise CalibrationError(
                 f"pose {bad} is not determined by its cable lengths (singular 3 x 3 block "
                 "of H^T H): is the platform on an anchor or are the cables coplanar there?"
             )
-        u_inv = np.linalg.inv(U)
-        y = np.matmul(self.W, u_inv)  # (n, G, 3)
-        s = V - np.tensordot(y, self.W, axes=([0, 2], [0, 2]))
+        w = self.W
+        y = np.empty_like(w)  # Y_j = W_j U_j^-1, geometry-major (G, n, 3)
+        for k in range(3):
+            y[..., k] = (
+                w[..., 0] * u_inv[:, 0, k] + w[..., 1] * u_inv[:, 1, k] + w[..., 2] * u_inv[:, 2, k]
+            )
+        G = self.n_geometry
+        y_flat = y.reshape(G, -1)
+        s = V - y_flat @ w.reshape(G, -1).T
         try:
             chol = cho_factor(s)
         except np.linalg.LinAlgError as exc:
@@ -142,7 +164,7 @@ class ReducedNormalEquations:
                 "the reduced geometry system is singular: the poses do not identify the "
                 "geometry (too few or too close together, or a wrong gauge)"
             ) from exc
-        self._factor = (u_inv, y, chol, s)
+        self._factor = (u_inv, y_flat, chol, s)
         self._factor_damping = damping
 
     def solve(
@@ -162,12 +184,11 @@ class ReducedNormalEquations:
             ``(xg (G,), xp (n, 3))``.
         """
         self._factorise(damping)
-        u_inv, y, chol, _s = self._factor
-        xg = cho_solve(chol, rhs_geometry - np.einsum("ngk,nk->g", y, rhs_poses))
-        xp = np.einsum(
-            "nkl,nl->nk", u_inv, rhs_poses - np.einsum("ngk,g->nk", self.W, xg)
-        )
-        return xg, xp
+        u_inv, y_flat, chol, _s = self._factor
+        G = self.n_geometry
+        xg = cho_solve(chol, rhs_geometry - y_flat @ rhs_poses.ravel())
+        wx = (xg @ self.W.reshape(G, -1)).reshape(-1, 3)  # W_j^T xg, (n, 3)
+        return xg, apply_3x3(u_inv, rhs_poses - wx)
 
     def geometry_covariance(self) -> NDArray[np.float64]:
         """S^-1, the geometry block of (H^T Q H)^-1 (the covariance for unit noise), (G, G)."""
@@ -180,9 +201,61 @@ class ReducedNormalEquations:
         The pose block j of the inverse is U_j^-1 + Y_j^T S^-1 Y_j with Y_j = W_j U_j^-1.
         """
         self._factorise(0.0)
-        u_inv, y, _chol, _s = self._factor
+        u_inv, y_flat, _chol, _s = self._factor
         diag_u = np.diagonal(u_inv, axis1=1, axis2=2)
-        return diag_u + np.einsum("ngk,gh,nhk->nk", y, geometry_covariance, y)
+        sy = geometry_covariance @ y_flat  # (G, 3n)
+        return diag_u + (y_flat * sy).sum(axis=0).reshape(-1, 3)
+
+
+def gram_3x3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Batched a_j^T b_j for a, b of shape (n, m, 3), assumed to give symmetric results, (n, 3, 3).
+
+    Written out per entry: numpy's batched ``matmul`` has a large per-matrix overhead at 3 x 3.
+    """
+    out = np.empty((a.shape[0], 3, 3))
+    for k in range(3):
+        for q in range(k, 3):
+            out[:, k, q] = (a[..., k] * b[..., q]).sum(axis=1)
+            if q != k:
+                out[:, q, k] = out[:, k, q]
+    return out
+
+
+def apply_3x3(a: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Batched a_j x_j for a of shape (n, 3, 3) and x of shape (n, 3), written out per entry."""
+    return np.stack(
+        [a[:, k, 0] * x[:, 0] + a[:, k, 1] * x[:, 1] + a[:, k, 2] * x[:, 2] for k in range(3)],
+        axis=1,
+    )
+
+
+def inverse_3x3(
+    a: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Inverses and determinants of a batch of symmetric 3 x 3 matrices by their adjugates.
+
+    Several times faster than ``numpy.linalg.inv`` on (n, 3, 3) batches; singular matrices give
+    ``inf``/``nan`` entries and a zero determinant, which the caller checks.
+    """
+    a11, a12, a13 = a[:, 0, 0], a[:, 0, 1], a[:, 0, 2]
+    a22, a23, a33 = a[:, 1, 1], a[:, 1, 2], a[:, 2, 2]
+    c11 = a22 * a33 - a23 * a23
+    c12 = a13 * a23 - a12 * a33
+    c13 = a12 * a23 - a13 * a22
+    c22 = a11 * a33 - a13 * a13
+    c23 = a12 * a13 - a11 * a23
+    c33 = a11 * a22 - a12 * a12
+    det = a11 * c11 + a12 * c12 + a13 * c13
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_det = 1.0 / det
+    out = np.empty_like(a)
+    out[:, 0, 0] = c11 * inv_det
+    out[:, 0, 1] = out[:, 1, 0] = c12 * inv_det
+    out[:, 0, 2] = out[:, 2, 0] = c13 * inv_det
+    out[:, 1, 1] = c22 * inv_det
+    out[:, 1, 2] = out[:, 2, 1] = c23 * inv_det
+    out[:, 2, 2] = c33 * inv_det
+    return out, det
 
 
 @dataclass(frozen=True)
@@ -267,7 +340,7 @@ def solve_schur(
             b = np.concatenate([ne.b_geometry, ne.b_poses.ravel()])
             diag = np.concatenate(
                 [np.diag(ne.V), np.diagonal(ne.U, axis1=1, axis2=2).ravel()]
-            )
+            )  # the Marquardt scaling of the damped step
             predicted = 0.5 * float(step @ (damping * diag * step - b))
             actual = cost - cost_new
             if np.isfinite(cost_new) and actual > 0.0:

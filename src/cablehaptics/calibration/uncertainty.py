@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .gauge import Gauge
 from .problem import CalibrationProblem
-from .schur import ReducedNormalEquations
+from .schur import ReducedNormalEquations, inverse_3x3
 
 __all__ = ["cramer_rao_covariance", "geometry_covariance", "geometry_std"]
 
@@ -52,8 +52,9 @@ def geometry_covariance(
     G = ne.n_geometry
     s_inv = ne.geometry_covariance()
     # Columns of A^-1 for the geometry unit vectors: xg = S^-1 e_k, xp_j = -U_j^-1 W_j^T xg.
-    u_inv = np.linalg.inv(ne.U)
-    xp = -np.einsum("nkl,ngl,gh->nkh", u_inv, ne.W, s_inv)  # (n, 3, G)
+    u_inv, _det = inverse_3x3(ne.U)
+    wt = ne.W.transpose(1, 2, 0)  # (n, 3, G): W_j^T
+    xp = -np.matmul(np.matmul(u_inv, wt), s_inv[None])  # (n, 3, G)
     # H E, row (j, i): d e_ij/d geometry . xg + g_ij . xp_j
     jl = np.concatenate([-g, c[..., None]], axis=2)  # (n, m, 4)
     m = problem.n_cables
@@ -63,7 +64,7 @@ def geometry_covariance(
     dense_geo[select, np.arange(G)] = 1.0
     # Map the geometry columns of A^-1 into the per-cable local layout: (m, 4, G)
     local_cols = (dense_geo @ s_inv).reshape(m, 4, G)
-    he = np.einsum("nmk,mkg->nmg", jl, local_cols) + np.einsum("nmk,nkg->nmg", g, xp)
+    he = np.matmul(jl.transpose(1, 0, 2), local_cols).transpose(1, 0, 2) + np.matmul(g, xp)
     if weights is not None:
         he = he * weights[..., None]
     if problem.residual == "length":
@@ -71,7 +72,8 @@ def geometry_covariance(
     else:
         measured = problem.measurements + x[G - m : G][None, :]
         variance = (2.0 * measured) ** 2 * noise_std**2
-    cov = np.einsum("nmg,nm,nmh->gh", he, variance, he)
+    flat = he.reshape(-1, G)
+    cov = flat.T @ (flat * variance.reshape(-1, 1))
     sigma_u2 = float(variance.mean())
     pose_var = ne.pose_variances(s_inv) * sigma_u2
     return cov, np.sqrt(np.maximum(pose_var, 0.0))
