@@ -279,9 +279,18 @@ def test_mechanism_rejects_bad_geometry(anchors, attachments, field, match):
     assert info.value.field.startswith(field.replace("\\", ""))
 
 
-def test_duplicate_attachments_are_rejected():
-    r = np.array([[0.1, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]])
-    with pytest.raises(ConfigurationError, match=r"attachments\[0\], attachments\[1\].*coincide"):
+def test_point_platform_with_coincident_attachments_is_accepted():
+    mech = Mechanism(PAPER_ANCHORS, np.zeros((4, 3)))
+    p = np.array([0.5, 0.8, 0.9])
+    np.testing.assert_allclose(mech.cable_lengths(p), np.linalg.norm(p - PAPER_ANCHORS, axis=1))
+
+
+def test_coincident_effective_anchors_are_rejected():
+    # Distinct anchors, but a_0 - r_0 == a_1 - r_1.
+    r = np.zeros((4, 3))
+    r[1] = PAPER_ANCHORS[1] - PAPER_ANCHORS[0]
+    match = r"anchors - attachments\[0\], anchors - attachments\[1\].*coincide"
+    with pytest.raises(ConfigurationError, match=match):
         Mechanism(PAPER_ANCHORS, r)
 
 

@@ -85,12 +85,14 @@ class Mechanism:
                 f"one attachment per anchor ({a.shape[0]} points)",
             )
         _check_distinct("anchors", a)
-        _check_distinct("attachments", r)
         # Coplanar anchors are rejected even if a platform of finite size lifts the effective
         # anchors off the plane: the workspace would be a sliver as thin as the platform, held
         # only thanks to the constant-orientation assumption, which fails there.
         _check_spatial("anchors", a)
         b = a - r
+        # Attachments may coincide (a point platform has r_i = 0); only the effective anchors
+        # a_i - r_i enter the model, and those must be distinct.
+        _check_distinct("anchors - attachments", b)
         _check_spatial("anchors - attachments", b)
         self._anchors = a
         self._attachments = r
