@@ -300,6 +300,7 @@ class LumpedPlant(Plant):
         self._outputs = np.zeros(3 * m + 3) if HAVE_NUMBA else [0.0] * (3 * m + 3)
         self._ea = ea
         self._m = m
+        self._anchor_rows = [tuple(float(v) for v in row) for row in mech.effective_anchors]
         self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
         hold = [reel.radius * (t + (t * t) / (2.0 * ea)) for t in tensions]
         self.initial_torques = [float(v) for v in hold]
@@ -417,7 +418,11 @@ class LumpedPlant(Plant):
 
     def cable_lengths(self) -> list[float]:
         """True geometric cable lengths |p + r_i - a_i| [m]."""
-        return [float(v) for v in self.spec.mechanism.cable_lengths(self.position)]
+        s = self._s
+        px, py, pz = s[0], s[1], s[2]
+        b = self._anchor_rows
+        sqrt = math.sqrt
+        return [sqrt((px - x) ** 2 + (py - y) ** 2 + (pz - z) ** 2) for x, y, z in b]
 
     def free_lengths(self) -> list[float]:
         """Unstretched span lengths L_i = L_i0 + radius theta_i [m]."""
