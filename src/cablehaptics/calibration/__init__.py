@@ -6,6 +6,7 @@ from .initial_estimate import InitialEstimate, initial_estimate, initial_positio
 from .problem import CalibrationProblem, minimum_poses
 from .result import CalibrationResult
 from .solver import calibrate
+from .study import run_calibration_study
 from .synthetic import SyntheticCalibrationData, synthesize
 from .uncertainty import cramer_rao_covariance
 
@@ -22,5 +23,6 @@ __all__ = [
     "jacobian_condition_number",
     "minimum_poses",
     "outlier_poses",
+    "run_calibration_study",
     "synthesize",
 ]
