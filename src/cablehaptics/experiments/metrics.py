@@ -184,7 +184,7 @@ def reference_apex_heights(drop_height: float, restitution: float, count: int) -
     return [h0 * restitution ** (2 * k) for k in range(1, int(count) + 1)]
 
 
-def apex_heights(heights: ArrayLike, *, min_height: float = 1e-3) -> list[float]:
+def apex_heights(heights: ArrayLike, *, min_height: float = 1e-3, return_indices: bool = False):
     """Apex heights of the flights after each bounce, from a sampled height signal.
 
     A flight is a maximal run of samples with positive height (above the contact surface); its
@@ -195,9 +195,10 @@ def apex_heights(heights: ArrayLike, *, min_height: float = 1e-3) -> list[float]
     Args:
         heights: Height of the object above the contact surface [m], shape (n,).
         min_height: Smallest apex counted [m].
+        return_indices: Return the sample indices of the apexes instead of their heights.
 
     Returns:
-        Apex heights [m], one per completed bounce, in order.
+        Apex heights [m] (or their indices), one per completed bounce, in order.
     """
     h = _vector("heights", heights, min_length=3)
     flying = h > 0.0
@@ -209,6 +210,7 @@ def apex_heights(heights: ArrayLike, *, min_height: float = 1e-3) -> list[float]
     if flying[-1]:
         ends.append(h.size)
     apexes: list[float] = []
+    indices: list[int] = []
     for i, (a, b) in enumerate(zip(starts, ends, strict=True)):
         if i == 0 and a == 0:
             continue  # the drop itself
@@ -219,7 +221,8 @@ def apex_heights(heights: ArrayLike, *, min_height: float = 1e-3) -> list[float]
         if seg[k] < min_height:
             break
         apexes.append(float(seg[k]))
-    return apexes
+        indices.append(int(a + k))
+    return indices if return_indices else apexes
 
 
 def force_direction_jumps(forces: ArrayLike, *, min_force: float = 1e-6) -> NDArray[np.float64]:

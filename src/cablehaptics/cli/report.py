@@ -1,0 +1,31 @@
+"""``cablehaptics report --out DIR [--quick] [--plant P] [--dask ADDRESS] [--rerun]``."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "report",
+        help="run every experiment (or reuse results in DIR) and write one HTML page",
+        description="Run every experiment into DIR/<name>/, reusing results already there, and "
+        "write the self-contained DIR/report.html.",
+    )
+    parser.add_argument("--out", required=True, help="report directory")
+    parser.add_argument("--quick", action="store_true", help="short runs and small grids")
+    parser.add_argument("--plant", choices=["lumped", "rigid"], default="lumped")
+    parser.add_argument("--dask", metavar="ADDRESS", default=None,
+                        help="run sweeps on this Dask scheduler (default: local processes)")
+    parser.add_argument("--rerun", action="store_true", help="ignore results already in DIR")
+    parser.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..experiments import build_report, make_executor
+
+    with make_executor(args.dask) as executor:
+        path = build_report(args.out, plant=args.plant, quick=args.quick, executor=executor,
+                            rerun=args.rerun, progress=print)
+    print(f"wrote {path}")
+    return 0

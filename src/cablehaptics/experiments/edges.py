@@ -1,0 +1,197 @@
+"""Fig. 6: sliding around a sharp edge with the nearest-face normal and the weighted normal.
+
+The scene is ``builtin_scene("corner")``: a box whose top edge runs along y at x = 0.43 m,
+z = 0.80 m. The platform starts just above the top face; the impedance hand (default arm
+impedance) presses 2 cm into the top face, slides in +x past the edge, then presses 2 cm into the
+side face (x = 0.43 m, outward normal +x) while going down: a path around the corner from left to
+right. It is run with the nearest-face normal (Fig. 6(a), ``edge_exponent=None``) and with the
+inverse-distance-weighted normal of eqs. (27)-(28) for several exponents p (Fig. 6(b)).
+
+Metrics, per case:
+
+- ``max_direction_jump_deg``: the largest change of direction of the contact force f_c between
+  two consecutive control steps [deg per step]; the nearest-face normal flips by up to 90 degrees
+  where the two faces are equally near.
+- ``sideways_push_n``: the sideways push felt at the edge, the largest component of f_c along
+  +x (the side face's outward normal, i.e. pushing the hand off the top face past the edge) while
+  the platform is still over the top face (x < 0.43 m, within 1 cm below its plane) [N]; and
+  ``sideways_impulse_ns``, its time integral there [N s].
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .metrics import force_direction_jumps
+from .rig import build_rig, check_plant, figure
+
+__all__ = ["EDGE_EXPONENTS", "run_edges"]
+
+#: The cases: None is the nearest-face normal, numbers are p of eq. (27).
+EDGE_EXPONENTS: tuple[float | None, ...] = (None, 1.0, 2.0, 4.0, 8.0)
+
+_EDGE_X = 0.43
+_TOP_Z = 0.80
+_Y = 0.88
+
+
+def _path(scale: float) -> list[tuple[float, tuple[float, float, float]]]:
+    """Hand target waypoints (t [s], position [m]) around the edge; ``scale`` stretches time."""
+    pts = [
+        (0.0, (0.30, _Y, 0.81)),
+        (0.3, (0.30, _Y, 0.78)),
+        (1.1, (0.45, _Y, 0.78)),
+        (1.6, (0.41, _Y, 0.66)),
+    ]
+    return [(t * scale, p) for t, p in pts]
+
+
+def _edge_case(task: dict[str, Any]) -> dict[str, Any]:
+    """One run around the edge (module level, for executors)."""
+    from ..environment import builtin_scene
+    from ..simulation import HandModel
+    from .recording import record_closed_loop
+
+    scene = builtin_scene("corner").with_edge_exponent(task["edge_exponent"])
+    path = _path(task["scale"])
+    hand = HandModel.following(path)
+    start = path[0][1]
+    rig = build_rig(scene, plant=task["plant"], hand=hand, start_position=start, seed=0)
+    duration = path[-1][0] + 0.2 * task["scale"]
+    rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
+    jumps = force_direction_jumps(rec.contact_force)
+    # On the top face's layer: over the top face (x < edge) and within 1 cm below its plane,
+    # where a faithful wall pushes straight up.
+    over_top = (rec.position[:, 0] < _EDGE_X) & (rec.position[:, 2] > _TOP_Z - 0.01)
+    push = np.where(over_top & rec.in_contact, rec.contact_force[:, 0], 0.0)
+    return {
+        "edge_exponent": task["edge_exponent"],
+        "max_direction_jump_deg": float(jumps.max()) if jumps.size else 0.0,
+        "sideways_push_n": float(max(0.0, push.max())),
+        "sideways_impulse_ns": float(np.sum(np.maximum(push, 0.0)) * rec.dt),
+        "max_penetration_m": float(rec.penetration.max()),
+        "path_xz": np.round(rec.position[::5][:, [0, 2]], 5).tolist(),
+        "force_xz": np.round(rec.contact_force[::5][:, [0, 2]], 4).tolist(),
+        "time": np.round(rec.time[::5], 4).tolist(),
+        "jumps": np.round(jumps[::5], 3).tolist(),
+    }
+
+
+def run_edges(
+    out_dir: str | Path, *, plant: str = "lumped", quick: bool = False, executor=None
+) -> dict[str, Any]:
+    """Slide around the edge for each normal; draw Fig. 6 and write ``metrics.json``.
+
+    Args:
+        out_dir: Directory for ``edges.png`` and ``metrics.json``.
+        plant: ``"lumped"`` or ``"rigid"``.
+        quick: Nearest-face and p = 2 only, at 0.6 times the duration.
+        executor: Executor for the cases (``None``: a local process pool).
+
+    Returns:
+        The metrics: ``cases`` (one dict per normal: ``edge_exponent`` (None = nearest face),
+        ``max_direction_jump_deg``, ``sideways_push_n``, ``sideways_impulse_ns``,
+        ``max_penetration_m``) and the report summary.
+    """
+    from .executor import ProcessExecutor
+
+    check_plant(plant)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    exponents = (None, 2.0) if quick else EDGE_EXPONENTS
+    scale = 0.6 if quick else 1.0
+    tasks = [{"plant": plant, "edge_exponent": p, "scale": scale} for p in exponents]
+    ex = executor if executor is not None else ProcessExecutor()
+    try:
+        results = ex.map(_edge_case, tasks)
+    finally:
+        if executor is None:
+            ex.close()
+
+    fig = figure(11.0, 4.5)
+    ax_path, ax_jump = fig.subplots(1, 2)
+    ax_path.add_patch(_box_patch())
+    for r in results:
+        xz = np.array(r["path_xz"])
+        ax_path.plot(xz[:, 0], xz[:, 1], lw=1.2, label=_label(r["edge_exponent"]))
+        ax_jump.plot(r["time"], r["jumps"], lw=1, label=_label(r["edge_exponent"]))
+    ax_path.set_xlim(0.28, 0.48)
+    ax_path.set_ylim(0.64, 0.83)
+    ax_path.set_aspect("equal")
+    ax_path.set_xlabel("x [m]")
+    ax_path.set_ylabel("z [m]")
+    ax_path.set_title("Fig. 6: paths around the edge (encoders)")
+    ax_path.legend(fontsize=7)
+    ax_jump.set_xlabel("time [s]")
+    ax_jump.set_ylabel("contact force direction change [deg / step]")
+    ax_jump.set_title("direction jumps of f_c")
+    ax_jump.legend(fontsize=7)
+    fig.savefig(out / "edges.png", dpi=110)
+
+    cases = [{k: v for k, v in r.items() if k not in ("path_xz", "force_xz", "time", "jumps")}
+             for r in results]
+    nearest = next(c for c in cases if c["edge_exponent"] is None)
+    weighted = [c for c in cases if c["edge_exponent"] is not None]
+    best = min(weighted, key=lambda c: c["max_direction_jump_deg"])
+    metrics: dict[str, Any] = {
+        "experiment": "edges",
+        "title": "Sharp edges (Fig. 6): nearest-face normal against the weighted normal",
+        "description": (
+            "The hand slides over the top face of a box, past its edge and down its side face. "
+            "With the nearest-face normal the contact force turns by up to 90 degrees at once "
+            "under the edge; the weighted normal of eqs. (27)-(28) turns it smoothly."
+        ),
+        "plant": plant,
+        "quick": quick,
+        "cases": cases,
+        "figures": ["edges.png"],
+        "elapsed_s": time.perf_counter() - started,
+        "parameters": {
+            "scene": _scene_dict(),
+            "hand_path": [[t, list(p)] for t, p in _path(scale)],
+            "hand": "impedance hand, default arm impedance",
+        },
+    }
+    metrics["summary"] = [
+        {"quantity": "largest force-direction jump, nearest-face normal",
+         "value": nearest["max_direction_jump_deg"], "unit": "deg/step",
+         "paper": "Fig. 6(a): f_c rotates instantaneously by 90 deg", "headline": True},
+        {"quantity": f"largest force-direction jump, weighted normal p = {best['edge_exponent']:g}",
+         "value": best["max_direction_jump_deg"], "unit": "deg/step",
+         "paper": "Fig. 6(b): smooth, matches what a user expects", "headline": True,
+         "met": best["max_direction_jump_deg"] < nearest["max_direction_jump_deg"]},
+    ] + [
+        {"quantity": f"sideways push at the edge, {_label(c['edge_exponent'])}",
+         "value": c["sideways_push_n"], "unit": "N",
+         "paper": "artificial push away from the vertical face" if c["edge_exponent"] is None
+         else ""}
+        for c in cases
+    ]
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return metrics
+
+
+def _label(p: float | None) -> str:
+    return "nearest-face normal" if p is None else f"weighted normal, p = {p:g}"
+
+
+def _scene_dict() -> dict[str, Any]:
+    from ..environment import builtin_scene
+
+    return builtin_scene("corner").to_dict()
+
+
+def _box_patch():
+    from matplotlib.patches import Rectangle
+
+    box = _scene_dict()["objects"][0]
+    cx, _, cz = box["center"]
+    sx, _, sz = box["size"]
+    return Rectangle((cx - sx / 2, cz - sz / 2), sx, sz, color="0.85", zorder=0)
+

@@ -1,0 +1,334 @@
+"""Z-width map (beyond the paper): which wall stiffness and damping render stably at 1 kHz.
+
+The sweep. For every wall stiffness K_c [N/m], wall damping c_w [N s/m] and virtual mass m_p
+[kg] of the grid, an automated hand (the impedance hand model, following a scripted target) rests
+on the handle at the home pose, then strikes a horizontal virtual wall (a penalty
+:class:`~cablehaptics.environment.Plane` 2 cm below) at about 0.25 m/s and keeps pressing on it,
+its target 3 cm inside the wall. Each run is independent, so the sweep goes through an
+:class:`~cablehaptics.experiments.executor.Executor`: a local process pool (every core) or a Dask
+cluster.
+
+The classification. A run is **unstable** if any of these holds:
+
+- it diverges: the simulation or the controller fails, the platform goes through the wall by more
+  than 5 cm, or it leaves the region around the wall;
+- the **passivity observer** finds the device generating energy: the energy that flowed into the
+  device over its port, E(t) = int_0^t f_h . v dt (true hand force f_h on the handle, true handle
+  velocity v; E = 0 at rest at the start), goes below -``energy_tolerance`` [J]. A passive
+  rendering of a wall can only give back energy it received, so E(t) >= 0;
+- a **limit cycle** is found: while pressing on the wall, the penetration keeps oscillating (the
+  part of it above 5 Hz has an RMS above ``oscillation_tolerance`` [m] in the last window, and has
+  not decayed below 70 % of the window before).
+
+The reference line. Colgate and Schenkel ("Passivity of a class of sampled-data systems:
+application to haptic interfaces", J. Robot. Syst. 14(1), 1997) showed that a virtual wall
+rendered by an *impedance* device sampled at period T is passive only if b > K T / 2 + |B|, where b
+is the device's physical damping; with the few N s/m of physical damping a device has, that limits
+a penalty wall at T = 1 ms to a few kN/m. The map draws K = 2 c_w / T, the same bound with the
+wall damping c_w in place of b, for reference: an admittance device renders c_w in its model,
+integrated exactly, so it is not bound by the device's physical damping.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import CableHapticsError
+from .metrics import limit_cycle_amplitude, port_energy
+from .rig import build_rig, check_plant, figure
+
+__all__ = ["StabilityRun", "classify_run", "run_stability", "stability_grid"]
+
+#: Wall offset below the start pose [m], hand target depth inside the wall [m].
+_WALL_GAP = 0.02
+_TARGET_DEPTH = 0.03
+_DIVERGED_DEPTH = 0.05
+
+
+@dataclass(frozen=True)
+class StabilityRun:
+    """One cell of the Z-width map.
+
+    Attributes:
+        stiffness: Wall stiffness K_c [N/m].
+        damping: Wall damping c_w [N s/m].
+        mass: Virtual mass m_p [kg].
+        stable: Whether the run passed every test.
+        reason: ``"stable"``, ``"diverged"``, ``"active"`` (passivity observer) or
+            ``"limit cycle"``.
+        min_energy: Least port energy E(t) [J] (0 if the device never gave energy back).
+        oscillation_rms: RMS of the penetration above 5 Hz in the last window [m].
+        oscillation_previous_rms: The same in the window before [m].
+        max_penetration: Deepest penetration [m].
+        final_penetration: Mean penetration over the last window [m].
+    """
+
+    stiffness: float
+    damping: float
+    mass: float
+    stable: bool
+    reason: str
+    min_energy: float
+    oscillation_rms: float
+    oscillation_previous_rms: float
+    max_penetration: float
+    final_penetration: float
+
+
+def stability_grid(quick: bool) -> dict[str, list[float]]:
+    """The default sweep: K_c [N/m], c_w [N s/m] and m_p [kg] values."""
+    if quick:
+        return {"stiffness": [1.0e4, 2.0e5], "damping": [0.0, 100.0], "mass": [0.5]}
+    return {
+        "stiffness": [5.0e3, 1.0e4, 2.0e4, 5.0e4, 1.0e5, 2.0e5, 5.0e5],
+        "damping": [0.0, 20.0, 50.0, 100.0, 200.0],
+        "mass": [0.5, 2.0],
+    }
+
+
+def classify_run(
+    timepts: np.ndarray,
+    penetration: np.ndarray,
+    hand_force: np.ndarray,
+    velocity: np.ndarray,
+    dt: float,
+    *,
+    window: float,
+    energy_tolerance: float,
+    oscillation_tolerance: float,
+) -> dict[str, Any]:
+    """Classify one recorded wall strike (see the module docstring for the tests).
+
+    Args:
+        timepts: Sample times [s], shape (n,).
+        penetration: Penetration into the wall (>= 0) [m], shape (n,).
+        hand_force: True force of the hand on the handle, base frame [N], shape (n, 3).
+        velocity: True handle velocity, base frame [m/s], shape (n, 3).
+        dt: Sample period [s].
+        window: Length of the limit-cycle comparison windows at the end [s].
+        energy_tolerance: Largest negative port energy still counted passive [J].
+        oscillation_tolerance: Largest sustained oscillation RMS counted stable [m].
+
+    Returns:
+        ``stable``, ``reason``, ``min_energy``, ``oscillation_rms``, ``oscillation_previous_rms``,
+        ``max_penetration`` and ``final_penetration``.
+    """
+    energy = port_energy(timepts, hand_force, velocity)
+    last, previous = limit_cycle_amplitude(penetration, dt, window=window)
+    k = max(1, round(window / dt))
+    result = {
+        "min_energy": float(min(0.0, energy.min())),
+        "oscillation_rms": last,
+        "oscillation_previous_rms": previous,
+        "max_penetration": float(penetration.max()),
+        "final_penetration": float(penetration[-k:].mean()),
+    }
+    if result["max_penetration"] > _DIVERGED_DEPTH:
+        reason = "diverged"
+    elif result["min_energy"] < -energy_tolerance:
+        reason = "active"
+    elif last > oscillation_tolerance and last >= 0.7 * previous:
+        reason = "limit cycle"
+    else:
+        reason = "stable"
+    result["stable"] = reason == "stable"
+    result["reason"] = reason
+    return result
+
+
+def _strike(task: dict[str, Any]) -> dict[str, Any]:
+    """One wall strike; a module-level function so that executors can ship it to workers."""
+    from ..environment import Plane, Scene
+    from ..simulation import HandModel
+
+    plant, k, cw, m = task["plant"], task["stiffness"], task["damping"], task["mass"]
+    duration, window = task["duration"], task["window"]
+    from ..device.spec import paper_device
+
+    start = paper_device().home_position()
+    wall_z = float(start[2]) - _WALL_GAP
+    wall = Plane((0.0, 0.0, wall_z), (0.0, 0.0, 1.0), stiffness=k, damping=cw, name="wall")
+    scene = Scene([wall], mass=m, damping=task["model_damping"], name="wall")
+    depth = _WALL_GAP + _TARGET_DEPTH
+    hand = HandModel.following(
+        [(0.0, (0.0, 0.0, 0.0)), (0.1, (0.0, 0.0, 0.0)), (0.4, (0.0, 0.0, -depth))],
+        relative=True,
+    )
+    base = {"stiffness": k, "damping": cw, "mass": m}
+    diverged = {
+        **base, "stable": False, "reason": "diverged", "min_energy": math.nan,
+        "oscillation_rms": math.nan, "oscillation_previous_rms": math.nan,
+        "max_penetration": math.nan, "final_penetration": math.nan,
+    }
+    try:
+        rig = build_rig(scene, plant=plant, hand=hand, start_position=start, seed=task["seed"])
+        from .recording import record_closed_loop
+
+        def stop(t: float, out) -> bool:
+            z = out.position[2]
+            return out.penetration > 2 * _DIVERGED_DEPTH or abs(z - wall_z) > 0.3
+
+        rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt, stop=stop)
+    except (CableHapticsError, FloatingPointError, OverflowError, ValueError):
+        return diverged
+    if len(rec) < round(duration / rec.dt) or not np.all(np.isfinite(rec.true_position)):
+        return diverged
+    pen = np.maximum(0.0, wall_z - rec.true_position[:, 2])
+    verdict = classify_run(
+        rec.time, pen, rec.hand_force, rec.true_velocity, rec.dt, window=window,
+        energy_tolerance=task["energy_tolerance"],
+        oscillation_tolerance=task["oscillation_tolerance"],
+    )
+    return asdict(StabilityRun(**base, **verdict))
+
+
+def run_stability(
+    out_dir: str | Path,
+    *,
+    plant: str = "lumped",
+    quick: bool = False,
+    executor=None,
+    grid: dict[str, list[float]] | None = None,
+    energy_tolerance: float = 0.01,
+    oscillation_tolerance: float = 2.0e-5,
+    model_damping: float = 4.0,
+) -> dict[str, Any]:
+    """Sweep the Z-width map, classify every run, draw the map; write ``metrics.json``.
+
+    Args:
+        out_dir: Directory for ``zwidth.png`` and ``metrics.json``.
+        plant: ``"lumped"`` or ``"rigid"``.
+        quick: A 2 x 2 grid of 0.6 s runs instead of 7 x 5 x 2 runs of 0.9 s.
+        executor: An :class:`~cablehaptics.experiments.executor.Executor` (``None``: a local
+            process pool on every core).
+        grid: ``{"stiffness": [...], "damping": [...], "mass": [...]}`` to override the sweep.
+        energy_tolerance: Passivity observer tolerance [J].
+        oscillation_tolerance: Limit-cycle RMS threshold [m] (about 2.6 encoder counts).
+        model_damping: Free-space damping c of the admittance model [N s/m].
+
+    Returns:
+        The metrics: ``runs`` (every cell), ``max_stable_stiffness`` per mass and damping
+        (``{mass: {damping: K}}``, the largest K_c stable together with every smaller one on the
+        grid, 0 if none), ``max_stable_stiffness_overall`` [N/m], and the report summary.
+    """
+    from .executor import ProcessExecutor
+
+    check_plant(plant)
+    g = stability_grid(quick) if grid is None else grid
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    duration, window = (0.6, 0.1) if quick else (0.9, 0.15)
+    tasks = [
+        {
+            "plant": plant, "stiffness": float(k), "damping": float(c), "mass": float(m),
+            "duration": duration, "window": window, "seed": 0, "model_damping": model_damping,
+            "energy_tolerance": energy_tolerance, "oscillation_tolerance": oscillation_tolerance,
+        }
+        for m in g["mass"] for c in g["damping"] for k in g["stiffness"]
+    ]
+    ex = executor if executor is not None else ProcessExecutor()
+    try:
+        runs = ex.map(_strike, tasks)
+    finally:
+        if executor is None:
+            ex.close()
+    table: dict[str, dict[str, float]] = {}
+    for m in g["mass"]:
+        row: dict[str, float] = {}
+        for c in g["damping"]:
+            cells = sorted(
+                (r for r in runs if r["mass"] == m and r["damping"] == c),
+                key=lambda r: r["stiffness"],
+            )
+            best = 0.0
+            for r in cells:
+                if not r["stable"]:
+                    break
+                best = r["stiffness"]
+            row[f"{c:g}"] = best
+        table[f"{m:g}"] = row
+    overall = max((v for row in table.values() for v in row.values()), default=0.0)
+    dt = 1e-3
+    _draw_map(out / "zwidth.png", runs, g, dt, plant)
+    metrics: dict[str, Any] = {
+        "experiment": "stability",
+        "title": "Z-width map (beyond the paper): stable wall stiffness and damping at 1 kHz",
+        "description": (
+            "An automated hand strikes a virtual wall and presses on it, for every wall "
+            "stiffness K_c, wall damping c_w and virtual mass m_p of the grid. A run is stable if "
+            "it does not diverge, the passivity observer (energy into the device over its port) "
+            "never goes negative beyond the tolerance, and no limit cycle persists."
+        ),
+        "plant": plant,
+        "quick": quick,
+        "control_rate_hz": 1.0 / dt,
+        "grid": g,
+        "runs": runs,
+        "max_stable_stiffness": table,
+        "max_stable_stiffness_overall": overall,
+        "executor": getattr(ex, "name", type(ex).__name__),
+        "figures": ["zwidth.png"],
+        "elapsed_s": time.perf_counter() - started,
+        "parameters": {
+            "wall": f"horizontal plane {_WALL_GAP} m below the home pose, normal +z",
+            "hand": f"impedance hand (defaults), target {_WALL_GAP + _TARGET_DEPTH} m down "
+                    "from t = 0.1 s to 0.4 s, then held",
+            "duration_s": duration,
+            "limit_cycle_window_s": window,
+            "energy_tolerance_j": energy_tolerance,
+            "oscillation_tolerance_m": oscillation_tolerance,
+            "model_damping": model_damping,
+        },
+        "notes": [
+            "Colgate-Schenkel line: K = 2 c_w / T with T = 1 ms, the passivity bound b > K T / 2 "
+            "of a sampled impedance wall with c_w in place of the physical damping b.",
+        ],
+    }
+    metrics["summary"] = [
+        {"quantity": "largest stable wall stiffness at 1 kHz", "value": overall, "unit": "N/m",
+         "paper": "target >= 50 kN/m (best admittance devices); impedance penalty wall at 1 kHz: "
+                  "a few kN/m", "met": overall >= 5.0e4, "headline": True},
+    ] + [
+        {"quantity": f"largest stable K_c, m_p = {m} kg, c_w = {c} N s/m", "value": v,
+         "unit": "N/m", "paper": ""}
+        for m, row in table.items() for c, v in row.items()
+    ]
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return metrics
+
+
+def _draw_map(path: Path, runs: list[dict[str, Any]], g: dict[str, list[float]], dt: float,
+              plant: str) -> None:
+    masses = list(g["mass"])
+    fig = figure(5.0 * len(masses), 4.2)
+    axes = fig.subplots(1, len(masses), squeeze=False)[0]
+    markers = {"stable": ("o", "tab:green"), "limit cycle": ("s", "tab:orange"),
+               "active": ("^", "tab:red"), "diverged": ("x", "k")}
+    c_values = np.array(sorted(g["damping"]), dtype=float)
+    c_line = np.linspace(0.0, max(c_values.max(), 1.0), 50)
+    for ax, m in zip(axes, masses, strict=True):
+        for reason, (marker, color) in markers.items():
+            pts = [(r["damping"], r["stiffness"]) for r in runs
+                   if r["mass"] == m and r["reason"] == reason]
+            if pts:
+                cs, ks = zip(*pts, strict=True)
+                ax.scatter(cs, ks, marker=marker, color=color, label=reason, s=40)
+        ax.plot(c_line, np.maximum(2.0 * c_line / dt, 1.0), "--", color="0.4",
+                label="Colgate-Schenkel K = 2 c_w / T")
+        ax.axhline(5.0e4, color="tab:blue", lw=0.8, ls=":", label="50 kN/m target")
+        ax.set_yscale("log")
+        ks = [r["stiffness"] for r in runs]
+        ax.set_ylim(min(ks) / 2, max(ks) * 2)
+        ax.set_xlabel("wall damping c_w [N s/m]")
+        ax.set_ylabel("wall stiffness K_c [N/m]")
+        ax.set_title(f"m_p = {m:g} kg ({plant}, 1 kHz)")
+        ax.legend(fontsize=7, loc="lower right")
+    fig.savefig(path, dpi=110)
