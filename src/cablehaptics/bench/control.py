@@ -1,0 +1,215 @@
+"""Control-step benchmark: one :meth:`AdmittanceController.step` on the paper device.
+
+Keys (targets in :mod:`cablehaptics.bench.runner`):
+
+- ``control_step_us_median``, ``control_step_us_p99``: median and 99th percentile [us] of one
+  whole control step (warm-started forward kinematics, a 5-object scene, the exact admittance
+  step, J, the velocity law, the saturation, the :class:`ControlOutput`), each step timed on its own
+  with ``time.perf_counter_ns`` (the timer's own ~0.1 us included).
+- ``control_step_us_median_baseline``, ``control_step_us_p99_baseline``: the same step written
+  with small numpy calls (numpy Gauss-Newton, numpy shape distances, ``np.outer`` for the rank-1
+  damping, ``J @ v``, ``np.clip``), the obvious way to write it.
+- ``control_fk_iterations_mean``, ``control_contact_fraction``: Gauss-Newton iterations per step
+  and the share of steps in contact, to show the path is realistic.
+- ``control_baseline_max_torque_difference``: the largest difference [N m] between the two
+  implementations' torques along the path (they compute the same thing).
+
+The path: the handle circles at 0.25 m/s through the Fig. 7 box and sphere plus a floor, a side
+wall and a second ball (5 objects), so that about a fifth of the steps are in contact; encoder
+lengths are quantised to the paper device's 7.7 um counts and the sensor force carries its noise.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ..control import AdmittanceController
+from ..device import DeviceSpec, paper_device
+from ..environment import Plane, Scene, Sphere, builtin_scene
+
+__all__ = ["benchmark_scene", "run"]
+
+
+def benchmark_scene() -> Scene:
+    """The Fig. 7 scene plus a floor, a wall and a second ball: five objects."""
+    base = builtin_scene("box_sphere")
+    extra = [
+        Plane((0.43, 0.88, 0.62), (0.0, 0.0, 1.0), stiffness=2e4, damping=100.0, name="floor"),
+        Plane((0.25, 0.88, 0.9), (1.0, 0.0, 0.0), stiffness=2e4, damping=100.0, name="wall"),
+        Sphere((0.60, 0.95, 1.08), 0.06, stiffness=2e4, damping=100.0, name="ball"),
+    ]
+    return base.with_objects([*base.objects, *extra])
+
+
+def _path(spec: DeviceSpec, n: int, dt: float, seed: int = 0):
+    """Encoder lengths, cable velocities and sensor forces along a circle through the scene."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * dt
+    center = np.array([0.43, 0.90, 0.85])
+    radius, speed = 0.2, 0.25
+    w = speed / radius
+    pos = center + np.stack(
+        [radius * np.cos(w * t), radius * np.sin(w * t), 0.25 * radius * np.sin(2 * w * t)], 1
+    )
+    vel = np.stack(
+        [-speed * np.sin(w * t), speed * np.cos(w * t), 0.5 * speed * np.cos(2 * w * t)], 1
+    )
+    mech = spec.mechanism
+    count = spec.reel.length_per_count
+    lengths = np.round(mech.cable_lengths(pos) / count) * count
+    rho_dot = np.einsum("nij,nj->ni", mech.jacobian(pos), vel)
+    force = 3.0 * np.stack([np.cos(w * t), np.sin(w * t), -np.ones(n)], 1)
+    force += rng.normal(scale=spec.sensor.noise_std, size=force.shape)
+    return (
+        pos,
+        lengths.tolist(),
+        rho_dot.tolist(),
+        [tuple(f) for f in force.tolist()],
+    )
+
+
+class _NumpyStep:
+    """The control step written with small numpy calls: the baseline."""
+
+    def __init__(self, spec: DeviceSpec, scene: Scene, dt: float, gain: float) -> None:
+        self.b = np.array(spec.mechanism.effective_anchors)
+        self.dt = dt
+        self.gain = gain
+        self.lo = spec.min_torque
+        self.hi = spec.actuator.max_torque
+        self.m = scene.mass
+        self.c = scene.damping
+        self.gravity = np.array(scene.gravity_force)
+        self.objects = []
+        for o in scene.objects:
+            if isinstance(o, Plane):
+                self.objects.append(("plane", np.array(o.unit_normal), o.offset, o))
+            elif isinstance(o, Sphere):
+                self.objects.append(("sphere", np.array(o.center), o.radius, o))
+            else:
+                self.objects.append(("box", np.array(o.center), np.array(o.size) / 2, o))
+        self.p = self.p_prev = None
+        self.v = np.zeros(3)
+
+    def reset(self, position) -> None:
+        self.p = np.array(position, dtype=float)
+        self.p_prev = self.p.copy()
+        self.v = np.zeros(3)
+
+    def _contact(self, p):
+        force = np.zeros(3)
+        damping = np.zeros((3, 3))
+        terms = 0
+        for kind, a, b, obj in self.objects:
+            if kind == "plane":
+                g = a @ p - b
+                n = a
+            elif kind == "sphere":
+                d = p - a
+                r = np.linalg.norm(d)
+                g = r - b
+                n = d / r
+            else:
+                d = p - a
+                q = np.abs(d) - b
+                g = np.linalg.norm(np.maximum(q, 0.0)) + min(q.max(), 0.0)
+                if g >= 0.0:
+                    continue
+                k = obj.edge_exponent
+                faces = np.concatenate([d - b, -d - b])
+                if k is None:
+                    i = int(np.argmax(q))
+                    n = np.zeros(3)
+                    n[i] = np.sign(d[i]) or 1.0
+                else:
+                    w = np.abs(faces) ** -k
+                    n = w[:3] - w[3:]
+                    n = n / np.linalg.norm(n)
+            if g < 0.0:
+                force += -obj.stiffness * g * n
+                damping += obj.damping * np.outer(n, n)
+                terms += 1
+        return force, damping, terms
+
+    def step(self, lengths, rho_dot, sensor_force):
+        rho_meas = np.asarray(lengths)
+        p = 2.0 * self.p - self.p_prev
+        for _ in range(20):
+            d = p - self.b
+            rho = np.linalg.norm(d, axis=1)
+            jac = d / rho[:, None]
+            s = -np.linalg.solve(jac.T @ jac, jac.T @ (rho - rho_meas))
+            p = p + s
+            if s @ s < 1e-8:
+                break
+        force_c, damping, _terms = self._contact(p)
+        f = np.asarray(sensor_force) + self.gravity + force_c
+        cmat = self.c * np.eye(3) + damping
+        lam, vec = np.linalg.eigh(cmat)
+        a = lam / self.m
+        phi = np.where(a > 0, -np.expm1(-a * self.dt) / np.where(a > 0, a, 1.0), self.dt)
+        self.v = self.v + vec @ (phi * (vec.T @ (f - cmat @ self.v))) / self.m
+        d = p - self.b
+        jac = d / np.linalg.norm(d, axis=1)[:, None]
+        desired = jac @ self.v
+        tau = self.gain * (np.asarray(rho_dot) - desired)
+        self.p_prev, self.p = self.p, p
+        return np.clip(tau, self.lo, self.hi)
+
+
+def _percentiles(times_ns: list[int]) -> tuple[float, float]:
+    times = sorted(times_ns)
+    return times[len(times) // 2] / 1e3, times[min(len(times) - 1, int(0.99 * len(times)))] / 1e3
+
+
+def run(quick: bool) -> dict[str, Any]:
+    """Time the control step and its numpy baseline; returns the keys of the module docstring."""
+    spec = paper_device()
+    scene = benchmark_scene()
+    dt = 1e-3
+    n = 3000 if quick else 20000
+    pos, lengths, rho_dot, forces = _path(spec, n, dt)
+    ctrl = AdmittanceController(spec, scene, dt=dt)
+    clock = time.perf_counter_ns
+    step = ctrl.step
+    # Warm-up pass (caches, branch history), then the timed pass.
+    for repeat in range(2):
+        ctrl.reset(pos[0])
+        times = [0] * n
+        outputs = []
+        for k in range(n):
+            t0 = clock()
+            out = step(lengths[k], rho_dot[k], forces[k])
+            times[k] = clock() - t0
+            if repeat:
+                outputs.append(out)
+    median, p99 = _percentiles(times)
+    baseline = _NumpyStep(spec, scene, dt, ctrl.velocity_gain)
+    n_base = n // 3
+    baseline.reset(pos[0])
+    base_times = [0] * n_base
+    diff = 0.0
+    for k in range(n_base):
+        t0 = clock()
+        tau = baseline.step(lengths[k], rho_dot[k], forces[k])
+        base_times[k] = clock() - t0
+        diff = max(diff, float(np.abs(tau - outputs[k].torques).max()))
+    base_median, base_p99 = _percentiles(base_times)
+    return {
+        "control_step_us_median": median,
+        "control_step_us_p99": p99,
+        "control_step_us_median_baseline": base_median,
+        "control_step_us_p99_baseline": base_p99,
+        "control_fk_iterations_mean": sum(o.fk_iterations for o in outputs) / n,
+        "control_contact_fraction": sum(o.in_contact for o in outputs) / n,
+        "control_baseline_max_torque_difference": diff,
+        "control_steps_timed": n,
+    }
+
+
+if __name__ == "__main__":  # pragma: no cover
+    for key, value in run(quick=False).items():
+        print(f"{key}: {value}")
