@@ -70,11 +70,11 @@ def test_a_noiseless_sensor_is_not_stale_when_the_check_is_off(spec):
 
 def test_encoder_jump_ramps_to_zero_and_stops(spec, tmp_path):
     dev = FakeDevice(spec)
-    dev.inject("encoder_jump", 0.1, cable=3, size=0.01)
+    dev.inject("encoder_jump", 0.1, cable=2, size=0.01)
     sup = SafetySupervisor(spec, ramp_time=0.05)
     res, torques = _run(spec, dev, sup, duration=1.0, log=tmp_path / "log")
     ev = _first(res, "encoder_jump")
-    assert ev["action"] == "stop" and ev["detail"]["cable"] == 3
+    assert ev["action"] == "stop" and ev["detail"]["cable"] == 2
     assert ev["detail"]["change"] == pytest.approx(0.01, abs=1e-4)
     assert res.stopped_by == "encoder_jump" and res.n_steps == 100 + 50
     ramp = torques[100:, 0]
@@ -119,9 +119,9 @@ def test_slack_cable_is_detected_from_the_fk_residual_and_stops(spec):
     res, torques = _run(spec, dev, sup, duration=1.0)
     ev = _first(res, "cable_slack")
     assert ev["action"] == "stop" and res.stopped_by == "cable_slack"
-    # Detected within 40 ms of the cut (the reel winds in ~2.4 cm in that time).
-    assert 100 < ev["step"] < 140
-    assert ev["detail"]["fk_residual"] > 2e-3
+    # Detected within 50 ms of the cut (the reel winds in ~3.7 cm in that time).
+    assert 100 < ev["step"] < 150
+    assert ev["detail"]["fk_residual"] > sup.slack_residual == pytest.approx(4.82e-3)
     assert np.all(torques[-1] == 0.0)
 
 
@@ -129,7 +129,7 @@ def test_runaway_reel_is_slack(spec):
     sup = SafetySupervisor(spec, max_cable_speed=3.0)
     lengths = [1.0, 1.0, 1.0, 1.0]
     assert sup.check_inputs(0.0, lengths, [0.0, -3.5, 0.0, 0.0], (0.0, 0.0, 0.0))
-    assert sup.events[0]["name"] == "cable_slack" and sup.events[0]["detail"]["cable"] == 2
+    assert sup.events[0]["name"] == "cable_slack" and sup.events[0]["detail"]["cable"] == 1
     assert sup.mode_name == "stop"
 
 

@@ -41,6 +41,7 @@ __all__ = [
     "resolve_scene",
     "run_demo",
     "run_session",
+    "scene_of_log",
 ]
 
 Point = tuple[float, float, float]
@@ -424,6 +425,14 @@ def format_summary(summary: dict[str, Any]) -> str:
         lines.append(f"stopped by: {summary['stopped_by']}")
     lines.append(f"supervisor: {summary.get('supervisor_mode', 'normal')}")
     return "\n".join(lines)
+
+
+def scene_of_log(log: Any) -> Scene | None:
+    """The scene a run was made in, from its log header (``None`` if it did not record one)."""
+    data = (getattr(log, "metadata", None) or {}).get("scene")
+    if not isinstance(data, dict):
+        return None
+    return Scene.from_dict(data, source="log header")
 
 
 def _point(p: ArrayLike) -> Point:

@@ -6,6 +6,7 @@ simulated device from hardware, and it depends on nothing else but the controlle
 
 from .log import LOG_FORMAT, LOG_VERSION, LogWriter, RunLog, export_csv, load_log
 from .loop import RunResult, TimingStats, log_columns, run_loop
+from .progress import ProgressBar
 from .safety import FAULTS, MODE_NAMES, Fault, SafetySupervisor
 
 __all__ = [
@@ -15,6 +16,7 @@ __all__ = [
     "MODE_NAMES",
     "Fault",
     "LogWriter",
+    "ProgressBar",
     "RunLog",
     "RunResult",
     "SafetySupervisor",

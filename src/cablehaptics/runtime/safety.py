@@ -127,7 +127,14 @@ class SafetySupervisor:
             disables the check (for a noiseless simulated sensor).
         max_cable_speed: Fastest plausible cable speed [m/s] (a hand rarely exceeds 2 m/s).
         jump_margin: Extra length change allowed per step [m]; default 10 encoder counts.
-        slack_residual: FK RMS residual above which a cable counts as slack [m].
+
+    Cables in event details are numbered from 0, like ``Device.read_cable_lengths()``.
+        slack_residual: FK RMS residual above which a cable counts as slack [m]. ``None``: 1 mm
+            plus half the stretch of the longest start cable at the maximum tension
+            (``0.5 * max_stretch * max(initial_lengths)``, 4.8 mm on the paper device), because
+            elastic stretch under load alone gives the rigid-cable FK a residual of up to a few
+            mm (1.9 mm measured at 60 N in the demo); a detached cable, winding in at about
+            33 m/s^2 under tau_min, exceeds it within about 35 ms.
         slack_steps: Consecutive steps of excess residual that make a slack cable.
         saturation_timeout: Time a torque may stay saturated before ramping down [s].
         overrun_limit: Consecutive overruns that stop the loop.
@@ -154,7 +161,7 @@ class SafetySupervisor:
         stale_steps: int | None = 50,
         max_cable_speed: float = 3.0,
         jump_margin: float | None = None,
-        slack_residual: float = 2e-3,
+        slack_residual: float | None = None,
         slack_steps: int = 3,
         saturation_timeout: float = 0.5,
         overrun_limit: int = 10,
@@ -173,6 +180,13 @@ class SafetySupervisor:
         if jump_margin is None:
             jump_margin = 10.0 * spec.reel.length_per_count
         _check_non_negative("jump_margin", jump_margin)
+        if slack_residual is None:
+            longest = (
+                float(np.max(spec.initial_lengths)) if spec.initial_lengths is not None
+                else float(np.max(np.linalg.norm(spec.mechanism.effective_anchors
+                                                 - spec.mechanism.center, axis=1)))
+            )
+            slack_residual = 1e-3 + 0.5 * spec.cable.max_stretch * longest
         _check_positive("slack_residual", slack_residual)
         _check_count("slack_steps", slack_steps)
         _check_positive("saturation_timeout", saturation_timeout)
@@ -289,7 +303,7 @@ class SafetySupervisor:
                 d = lengths[i] - last[i]
                 if not -jump < d < jump:
                     self._onset(
-                        "encoder_jump", {"cable": i + 1, "change": d, "threshold": jump}
+                        "encoder_jump", {"cable": i, "change": d, "threshold": jump}
                     )
                     break
         self._last_lengths = lengths
@@ -298,7 +312,7 @@ class SafetySupervisor:
             if velocities[i] < vmin:
                 self._onset(
                     "cable_slack",
-                    {"cable": i + 1, "velocity": velocities[i], "reason": "reel runs away"},
+                    {"cable": i, "velocity": velocities[i], "reason": "reel runs away"},
                 )
                 break
         return ok
