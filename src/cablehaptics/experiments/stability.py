@@ -14,8 +14,10 @@ The classification. A run is **unstable** if any of these holds:
   than 5 cm, or it leaves the region around the wall;
 - the **passivity observer** finds the device generating energy: the energy that flowed into the
   device over its port, E(t) = int_0^t f_h . v dt (true hand force f_h on the handle, true handle
-  velocity v; E = 0 at rest at the start), goes below -``energy_tolerance`` [J]. A passive
-  rendering of a wall can only give back energy it received, so E(t) >= 0;
+  velocity v; E = 0 at rest at the start), counted from the first contact t_c,
+  E_w(t) = E(t) - E(t_c), goes below -(``energy_tolerance`` + m_p |x_dot(t_c)|^2 / 2) [J]. A
+  passive wall can only give back the energy it received, plus the virtual kinetic energy the
+  model held when it touched. (The free-space part before t_c is reported, not judged.);
 - a **limit cycle** is found: while pressing on the wall, the penetration keeps oscillating (the
   part of it above 5 Hz has an RMS above ``oscillation_tolerance`` [m] in the last window, and has
   not decayed below 70 % of the window before).
@@ -63,7 +65,10 @@ class StabilityRun:
         stable: Whether the run passed every test.
         reason: ``"stable"``, ``"diverged"``, ``"active"`` (passivity observer) or
             ``"limit cycle"``.
-        min_energy: Least port energy E(t) [J] (0 if the device never gave energy back).
+        min_energy: Least wall energy E_w(t) = E(t) - E(t_c) after the first contact t_c [J] (0
+            if the device never gave energy back).
+        min_energy_free: Least port energy E(t) before the contact [J] (free-space rendering).
+        energy_allowance: Virtual kinetic energy held at contact, which may come back [J].
         oscillation_rms: RMS of the penetration above 5 Hz in the last window [m].
         oscillation_previous_rms: The same in the window before [m].
         max_penetration: Deepest penetration [m].
@@ -76,6 +81,8 @@ class StabilityRun:
     stable: bool
     reason: str
     min_energy: float
+    min_energy_free: float
+    energy_allowance: float
     oscillation_rms: float
     oscillation_previous_rms: float
     max_penetration: float
@@ -103,6 +110,8 @@ def classify_run(
     window: float,
     energy_tolerance: float,
     oscillation_tolerance: float,
+    contact_index: int = 0,
+    allowance: float = 0.0,
 ) -> dict[str, Any]:
     """Classify one recorded wall strike (see the module docstring for the tests).
 
@@ -115,16 +124,23 @@ def classify_run(
         window: Length of the limit-cycle comparison windows at the end [s].
         energy_tolerance: Largest negative port energy still counted passive [J].
         oscillation_tolerance: Largest sustained oscillation RMS counted stable [m].
+        contact_index: First sample in contact with the wall; the passivity observer of the
+            wall counts the energy from there, E_w(t) = E(t) - E(t_c).
+        allowance: Energy the device may give back after contact without being active [J]: the
+            virtual kinetic energy m_p |x_dot|^2 / 2 it held when the contact began.
 
     Returns:
         ``stable``, ``reason``, ``min_energy``, ``oscillation_rms``, ``oscillation_previous_rms``,
         ``max_penetration`` and ``final_penetration``.
     """
     energy = port_energy(timepts, hand_force, velocity)
+    wall_energy = energy[contact_index:] - energy[contact_index]
     last, previous = limit_cycle_amplitude(penetration, dt, window=window)
     k = max(1, round(window / dt))
     result = {
-        "min_energy": float(min(0.0, energy.min())),
+        "min_energy": float(min(0.0, wall_energy.min())),
+        "min_energy_free": float(min(0.0, energy[: contact_index + 1].min())),
+        "energy_allowance": float(allowance),
         "oscillation_rms": last,
         "oscillation_previous_rms": previous,
         "max_penetration": float(penetration.max()),
@@ -132,7 +148,7 @@ def classify_run(
     }
     if result["max_penetration"] > _DIVERGED_DEPTH:
         reason = "diverged"
-    elif result["min_energy"] < -energy_tolerance:
+    elif result["min_energy"] < -(energy_tolerance + allowance):
         reason = "active"
     elif last > oscillation_tolerance and last >= 0.7 * previous:
         reason = "limit cycle"
@@ -164,6 +180,7 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
     base = {"stiffness": k, "damping": cw, "mass": m}
     diverged = {
         **base, "stable": False, "reason": "diverged", "min_energy": math.nan,
+        "min_energy_free": math.nan, "energy_allowance": math.nan,
         "oscillation_rms": math.nan, "oscillation_previous_rms": math.nan,
         "max_penetration": math.nan, "final_penetration": math.nan,
     }
@@ -181,10 +198,14 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
     if len(rec) < round(duration / rec.dt) or not np.all(np.isfinite(rec.true_position)):
         return diverged
     pen = np.maximum(0.0, wall_z - rec.true_position[:, 2])
+    touching = np.nonzero(rec.in_contact)[0]
+    contact = int(touching[0]) if touching.size else len(rec) - 1
+    v_c = rec.model_velocity[contact]
     verdict = classify_run(
         rec.time, pen, rec.hand_force, rec.true_velocity, rec.dt, window=window,
         energy_tolerance=task["energy_tolerance"],
         oscillation_tolerance=task["oscillation_tolerance"],
+        contact_index=contact, allowance=0.5 * m * float(v_c @ v_c),
     )
     return asdict(StabilityRun(**base, **verdict))
 
@@ -205,7 +226,7 @@ def run_stability(
     Args:
         out_dir: Directory for ``zwidth.png`` and ``metrics.json``.
         plant: ``"lumped"`` or ``"rigid"``.
-        quick: A 2 x 2 grid of 0.6 s runs instead of 7 x 5 x 2 runs of 0.9 s.
+        quick: A 2 x 2 grid of 0.8 s runs instead of 7 x 5 x 2 runs of 1.5 s.
         executor: An :class:`~cablehaptics.experiments.executor.Executor` (``None``: a local
             process pool on every core).
         grid: ``{"stiffness": [...], "damping": [...], "mass": [...]}`` to override the sweep.
@@ -225,7 +246,7 @@ def run_stability(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    duration, window = (0.6, 0.1) if quick else (0.9, 0.15)
+    duration, window = (0.8, 0.15) if quick else (1.5, 0.25)
     tasks = [
         {
             "plant": plant, "stiffness": float(k), "damping": float(c), "mass": float(m),
