@@ -327,28 +327,26 @@ class AdmittanceController:
         kp = self._kp
         lo = self._tau_min
         hi = self._tau_max
-        if self._reel_ff or self._platform_ff:
-            ff = self._feedforward_torques(x, y, z, vx, vy, vz, vx0, vy0, vz0)
-        else:
-            ff = self._zeros
         desired = []
         raw = []
         sat = []
         ee = 0.0
-        i = 0
-        for bx, by, bz in self._b_rows:
+        rows = zip(self._b_rows, lengths, cable_velocities, strict=True)
+        for (bx, by, bz), length, rho_dot in rows:
             dx = x - bx
             dy = y - by
             dz = z - bz
             rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-            e = rho - lengths[i]
+            e = rho - length
             ee += e * e
             rd = (dx * vx + dy * vy + dz * vz) / rho
-            tau = kp * (cable_velocities[i] - rd) + ff[i]
             desired.append(rd)
-            raw.append(tau)
+            raw.append(kp * (rho_dot - rd))
+        if self._reel_ff or self._platform_ff:
+            ff = self._feedforward_torques(x, y, z, vx, vy, vz, vx0, vy0, vz0)
+            raw = [t + f for t, f in zip(raw, ff, strict=True)]
+        for tau in raw:
             sat.append((hi if tau > hi else tau) if tau > lo else lo)
-            i += 1
         self._px = self._x
         self._py = self._y
         self._pz = self._z
