@@ -7,6 +7,7 @@ calibration feeding back into the device spec. Units are SI throughout; see
 drive-train sign conventions.
 """
 
+from .control import AdmittanceController, AdmittanceModel, ControlOutput
 from .device import (
     ActuatorSpec,
     CableSpec,
@@ -18,6 +19,7 @@ from .device import (
     load_device,
     paper_device,
 )
+from .environment import Box, Plane, Scene, Shape, Sphere, builtin_scene, load_scene
 from .errors import (
     CableHapticsError,
     CalibrationError,
@@ -46,10 +48,14 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ActuatorSpec",
+    "AdmittanceController",
+    "AdmittanceModel",
+    "Box",
     "CableHapticsError",
     "CableSpec",
     "CalibrationError",
     "ConfigurationError",
+    "ControlOutput",
     "Device",
     "DeviceError",
     "DeviceSpec",
@@ -58,18 +64,24 @@ __all__ = [
     "ForwardKinematicsResult",
     "KinematicsError",
     "Mechanism",
+    "Plane",
     "PlatformSpec",
     "ReelSpec",
     "SafetyError",
+    "Scene",
     "SensorSpec",
+    "Shape",
+    "Sphere",
     "TensionDistribution",
     "WorkspaceMap",
     "WorkspaceSummary",
     "__version__",
+    "builtin_scene",
     "condition_number_map",
     "distribute_tensions",
     "is_wrench_feasible",
     "load_device",
+    "load_scene",
     "paper_device",
     "renderable_force_radius",
     "workspace_map",
