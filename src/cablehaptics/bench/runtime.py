@@ -1,0 +1,159 @@
+"""Runtime benchmarks: closed-loop speed in simulation, real-time pacing, and the loop's overhead.
+
+Keys (``run(quick)``):
+
+- ``sim_lumped_realtime_factor``: device time / wall time of the whole closed loop (simulated
+  lumped device, admittance controller, supervisor, in-memory log) on the box-and-sphere scene with
+  the exploring hand, after start-up; ``sim_rigid_realtime_factor`` the same on the rigid plant
+  (NaN, with ``sim_rigid_error``, if that plant is unavailable).
+- ``loop_lateness_us_p99`` and ``loop_overrun_fraction``: the real-time loop at 1 kHz for 10 s
+  (quick) or 60 s, driving the same closed loop (sleep, then spin, absolute deadlines);
+  ``loop_lateness_us_p99_baseline`` and ``loop_overrun_fraction_baseline``: the same work paced by
+  a plain ``time.sleep(dt - elapsed)`` after each period, measured against the same absolute
+  deadlines.
+- ``loop_overhead_us_median`` (and ``_supervised``): the loop's own cost per period, with a device
+  and controller that do nothing (log packing, the supervisor's checks, bookkeeping).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+__all__ = ["run"]
+
+
+def _session(plant: str = "lumped") -> Any:
+    from ..experiments.scenarios import build_session
+
+    return build_session("box_sphere", plant=plant)
+
+
+def _sim_factor(plant: str, duration: float) -> float:
+    from ..experiments.scenarios import run_session
+
+    session = _session(plant)
+    # start-up: the first period (JIT warm-up, caches) is excluded by a short run first
+    run_session(session, None, duration=0.05)
+    session = _session(plant)
+    res = run_session(session, None, duration=duration)
+    return res.timing.realtime_factor
+
+
+def _baseline_sleep_loop(duration: float, rate: float = 1000.0) -> tuple[float, float]:
+    """Same work, paced by plain time.sleep(dt - elapsed); lateness vs absolute deadlines."""
+    session = _session()
+    dev, ctrl = session.device, session.controller
+    dt = 1.0 / rate
+    n = round(duration * rate)
+    clock = time.perf_counter
+    t0 = clock()
+    late = []
+    overruns = 0
+    for k in range(n):
+        start = clock()
+        late.append(start - (t0 + k * dt))
+        out = ctrl.step(dev.read_cable_lengths(), dev.read_cable_velocities(), dev.read_force())
+        dev.command_torques(out.torques)
+        dev.diagnostics()
+        dev.advance(dt)
+        elapsed = clock() - start
+        if elapsed > dt:
+            overruns += 1
+        else:
+            time.sleep(dt - elapsed)
+        if clock() > t0 + (k + 2) * dt:  # the next period will start after its deadline
+            overruns += 1
+    lat = np.asarray(late) * 1e6
+    return float(np.percentile(lat, 99)), overruns / n
+
+
+class _NullDevice:
+    simulated = True
+
+    def __init__(self, m: int, lengths: list[float]) -> None:
+        self.n_cables = m
+        self._l = lengths
+        self._v = [0.0] * m
+        self._t = 0.0
+        self._d = {"true_position": (0.5, 0.7, 0.7), "tensions": (5.0,) * m,
+                   "applied_torques": (0.1,) * m, "hand_force": (0.0, 0.0, 0.0)}
+
+    def read_cable_lengths(self):
+        return self._l
+
+    def read_cable_velocities(self):
+        return self._v
+
+    def read_force(self):
+        return (0.1, 0.2, 0.3)
+
+    def command_torques(self, torques):
+        pass
+
+    def advance(self, dt):
+        self._t += dt
+
+    def time(self):
+        return self._t
+
+    def diagnostics(self):
+        return self._d
+
+
+class _NullController:
+    def __init__(self, output: Any) -> None:
+        self._out = output
+
+    def step(self, lengths, velocities, force):
+        return self._out
+
+
+def _overhead(supervised: bool, steps: int) -> float:
+    from ..control import ControlOutput
+    from ..device import paper_device
+    from ..runtime import SafetySupervisor, run_loop
+
+    spec = paper_device()
+    p = spec.home_position()
+    lengths = spec.mechanism.cable_lengths(p).tolist()
+    m = spec.n_cables
+    tau = (spec.min_torque,) * m
+    out = ControlOutput(tuple(p.tolist()), (0.0,) * 3, (0.1, 0.2, 0.3), (0.0,) * 3, (0.0,) * 3,
+                        (0.1, 0.2, 0.3), False, 0.0, (0.0,) * m, tau, tau, 1e-6, 1)
+    dev = _NullDevice(m, lengths)
+    sup = SafetySupervisor(spec) if supervised else None
+    res = run_loop(dev, _NullController(out), duration=steps / 1000.0, supervisor=sup)
+    return 1e6 * res.timing.wall_time / res.n_steps
+
+
+def run(quick: bool) -> dict[str, Any]:
+    """Run the runtime benchmarks (see the module docstring for the keys)."""
+    from ..runtime import run_loop
+
+    rt_duration = 10.0 if quick else 60.0
+    sim_duration = 10.0 if quick else 60.0
+    results: dict[str, Any] = {}
+    results["loop_overhead_us_median"] = _overhead(False, 20000)
+    results["loop_overhead_us_supervised"] = _overhead(True, 20000)
+    results["sim_lumped_realtime_factor"] = _sim_factor("lumped", sim_duration)
+    try:
+        results["sim_rigid_realtime_factor"] = _sim_factor("rigid", 2.0 if quick else 10.0)
+    except Exception as exc:  # the rigid plant is optional (MuJoCo extra)
+        results["sim_rigid_realtime_factor"] = math.nan
+        results["sim_rigid_error"] = f"{type(exc).__name__}: {exc}"
+    session = _session()
+    res = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
+                   supervisor=session.supervisor)
+    results["loop_lateness_us_p99"] = res.timing.lateness_us_p99
+    results["loop_lateness_us_max"] = res.timing.lateness_us_max
+    results["loop_overrun_fraction"] = res.timing.overrun_fraction
+    results["loop_sched_fifo"] = res.timing.sched_fifo
+    results["loop_mlockall"] = res.timing.mlockall
+    p99, frac = _baseline_sleep_loop(rt_duration)
+    results["loop_lateness_us_p99_baseline"] = p99
+    results["loop_overrun_fraction_baseline"] = frac
+    return results
