@@ -9,7 +9,7 @@ Methods:
 
 - ``"trf"``: scipy's ``least_squares`` trust-region-reflective method (the open counterpart of
   lsqnonlin's interior-reflective Newton), given the analytic H: dense with the exact
-  trust-region solver for small problems, sparse with LSMR for large ones.
+  sparse, with the LSMR trust-region solver.
 - ``"schur"`` (default): Levenberg-Marquardt with the poses eliminated per pose
   (:mod:`~cablehaptics.calibration.schur`); it reaches the same minimum and is much faster for
   long logs.
@@ -40,8 +40,11 @@ __all__ = ["METHODS", "calibrate"]
 
 #: Methods accepted by :func:`calibrate`.
 METHODS: tuple[str, ...] = ("schur", "trf")
-#: Largest number of parameters for which TRF gets a dense Jacobian and the exact solver.
-_TRF_DENSE_MAX_PARAMETERS = 400
+#: Largest number of parameters for which TRF gets a dense Jacobian and the exact solver. Zero:
+#: always the sparse H with LSMR (tight tolerances), which converged in as few evaluations as the
+#: exact solver in our measurements, while the exact solver's SVD suffered badly from BLAS thread
+#: contention on a shared machine.
+_TRF_DENSE_MAX_PARAMETERS = 0
 #: Default robust-loss soft margin: 1 mm of length, or 2 m x 1 mm of squared length.
 _DEFAULT_F_SCALE = {"length": 1e-3, "squared": 2e-3}
 
@@ -215,6 +218,7 @@ def _solve_trf(problem, x0, loss, f_scale, tolerance, max_iterations, progress):
             gtol=tolerance * 1e-2,
             max_nfev=max_iterations,
             tr_solver="exact" if dense else "lsmr",
+            tr_options={} if dense else {"atol": 1e-12, "btol": 1e-12},
         )
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise CalibrationError(f"the calibration solve failed: {exc}") from exc
