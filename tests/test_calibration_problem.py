@@ -96,7 +96,7 @@ def test_minimum_poses_paper():
 
 def test_too_few_poses_rejected(paper):
     d = np.zeros((9, 4))
-    with pytest.raises(CalibrationError, match="at least 10 poses.*got n = 9"):
+    with pytest.raises(CalibrationError, match=r"at least 10 poses.*got n = 9"):
         CalibrationProblem(d, paper.mechanism.attachments, paper.mechanism.anchors)
 
 
@@ -107,7 +107,7 @@ def test_gauge_validation():
         Gauge(origin=1, axis=1, plane=2)
     with pytest.raises(ConfigurationError, match=r"gauge.plane = 7: expected an anchor index"):
         Gauge(plane=7).check(4)
-    with pytest.raises(ConfigurationError, match="gauge.origin"):
+    with pytest.raises(ConfigurationError, match=r"gauge\.origin"):
         Gauge(origin=-1)
 
 

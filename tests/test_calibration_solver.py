@@ -169,11 +169,11 @@ def test_works_for_six_cables():
 def test_errors(paper):
     data = synthesize(paper, 12, seed=1)
     r = paper.mechanism.attachments
-    with pytest.raises(CalibrationError, match="at least 10 poses.*got n = 9"):
+    with pytest.raises(CalibrationError, match=r"at least 10 poses.*got n = 9"):
         calibrate(data.measurements[:9], r, visits=data.visits)
     with pytest.raises(CalibrationError, match="needs a starting geometry"):
         calibrate(data.measurements, r)
-    with pytest.raises(ConfigurationError, match="measurements.*one column per cable"):
+    with pytest.raises(ConfigurationError, match=r"measurements.*one column per cable"):
         calibrate(data.measurements[:, :3], r, visits=data.visits)
     with pytest.raises(ConfigurationError, match=r"visits = \(3, 4\).*4 x 4"):
         calibrate(data.measurements, r, visits=data.visits[:3])
