@@ -1,0 +1,117 @@
+"""Benchmark of the self-calibration (issue 3 targets: n = 30 in 50 ms, n = 100,000 in 5 s, 2 GB).
+
+Measured on synthetic data of the paper's device (0.5 mm noise, quantisation, stretch, tilt):
+
+- ``calibration_s``: median wall time [s] of the whole :func:`~cablehaptics.calibration.calibrate`
+  call with the default method (``"schur"``): step 1 from the visits, forward kinematics of every
+  pose, the refinement, the covariance, the condition number and the outlier test.
+- ``calibration_s_trf``: the same call with ``method="trf"`` (scipy ``least_squares`` with the
+  sparse analytic H and LSMR), up to n = 10,000.
+- ``calibration_s_baseline``: the lsqnonlin-style baseline, scipy TRF with a dense
+  finite-difference Jacobian and the exact trust-region solver, from the same starting point
+  (solve only, which favours the baseline); only at n = 30, since at n = 1,000 each Jacobian
+  costs 3,010 residual evaluations and each step a dense SVD of a 4,000 x 3,010 matrix.
+- ``calibration_s_baseline_lbfgsb``: L-BFGS-B on the cost with finite-difference gradients, n = 30.
+- ``calibration_peak_mb_100000``: peak resident memory [MB] (``ru_maxrss``) of a fresh
+  subprocess that generates the n = 100,000 data and calibrates it (interpreter and data
+  included).
+"""
+
+from __future__ import annotations
+
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares, minimize
+
+from ..calibration import CalibrationProblem, calibrate, initial_estimate, initial_positions
+from ..calibration.synthetic import synthesize
+from ..device.spec import paper_device
+
+__all__ = ["run"]
+
+_SIZES = (30, 1000, 10000, 100000)
+
+
+def _median_time(fn, repeats: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def _peak_memory_mb(n: int) -> float:
+    code = (
+        "import resource\n"
+        "from cablehaptics.calibration import calibrate, synthesize\n"
+        "from cablehaptics.device import paper_device\n"
+        f"d = synthesize(paper_device(), {n}, seed=1, noise_std=5e-4)\n"
+        "calibrate(d.measurements, d.attachments, visits=d.visits)\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1]) / 1024.0  # Linux reports KiB
+
+
+def run(quick: bool) -> dict[str, Any]:
+    """Run the calibration benchmark; ``quick`` skips n = 100,000 and uses fewer repeats."""
+    spec = paper_device()
+    sizes = _SIZES[:-1] if quick else _SIZES
+    repeats = {30: 5, 1000: 3, 10000: 1, 100000: 1} if quick else {
+        30: 21, 1000: 7, 10000: 3, 100000: 3}
+    data = {n: synthesize(spec, n, seed=1, noise_std=5e-4) for n in sizes}
+    out: dict[str, Any] = {"calibration_s": {}, "calibration_s_trf": {}}
+    for n in sizes:
+        d = data[n]
+        out["calibration_s"][str(n)] = _median_time(
+            lambda d=d: calibrate(d.measurements, d.attachments, visits=d.visits), repeats[n]
+        )
+        if n <= 10000:
+            out["calibration_s_trf"][str(n)] = _median_time(
+                lambda d=d: calibrate(d.measurements, d.attachments, visits=d.visits,
+                                      method="trf"),
+                1 if n >= 10000 else max(1, repeats[n] // 2),
+            )
+    # Baselines at n = 30, from the same start as calibrate.
+    d = data[30]
+    est = initial_estimate(d.visits, d.attachments)
+    problem = CalibrationProblem(d.measurements, d.attachments, est.anchors)
+    p0 = initial_positions(est.anchors, d.attachments, d.measurements + est.initial_lengths)
+    x0 = problem.pack(est.anchors, est.initial_lengths, p0)
+
+    def dense_fd():
+        return least_squares(problem.residuals, x0, jac="2-point", method="trf",
+                             tr_solver="exact", x_scale="jac", ftol=1e-10, xtol=1e-10)
+
+    def lbfgsb():
+        return minimize(lambda x: 0.5 * float(np.sum(problem.residuals(x) ** 2)), x0,
+                        method="L-BFGS-B", options={"maxiter": 3000, "maxfun": 1_000_000,
+                                                     "ftol": 1e-15, "gtol": 1e-10})
+
+    out["calibration_s_baseline"] = {"30": _median_time(dense_fd, 3 if quick else 5)}
+    t = time.perf_counter()
+    lb = lbfgsb()
+    out["calibration_s_baseline_lbfgsb"] = {"30": time.perf_counter() - t}
+    ours = calibrate(d.measurements, d.attachments, visits=d.visits)
+    out["calibration_baseline_lbfgsb_cost_ratio_30"] = float(lb.fun / ours.cost)
+    out["calibration_speedup_vs_dense_fd_30"] = (
+        out["calibration_s_baseline"]["30"] / out["calibration_s"]["30"]
+    )
+    if quick:
+        out["calibration_peak_mb_100000"] = None
+        out["calibration_note"] = "quick: n = 100,000 skipped (time and memory); fewer repeats"
+    else:
+        out["calibration_peak_mb_100000"] = _peak_memory_mb(100000)
+        out["calibration_note"] = f"repeats per n: {repeats}"
+    out["calibration_bench_process_maxrss_mb"] = (
+        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    )
+    return out
