@@ -282,18 +282,11 @@ class SafetySupervisor:
             else:
                 self._onset("sensor_nan", {"force": [fx, fy, fz]})
                 ok = False
-        elif active:
-            active.discard("sensor_saturated")
-        if self.stale_steps is not None:
-            if force == self._last_force:
-                self._same_force += 1
-                if self._same_force >= self.stale_steps:
-                    self._onset("sensor_stale", {"force": [fx, fy, fz], "steps": self._same_force})
-            else:
-                self._same_force = 0
-                self._last_force = force
-                if active:
-                    active.discard("sensor_stale")
+        else:
+            if active:
+                active.discard("sensor_saturated")
+            if self.stale_steps is not None:
+                self._check_stale(force)
         s = sum(lengths) + sum(velocities)
         if not (s - s == 0.0):  # NaN or inf in some length or rate
             self._onset("sensor_nan", {"lengths": list(lengths), "velocities": list(velocities)})
@@ -319,6 +312,18 @@ class SafetySupervisor:
                 {"cable": i, "velocity": velocities[i], "reason": "reel runs away"},
             )
         return ok
+
+    def _check_stale(self, force: Sequence[float]) -> None:
+        # Only in-range, finite readings are checked: NaN and saturated ones are faults already.
+        if force == self._last_force:
+            self._same_force += 1
+            if self._same_force >= self.stale_steps:  # type: ignore[operator]
+                self._onset("sensor_stale", {"force": list(force), "steps": self._same_force})
+        else:
+            self._same_force = 0
+            self._last_force = force
+            if self._active:
+                self._active.discard("sensor_stale")
 
     def command(self, t: float, output: Any | None) -> tuple[float, ...]:
         """The torques to send this step, given the controller's output.
