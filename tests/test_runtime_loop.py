@@ -247,3 +247,22 @@ def test_sigkilled_run_leaves_a_loadable_log(tmp_path):
     np.testing.assert_allclose(np.diff(log["t"]), 1e-3, atol=1e-12)
     assert np.all(np.diff(log["wall_time"]) > 0)
     assert len(log) > 500
+
+
+def test_progress_is_reported_and_the_bar_ends_its_line(spec):
+    import io
+
+    from cablehaptics.runtime import ProgressBar
+
+    calls = []
+    run_loop(FakeDevice(spec), FakeController(spec), duration=0.2,
+             progress=lambda t, d: calls.append((t, d)))
+    assert calls[-1] == (pytest.approx(0.2), 0.2)  # always called once at the end
+    stream = io.StringIO()
+    bar = ProgressBar(stream, width=10)
+    bar(0.5, 2.0)
+    assert stream.getvalue() == "\r[##........]  25%  0.5 / 2.0 s"
+    bar(2.0, 2.0)
+    assert stream.getvalue().endswith("100%  2.0 / 2.0 s\n") and bar.closed
+    bar.close()
+    assert stream.getvalue().count("\n") == 1

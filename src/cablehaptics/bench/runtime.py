@@ -7,10 +7,11 @@ Keys (``run(quick)``):
   the exploring hand, after start-up; ``sim_rigid_realtime_factor`` the same on the rigid plant
   (NaN, with ``sim_rigid_error``, if that plant is unavailable).
 - ``loop_lateness_us_p99`` and ``loop_overrun_fraction``: the real-time loop at 1 kHz for 10 s
-  (quick) or 60 s, driving the same closed loop (sleep, then spin, absolute deadlines);
-  ``loop_lateness_us_p99_baseline`` and ``loop_overrun_fraction_baseline``: the same work paced by
-  a plain ``time.sleep(dt - elapsed)`` after each period, measured against the same absolute
-  deadlines.
+  (quick) or 60 s, driving the same closed loop (sleep, then spin, absolute deadlines,
+  SCHED_FIFO where permitted); ``loop_lateness_us_p99_baseline`` and
+  ``loop_overrun_fraction_baseline``: the same loop and deadlines paced by plain ``time.sleep``
+  (no spin, no SCHED_FIFO); ``loop_drift_ms_relative_sleep``: how far naive
+  ``time.sleep(dt - elapsed)`` pacing drifts from the schedule in 10 s.
 - ``loop_overhead_us_median`` (and ``_supervised``): the loop's own cost per period, with a device
   and controller that do nothing (log packing, the supervisor's checks, bookkeeping).
 """
@@ -20,8 +21,6 @@ from __future__ import annotations
 import math
 import time
 from typing import Any
-
-import numpy as np
 
 __all__ = ["run"]
 
@@ -43,32 +42,28 @@ def _sim_factor(plant: str, duration: float) -> float:
     return res.timing.realtime_factor
 
 
-def _baseline_sleep_loop(duration: float, rate: float = 1000.0) -> tuple[float, float]:
-    """Same work, paced by plain time.sleep(dt - elapsed); lateness vs absolute deadlines."""
+def _relative_sleep_drift(duration: float, rate: float = 1000.0) -> float:
+    """Naive pacing, ``time.sleep(dt - elapsed)`` after each period: its drift [ms] at the end.
+
+    Each sleep overshoots a little and nothing corrects it, so the schedule drifts without bound
+    (the reason the runtime uses absolute deadlines).
+    """
     session = _session()
     dev, ctrl = session.device, session.controller
     dt = 1.0 / rate
     n = round(duration * rate)
     clock = time.perf_counter
     t0 = clock()
-    late = []
-    overruns = 0
-    for k in range(n):
+    for _ in range(n):
         start = clock()
-        late.append(start - (t0 + k * dt))
         out = ctrl.step(dev.read_cable_lengths(), dev.read_cable_velocities(), dev.read_force())
         dev.command_torques(out.torques)
         dev.diagnostics()
         dev.advance(dt)
         elapsed = clock() - start
-        if elapsed > dt:
-            overruns += 1
-        else:
+        if elapsed < dt:
             time.sleep(dt - elapsed)
-        if clock() > t0 + (k + 2) * dt:  # the next period will start after its deadline
-            overruns += 1
-    lat = np.asarray(late) * 1e6
-    return float(np.percentile(lat, 99)), overruns / n
+    return 1e3 * ((clock() - t0) - n * dt)
 
 
 class _NullDevice:
@@ -148,12 +143,21 @@ def run(quick: bool) -> dict[str, Any]:
     session = _session()
     res = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
                    supervisor=session.supervisor)
-    results["loop_lateness_us_p99"] = res.timing.lateness_us_p99
-    results["loop_lateness_us_max"] = res.timing.lateness_us_max
-    results["loop_overrun_fraction"] = res.timing.overrun_fraction
-    results["loop_sched_fifo"] = res.timing.sched_fifo
-    results["loop_mlockall"] = res.timing.mlockall
-    p99, frac = _baseline_sleep_loop(rt_duration)
-    results["loop_lateness_us_p99_baseline"] = p99
-    results["loop_overrun_fraction_baseline"] = frac
+    t = res.timing
+    results["loop_lateness_us_p99"] = t.lateness_us_p99
+    results["loop_lateness_us_max"] = t.lateness_us_max
+    results["loop_overrun_fraction"] = t.overrun_fraction
+    results["loop_overruns"] = t.overruns
+    results["loop_compute_us_p99"] = t.compute_us_p99
+    results["loop_compute_us_max"] = t.compute_us_max
+    results["loop_sched_fifo"] = t.sched_fifo
+    results["loop_mlockall"] = t.mlockall
+    # Baseline: the same loop and absolute deadlines, paced by plain time.sleep (no spin, no
+    # SCHED_FIFO).
+    session = _session()
+    base = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
+                    supervisor=session.supervisor, spin_time=0.0, priority=None)
+    results["loop_lateness_us_p99_baseline"] = base.timing.lateness_us_p99
+    results["loop_overrun_fraction_baseline"] = base.timing.overrun_fraction
+    results["loop_drift_ms_relative_sleep"] = _relative_sleep_drift(min(rt_duration, 10.0))
     return results

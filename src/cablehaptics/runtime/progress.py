@@ -29,7 +29,7 @@ class ProgressBar:
         if self.closed:
             return
         frac = 0.0 if duration <= 0 else min(max(t / duration, 0.0), 1.0)
-        filled = round(frac * self.width)
+        filled = int(frac * self.width)  # never ahead of the run
         self.last = (
             f"[{'#' * filled}{'.' * (self.width - filled)}] {100 * frac:3.0f}%  "
             f"{t:.1f} / {duration:.1f} s"
