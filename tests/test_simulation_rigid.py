@@ -1,4 +1,5 @@
-"""Tests of the rigid (MuJoCo) plant: tendon lengths, the 15 degree tilt claim, dynamics."""
+"""Tests of the rigid plant (MuJoCo, and both backends): tendon lengths, the 15 degree tilt
+claim, dynamics."""
 
 import builtins
 
@@ -12,6 +13,8 @@ from cablehaptics.simulation import SimulatedDevice
 pytest.importorskip("mujoco")
 
 from cablehaptics.simulation.rigid import RigidPlant, rotation_matrix
+
+BACKENDS = pytest.mark.parametrize("backend", ["numba", "mujoco"])
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +50,9 @@ def test_a_15_degree_tilt_moves_the_constant_orientation_estimate_by_under_10_mm
     assert 1e-4 < worst < 0.010  # measured: about 6 mm at the home pose
 
 
-def test_the_start_pose_is_held(spec):
-    dev = SimulatedDevice(spec, plant="rigid")
+@BACKENDS
+def test_the_start_pose_is_held(spec, backend):
+    dev = SimulatedDevice(spec, plant="rigid", rigid_backend=backend)
     for _ in range(200):
         dev.advance(1e-3)
     d = dev.diagnostics()
@@ -57,8 +61,9 @@ def test_the_start_pose_is_held(spec):
     assert all(t > 4.0 for t in d["tensions"])
 
 
-def test_free_fall_when_every_cable_is_cut(spec):
-    dev = SimulatedDevice(spec, plant="rigid")
+@BACKENDS
+def test_free_fall_when_every_cable_is_cut(spec, backend):
+    dev = SimulatedDevice(spec, plant="rigid", rigid_backend=backend)
     for i in range(spec.n_cables):
         dev.schedule_fault("cable_slack", 0.0, cable=i)
     for _ in range(100):
@@ -68,8 +73,9 @@ def test_free_fall_when_every_cable_is_cut(spec):
     assert d["true_velocity"][2] == pytest.approx(-9.81 * 0.1, rel=1e-9)
 
 
-def test_cables_never_push_and_the_platform_rotates_under_an_off_centre_pull(spec):
-    dev = SimulatedDevice(spec, plant="rigid", gravity=False)
+@BACKENDS
+def test_cables_never_push_and_the_platform_rotates_under_an_off_centre_pull(spec, backend):
+    dev = SimulatedDevice(spec, plant="rigid", rigid_backend=backend, gravity=False)
     rng = np.random.default_rng(2)
     for _ in range(100):
         dev.command_torques(rng.uniform(-0.2, 1.0, 4).tolist())
@@ -88,11 +94,14 @@ def test_missing_mujoco_is_a_clear_error(spec, monkeypatch):
 
     monkeypatch.setattr(builtins, "__import__", fake)
     with pytest.raises(ConfigurationError, match="rigid' extra"):
-        SimulatedDevice(spec, plant="rigid")
+        SimulatedDevice(spec, plant="rigid", rigid_backend="mujoco")
+    # the default rigid backend needs no MuJoCo
+    assert SimulatedDevice(spec, plant="rigid").rigid_backend == "numba"
 
 
-def test_bad_rigid_options_are_named(spec):
+@BACKENDS
+def test_bad_rigid_options_are_named(spec, backend):
     with pytest.raises(ConfigurationError, match="start_rotation"):
-        SimulatedDevice(spec, plant="rigid", start_rotation=np.ones((3, 3)))
+        SimulatedDevice(spec, plant="rigid", rigid_backend=backend, start_rotation=np.ones((3, 3)))
     with pytest.raises(ConfigurationError, match="platform_inertia"):
-        SimulatedDevice(spec, plant="rigid", platform_inertia=-np.eye(3))
+        SimulatedDevice(spec, plant="rigid", rigid_backend=backend, platform_inertia=-np.eye(3))

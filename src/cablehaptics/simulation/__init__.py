@@ -1,5 +1,5 @@
 """The simulated device (the plant): cables, reels, encoders, force sensor, hand, and the
-lumped and rigid (MuJoCo) plants behind :class:`SimulatedDevice`."""
+lumped and rigid plants (numba kernel, or MuJoCo) behind :class:`SimulatedDevice`."""
 
 from ._jit import HAVE_NUMBA
 from .cable import (
@@ -8,7 +8,7 @@ from .cable import (
     cable_elastic_tension,
     free_length_for_tension,
 )
-from .device import FAULTS, PLANTS, Fault, SimulatedDevice
+from .device import FAULTS, PLANTS, RIGID_BACKENDS, Fault, SimulatedDevice
 from .encoder import Encoders
 from .hand import (
     DEFAULT_HAND_DAMPING,
@@ -21,6 +21,7 @@ from .hand import (
 from .lumped import LumpedPlant
 from .plant import Plant, start_tensions
 from .reel import clip_torque, reel_velocity_step
+from .rigidbody import RigidBodyPlant, frame_inertia
 from .sensor import ForceSensor, lowpass_coefficient
 
 __all__ = [
@@ -30,18 +31,21 @@ __all__ = [
     "FAULTS",
     "HAVE_NUMBA",
     "PLANTS",
+    "RIGID_BACKENDS",
     "Encoders",
     "Fault",
     "ForceSensor",
     "HandModel",
     "LumpedPlant",
     "Plant",
+    "RigidBodyPlant",
     "SimulatedDevice",
     "WaypointScript",
     "cable_damping_coefficient",
     "cable_elastic_energy",
     "cable_elastic_tension",
     "clip_torque",
+    "frame_inertia",
     "free_length_for_tension",
     "load_hand_script",
     "lowpass_coefficient",

@@ -37,16 +37,20 @@ from ..errors import ConfigurationError, DeviceError
 from .encoder import Encoders
 from .hand import HandModel, load_hand_script
 from .lumped import LumpedPlant
-from .plant import Plant
+from .plant import Plant, diagnostics_layout
 from .reel import clip_torque
+from .rigidbody import RigidBodyPlant
 from .sensor import ForceSensor
 
-__all__ = ["FAULTS", "PLANTS", "Fault", "SimulatedDevice"]
+__all__ = ["FAULTS", "PLANTS", "RIGID_BACKENDS", "Fault", "SimulatedDevice"]
 
 #: The fault names of the contract.
 FAULTS = ("sensor_nan", "sensor_stale", "sensor_saturated", "encoder_jump", "cable_slack")
 #: The plant models.
 PLANTS = ("lumped", "rigid")
+#: The rigid plant's backends: the numba kernel (the default; plain Python without numba) and
+#: MuJoCo (the ``rigid`` extra), its independent reference.
+RIGID_BACKENDS = ("numba", "mujoco")
 
 _SENSOR_FAULTS = ("sensor_nan", "sensor_stale", "sensor_saturated")
 _NAN3 = (math.nan, math.nan, math.nan)
@@ -82,8 +86,11 @@ class SimulatedDevice(Device):
 
     Args:
         spec: The device to simulate.
-        plant: ``"lumped"`` (point mass, fast, the default) or ``"rigid"`` (6-DOF MuJoCo platform
-            that can rotate; needs the ``rigid`` extra).
+        plant: ``"lumped"`` (point mass, fast, the default) or ``"rigid"`` (6-DOF platform that
+            can rotate, its attachments moving with it).
+        rigid_backend: For ``plant="rigid"``: ``"numba"`` (the default, :mod:`.rigidbody`'s
+            kernel, jitted when numba is installed) or ``"mujoco"`` (:mod:`.rigid`, needs the
+            ``rigid`` extra).
         hand: A :class:`HandModel`, the path of a hand script TOML file, or ``None`` (no hand).
         start_position: Platform point P at t = 0, base frame [m]; ``None`` is
             ``spec.home_position()``.
@@ -112,6 +119,7 @@ class SimulatedDevice(Device):
         spec: DeviceSpec,
         *,
         plant: str = "lumped",
+        rigid_backend: str = "numba",
         hand: HandModel | str | Path | None = None,
         start_position: Sequence[float] | None = None,
         control_dt: float = 1e-3,
@@ -127,6 +135,10 @@ class SimulatedDevice(Device):
     ) -> None:
         if plant not in PLANTS:
             raise ConfigurationError("plant", plant, f"one of {list(PLANTS)}")
+        if rigid_backend not in RIGID_BACKENDS:
+            raise ConfigurationError(
+                "rigid_backend", rigid_backend, f"one of {list(RIGID_BACKENDS)}"
+            )
         if start_position is None:
             start_position = spec.home_position()
         p0 = [float(v) for v in np.asarray(start_position, dtype=float).ravel()]
@@ -153,11 +165,14 @@ class SimulatedDevice(Device):
                     name, plant_options[name], "no such option for the lumped plant"
                 )
             self._plant = LumpedPlant(spec, p0, **common)
+        elif rigid_backend == "numba":
+            self._plant = RigidBodyPlant(spec, p0, **common, **plant_options)
         else:
             from .rigid import RigidPlant
 
             self._plant = RigidPlant(spec, p0, **common, **plant_options)
         self.plant_name = plant
+        self.rigid_backend = rigid_backend if plant == "rigid" else None
         self.hand = bound
         self.control_dt = float(control_dt)
         self._spec = replace(spec, initial_lengths=np.array(self._plant.start_lengths))
@@ -226,17 +241,17 @@ class SimulatedDevice(Device):
         m = self._plant.n_cables
         if len(torques) != m:
             raise DeviceError(f"command_torques: got {len(torques)} torques: expected {m} [N m]")
+        commanded = [float(t) for t in torques]
+        if not math.isfinite(sum(commanded)):  # a nan or inf (or an overflowing sum)
+            for i, t in enumerate(commanded):
+                if not math.isfinite(t):
+                    raise DeviceError(
+                        f"command_torques: torques[{i}] = {t!r}: expected a finite torque [N m]"
+                    )
         limit = self._max_torque
-        applied = []
-        for i in range(m):
-            t = float(torques[i])
-            if not math.isfinite(t):
-                raise DeviceError(
-                    f"command_torques: torques[{i}] = {t!r}: expected a finite torque [N m]"
-                )
-            applied.append(limit if t > limit else (-limit if t < -limit else t))
-        self._commanded = [float(t) for t in torques]
-        self._applied = applied
+        low = -limit
+        self._commanded = commanded
+        self._applied = [limit if t > limit else (low if t < low else t) for t in commanded]
 
     def advance(self, dt: float) -> None:
         """Integrate the plant over one control period dt [s] (must equal ``control_dt``).
@@ -265,11 +280,26 @@ class SimulatedDevice(Device):
         ``applied_torques`` (m) [N m], ``commanded_torques`` (m) [N m], ``hand_force`` (3) [N],
         ``reel_rates`` (m) [rad/s], ``sensor_true_force`` (3) [N] (the low-passed force before
         bias, noise and saturation), and for the rigid plant ``platform_rotation`` (9, row-major
-        R) and ``platform_tilt`` [rad]. All vectors in the base frame."""
+        R), ``platform_tilt`` [rad] and ``angular_velocity`` (3, platform frame) [rad/s]. All
+        vectors in the base frame unless said. Values are tuples of floats or floats; the dict
+        is new at every call. :meth:`diagnostics_values` is the same data as one flat tuple."""
         out = self._plant.diagnostics()
         out["commanded_torques"] = tuple(self._commanded)
         out["sensor_true_force"] = self._plant.sensor_state
         return out
+
+    def diagnostics_values(self) -> tuple[float, ...]:
+        """The values of :meth:`diagnostics` as one flat tuple of floats, in its key order (each
+        vector's components in order), laid out by :meth:`diagnostics_layout`. The cheap
+        per-period form for a logger: about 1 us against several for the dict."""
+        return (
+            self._plant.diagnostics_values() + tuple(self._commanded) + self._plant.sensor_state
+        )
+
+    def diagnostics_layout(self) -> tuple[tuple[str, int], ...]:
+        """``(key, size)`` of each :meth:`diagnostics` signal in order (size 0: a scalar), the
+        layout of :meth:`diagnostics_values`; constant over a run."""
+        return diagnostics_layout(self.diagnostics())
 
     def close(self) -> None:
         """Stop the simulation; further ``advance`` calls raise."""

@@ -40,10 +40,10 @@ import numpy as np
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 from ._jit import HAVE_NUMBA, maybe_jit
-from .cable import cable_damping_coefficient, cable_elastic_energy, cable_elastic_tension
+from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
+from .cable import cable_elastic_energy, cable_elastic_tension
 from .hand import HandModel
-from .plant import Plant, start_tensions
-from .reel import reel_velocity_step
+from .plant import KernelPlant, start_tensions
 from .sensor import lowpass_coefficient
 
 __all__ = ["LumpedPlant", "lumped_substeps"]
@@ -73,7 +73,8 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
         inputs: Torques tau (m) [N m], then the hand's target at the period's start
             x0(3), v0(3) and end x1(3), v1(3) (position mode) or forces f0 in x0, f1 in x1.
         outputs: Tensions (m) [N] and the hand's force on the handle (3) [N] at the last step,
-            then scratch (m), then the cable paid out radius * theta (m) [m].
+            then scratch (m), then the cable paid out radius * theta (m) [m], then the true
+            geometric cable lengths |p - b_i| at the end (m) [m].
         m: Number of cables.
         nsub: Number of physics steps.
     """
@@ -109,13 +110,13 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
     work = state[_W]
     th0 = _TH
     om0 = _TH + m
+    d0 = m + 3
     hfx = 0.0
     hfy = 0.0
     hfz = 0.0
     ax = 0.0
     ay = 0.0
     az = 0.0
-    h0 = m
     for k in range(nsub):
         s = (k + 0.5) / nsub
         fx = 0.0
@@ -130,46 +131,23 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
                 dy = py - cables[base + 1]
                 dz = pz - cables[base + 2]
                 rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-                theta = state[th0 + i]
-                omega = state[om0 + i]
-                free = cables[base + 3] + radius * theta
+                free = cables[base + 3] + radius * state[th0 + i]
                 el = cable_elastic_tension(rho, free, ea)
                 if el > 0.0:
                     inv = 1.0 / rho
                     ux = dx * inv
                     uy = dy * inv
                     uz = dz * inv
-                    rate = ux * vx + uy * vy + uz * vz - radius * omega
-                    c = cable_damping_coefficient(free, ea, zeta, meff)
-                    tension = el + c * rate
-                    if tension < 0.0:
-                        tension = 0.0
+                    rate = ux * vx + uy * vy + uz * vz - radius * state[om0 + i]
+                    tension = damped_tension(el, rate, free, ea, zeta, meff)
                     fx -= tension * ux
                     fy -= tension * uy
                     fz -= tension * uz
             outputs[i] = tension
-            # reel: cable pull (generalised force of U, see cable.py) minus the motor torque
-            drive = radius * (tension + el * el / (2.0 * ea)) - inputs[i]
-            outputs[m + 3 + i] = drive
-        # the hand
-        if mode == 1.0:
-            tx = inputs[h0] + s * (inputs[h0 + 6] - inputs[h0])
-            ty = inputs[h0 + 1] + s * (inputs[h0 + 7] - inputs[h0 + 1])
-            tz = inputs[h0 + 2] + s * (inputs[h0 + 8] - inputs[h0 + 2])
-            wx = inputs[h0 + 3] + s * (inputs[h0 + 9] - inputs[h0 + 3])
-            wy = inputs[h0 + 4] + s * (inputs[h0 + 10] - inputs[h0 + 4])
-            wz = inputs[h0 + 5] + s * (inputs[h0 + 11] - inputs[h0 + 5])
-            gx = kx * (tx - px) + bx_ * (wx - vx)
-            gy = ky * (ty - py) + by_ * (wy - vy)
-            gz = kz * (tz - pz) + bz_ * (wz - vz)
-        elif mode == 2.0:
-            gx = inputs[h0] + s * (inputs[h0 + 6] - inputs[h0])
-            gy = inputs[h0 + 1] + s * (inputs[h0 + 7] - inputs[h0 + 1])
-            gz = inputs[h0 + 2] + s * (inputs[h0 + 8] - inputs[h0 + 2])
-        else:
-            gx = 0.0
-            gy = 0.0
-            gz = 0.0
+            outputs[d0 + i] = drum_drive(tension, el, radius, ea, inputs[i])
+        gx, gy, gz = hand_spring_force(
+            mode, s, inputs, m, kx, ky, kz, bx_, by_, bz_, px, py, pz, vx, vy, vz
+        )
         ax = (fx + gx) * inv_mass
         ay = (fy + gy) * inv_mass
         az = (fz + gz) * inv_mass
@@ -180,20 +158,14 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
         px += dt * vx
         py += dt * vy
         pz += dt * vz
-        for i in range(m):
-            omega = reel_velocity_step(
-                state[om0 + i], outputs[m + 3 + i], inertia, viscous, coulomb, dt
-            )
-            state[om0 + i] = omega
-            state[th0 + i] += dt * omega
-            work -= inputs[i] * omega * dt
+        work += reels_step(state, th0, om0, outputs, d0, inputs, inertia, viscous, coulomb, dt, m)
         # the hand's force on the handle and the sensor's low-pass
         hfx = gx - hmass * ax
         hfy = gy - hmass * ay
         hfz = gz - hmass * az
-        sx += alpha * (hfx - mhandle * ax - sx)
-        sy += alpha * (hfy - mhandle * ay - sy)
-        sz += alpha * (hfz - mhandle * az - sz)
+        sx = lowpass_step(sx, hfx - mhandle * ax, alpha)
+        sy = lowpass_step(sy, hfy - mhandle * ay, alpha)
+        sz = lowpass_step(sz, hfz - mhandle * az, alpha)
     state[_P] = px
     state[_P + 1] = py
     state[_P + 2] = pz
@@ -212,9 +184,49 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
     outputs[m + 2] = hfz
     for i in range(m):
         outputs[2 * m + 3 + i] = radius * state[th0 + i]
+        base = i * _CB
+        dx = px - cables[base]
+        dy = py - cables[base + 1]
+        dz = pz - cables[base + 2]
+        outputs[3 * m + 3 + i] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-class LumpedPlant(Plant):
+def kernel_params(
+    spec: DeviceSpec,
+    dt: float,
+    hand: HandModel | None,
+    total_mass: float,
+    gravity_force_z: float,
+    meff: float,
+    friction: bool,
+    cable_damping: bool,
+    size: int,
+) -> list[float]:
+    """The scalar parameters shared by the lumped and rigid-body kernels (this module's layout),
+    in a list of ``size`` floats; the rigid-body kernel appends its own after index 19."""
+    reel = spec.reel
+    params = [0.0] * size
+    params[_DT] = dt
+    params[_RADIUS] = reel.radius
+    params[_INERTIA] = reel.rotor_inertia
+    params[_VISCOUS] = reel.viscous_friction if friction else 0.0
+    params[_COULOMB] = reel.coulomb_friction if friction else 0.0
+    params[_EA] = spec.cable_stiffness_ea
+    params[_ZETA] = spec.cable.damping_ratio if cable_damping else 0.0
+    params[_MEFF] = meff
+    params[_MTOT] = total_mass
+    params[_FGZ] = gravity_force_z
+    params[_MHANDLE] = spec.sensor.handle_mass
+    params[_ALPHA] = lowpass_coefficient(spec.sensor.bandwidth, dt)
+    if hand is not None:
+        params[_HMODE] = 1.0 if hand.mode == "position" else 2.0
+        params[_HK : _HK + 3] = list(hand.stiffness)
+        params[_HB : _HB + 3] = list(hand.damping)
+        params[_HMASS] = hand.mass
+    return params
+
+
+class LumpedPlant(KernelPlant):
     """Point-mass platform + handle, m elastic cables, m reels (see the module docstring).
 
     Args:
@@ -264,24 +276,10 @@ class LumpedPlant(Plant):
         self.start_lengths = [float(v) for v in rho0]
         reflected = reel.rotor_inertia / reel.radius**2
         meff = moving * reflected / (moving + reflected)
-        params = [0.0] * _NPARAMS
-        params[_DT] = self.dt
-        params[_RADIUS] = reel.radius
-        params[_INERTIA] = reel.rotor_inertia
-        params[_VISCOUS] = reel.viscous_friction if friction else 0.0
-        params[_COULOMB] = reel.coulomb_friction if friction else 0.0
-        params[_EA] = ea
-        params[_ZETA] = spec.cable.damping_ratio if cable_damping else 0.0
-        params[_MEFF] = meff
-        params[_MTOT] = self.total_mass
-        params[_FGZ] = self.gravity_force_z
-        params[_MHANDLE] = spec.sensor.handle_mass
-        params[_ALPHA] = lowpass_coefficient(spec.sensor.bandwidth, self.dt)
-        if hand is not None:
-            params[_HMODE] = 1.0 if hand.mode == "position" else 2.0
-            params[_HK : _HK + 3] = list(hand.stiffness)
-            params[_HB : _HB + 3] = list(hand.damping)
-            params[_HMASS] = hand.mass
+        params = kernel_params(
+            spec, self.dt, hand, self.total_mass, self.gravity_force_z, meff, friction,
+            cable_damping, _NPARAMS,
+        )
         cables = []
         for i in range(m):
             b = mech.effective_anchors[i]
@@ -292,19 +290,19 @@ class LumpedPlant(Plant):
             raise ConfigurationError("start_velocity", list(start_velocity), "3 finite numbers")
         state[_P : _P + 3] = [float(v) for v in p0]
         state[_V : _V + 3] = v0
-        self._wrap = np.array if HAVE_NUMBA else list
-        self._state = self._wrap(state, dtype=float) if HAVE_NUMBA else state
-        self._cables = self._wrap(cables, dtype=float) if HAVE_NUMBA else cables
-        self._params = self._wrap(params, dtype=float) if HAVE_NUMBA else params
+        self._state = np.array(state, dtype=float) if HAVE_NUMBA else state
+        self._cables = np.array(cables, dtype=float) if HAVE_NUMBA else cables
+        self._params = np.array(params, dtype=float) if HAVE_NUMBA else params
         self._inputs = np.zeros(m + 12) if HAVE_NUMBA else [0.0] * (m + 12)
-        self._outputs = np.zeros(3 * m + 3) if HAVE_NUMBA else [0.0] * (3 * m + 3)
+        outputs = [0.0] * (4 * m + 3)
+        outputs[:m] = [float(t) for t in tensions]
+        outputs[3 * m + 3 :] = [float(v) for v in rho0]
+        self._outputs = np.array(outputs, dtype=float) if HAVE_NUMBA else outputs
         self._ea = ea
         self._m = m
-        self._anchor_rows = [tuple(float(v) for v in row) for row in mech.effective_anchors]
         self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
         hold = [reel.radius * (t + (t * t) / (2.0 * ea)) for t in tensions]
         self.initial_torques = [float(v) for v in hold]
-        self._tensions = [float(t) for t in tensions]
         self._applied = list(self.initial_torques)
         self._read_state()
 
@@ -312,42 +310,18 @@ class LumpedPlant(Plant):
     def step(self, torques: Sequence[float]) -> None:
         """Advance one control period with the applied (already limited) torques [N m]."""
         m = self._m
-        inputs = self._inputs
-        for i in range(m):
-            inputs[i] = torques[i]
-        self._applied = list(torques)
-        hand = self.hand
-        t0 = self.time
-        t1 = t0 + self.control_dt
-        if hand is not None:
-            a = hand.target(t0)
-            b = hand.target(t1)
-            if self._hand_mode == 1:
-                va = hand.target_rate(t0)
-                vb = hand.target_rate(t1)
-            else:
-                va = vb = (0.0, 0.0, 0.0)
-            inputs[m : m + 3] = a
-            inputs[m + 3 : m + 6] = va
-            inputs[m + 6 : m + 9] = b
-            inputs[m + 9 : m + 12] = vb
+        applied = list(torques)
+        self._applied = applied
+        if self.hand is not None:
+            self._inputs[:] = applied + list(self._hand_inputs())
+        else:
+            self._inputs[:m] = applied
         lumped_substeps(
-            self._state, self._cables, self._params, inputs, self._outputs, m, self.substeps
+            self._state, self._cables, self._params, self._inputs, self._outputs, m, self.substeps
         )
         self._steps += 1
         self.time = self._steps * self.control_dt
         self._read_state()
-
-    def _read_state(self) -> None:
-        if HAVE_NUMBA:
-            self._s = self._state.tolist()
-            self._o = self._outputs.tolist()
-        else:
-            self._s = list(self._state)
-            self._o = list(self._outputs)
-        if not self._steps:
-            m = self._m
-            self._o[:m] = self._tensions
 
     @property
     def position(self) -> tuple[float, float, float]:
@@ -418,11 +392,32 @@ class LumpedPlant(Plant):
 
     def cable_lengths(self) -> list[float]:
         """True geometric cable lengths |p + r_i - a_i| [m]."""
+        m = self._m
+        return self._o[3 * m + 3 : 4 * m + 3]
+
+    def _diagnostics_tuple(self) -> tuple[float, ...]:
         s = self._s
-        px, py, pz = s[0], s[1], s[2]
-        b = self._anchor_rows
-        sqrt = math.sqrt
-        return [sqrt((px - x) ** 2 + (py - y) ** 2 + (pz - z) ** 2) for x, y, z in b]
+        o = self._o
+        m = self._m
+        return tuple(
+            s[0:9] + o[3 * m + 3 : 4 * m + 3] + o[:m] + self._applied + o[m : m + 3]
+            + s[_TH + m : _TH + 2 * m]
+        )
+
+    def diagnostics(self) -> dict[str, object]:
+        """Ground-truth signals of the plant, by name (see :class:`Plant`)."""
+        v = self.diagnostics_values()
+        m = self._m
+        return {
+            "true_position": v[0:3],
+            "true_velocity": v[3:6],
+            "true_acceleration": v[6:9],
+            "true_cable_lengths": v[9 : 9 + m],
+            "tensions": v[9 + m : 9 + 2 * m],
+            "applied_torques": v[9 + 2 * m : 9 + 3 * m],
+            "hand_force": v[9 + 3 * m : 12 + 3 * m],
+            "reel_rates": v[12 + 3 * m : 12 + 4 * m],
+        }
 
     def free_lengths(self) -> list[float]:
         """Unstretched span lengths L_i = L_i0 + radius theta_i [m]."""

@@ -5,15 +5,17 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 from ..kinematics.mechanism import Mechanism
+from ._jit import HAVE_NUMBA
 from .hand import HandModel
 
-__all__ = ["Plant", "start_tensions"]
+__all__ = ["KernelPlant", "Plant", "diagnostics_layout", "start_tensions"]
 
 
 class Plant(ABC):
@@ -90,7 +92,7 @@ class Plant(ABC):
         """True geometric cable lengths [m]."""
 
     def diagnostics(self) -> dict[str, object]:
-        """Ground-truth signals of the plant, by name."""
+        """Ground-truth signals of the plant, by name (tuples of floats, or floats)."""
         return {
             "true_position": self.position,
             "true_velocity": self.velocity,
@@ -101,6 +103,83 @@ class Plant(ABC):
             "hand_force": self.hand_force,
             "reel_rates": tuple(self.reel_rates),
         }
+
+    def diagnostics_values(self) -> tuple[float, ...]:
+        """The values of :meth:`diagnostics` flattened into one tuple, in its key order."""
+        out: list[float] = []
+        for value in self.diagnostics().values():
+            if isinstance(value, tuple | list):
+                out.extend(value)
+            else:
+                out.append(value)  # type: ignore[arg-type]
+        return tuple(out)
+
+
+def diagnostics_layout(diagnostics: dict[str, object]) -> tuple[tuple[str, int], ...]:
+    """``(key, size)`` of each diagnostics signal in order, size 0 for a scalar: the layout of
+    the flat ``diagnostics_values()`` tuple."""
+    return tuple(
+        (key, len(value) if isinstance(value, tuple | list) else 0)  # type: ignore[arg-type]
+        for key, value in diagnostics.items()
+    )
+
+
+class KernelPlant(Plant):
+    """Shared Python side of the plants stepped by a numba-compatible kernel.
+
+    A subclass keeps its state in ``self._state`` and the kernel's outputs in
+    ``self._outputs`` (numpy arrays with numba, lists without), calls :meth:`_read_state`
+    after each kernel call (one ``tolist`` each), and defines :meth:`_diagnostics_tuple` and
+    :meth:`diagnostics`. The flat diagnostics tuple is built at most once per period.
+    """
+
+    _m: int
+    _state: Any
+    _outputs: Any
+    _s: list[float]
+    _o: list[float]
+    _values: tuple[float, ...] | None = None
+    _hand_mode = 0
+    _hand_end: tuple[float, tuple[float, ...]] | None = None
+
+    def _hand_inputs(self) -> tuple[float, ...]:
+        """The hand's targets at the period's start and end, x0 v0 x1 v1 (12 floats)."""
+        hand = self.hand
+        t0 = self.time
+        t1 = (self._steps + 1) * self.control_dt
+        cached = self._hand_end
+        if cached is not None and cached[0] == t0:
+            start = cached[1]
+        else:
+            start = self._hand_target(hand, t0)
+        end = self._hand_target(hand, t1)
+        self._hand_end = (t1, end)
+        return start + end
+
+    def _hand_target(self, hand: HandModel, t: float) -> tuple[float, ...]:
+        if self._hand_mode == 1:
+            return hand.target(t) + hand.target_rate(t)
+        return (*hand.target(t), 0.0, 0.0, 0.0)
+
+    def _read_state(self) -> None:
+        if HAVE_NUMBA:
+            self._s = self._state.tolist()
+            self._o = self._outputs.tolist()
+        else:
+            self._s = list(self._state)
+            self._o = list(self._outputs)
+        self._values = None
+
+    @abstractmethod
+    def _diagnostics_tuple(self) -> tuple[float, ...]:
+        """Build the flat diagnostics tuple of the current state."""
+
+    def diagnostics_values(self) -> tuple[float, ...]:
+        """The values of :meth:`diagnostics` flattened into one tuple (cached per period)."""
+        values = self._values
+        if values is None:
+            values = self._values = self._diagnostics_tuple()
+        return values
 
 
 def start_tensions(

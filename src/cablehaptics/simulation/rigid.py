@@ -1,4 +1,7 @@
-"""The rigid-body plant: a 6-DOF platform that can rotate, its attachments moving with it (MuJoCo).
+"""The rigid-body plant's MuJoCo backend: a 6-DOF platform, its attachments moving with it.
+
+Selected by ``SimulatedDevice(spec, plant="rigid", rigid_backend="mujoco")``; the default backend
+is the numba kernel of :mod:`.rigidbody`, and this one is its independent reference.
 
 The paper assumes a constant platform orientation and blames the unconstrained rotations for its
 10 Hz bandwidth limit; this plant lets the platform rotate. It needs the ``rigid`` extra (MuJoCo).
@@ -6,8 +9,8 @@ The paper assumes a constant platform orientation and blames the unconstrained r
 MuJoCo model (built from the spec):
 
 - the platform is a free body whose origin is the handle point P, with mass
-  ``platform.mass + sensor.handle_mass`` (+ the hand's mass at P) and, unless given, the inertia of
-  that mass split equally over the attachment points r_i;
+  ``platform.mass + sensor.handle_mass`` (+ the hand's mass at P) and, unless given, the
+  tetrahedral-frame inertia of :func:`.rigidbody.frame_inertia` (the same as the default backend);
 - cable i is a **spatial tendon** from a drum site, over the anchor site a_i, to the attachment
   site R r_i on the platform. Its span length is rho_i = |p + R r_i - a_i| exactly (MuJoCo's tendon
   length minus the straight drum segment; the tests check it);
@@ -41,6 +44,7 @@ from ..errors import ConfigurationError
 from ..kinematics.mechanism import Mechanism
 from .hand import HandModel
 from .plant import Plant, start_tensions
+from .rigidbody import check_inertia, check_rotation
 from .sensor import lowpass_coefficient
 
 __all__ = ["RigidPlant", "rotation_matrix"]
@@ -91,7 +95,7 @@ class RigidPlant(Plant):
         cable_damping: Accepted for symmetry with the lumped plant; the rigid plant's cables are
             undamped (see the module docstring).
         platform_inertia: Platform inertia about P in the platform frame [kg m^2], (3, 3), or
-            ``None`` for point masses at the attachments.
+            ``None`` for :func:`.rigidbody.frame_inertia`.
         start_rotation: Platform orientation R at t = 0 (platform to base frame), (3, 3), or
             ``None`` for the identity (the paper's constant orientation).
 
@@ -123,31 +127,13 @@ class RigidPlant(Plant):
         reel = spec.reel
         r = reel.radius
         ea = spec.cable_stiffness_ea
-        rot = np.eye(3) if start_rotation is None else np.asarray(start_rotation, dtype=float)
-        if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-9) or not (
-            np.linalg.det(rot) > 0
-        ):
-            raise ConfigurationError(
-                "start_rotation", np.asarray(start_rotation).tolist(), "a 3 x 3 rotation matrix"
-            )
+        rot = check_rotation(start_rotation)
         moving = spec.platform.mass + spec.sensor.handle_mass
         hand_mass = hand.mass if hand is not None else 0.0
         self.physical_mass = moving
         self.total_mass = moving + hand_mass
         attach = mech.attachments
-        if platform_inertia is None:
-            share = moving / m
-            inertia = sum(share * (np.dot(q, q) * np.eye(3) - np.outer(q, q)) for q in attach)
-        else:
-            inertia = np.asarray(platform_inertia, dtype=float)
-            if inertia.shape != (3, 3) or not np.allclose(inertia, inertia.T) or np.any(
-                np.linalg.eigvalsh(inertia) <= 0
-            ):
-                raise ConfigurationError(
-                    "platform_inertia",
-                    np.asarray(platform_inertia).tolist(),
-                    "a symmetric positive-definite 3 x 3 inertia [kg m^2]",
-                )
+        inertia = check_inertia(spec, platform_inertia)
         p0 = self.start_position
         world_attach = p0 + attach @ rot.T
         gz = -moving * GRAVITY if gravity else 0.0

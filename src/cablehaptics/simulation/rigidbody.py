@@ -1,0 +1,697 @@
+"""The rigid-body plant's default backend: a 6-DOF platform in a numba-compatible kernel.
+
+The same device as the lumped plant (:mod:`.lumped`: unilateral elastic cables with axial
+damping, reels with implicit viscous and Coulomb friction, the hand, the sensor's low-pass at the
+physics rate, encoders and sensor read-out in :class:`~.device.SimulatedDevice`), but the platform
+is a rigid body that can rotate, its attachments r_i (platform frame) moving with it:
+
+- pose: the handle point P, position p (base frame), and the orientation R (platform to base
+  frame), stored as a unit quaternion q = (w, x, y, z);
+- cable i spans from the anchor a_i to the attachment p + R r_i: rho_i = |p + R r_i - a_i|
+  (eq. 1 without the constant-orientation assumption), u_i its unit vector, and its stretch rate
+  is u_i . (p_dot + omega x R r_i) - radius theta_dot_i;
+- P is the mass centre of the platform, the handle and the gripping hand, so the Newton-Euler
+  equations about P decouple: M p_ddot = sum_i (-t_i u_i) + f_gravity + f_hand and
+  I omega_dot = tau - omega x I omega in the platform frame, with
+  tau = R^T sum_i (R r_i) x (-t_i u_i) (gravity and the hand act at P: no moment);
+- the default inertia I (:func:`frame_inertia`) is a **tetrahedral frame**: the platform's mass
+  ``platform.mass`` spread uniformly (per length) over the straight struts joining every pair of
+  attachment points (the 6 edges of the tetrahedron r_1..r_4 on the paper's device), the handle
+  (``sensor.handle_mass``) and the hand point masses at P, which add mass but no inertia about P.
+  The frame is taken about P, not its own centroid (3 cm away on the paper's device: 8 % of its
+  inertia). On the paper's device this gives principal moments of about 1.0e-3 to 1.3e-3 kg m^2.
+
+Integration per physics step dt (symplectic-Euler-like, one force evaluation per step):
+the translational and angular velocities first (omega in the platform frame, with the explicit
+gyroscopic term), then the position with the new velocity and the orientation by the exact
+exponential map of the new angular velocity, q <- q (cos(|omega| dt / 2),
+sin(|omega| dt / 2) omega / |omega|), renormalised every step, so R stays orthonormal to rounding.
+The reels and the sensor are the lumped kernel's own code (:mod:`._substep`).
+
+MuJoCo (:mod:`.rigid`, ``rigid_backend="mujoco"``) simulates the same model independently and is
+the reference of the tests; it leaves out the cable damping and the t^2 / (2 EA) drum term and
+holds the hand's force over a control period.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..device.spec import DeviceSpec
+from ..errors import ConfigurationError
+from ..kinematics.mechanism import Mechanism
+from ._jit import HAVE_NUMBA, maybe_jit
+from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
+from .cable import cable_elastic_energy, cable_elastic_tension
+from .hand import HandModel
+from .lumped import (
+    _ALPHA,
+    _COULOMB,
+    _DT,
+    _EA,
+    _FGZ,
+    _HB,
+    _HK,
+    _HMASS,
+    _HMODE,
+    _INERTIA,
+    _MEFF,
+    _MHANDLE,
+    _MTOT,
+    _RADIUS,
+    _VISCOUS,
+    _ZETA,
+    GRAVITY,
+    kernel_params,
+)
+from .plant import KernelPlant, start_tensions
+
+__all__ = ["RigidBodyPlant", "frame_inertia", "rigid_substeps"]
+
+# state layout: p, p_dot, p_ddot, sensor low-pass, motor work, quaternion, omega (platform frame)
+_P, _V, _A, _S, _W, _Q, _OM, _TH = 0, 3, 6, 9, 12, 13, 17, 20
+# params layout: the lumped kernel's 20, then the inertia I and its inverse (row-major)
+_I, _IINV = 20, 29
+_NPARAMS = 38
+# cables layout: anchor a_i (3), attachment r_i in the platform frame (3), L_i0, active flag
+_CB = 8
+
+
+@maybe_jit
+def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
+    """Advance the rigid-body plant by ``nsub`` physics steps (numba-compatible kernel).
+
+    Args:
+        state: p(3), p_dot(3), p_ddot(3), sensor low-pass(3), motor work [J], quaternion
+            (w, x, y, z), omega in the platform frame (3) [rad/s], theta(m), theta_dot(m);
+            updated in place.
+        cables: Per cable: anchor a_i (3) [m], attachment r_i (3, platform frame) [m], free length
+            at theta = 0 L_i0 [m], active flag (1 attached, 0 cut).
+        params: Scalars: the lumped kernel's layout, then I (9) and I^-1 (9) [kg m^2].
+        inputs: Torques tau (m) [N m], then the hand's targets as in the lumped kernel.
+        outputs: Tensions (m) [N], the hand's force (3) [N], scratch (m), paid out (m) [m], true
+            cable lengths (m) [m] and R (9, row-major) at the end.
+        m: Number of cables.
+        nsub: Number of physics steps (0 only refreshes the lengths and R).
+    """
+    dt = params[_DT]
+    radius = params[_RADIUS]
+    inertia = params[_INERTIA]
+    viscous = params[_VISCOUS]
+    coulomb = params[_COULOMB]
+    ea = params[_EA]
+    zeta = params[_ZETA]
+    meff = params[_MEFF]
+    inv_mass = 1.0 / params[_MTOT]
+    fgz = params[_FGZ]
+    mhandle = params[_MHANDLE]
+    alpha = params[_ALPHA]
+    mode = params[_HMODE]
+    hmass = params[_HMASS]
+    kx = params[_HK]
+    ky = params[_HK + 1]
+    kz = params[_HK + 2]
+    bx_ = params[_HB]
+    by_ = params[_HB + 1]
+    bz_ = params[_HB + 2]
+    i00 = params[_I]
+    i01 = params[_I + 1]
+    i02 = params[_I + 2]
+    i11 = params[_I + 4]
+    i12 = params[_I + 5]
+    i22 = params[_I + 8]
+    j00 = params[_IINV]
+    j01 = params[_IINV + 1]
+    j02 = params[_IINV + 2]
+    j11 = params[_IINV + 4]
+    j12 = params[_IINV + 5]
+    j22 = params[_IINV + 8]
+    px = state[_P]
+    py = state[_P + 1]
+    pz = state[_P + 2]
+    vx = state[_V]
+    vy = state[_V + 1]
+    vz = state[_V + 2]
+    sx = state[_S]
+    sy = state[_S + 1]
+    sz = state[_S + 2]
+    work = state[_W]
+    qw = state[_Q]
+    qx = state[_Q + 1]
+    qy = state[_Q + 2]
+    qz = state[_Q + 3]
+    wx = state[_OM]
+    wy = state[_OM + 1]
+    wz = state[_OM + 2]
+    th0 = _TH
+    om0 = _TH + m
+    d0 = m + 3
+    hfx = 0.0
+    hfy = 0.0
+    hfz = 0.0
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    for k in range(nsub):
+        s = (k + 0.5) / nsub
+        # R from q
+        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+        r01 = 2.0 * (qx * qy - qw * qz)
+        r02 = 2.0 * (qx * qz + qw * qy)
+        r10 = 2.0 * (qx * qy + qw * qz)
+        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+        r12 = 2.0 * (qy * qz - qw * qx)
+        r20 = 2.0 * (qx * qz - qw * qy)
+        r21 = 2.0 * (qy * qz + qw * qx)
+        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        # angular velocity in the base frame
+        ox = r00 * wx + r01 * wy + r02 * wz
+        oy = r10 * wx + r11 * wy + r12 * wz
+        oz = r20 * wx + r21 * wy + r22 * wz
+        fx = 0.0
+        fy = 0.0
+        fz = fgz
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for i in range(m):
+            base = i * _CB
+            tension = 0.0
+            el = 0.0
+            if cables[base + 7] > 0.5:
+                rx = cables[base + 3]
+                ry = cables[base + 4]
+                rz = cables[base + 5]
+                ex = r00 * rx + r01 * ry + r02 * rz
+                ey = r10 * rx + r11 * ry + r12 * rz
+                ez = r20 * rx + r21 * ry + r22 * rz
+                dx = px + ex - cables[base]
+                dy = py + ey - cables[base + 1]
+                dz = pz + ez - cables[base + 2]
+                rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+                free = cables[base + 6] + radius * state[th0 + i]
+                el = cable_elastic_tension(rho, free, ea)
+                if el > 0.0:
+                    inv = 1.0 / rho
+                    ux = dx * inv
+                    uy = dy * inv
+                    uz = dz * inv
+                    # velocity of the attachment: p_dot + omega x (R r_i)
+                    cx = vx + oy * ez - oz * ey
+                    cy = vy + oz * ex - ox * ez
+                    cz = vz + ox * ey - oy * ex
+                    rate = ux * cx + uy * cy + uz * cz - radius * state[om0 + i]
+                    tension = damped_tension(el, rate, free, ea, zeta, meff)
+                    gx_ = -tension * ux
+                    gy_ = -tension * uy
+                    gz_ = -tension * uz
+                    fx += gx_
+                    fy += gy_
+                    fz += gz_
+                    tx += ey * gz_ - ez * gy_
+                    ty += ez * gx_ - ex * gz_
+                    tz += ex * gy_ - ey * gx_
+            outputs[i] = tension
+            outputs[d0 + i] = drum_drive(tension, el, radius, ea, inputs[i])
+        gx, gy, gz = hand_spring_force(
+            mode, s, inputs, m, kx, ky, kz, bx_, by_, bz_, px, py, pz, vx, vy, vz
+        )
+        ax = (fx + gx) * inv_mass
+        ay = (fy + gy) * inv_mass
+        az = (fz + gz) * inv_mass
+        # moment in the platform frame, R^T tau, minus the gyroscopic term omega x I omega
+        bx = r00 * tx + r10 * ty + r20 * tz
+        by = r01 * tx + r11 * ty + r21 * tz
+        bz = r02 * tx + r12 * ty + r22 * tz
+        lx = i00 * wx + i01 * wy + i02 * wz
+        ly = i01 * wx + i11 * wy + i12 * wz
+        lz = i02 * wx + i12 * wy + i22 * wz
+        bx -= wy * lz - wz * ly
+        by -= wz * lx - wx * lz
+        bz -= wx * ly - wy * lx
+        # velocities first (symplectic Euler) ...
+        vx += dt * ax
+        vy += dt * ay
+        vz += dt * az
+        wx += dt * (j00 * bx + j01 * by + j02 * bz)
+        wy += dt * (j01 * bx + j11 * by + j12 * bz)
+        wz += dt * (j02 * bx + j12 * by + j22 * bz)
+        # ... then the pose with the new velocities: exact exponential map of omega dt
+        px += dt * vx
+        py += dt * vy
+        pz += dt * vz
+        wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+        half = 0.5 * wn * dt
+        if wn > 1e-300:
+            f = math.sin(half) / wn
+        else:
+            f = 0.5 * dt
+        cw = math.cos(half)
+        dx_ = f * wx
+        dy_ = f * wy
+        dz_ = f * wz
+        nw = qw * cw - qx * dx_ - qy * dy_ - qz * dz_
+        nx = qw * dx_ + qx * cw + qy * dz_ - qz * dy_
+        ny = qw * dy_ + qy * cw + qz * dx_ - qx * dz_
+        nz = qw * dz_ + qz * cw + qx * dy_ - qy * dx_
+        norm = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        qw = nw * norm
+        qx = nx * norm
+        qy = ny * norm
+        qz = nz * norm
+        work += reels_step(state, th0, om0, outputs, d0, inputs, inertia, viscous, coulomb, dt, m)
+        hfx = gx - hmass * ax
+        hfy = gy - hmass * ay
+        hfz = gz - hmass * az
+        sx = lowpass_step(sx, hfx - mhandle * ax, alpha)
+        sy = lowpass_step(sy, hfy - mhandle * ay, alpha)
+        sz = lowpass_step(sz, hfz - mhandle * az, alpha)
+    state[_P] = px
+    state[_P + 1] = py
+    state[_P + 2] = pz
+    state[_V] = vx
+    state[_V + 1] = vy
+    state[_V + 2] = vz
+    state[_A] = ax
+    state[_A + 1] = ay
+    state[_A + 2] = az
+    state[_S] = sx
+    state[_S + 1] = sy
+    state[_S + 2] = sz
+    state[_W] = work
+    state[_Q] = qw
+    state[_Q + 1] = qx
+    state[_Q + 2] = qy
+    state[_Q + 3] = qz
+    state[_OM] = wx
+    state[_OM + 1] = wy
+    state[_OM + 2] = wz
+    outputs[m] = hfx
+    outputs[m + 1] = hfy
+    outputs[m + 2] = hfz
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r01 = 2.0 * (qx * qy - qw * qz)
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r10 = 2.0 * (qx * qy + qw * qz)
+    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r20 = 2.0 * (qx * qz - qw * qy)
+    r21 = 2.0 * (qy * qz + qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    for i in range(m):
+        outputs[2 * m + 3 + i] = radius * state[th0 + i]
+        base = i * _CB
+        rx = cables[base + 3]
+        ry = cables[base + 4]
+        rz = cables[base + 5]
+        dx = px + r00 * rx + r01 * ry + r02 * rz - cables[base]
+        dy = py + r10 * rx + r11 * ry + r12 * rz - cables[base + 1]
+        dz = pz + r20 * rx + r21 * ry + r22 * rz - cables[base + 2]
+        outputs[3 * m + 3 + i] = math.sqrt(dx * dx + dy * dy + dz * dz)
+    o = 4 * m + 3
+    outputs[o] = r00
+    outputs[o + 1] = r01
+    outputs[o + 2] = r02
+    outputs[o + 3] = r10
+    outputs[o + 4] = r11
+    outputs[o + 5] = r12
+    outputs[o + 6] = r20
+    outputs[o + 7] = r21
+    outputs[o + 8] = r22
+
+
+def frame_inertia(spec: DeviceSpec) -> np.ndarray:
+    """Inertia about P of the platform as a tetrahedral frame, platform frame [kg m^2], (3, 3).
+
+    ``platform.mass`` is spread uniformly per length over the straight struts joining every pair
+    of attachment points r_i (the tetrahedron's 6 edges for 4 cables). A strut from A to B of
+    mass mu has the second moment S = mu (A A^T + B B^T) / 3 + mu (A B^T + B A^T) / 6 about P
+    and the inertia tr(S) 1 - S. The handle and the hand are point masses at P (no inertia).
+
+    Raises:
+        ConfigurationError: If the attachments do not span a body with a positive-definite
+            inertia (coincident or collinear attachments): pass ``platform_inertia``.
+    """
+    att = np.asarray(spec.mechanism.attachments, dtype=float)
+    pairs = [(i, j) for i in range(len(att)) for j in range(i + 1, len(att))]
+    lengths = [float(np.linalg.norm(att[j] - att[i])) for i, j in pairs]
+    total = sum(lengths)
+    second = np.zeros((3, 3))
+    if total > 0.0:
+        for (i, j), length in zip(pairs, lengths, strict=True):
+            mu = spec.platform.mass * length / total
+            a, b = att[i], att[j]
+            second += mu * (np.outer(a, a) + np.outer(b, b)) / 3.0
+            second += mu * (np.outer(a, b) + np.outer(b, a)) / 6.0
+    inertia = np.trace(second) * np.eye(3) - second
+    if not np.all(np.linalg.eigvalsh(inertia) > 1e-12):
+        raise ConfigurationError(
+            "platform_inertia",
+            None,
+            "an explicit 3 x 3 inertia [kg m^2]: the attachments (coincident or collinear) "
+            "give the tetrahedral frame no rotational inertia",
+        )
+    return inertia
+
+
+def check_rotation(rotation: ArrayLike | None) -> np.ndarray:
+    """A 3 x 3 rotation matrix from ``rotation`` (``None``: identity), or a ConfigurationError."""
+    rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
+    if rot.shape != (3, 3) or not np.all(np.isfinite(rot)) or not np.allclose(
+        rot @ rot.T, np.eye(3), atol=1e-9
+    ) or not (np.linalg.det(rot) > 0):
+        raise ConfigurationError(
+            "start_rotation", np.asarray(rotation).tolist(), "a 3 x 3 rotation matrix"
+        )
+    return rot
+
+
+def check_inertia(spec: DeviceSpec, inertia: ArrayLike | None) -> np.ndarray:
+    """The platform inertia [kg m^2]: :func:`frame_inertia` for ``None``, else validated."""
+    if inertia is None:
+        return frame_inertia(spec)
+    full = np.asarray(inertia, dtype=float)
+    if full.shape != (3, 3) or not np.all(np.isfinite(full)) or not np.allclose(
+        full, full.T
+    ) or np.any(np.linalg.eigvalsh(full) <= 0):
+        raise ConfigurationError(
+            "platform_inertia",
+            np.asarray(inertia).tolist(),
+            "a symmetric positive-definite 3 x 3 inertia [kg m^2]",
+        )
+    return full
+
+
+def quaternion_from_matrix(rot: np.ndarray) -> list[float]:
+    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
+    t = float(np.trace(rot))
+    if t > 0.0:
+        s = 2.0 * math.sqrt(1.0 + t)
+        q = [0.25 * s, (rot[2, 1] - rot[1, 2]) / s, (rot[0, 2] - rot[2, 0]) / s,
+             (rot[1, 0] - rot[0, 1]) / s]
+    else:
+        k = int(np.argmax(np.diag(rot)))
+        i, j = (k + 1) % 3, (k + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + rot[k, k] - rot[i, i] - rot[j, j])
+        q = [0.0] * 4
+        q[0] = (rot[j, i] - rot[i, j]) / s
+        q[1 + k] = 0.25 * s
+        q[1 + i] = (rot[i, k] + rot[k, i]) / s
+        q[1 + j] = (rot[j, k] + rot[k, j]) / s
+    norm = math.sqrt(sum(v * v for v in q))
+    return [float(v) / norm for v in q]
+
+
+class RigidBodyPlant(KernelPlant):
+    """6-DOF rigid platform on m elastic cables and m reels (see the module docstring).
+
+    Args:
+        spec: The device.
+        start_position: Platform point P at t = 0, base frame [m].
+        hand: The hand on the handle (bound to the start pose), or ``None``.
+        control_dt: Control period [s]; torques are held over it.
+        substeps: Physics steps per control period.
+        gravity: Whether real gravity (-z, 9.81 m/s^2) acts on the platform and handle.
+        start_velocity: Velocity of P at t = 0, base frame [m/s].
+        initial_tension: Least start pretension [N]; ``None`` uses ``actuator.min_tension``.
+            The start tensions balance gravity (the force); the cables' moment about P, if any,
+            is balanced by a small rotation as the platform settles.
+        friction: Whether the reels' viscous and Coulomb friction act.
+        cable_damping: Whether the cables' axial damping acts.
+        platform_inertia: Inertia about P in the platform frame [kg m^2], (3, 3), or ``None`` for
+            :func:`frame_inertia`.
+        start_rotation: Orientation R at t = 0 (platform to base frame), (3, 3), or ``None`` for
+            the identity (the paper's constant orientation).
+
+    Raises:
+        ConfigurationError: If an option is malformed or the start pose cannot be held.
+    """
+
+    def __init__(
+        self,
+        spec: DeviceSpec,
+        start_position: Sequence[float],
+        *,
+        hand: HandModel | None = None,
+        control_dt: float = 1e-3,
+        substeps: int = 10,
+        gravity: bool = True,
+        start_velocity: Sequence[float] = (0.0, 0.0, 0.0),
+        initial_tension: float | None = None,
+        friction: bool = True,
+        cable_damping: bool = True,
+        platform_inertia: ArrayLike | None = None,
+        start_rotation: ArrayLike | None = None,
+    ) -> None:
+        super().__init__(spec, start_position, hand, control_dt, substeps, gravity)
+        m = self.n_cables
+        mech = spec.mechanism
+        reel = spec.reel
+        ea = spec.cable_stiffness_ea
+        rot = check_rotation(start_rotation)
+        inertia = check_inertia(spec, platform_inertia)
+        v0 = [float(v) for v in start_velocity]
+        if len(v0) != 3 or not all(math.isfinite(v) for v in v0):
+            raise ConfigurationError("start_velocity", list(start_velocity), "3 finite numbers")
+        moving = spec.platform.mass + spec.sensor.handle_mass
+        self.physical_mass = moving
+        self.total_mass = moving + (hand.mass if hand is not None else 0.0)
+        self.gravity_force_z = -moving * GRAVITY if gravity else 0.0
+        self.inertia = inertia
+        p0 = self.start_position
+        attach = np.asarray(mech.attachments, dtype=float)
+        tmin = spec.actuator.min_tension if initial_tension is None else float(initial_tension)
+        rotated = Mechanism(mech.anchors, attach @ rot.T)
+        tensions = start_tensions(rotated, p0, (0.0, 0.0, self.gravity_force_z), tmin)
+        rho0 = np.linalg.norm(p0 + attach @ rot.T - mech.anchors, axis=1)
+        free0 = rho0 * ea / (ea + tensions)
+        self.start_lengths = [float(v) for v in rho0]
+        reflected = reel.rotor_inertia / reel.radius**2
+        meff = moving * reflected / (moving + reflected)
+        params = kernel_params(
+            spec, self.dt, hand, self.total_mass, self.gravity_force_z, meff, friction,
+            cable_damping, _NPARAMS,
+        )
+        params[_I : _I + 9] = inertia.ravel().tolist()
+        params[_IINV : _IINV + 9] = np.linalg.inv(inertia).ravel().tolist()
+        cables: list[float] = []
+        for i in range(m):
+            cables += [float(v) for v in mech.anchors[i]]
+            cables += [float(v) for v in attach[i]]
+            cables += [float(free0[i]), 1.0]
+        state = [0.0] * (_TH + 2 * m)
+        state[_P : _P + 3] = [float(v) for v in p0]
+        state[_V : _V + 3] = v0
+        state[_Q : _Q + 4] = quaternion_from_matrix(rot)
+        outputs = [0.0] * (4 * m + 12)
+        outputs[:m] = [float(t) for t in tensions]
+        self._state = np.array(state, dtype=float) if HAVE_NUMBA else state
+        self._cables = np.array(cables, dtype=float) if HAVE_NUMBA else cables
+        self._params = np.array(params, dtype=float) if HAVE_NUMBA else params
+        self._inputs = np.zeros(m + 12) if HAVE_NUMBA else [0.0] * (m + 12)
+        self._outputs = np.array(outputs, dtype=float) if HAVE_NUMBA else outputs
+        self._ea = ea
+        self._m = m
+        self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
+        hold = [reel.radius * (t + (t * t) / (2.0 * ea)) for t in tensions]
+        self.initial_torques = [float(v) for v in hold]
+        self._applied = list(self.initial_torques)
+        self._refresh()
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, torques: Sequence[float]) -> None:
+        """Advance one control period with the applied (already limited) torques [N m]."""
+        m = self._m
+        applied = list(torques)
+        self._applied = applied
+        if self.hand is not None:
+            self._inputs[:] = applied + list(self._hand_inputs())
+        else:
+            self._inputs[:m] = applied
+        rigid_substeps(
+            self._state, self._cables, self._params, self._inputs, self._outputs, m, self.substeps
+        )
+        self._steps += 1
+        self.time = self._steps * self.control_dt
+        self._read_state()
+
+    def _refresh(self) -> None:
+        """Recompute the lengths and R of the current pose without stepping."""
+        keep = list(self._outputs[: self._m + 3])
+        rigid_substeps(self._state, self._cables, self._params, self._inputs, self._outputs,
+                       self._m, 0)
+        self._outputs[: self._m + 3] = keep
+        self._read_state()
+
+    def set_pose(self, position: Sequence[float], rotation: ArrayLike | None = None) -> None:
+        """Place the platform at ``position`` [m] with orientation ``rotation`` (3 x 3, platform
+        to base frame), at rest (for studies and tests); tensions refresh at the next step."""
+        rot = check_rotation(rotation)
+        s = self._state
+        s[_P : _P + 3] = [float(v) for v in position]
+        s[_V : _V + 3] = [0.0, 0.0, 0.0]
+        s[_Q : _Q + 4] = quaternion_from_matrix(rot)
+        s[_OM : _OM + 3] = [0.0, 0.0, 0.0]
+        self._refresh()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def position(self) -> tuple[float, float, float]:
+        """Platform point P, base frame [m]."""
+        s = self._s
+        return (s[0], s[1], s[2])
+
+    @property
+    def velocity(self) -> tuple[float, float, float]:
+        """Velocity of P, base frame [m/s]."""
+        s = self._s
+        return (s[3], s[4], s[5])
+
+    @property
+    def acceleration(self) -> tuple[float, float, float]:
+        """Acceleration of P over the last physics step, base frame [m/s^2]."""
+        s = self._s
+        return (s[6], s[7], s[8])
+
+    @property
+    def sensor_state(self) -> tuple[float, float, float]:
+        """The sensor's low-passed true force f_hand - m_h a, base frame [N]."""
+        s = self._s
+        return (s[9], s[10], s[11])
+
+    @property
+    def motor_work(self) -> float:
+        """Work done by the motors on the reels since t = 0 [J]."""
+        return self._s[_W]
+
+    @property
+    def quaternion(self) -> tuple[float, float, float, float]:
+        """Orientation as a unit quaternion (w, x, y, z), platform to base frame."""
+        s = self._s
+        return (s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3])
+
+    @property
+    def angular_velocity(self) -> tuple[float, float, float]:
+        """Angular velocity omega, platform frame [rad/s]."""
+        s = self._s
+        return (s[_OM], s[_OM + 1], s[_OM + 2])
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """Platform orientation R (platform to base frame), shape (3, 3)."""
+        o = 4 * self._m + 3
+        return np.array(self._o[o : o + 9]).reshape(3, 3)
+
+    @property
+    def tilt(self) -> float:
+        """Rotation angle of the platform from the base frame's orientation [rad]."""
+        return 2.0 * math.acos(min(1.0, abs(self._s[_Q])))
+
+    @property
+    def reel_angles(self) -> list[float]:
+        """Reel angles theta_i since t = 0 [rad] (positive pays out)."""
+        return self._s[_TH : _TH + self._m]
+
+    @property
+    def reel_rates(self) -> list[float]:
+        """Reel rates theta_dot_i [rad/s]."""
+        return self._s[_TH + self._m : _TH + 2 * self._m]
+
+    @property
+    def paid_out(self) -> list[float]:
+        """Cable paid out by each drum since t = 0, radius * theta_i [m]."""
+        m = self._m
+        return self._o[2 * m + 3 : 3 * m + 3]
+
+    # ------------------------------------------------------------------ faults and truth
+    def cut_cable(self, cable: int) -> None:
+        """Detach cable ``cable`` (0-based) from the platform: it never pulls again."""
+        self._cables[cable * _CB + 7] = 0.0
+
+    @property
+    def tensions(self) -> list[float]:
+        """Cable tensions t_i at the last physics step [N]."""
+        return self._o[: self._m]
+
+    @property
+    def applied_torques(self) -> list[float]:
+        """Motor torques applied over the last period [N m] (positive winds in)."""
+        return list(self._applied)
+
+    @property
+    def hand_force(self) -> tuple[float, float, float]:
+        """The hand's force on the handle at the last physics step, base frame [N]."""
+        o = self._o
+        m = self._m
+        return (o[m], o[m + 1], o[m + 2])
+
+    def cable_lengths(self) -> list[float]:
+        """True geometric cable lengths |p + R r_i - a_i| [m]."""
+        m = self._m
+        return self._o[3 * m + 3 : 4 * m + 3]
+
+    def free_lengths(self) -> list[float]:
+        """Unstretched span lengths L_i = L_i0 + radius theta_i [m]."""
+        r = self.spec.reel.radius
+        return [self._cables[i * _CB + 6] + r * th for i, th in enumerate(self.reel_angles)]
+
+    def _diagnostics_tuple(self) -> tuple[float, ...]:
+        s = self._s
+        o = self._o
+        m = self._m
+        return tuple(
+            s[0:9] + o[3 * m + 3 : 4 * m + 3] + o[:m] + self._applied + o[m : m + 3]
+            + s[_TH + m : _TH + 2 * m] + o[4 * m + 3 : 4 * m + 12] + [self.tilt]
+            + s[_OM : _OM + 3]
+        )
+
+    def diagnostics(self) -> dict[str, object]:
+        """Ground truth (see :class:`~.plant.Plant`), plus ``platform_rotation`` (9, row-major
+        R), ``platform_tilt`` [rad] and ``angular_velocity`` (3, platform frame) [rad/s]."""
+        v = self.diagnostics_values()
+        m = self._m
+        n = 12 + 3 * m
+        return {
+            "true_position": v[0:3],
+            "true_velocity": v[3:6],
+            "true_acceleration": v[6:9],
+            "true_cable_lengths": v[9 : 9 + m],
+            "tensions": v[9 + m : 9 + 2 * m],
+            "applied_torques": v[9 + 2 * m : 9 + 3 * m],
+            "hand_force": v[9 + 3 * m : n],
+            "reel_rates": v[n : n + m],
+            "platform_rotation": v[n + m : n + m + 9],
+            "platform_tilt": v[n + m + 9],
+            "angular_velocity": v[n + m + 10 : n + m + 13],
+        }
+
+    def energy(self) -> dict[str, float]:
+        """Mechanical energy terms [J]: kinetic (translation, rotation 1/2 omega . I omega,
+        reels), gravity, cables, and the motors' work; ``total`` = kinetic + rotation + reels +
+        gravity + elastic - motor work is conserved with friction and damping off and constant
+        torques."""
+        kinetic = 0.5 * self.total_mass * sum(v * v for v in self.velocity)
+        w = np.array(self.angular_velocity)
+        rotation = 0.5 * float(w @ self.inertia @ w)
+        reels = 0.5 * self.spec.reel.rotor_inertia * sum(v * v for v in self.reel_rates)
+        gravity = -self.gravity_force_z * self.position[2]
+        elastic = 0.0
+        for i, (rho, free) in enumerate(
+            zip(self.cable_lengths(), self.free_lengths(), strict=True)
+        ):
+            if self._cables[i * _CB + 7] > 0.5:
+                elastic += cable_elastic_energy(rho, free, self._ea)
+        total = kinetic + rotation + reels + gravity + elastic - self.motor_work
+        return {
+            "kinetic": kinetic,
+            "rotation": rotation,
+            "reels": reels,
+            "gravity": gravity,
+            "elastic": elastic,
+            "motor_work": self.motor_work,
+            "total": total,
+        }
