@@ -50,23 +50,27 @@ class ForceSensor:
         self._bias = tuple(spec.bias)
         self._std = float(spec.noise_std)
         self._range = float(spec.range)
-        self._noise: list[list[float]] = []
+        self._noise: list[tuple[float, float, float]] = []
         self._k = 0
 
     def read(self, filtered: tuple[float, float, float]) -> tuple[float, float, float]:
         """The sensor's reading, base frame [N], from its low-passed true force [N]."""
-        if self._k >= len(self._noise):
+        k = self._k
+        if k >= len(self._noise):
+            bx, by, bz = self._bias
             block = self._rng.standard_normal((_NOISE_BLOCK, 3)) * self._std
-            self._noise = block.tolist()
-            self._k = 0
-        n = self._noise[self._k]
-        self._k += 1
+            # bias folded into the noise block: one add per axis per read
+            self._noise = [(x + bx, y + by, z + bz) for x, y, z in block.tolist()]
+            k = 0
+        n = self._noise[k]
+        self._k = k + 1
         lim = self._range
-        bx, by, bz = self._bias
-        x = filtered[0] + bx + n[0]
-        y = filtered[1] + by + n[1]
-        z = filtered[2] + bz + n[2]
-        x = lim if x > lim else (-lim if x < -lim else x)
-        y = lim if y > lim else (-lim if y < -lim else y)
-        z = lim if z > lim else (-lim if z < -lim else z)
-        return (x, y, z)
+        low = -lim
+        x = filtered[0] + n[0]
+        y = filtered[1] + n[1]
+        z = filtered[2] + n[2]
+        return (
+            lim if x > lim else (low if x < low else x),
+            lim if y > lim else (low if y < low else y),
+            lim if z > lim else (low if z < low else z),
+        )
