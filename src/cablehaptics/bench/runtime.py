@@ -154,9 +154,12 @@ def run(quick: bool) -> dict[str, Any]:
     results["loop_mlockall"] = t.mlockall
     # Baseline: the same loop and absolute deadlines, paced by plain time.sleep (no spin, no
     # SCHED_FIFO).
+    from ..runtime import SafetySupervisor
+
     session = _session()
+    patient = SafetySupervisor(session.spec, overrun_limit=10**9)  # measure, never stop
     base = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
-                    supervisor=session.supervisor, spin_time=0.0, priority=None)
+                    supervisor=patient, spin_time=0.0, priority=None)
     results["loop_lateness_us_p99_baseline"] = base.timing.lateness_us_p99
     results["loop_overrun_fraction_baseline"] = base.timing.overrun_fraction
     results["loop_drift_ms_relative_sleep"] = _relative_sleep_drift(min(rt_duration, 10.0))
