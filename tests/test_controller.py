@@ -32,7 +32,7 @@ def test_outputs_are_consistent_along_a_path(paper):
     mech = paper.mechanism
     home = paper.home_position()
     scene = _scene(home)
-    ctrl = AdmittanceController(paper, scene, dt=1e-3)
+    ctrl = AdmittanceController(paper, scene, dt=1e-3, feedforward="none")
     shadow = AdmittanceModel(scene.mass, scene.damping)
     ctrl.reset(home)
     rng = np.random.default_rng(7)
@@ -62,9 +62,11 @@ def test_outputs_are_consistent_along_a_path(paper):
         v = shadow.step(out.total_force, 1e-3, damping=cmat)
         np.testing.assert_allclose(out.model_velocity, v, rtol=1e-9, atol=1e-12)
         # rho_dot_d = J xd (eq. 20), tau = K_p (rho_dot - rho_dot_d) (eq. 21), eq. (23).
+        # J comes from forward kinematics' last iterate, one ~um step before p: O(1e-5) relative.
         desired = mech.jacobian(out.position) @ v
-        np.testing.assert_allclose(out.desired_cable_velocities, desired, atol=1e-12)
-        raw = ctrl.velocity_gain * (np.array(rho_dot) - desired)
+        np.testing.assert_allclose(out.desired_cable_velocities, desired,
+                                   atol=1e-4 * np.linalg.norm(v) + 1e-12)
+        raw = ctrl.velocity_gain * (np.array(rho_dot) - np.array(out.desired_cable_velocities))
         np.testing.assert_allclose(out.torques_unsaturated, raw, atol=1e-12)
         np.testing.assert_allclose(out.torques, np.clip(raw, paper.min_torque, 2.0))
         assert min(out.torques) >= paper.min_torque and max(out.torques) <= 2.0
@@ -111,14 +113,14 @@ def test_closed_loop_contact_is_stable_and_the_wrong_sign_is_not(paper):
     floor = Scene([Plane(home - [0, 0, 0.01], [0, 0, 1], stiffness=2e4, damping=100.0)],
                   mass=0.5, damping=4.0)
     push = lambda t: (0.0, 0.0, -20.0)  # noqa: E731
-    ctrl = AdmittanceController(paper, floor)
+    ctrl = AdmittanceController(paper, floor, feedforward="none")
     log, ok = _simulate(ctrl, paper, home, push, 0.6)
     assert ok
     z = log[:, 2]
     assert z[-150:].std() < 2e-5  # settled, no vibration on the surface
     depth = (home[2] - 0.01) - z[-1]
     assert 20.0 / 2e4 * 0.9 < depth < 5e-3  # held near the wall, past K_c's own 1 mm
-    flipped = AdmittanceController(paper, floor)
+    flipped = AdmittanceController(paper, floor, feedforward="none")
     flipped._kp = -flipped.velocity_gain  # the sign mistake the convention guards against
     log, ok = _simulate(flipped, paper, home, push, 0.6)
     assert not ok or np.abs(log[-1, :3] - log[0, :3]).max() > 0.05
@@ -150,7 +152,7 @@ def test_feedforward_matches_a_direct_implementation(paper):
 def test_feedforward_enters_the_step_before_saturation(paper):
     mech = paper.mechanism
     home = paper.home_position()
-    plain = AdmittanceController(paper, builtin_scene("free"))
+    plain = AdmittanceController(paper, builtin_scene("free"), feedforward="none")
     ff = AdmittanceController(paper, builtin_scene("free"), feedforward="both")
     for ctrl in (plain, ff):
         ctrl.reset(home)
@@ -176,12 +178,13 @@ def test_cold_start_and_reset_agree(paper):
     a = warm.step(lengths, [0.0] * 4, (1.0, 0.0, 0.0))
     b = cold.step(lengths, [0.0] * 4, (1.0, 0.0, 0.0))
     np.testing.assert_allclose(a.position, b.position, atol=1e-9)
-    np.testing.assert_allclose(a.torques, b.torques, atol=1e-9)
+    np.testing.assert_allclose(a.torques, b.torques, atol=1e-3)  # J of different FK iterates
 
 
 def test_semi_implicit_option_runs_the_model_semi_implicitly(paper):
     home = paper.home_position()
-    ctrl = AdmittanceController(paper, builtin_scene("free"), method="semi_implicit")
+    ctrl = AdmittanceController(paper, builtin_scene("free"), method="semi_implicit",
+                                feedforward="none")
     ctrl.reset(home)
     out = ctrl.step(paper.mechanism.cable_lengths(home).tolist(), [0.0] * 4, (2.0, 0.0, 0.0))
     assert out.model_velocity[0] == pytest.approx(1e-3 * 2.0 / (0.5 + 1e-3 * 4.0))
@@ -216,6 +219,8 @@ def test_bad_inputs_leave_the_state_unchanged(paper):
         ({"velocity_gain": -1.0}, r"velocity_gain = -1\.0: expected a positive"),
         ({"method": "euler"}, r"method = 'euler': expected one of"),
         ({"feedforward": "all"}, r"feedforward = 'all': expected one of \['none'"),
+        ({"feedforward": "inertial+platform"}, r"feedforward = 'inertial\+platform': expected"),
+        ({"pretension": 500.0}, r"pretension = 500\.0: expected a tension in \[5, 100\] N"),
         ({"max_torque": 0.05}, r"max_torque = 0\.05: expected more than min_torque"),
         ({"fk_max_iterations": 0}, r"fk_max_iterations = 0: expected an integer >= 1"),
     ],
@@ -225,3 +230,48 @@ def test_bad_parameters_are_rejected(paper, kwargs, match):
         AdmittanceController(paper, builtin_scene("free"), **kwargs)
     with pytest.raises(ConfigurationError, match=r"scene = 'free': expected a Scene"):
         AdmittanceController(paper, "free")
+
+
+def test_static_feedforward_matches_the_exact_tension_solver(paper):
+    from cablehaptics.kinematics.tension import distribute_tensions
+
+    lo, hi = paper.actuator.min_tension, paper.max_tension
+    mid = 0.5 * (lo + hi)
+    ctrl = AdmittanceController(paper, builtin_scene("free"), pretension=mid)
+    weight = (paper.platform.mass + paper.sensor.handle_mass) * 9.81
+    rng = np.random.default_rng(11)
+    active = 0
+    for scale in (2.0, 40.0, 70.0, 100.0):  # small forces: no bound active; large: bounds active
+        for _ in range(25):
+            p = paper.home_position() + rng.normal(scale=0.05, size=3)
+            fs = rng.normal(scale=scale, size=3)
+            t = ctrl.feedforward_tensions(p, fs)
+            h = fs + np.array([0.0, 0.0, -weight])  # J^T t = f_s + M g
+            exact = distribute_tensions(paper.mechanism, p, -h, min_tension=lo, max_tension=hi)
+            assert t.min() >= lo and t.max() <= hi
+            if exact.feasible:
+                np.testing.assert_allclose(t, exact.tensions, atol=1e-7)
+                np.testing.assert_allclose(paper.mechanism.jacobian(p).T @ t, h, atol=1e-7)
+                active += bool(np.any(np.isclose(exact.tensions, lo) | np.isclose(
+                    exact.tensions, hi)))
+    assert active > 0  # the clipped branch was exercised
+
+
+def test_static_feedforward_enters_the_step(paper):
+    home = paper.home_position()
+    lengths = paper.mechanism.cable_lengths(home).tolist()
+    plain = AdmittanceController(paper, builtin_scene("free"), feedforward="none")
+    ff = AdmittanceController(paper, builtin_scene("free"))
+    for ctrl in (plain, ff):
+        ctrl.reset(home)
+    force = (3.0, -1.0, 2.0)
+    a = plain.step(lengths, [0.01, 0.0, -0.02, 0.0], force)
+    b = ff.step(lengths, [0.01, 0.0, -0.02, 0.0], force)
+    t = ff.feedforward_tensions(b.position, force)
+    np.testing.assert_allclose(b.feedforward_tensions, t, rtol=1e-6)
+    np.testing.assert_allclose(
+        b.torques_unsaturated, np.array(a.torques_unsaturated) + paper.reel.radius * t,
+        rtol=1e-9, atol=1e-12,
+    )
+    assert a.feedforward_tensions == ()
+    assert ff.feedforward == "static" and ff.pretension == pytest.approx(30.0)

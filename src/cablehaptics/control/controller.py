@@ -27,6 +27,35 @@ mean acceleration over the step and v = xd(t + dt).
   tau_ff = radius t_ff = -radius m J (J^T J)^-1 a.
 
 Both terms are added before the saturation, so the torque limits still hold.
+
+Force feed-forward (``"static"``, the default, and ``"static+inertial"``, ``"full"``). The paper's
+P law alone must hold every cable's tension t with a velocity error r t / K_p (0.13 m/s for 20 N
+on the paper device at 1 kHz, where K_p is bounded by about I / (r dt)), so the platform moves
+slower than the model and sags under its own weight. The static term supplies the tensions that
+balance what is known: the measured sensor force f_s and the physical weight M g of the platform
+and handle (M = ``platform.mass + sensor.handle_mass``, g = (0, 0, -9.81) m/s^2 in the base frame;
+with ``"inertial"`` also the platform's share -m a of the model's acceleration a, m =
+``platform.mass``, since the handle's inertia is inside the sensor reading). The platform obeys
+m p_ddot = W t + M g + f_s with W = -J^T, so the tensions must solve
+
+    J^T t_ff = h,   h = f_s + M g [- m a],   t_min <= t_ff,i <= t_max,
+
+and the torque is tau = r t_ff + K_p (rho_dot - rho_dot_d) [+ reel term], then saturated. Of the
+solutions, the one closest to the reference tension t_ref 1 (``pretension``) is, unconstrained,
+
+    t_ff = t_ref 1 + J (J^T J)^-1 (h - t_ref J^T 1)
+
+(the residual t_ff - t_ref 1 lies in the range of J, orthogonal to the null space): one 3 x 3
+product with the (J^T J)^-1 that forward kinematics already formed, and one dot product per cable.
+If a bound is violated, the family t_p + lambda d, with the minimum-norm t_p = J (J^T J)^-1 h and
+the null-space vector d = 1 - J (J^T J)^-1 J^T 1 (lambda = t_ref gives the formula above), is
+clipped to the interval of lambda the bounds allow. For m = 4 the null space is one-dimensional,
+d spans it, and this is exactly the constrained optimum of
+:func:`~cablehaptics.kinematics.distribute_tensions` (which uses t_ref = the middle of the range).
+For m > 4 it is the optimum within the line t_p + lambda d only: exact while no bound is active,
+otherwise feasible but not always optimal, and it can miss a solution the full QP would find
+(then, as for an infeasible request, lambda is the middle of the empty interval and the tensions
+are clipped to the bounds, so the force is only approximated).
 """
 
 from __future__ import annotations
@@ -46,7 +75,14 @@ from .velocity_loop import VelocityLoop
 
 __all__ = ["AdmittanceController", "ControlOutput", "default_velocity_gain"]
 
-_FEEDFORWARD = ("none", "reel", "platform", "both")
+#: Named feed-forward configurations; any "+"-joined set of :data:`_TERMS` is accepted too.
+_FEEDFORWARD = ("none", "static", "static+inertial", "full", "reel", "platform", "both")
+_TERMS = ("static", "inertial", "reel", "platform")
+_ALIASES = {"none": (), "both": ("reel", "platform"), "full": ("static", "inertial", "reel")}
+#: Default pretension t_ref as a fraction of t_max (see ``pretension``).
+_PRETENSION_FRACTION = 0.3
+#: Standard gravity [m/s^2], along -z of the base frame.
+GRAVITY = 9.81
 _INF = math.inf
 
 #: Fraction of the reel-only velocity-loop pole per step used by :func:`default_velocity_gain`.
@@ -72,6 +108,8 @@ class ControlOutput:
             torques to command (positive winds in).
         fk_residual: RMS of rho_i(p) - lengths_i at the returned position [m].
         fk_iterations: Gauss-Newton iterations forward kinematics took.
+        feedforward_tensions: The force feed-forward's tensions t_ff [N], m floats, within
+            [t_min, t_max]; empty when the static/inertial feed-forward is off.
     """
 
     position: tuple[float, float, float]
@@ -87,6 +125,7 @@ class ControlOutput:
     torques: tuple[float, ...]
     fk_residual: float
     fk_iterations: int
+    feedforward_tensions: tuple[float, ...] = ()
 
 
 def default_velocity_gain(spec: DeviceSpec, dt: float) -> float:
@@ -112,8 +151,18 @@ class AdmittanceController:
         dt: Control period [s], > 0.
         velocity_gain: K_p of eq. (21) [N m s/m]; ``None`` for :func:`default_velocity_gain`.
         method: Admittance integration, ``"exact"`` or ``"semi_implicit"``.
-        feedforward: Inertial feed-forward, one of ``"none"``, ``"reel"``, ``"platform"``,
-            ``"both"`` (see the module docstring).
+        feedforward: ``"static"`` (the default: tensions balancing the sensor force and the
+            platform's weight), ``"static+inertial"`` (plus the platform's share of the model's
+            acceleration), ``"full"`` (``"static+inertial+reel"``), ``"none"`` (the paper's
+            P law exactly), ``"reel"``, ``"platform"``, ``"both"`` (the least-norm inertial terms),
+            or any ``"+"``-joined set of ``static``, ``inertial``, ``reel``, ``platform`` (not
+            both ``inertial`` and ``platform``). See the module docstring.
+        pretension: The reference tension t_ref [N] that the force feed-forward stays closest
+            to, in [t_min, t_max]; ``None`` for 0.3 t_max (30 N on the paper device; at least
+            t_min). Measured on the simulated paper device (2 N free push): the platform's
+            largest velocity error against the model was 0.075, 0.037, 0.014, 0.006 and
+            0.007 m/s for t_ref = 10, 15, 20, 30 and 52.5 N: with a low t_ref the cable with
+            little null-space share sits at t_min, where the P correction saturates.
         max_torque: tau_max [N m]; ``None`` for ``spec.actuator.max_torque``.
         fk_tolerance: Forward-kinematics step threshold [m]. Gauss-Newton converges
             quadratically on these lengths: after a step s the position error is about
@@ -133,7 +182,8 @@ class AdmittanceController:
         dt: float = 1e-3,
         velocity_gain: float | None = None,
         method: str = "exact",
-        feedforward: str = "none",
+        feedforward: str = "static",
+        pretension: float | None = None,
         max_torque: float | None = None,
         fk_tolerance: float = 1e-4,
         fk_max_iterations: int = 20,
@@ -142,8 +192,7 @@ class AdmittanceController:
             raise ConfigurationError("spec", spec, "a DeviceSpec")
         if not isinstance(scene, Scene):
             raise ConfigurationError("scene", scene, "a Scene")
-        if feedforward not in _FEEDFORWARD:
-            raise ConfigurationError("feedforward", feedforward, f"one of {list(_FEEDFORWARD)}")
+        terms = _feedforward_terms(feedforward)
         if (
             isinstance(fk_max_iterations, bool)
             or not isinstance(fk_max_iterations, int)
@@ -172,8 +221,29 @@ class AdmittanceController:
         self._kp = self._loop.gain
         self._tau_min = self._loop.min_torque
         self._tau_max = self._loop.max_torque
-        self._reel_ff = feedforward in ("reel", "both")
-        self._platform_ff = feedforward in ("platform", "both")
+        self._reel_ff = "reel" in terms
+        self._platform_ff = "platform" in terms
+        self._static_ff = "static" in terms or "inertial" in terms
+        self._weight_ff = "static" in terms
+        self._inertial_ff = "inertial" in terms
+        t_lo = spec.actuator.min_tension
+        t_hi = self._tau_max / spec.reel.radius
+        if pretension is None:
+            pretension = max(_PRETENSION_FRACTION * t_hi, t_lo)
+        t_ref = _scalar("pretension", pretension, "N", positive=False)
+        if not t_lo <= t_ref <= t_hi:
+            raise ConfigurationError(
+                "pretension", pretension, f"a tension in [{t_lo:g}, {t_hi:g}] N"
+            )
+        self._t_ref = t_ref
+        self._t_lo = t_lo
+        self._t_hi = t_hi
+        self._radius = spec.reel.radius
+        weight = (spec.platform.mass + spec.sensor.handle_mass) * GRAVITY
+        self._weight_z = -weight if self._weight_ff else 0.0
+        self._static_fs = 1.0 if self._weight_ff else 0.0
+        self._inertial_mass = spec.platform.mass if self._inertial_ff else 0.0
+        self._fkj = mech.fk_floats_jacobian
         self._reel_ff_gain = spec.reel.rotor_inertia / spec.reel.radius
         self._platform_ff_gain = spec.reel.radius * spec.platform.mass
         self._zeros = (0.0,) * self._m
@@ -214,7 +284,13 @@ class AdmittanceController:
 
     @property
     def feedforward(self) -> str:
+        """The feed-forward configuration, as given."""
         return self._feedforward
+
+    @property
+    def pretension(self) -> float:
+        """The force feed-forward's reference tension t_ref [N]."""
+        return self._t_ref
 
     @property
     def model(self) -> AdmittanceModel:
@@ -293,8 +369,9 @@ class AdmittanceController:
         else:
             x, y, z = self._cold_start(lengths)
             self._x, self._y, self._z = x, y, z
-        # 1. forward kinematics, warm-started
-        x, y, z, rms, iterations, converged = self._fk(
+        # 1. forward kinematics, warm-started; it returns the rows u_i of J (eq. 4) and
+        # (J^T J)^-1 it used, one Gauss-Newton step (~ um) before the answer.
+        x, y, z, rms, iterations, converged, units, inv = self._fkj(
             lengths, x, y, z, self._fk_tol, self._fk_max
         )
         if not converged:
@@ -306,10 +383,10 @@ class AdmittanceController:
             )
         # 2. environment, eq. (24)-(26)
         fcx, fcy, fcz, sxx, sxy, sxz, syy, syz, szz, depth, count = self._contact(x, y, z)
-        gx, gy, gz = self._gravity
-        fx = fsx + gx + fcx
-        fy = fsy + gy + fcy
-        fz = fsz + gz + fcz
+        gravity = self._gravity
+        fx = fsx + gravity[0] + fcx
+        fy = fsy + gravity[1] + fcy
+        fz = fsz + gravity[2] + fcz
         # 3. admittance, eq. (19)
         if count == 0 and self._free_inline:
             # Free space, exact: v + phi(c/m)/m (f - c v), inlined (the model's own fast path).
@@ -323,30 +400,27 @@ class AdmittanceController:
             model._vz = vz
         else:
             vx, vy, vz = self._model_step(fx, fy, fz, dt, sxx, sxy, sxz, syy, syz, szz, count)
-        # 4.-6. J, rho_dot_d = J xd (eq. 20), tau = K_p (rho_dot - rho_dot_d) (eq. 21), eq. (23)
+        # 4.-6. rho_dot_d = J xd (eq. 20), tau = r t_ff + K_p (rho_dot - rho_dot_d) (eq. 21),
+        # saturated to [tau_min, tau_max] (eq. 23)
         kp = self._kp
-        lo = self._tau_min
-        hi = self._tau_max
-        desired = []
-        raw = []
-        sat = []
-        ee = 0.0
-        rows = zip(self._b_rows, lengths, cable_velocities, strict=True)
-        for (bx, by, bz), length, rho_dot in rows:
-            dx = x - bx
-            dy = y - by
-            dz = z - bz
-            rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-            e = rho - length
-            ee += e * e
-            rd = (dx * vx + dy * vy + dz * vz) / rho
-            desired.append(rd)
-            raw.append(kp * (rho_dot - rd))
+        desired = [ux * vx + uy * vy + uz * vz for ux, uy, uz in units]
+        if self._static_ff:
+            tensions = self._static_tensions(
+                units, inv, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt
+            )
+            r = self._radius
+            raw = [
+                r * t + kp * (rd - d)
+                for t, rd, d in zip(tensions, cable_velocities, desired)  # noqa: B905
+            ]
+        else:
+            tensions = ()
+            raw = [kp * (rd - d) for rd, d in zip(cable_velocities, desired)]  # noqa: B905
         if self._reel_ff or self._platform_ff:
             ff = self._feedforward_torques(x, y, z, vx, vy, vz, vx0, vy0, vz0)
             raw = [t + f for t, f in zip(raw, ff, strict=True)]
-        for tau in raw:
-            sat.append((hi if tau > hi else tau) if tau > lo else lo)
+        lo = self._tau_min
+        hi = self._tau_max
         self._px = self._x
         self._py = self._y
         self._pz = self._z
@@ -358,17 +432,108 @@ class AdmittanceController:
             (x, y, z),
             (vx, vy, vz),
             (fsx, fsy, fsz),
-            self._gravity,
+            gravity,
             (fcx, fcy, fcz),
             (fx, fy, fz),
             count > 0,
             depth,
             tuple(desired),
             tuple(raw),
-            tuple(sat),
-            math.sqrt(ee / m),
+            tuple([(hi if t > hi else t) if t > lo else lo for t in raw]),  # NaN -> lo
+            rms,
             iterations,
+            tensions,
         )
+
+    def _static_tensions(self, units, inv, fsx, fsy, fsz, ax, ay, az) -> tuple[float, ...]:
+        """Tensions t_ff [N] with J^T t_ff = h, closest to t_ref 1 within the bounds (module doc).
+
+        ``units`` are the rows of J, ``inv`` the entries of (J^T J)^-1, (ax, ay, az) the model's
+        acceleration [m/s^2], base frame.
+        """
+        t_ref = self._t_ref
+        k = self._static_fs
+        mass = self._inertial_mass
+        sx = sy = sz = 0.0
+        for ux, uy, uz in units:
+            sx += ux
+            sy += uy
+            sz += uz
+        # h - t_ref J^T 1, with h = f_s + M g - m a
+        hx = k * fsx - mass * ax
+        hy = k * fsy - mass * ay
+        hz = k * fsz + self._weight_z - mass * az
+        qx = hx - t_ref * sx
+        qy = hy - t_ref * sy
+        qz = hz - t_ref * sz
+        c11, c12, c13, c22, c23, c33 = inv
+        yx = c11 * qx + c12 * qy + c13 * qz
+        yy = c12 * qx + c22 * qy + c23 * qz
+        yz = c13 * qx + c23 * qy + c33 * qz
+        t = tuple([t_ref + ux * yx + uy * yy + uz * yz for ux, uy, uz in units])
+        lo = self._t_lo
+        hi = self._t_hi
+        if min(t) >= lo and max(t) <= hi:
+            return t
+        # A bound is active: clip lambda of t_p + lambda d to the interval the bounds allow.
+        px = c11 * hx + c12 * hy + c13 * hz
+        py = c12 * hx + c22 * hy + c23 * hz
+        pz = c13 * hx + c23 * hy + c33 * hz
+        wx = c11 * sx + c12 * sy + c13 * sz
+        wy = c12 * sx + c22 * sy + c23 * sz
+        wz = c13 * sx + c23 * sy + c33 * sz
+        lam_lo = -_INF
+        lam_hi = _INF
+        pairs = []
+        for ux, uy, uz in units:
+            tp = ux * px + uy * py + uz * pz
+            d = 1.0 - (ux * wx + uy * wy + uz * wz)
+            pairs.append((tp, d))
+            if d > 1e-12:
+                lam_lo = max(lam_lo, (lo - tp) / d)
+                lam_hi = min(lam_hi, (hi - tp) / d)
+            elif d < -1e-12:
+                lam_lo = max(lam_lo, (hi - tp) / d)
+                lam_hi = min(lam_hi, (lo - tp) / d)
+        if lam_lo <= lam_hi:
+            lam = min(max(t_ref, lam_lo), lam_hi)
+        elif math.isfinite(lam_lo + lam_hi):
+            lam = 0.5 * (lam_lo + lam_hi)  # infeasible: split the violation
+        else:
+            lam = t_ref
+        return tuple([min(max(tp + lam * d, lo), hi) for tp, d in pairs])
+
+    def feedforward_tensions(
+        self,
+        position: ArrayLike,
+        sensor_force: ArrayLike,
+        acceleration: ArrayLike = (0.0, 0.0, 0.0),
+    ) -> NDArray[np.float64]:
+        """The force feed-forward's tensions t_ff [N], shape (m,), as the step computes them.
+
+        Args:
+            position: Platform position p, base frame [m], shape (3,).
+            sensor_force: The user's force f_s on the handle, base frame [N], shape (3,).
+            acceleration: The model's acceleration a, base frame [m/s^2], shape (3,) (used with
+                the ``inertial`` term).
+
+        Raises:
+            ConfigurationError: If the static/inertial feed-forward is off or a vector is bad.
+            KinematicsError: If p lies on an effective anchor.
+        """
+        if not self._static_ff:
+            raise ConfigurationError(
+                "feedforward", self._feedforward, "a configuration with 'static' or 'inertial'"
+            )
+        x, y, z = _vec3("position", position, "m")
+        fx, fy, fz = _vec3("sensor_force", sensor_force, "N")
+        ax, ay, az = _vec3("acceleration", acceleration, "m/s^2")
+        jac = self._mechanism.jacobian((x, y, z))
+        inv_mat = np.linalg.inv(jac.T @ jac)
+        inv = tuple(float(inv_mat[i, j]) for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2),
+                                                      (2, 2)))
+        units = [tuple(float(v) for v in row) for row in jac]
+        return np.array(self._static_tensions(units, inv, fx, fy, fz, ax, ay, az))
 
     def feedforward_torques(
         self, position: ArrayLike, velocity: ArrayLike, acceleration: ArrayLike
@@ -441,3 +606,25 @@ class AdmittanceController:
             )
         p = self._mechanism.initial_position(values)
         return float(p[0]), float(p[1]), float(p[2])
+
+
+def _feedforward_terms(feedforward) -> frozenset[str]:
+    """The set of feed-forward terms of a configuration name, or a ConfigurationError."""
+    expected = (
+        f"one of {list(_FEEDFORWARD)} or a '+'-joined set of {list(_TERMS)} (not both "
+        "'inertial' and 'platform')"
+    )
+    if not isinstance(feedforward, str):
+        raise ConfigurationError("feedforward", feedforward, expected)
+    terms: set[str] = set()
+    for part in feedforward.split("+"):
+        part = part.strip()
+        if part in _ALIASES:
+            terms.update(_ALIASES[part])
+        elif part in _TERMS:
+            terms.add(part)
+        else:
+            raise ConfigurationError("feedforward", feedforward, expected)
+    if {"inertial", "platform"} <= terms:
+        raise ConfigurationError("feedforward", feedforward, expected)
+    return frozenset(terms)

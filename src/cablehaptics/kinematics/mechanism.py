@@ -376,6 +376,100 @@ class Mechanism:
             return x, y, z, rms, max_iterations, converged
         raise AssertionError("unreachable")  # pragma: no cover
 
+    def fk_floats_jacobian(
+        self,
+        lengths: Sequence[float],
+        x: float,
+        y: float,
+        z: float,
+        tol: float = 1e-10,
+        max_iterations: int = 50,
+    ) -> tuple[float, float, float, float, int, bool, list, tuple]:
+        """:meth:`fk_floats` that also returns the Jacobian it used: the control step's variant.
+
+        The last Gauss-Newton iteration evaluates the unit vectors u_i and J^T J at the iterate
+        p_k one step s before the answer p_k + s; they are returned rather than recomputed. Their
+        error against J at the answer is of order |s| / rho_i (1e-5 for the warm-started control
+        step's ~5 um steps), far below what the velocity law can resolve.
+
+        Args:
+            lengths: Cable lengths rho [m], m floats.
+            x, y, z: Starting platform position in the base frame [m].
+            tol: Convergence threshold on the step length [m].
+            max_iterations: Iteration limit.
+
+        Returns:
+            ``(x, y, z, rms_residual, iterations, converged, units, inverse)``: the position in
+            the base frame [m]; the RMS length residual [m] at the answer, linearised:
+            |e + J s|^2 = |e|^2 + (J^T e) . s for the Gauss-Newton step s (exact to second order
+            in s); the iteration count and convergence flag; ``units``, m tuples (u_x, u_y, u_z)
+            (the rows of J, eq. 4, base frame); ``inverse``, the six distinct entries
+            (xx, xy, xz, yy, yz, zz) of (J^T J)^-1. On failure ``units`` and ``inverse`` are
+            those of the last iterate (``inverse`` is empty if J^T J was singular).
+        """
+        rows = self._b_rows
+        m = len(rows)
+        tol2 = tol * tol
+        sqrt = math.sqrt
+        units: list = []
+        step2 = math.inf
+        for iteration in range(1, max_iterations + 1):
+            a11 = a12 = a13 = a22 = a23 = a33 = 0.0
+            g1 = g2 = g3 = 0.0
+            ee = 0.0
+            units = []
+            append = units.append
+            for (bx, by, bz), length in zip(rows, lengths):  # noqa: B905 (hot path)
+                dx = x - bx
+                dy = y - by
+                dz = z - bz
+                rho = sqrt(dx * dx + dy * dy + dz * dz)
+                if rho == 0.0:
+                    return x, y, z, math.inf, iteration, False, units, ()
+                inv = 1.0 / rho
+                ux = dx * inv
+                uy = dy * inv
+                uz = dz * inv
+                append((ux, uy, uz))
+                e = rho - length
+                a11 += ux * ux
+                a12 += ux * uy
+                a13 += ux * uz
+                a22 += uy * uy
+                a23 += uy * uz
+                a33 += uz * uz
+                g1 += ux * e
+                g2 += uy * e
+                g3 += uz * e
+                ee += e * e
+            c11 = a22 * a33 - a23 * a23
+            c12 = a13 * a23 - a12 * a33
+            c13 = a12 * a23 - a13 * a22
+            det = a11 * c11 + a12 * c12 + a13 * c13
+            if not det > 1e-14:
+                return x, y, z, math.inf, iteration, False, units, ()
+            inv_det = 1.0 / det
+            c11 *= inv_det
+            c12 *= inv_det
+            c13 *= inv_det
+            c22 = (a11 * a33 - a13 * a13) * inv_det
+            c23 = (a12 * a13 - a11 * a23) * inv_det
+            c33 = (a11 * a22 - a12 * a12) * inv_det
+            sx = -(c11 * g1 + c12 * g2 + c13 * g3)
+            sy = -(c12 * g1 + c22 * g2 + c23 * g3)
+            sz = -(c13 * g1 + c23 * g2 + c33 * g3)
+            x += sx
+            y += sy
+            z += sz
+            step2 = sx * sx + sy * sy + sz * sz
+            if step2 <= tol2 or (step2 <= _QUADRATIC_STEP2 and ee <= _QUADRATIC_EE * m):
+                after = ee + g1 * sx + g2 * sy + g3 * sz
+                rms = sqrt(after / m) if after > 0.0 else 0.0
+                return x, y, z, rms, iteration, True, units, (c11, c12, c13, c22, c23, c33)
+        converged = math.isfinite(x + y + z) and step2 <= 1e-18
+        rms = self._rms(lengths, x, y, z) if math.isfinite(x + y + z) else math.inf
+        return x, y, z, rms, max_iterations, converged, units, (c11, c12, c13, c22, c23, c33)
+
     def _rms(self, lengths: Sequence[float], x: float, y: float, z: float) -> float:
         total = 0.0
         for (bx, by, bz), length in zip(self._b_rows, lengths, strict=True):
