@@ -61,20 +61,24 @@ class Encoders:
     def sample(self, paid_out: Sequence[float]) -> None:
         """Latch the counts for cable paid out since initialisation [m] (once per period)."""
         inv = 1.0 / self.length_per_count
-        floor = math.floor
-        counts = [floor(x * inv) for x in paid_out]
-        jumps = self.jumps
-        seen = counts if not any(jumps) else [c + j for c, j in zip(counts, jumps, strict=True)]
         scale = self.length_per_count / self.control_dt
-        rates = [(c - p) * scale for c, p in zip(seen, self._previous, strict=True)]
         alpha = self._alpha
-        if alpha != 1.0:
-            rates = [v + alpha * (r - v) for v, r in zip(self._velocities, rates, strict=True)]
+        counts = self._counts
+        previous = self._previous
+        velocities = self._velocities
+        jumps = self.jumps
+        lengths = self._lengths
+        initial = self.initial_lengths
         lpc = self.length_per_count
-        self._velocities = rates
-        self._previous = seen
-        self._counts = counts
-        self._lengths = [r + c * lpc for r, c in zip(self.initial_lengths, seen, strict=True)]
+        floor = math.floor
+        for i in range(len(counts)):
+            c = floor(paid_out[i] * inv)
+            seen = c + jumps[i]
+            v = velocities[i]
+            velocities[i] = v + alpha * ((seen - previous[i]) * scale - v)
+            previous[i] = seen
+            counts[i] = c
+            lengths[i] = initial[i] + seen * lpc
 
     def _update_lengths(self) -> None:
         lpc = self.length_per_count
