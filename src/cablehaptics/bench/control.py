@@ -3,7 +3,8 @@
 Keys (targets in :mod:`cablehaptics.bench.runner`):
 
 - ``control_step_us_median``, ``control_step_us_p99``: median and 99th percentile [us] of one
-  whole control step (warm-started forward kinematics, a 5-object scene, the exact admittance
+  whole control step with the default force feed-forward (keys ``..._paper_law``: the same with
+  ``feedforward="none"``) (warm-started forward kinematics, a 5-object scene, the exact admittance
   step, J, the velocity law, the saturation, the :class:`ControlOutput`), each step timed on its own
   with ``time.perf_counter_ns`` (the timer's own ~0.1 us included).
 - ``control_step_us_median_baseline``, ``control_step_us_p99_baseline``: the same step written
@@ -11,8 +12,9 @@ Keys (targets in :mod:`cablehaptics.bench.runner`):
   damping, ``J @ v``, ``np.clip``), the obvious way to write it.
 - ``control_fk_iterations_mean``, ``control_contact_fraction``: Gauss-Newton iterations per step
   and the share of steps in contact, to show the path is realistic.
-- ``control_baseline_max_torque_difference``: the largest difference [N m] between the two
-  implementations' torques along the path (they compute the same thing).
+- ``control_baseline_max_torque_difference``: the largest difference [N m] between the baseline's
+  torques and the ``feedforward="none"`` step's along the path (they compute the same thing, up
+  to the step using J from forward kinematics' last iterate).
 
 The path: the handle circles at 0.25 m/s through the Fig. 7 box and sphere plus a floor, a side
 wall and a second ball (5 objects), so that about a fifth of the steps are in contact; encoder
@@ -172,20 +174,26 @@ def run(quick: bool) -> dict[str, Any]:
     dt = 1e-3
     n = 3000 if quick else 20000
     pos, lengths, rho_dot, forces = _path(spec, n, dt)
-    ctrl = AdmittanceController(spec, scene, dt=dt)
-    clock = time.perf_counter_ns
-    step = ctrl.step
-    # Warm-up pass (caches, branch history), then the timed pass.
-    for repeat in range(2):
-        ctrl.reset(pos[0])
-        times = [0] * n
-        outputs = []
-        for k in range(n):
-            t0 = clock()
-            out = step(lengths[k], rho_dot[k], forces[k])
-            times[k] = clock() - t0
-            if repeat:
-                outputs.append(out)
+    results = {}
+    for feedforward in ("static", "none"):
+        ctrl = AdmittanceController(spec, scene, dt=dt, feedforward=feedforward)
+        clock = time.perf_counter_ns
+        step = ctrl.step
+        # Warm-up pass (caches, branch history), then the timed pass.
+        for repeat in range(2):
+            ctrl.reset(pos[0])
+            times = [0] * n
+            outputs = []
+            for k in range(n):
+                t0 = clock()
+                out = step(lengths[k], rho_dot[k], forces[k])
+                times[k] = clock() - t0
+                if repeat:
+                    outputs.append(out)
+        results[feedforward] = (times, outputs)
+    times, outputs = results["none"]
+    paper_median, paper_p99 = _percentiles(times)
+    times = results["static"][0]
     median, p99 = _percentiles(times)
     baseline = _NumpyStep(spec, scene, dt, ctrl.velocity_gain)
     n_base = n // 3
@@ -201,6 +209,8 @@ def run(quick: bool) -> dict[str, Any]:
     return {
         "control_step_us_median": median,
         "control_step_us_p99": p99,
+        "control_step_us_median_paper_law": paper_median,
+        "control_step_us_p99_paper_law": paper_p99,
         "control_step_us_median_baseline": base_median,
         "control_step_us_p99_baseline": base_p99,
         "control_fk_iterations_mean": sum(o.fk_iterations for o in outputs) / n,
