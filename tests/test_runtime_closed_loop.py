@@ -58,8 +58,11 @@ def test_injected_device_faults_get_their_behaviour(fault, params, action, stops
     else:
         assert res.stopped_by is None and res.n_steps == 600
         np.testing.assert_array_equal(tau[k:], spec.min_torque)  # hold at minimum tension
-        # The device's own ground truth: the cables stay taut while holding.
-        assert np.all(res.log.per_cable("tension")[k + 50 :] > 0.5 * spec.actuator.min_tension)
+        # The device's own ground truth: the hold settles every cable at the minimum tension
+        # (after the transient of the torque step, in which a cable may go briefly slack).
+        np.testing.assert_allclose(
+            res.log.per_cable("tension")[-50:], spec.actuator.min_tension, rtol=0.2
+        )
 
 
 def test_leaving_the_workspace_ramps_to_minimum_tension():

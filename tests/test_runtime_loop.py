@@ -184,7 +184,7 @@ def test_columns_and_bad_arguments(spec):
         run_loop(dev, ctrl, duration=1, log=LogWriter(None, ["t"]))
 
 
-def test_diagnostics_changing_shape_is_a_device_error(spec):
+def test_diagnostics_changing_shape_is_a_device_error(spec, tmp_path):
     dev = FakeDevice(spec)
     diag = dev.diagnostics
 
@@ -196,7 +196,9 @@ def test_diagnostics_changing_shape_is_a_device_error(spec):
 
     dev.diagnostics = shrinking
     with pytest.raises(DeviceError, match=r"step 3: a diagnostics value"):
-        run_loop(dev, FakeController(spec), duration=0.1)
+        run_loop(dev, FakeController(spec), duration=0.1, log=tmp_path / "log")
+    log = load_log(tmp_path / "log")  # the steps before the error are on disk
+    assert len(log) == 3 and log.timing is None
 
 
 def test_real_clock_realtime_run_is_paced(spec):

@@ -506,6 +506,9 @@ def run_loop(
                 writer.event(ev)
                 break
         t_end = clock()
+    except BaseException:
+        writer.close()  # flushed and closed: what was logged up to the error stays readable
+        raise
     finally:
         if realtime:
             if gc_was_enabled:
