@@ -86,12 +86,12 @@ class FakeDevice(Device):
         lengths = [float(v) for v in self.mech.cable_lengths(p)]
         jump = self._active("encoder_jump")
         if jump is not None:
-            lengths[jump["cable"] - 1] += jump["size"]
+            lengths[jump["cable"]] += jump["size"]
         slack = self._active("cable_slack")
         if slack is not None:
             # A detached cable's reel winds in at constant acceleration from the fault time.
             t0 = self.faults["cable_slack"][0]
-            lengths[slack["cable"] - 1] -= 0.5 * slack.get("accel", 30.0) * (self.t - t0) ** 2
+            lengths[slack["cable"]] -= 0.5 * slack.get("accel", 30.0) * (self.t - t0) ** 2
         if self._active("lengths_nan") is not None:
             lengths[0] = math.nan
         return lengths
