@@ -101,6 +101,8 @@ class SafetyError(CableHapticsError):
         super().__init__(message)
 
 
-def _abbreviate(value: Any, limit: int = 80) -> str:
+def _abbreviate(value: Any, limit: int = 120) -> str:
+    if isinstance(value, str):
+        return repr(value)  # names and paths are shown whole
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
