@@ -61,7 +61,7 @@ TARGETS: tuple[Target, ...] = (
     Target("control_step_us_median", 10.0, True, "whole control step, median", "us"),
     Target("control_step_us_p99", 20.0, True, "whole control step, p99", "us"),
     Target("sim_lumped_realtime_factor", 100.0, False, "closed loop, lumped plant", "x real time"),
-    Target("sim_rigid_realtime_factor", 20.0, False, "closed loop, rigid-body plant", "x real time"),
+    Target("sim_rigid_realtime_factor", 20.0, False, "closed loop, rigid plant", "x real time"),
     Target("loop_lateness_us_p99", 50.0, True, "real-time loop at 1 kHz, p99 lateness", "us"),
     Target("loop_overrun_fraction", 1e-4, True, "real-time loop, overruns per period", ""),
     Target("calibration_s.30", 0.05, True, "calibration, n = 30 poses", "s"),
