@@ -16,11 +16,11 @@ from ..errors import ConfigurationError
 from .bandwidth import run_bandwidth
 from .bounce import run_bounce
 from .calibration import run_calibration
+from .common import PLANTS
 from .edges import run_edges
 from .executor import DaskExecutor, Executor, ProcessExecutor, SerialExecutor, make_executor
 from .recording import Recording, record_closed_loop
 from .report import build_report
-from .rig import PLANTS
 from .stability import run_stability
 from .trajectory import run_trajectory
 

@@ -26,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from .common import check_plant, figure, spec_parameters
 from .metrics import bandwidth_3db, sine_fit
-from .rig import build_rig, check_plant, figure, spec_parameters
+from .scenarios import build_session
 
 __all__ = ["run_bandwidth"]
 
@@ -54,7 +55,7 @@ def _tone(task: dict[str, Any]) -> dict[str, Any]:
 
     hand = HandModel.holding() if task["hand"] else None
     options = {"feedforward": "both" if task["feedforward"] else "none"}
-    rig = build_rig(scene, plant=task["plant"], hand=hand, seed=0, controller_options=options)
+    rig = build_session(scene, plant=task["plant"], hand=hand, seed=0, controller_options=options)
     extra = ("platform_tilt",) if task["plant"] == "rigid" else ()
     rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt,
                              injected_force=force, extra=extra)

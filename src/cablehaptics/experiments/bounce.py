@@ -35,9 +35,10 @@ from typing import Any
 
 import numpy as np
 
+from .common import check_plant, figure, spec_parameters
 from .metrics import apex_heights, contact_restitution, reference_apex_heights
 from .recording import record_closed_loop
-from .rig import build_rig, check_plant, figure, spec_parameters
+from .scenarios import build_session
 
 __all__ = ["BOUNCE_DEFAULTS", "ideal_bounce", "run_bounce"]
 
@@ -141,7 +142,7 @@ def run_bounce(
     floor_z = float(start[2]) - h0
     floor = Plane((0.0, 0.0, floor_z), (0.0, 0.0, 1.0), stiffness=k, damping=cw, name="floor")
     scene = Scene([floor], gravity_force=(0.0, 0.0, -m * g), mass=m, damping=c, name="bounce")
-    rig = build_rig(scene, plant=plant, start_position=start, seed=0)
+    rig = build_session(scene, plant=plant, hand=None, start_position=start, seed=0)
     rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
     height = rec.position[:, 2] - floor_z
     true_height = rec.true_position[:, 2] - floor_z

@@ -27,8 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from .common import check_plant, figure
 from .metrics import force_direction_jumps
-from .rig import build_rig, check_plant, figure
+from .scenarios import build_session
 
 __all__ = ["EDGE_EXPONENTS", "run_edges"]
 
@@ -61,7 +62,7 @@ def _edge_case(task: dict[str, Any]) -> dict[str, Any]:
     path = _path(task["scale"])
     hand = HandModel.following(path)
     start = path[0][1]
-    rig = build_rig(scene, plant=task["plant"], hand=hand, start_position=start, seed=0)
+    rig = build_session(scene, plant=task["plant"], hand=hand, start_position=start, seed=0)
     duration = path[-1][0] + 0.2 * task["scale"]
     rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
     jumps = force_direction_jumps(rec.contact_force)

@@ -8,7 +8,8 @@ sphere a press and a slide over its surface, then a plane press for each plane. 
 ``press_depth`` inside a surface make the hand press with about K_hand * press_depth (300 N/m *
 0.05 m = 15 N by default).
 
-:func:`build_session` wires a :class:`~cablehaptics.simulation.SimulatedDevice`, an
+:func:`build_session`, the one wiring of every closed loop (the experiments', too), wires a
+:class:`~cablehaptics.simulation.SimulatedDevice`, an
 :class:`~cablehaptics.control.AdmittanceController`, a
 :class:`~cablehaptics.runtime.SafetySupervisor` and the hand; :func:`run_session` runs it through
 :func:`~cablehaptics.runtime.run_loop` into a log directory, and :func:`run_demo` is the README's
@@ -32,6 +33,7 @@ from ..device.spec import DeviceSpec, load_device, paper_device
 from ..environment import Box, Plane, Scene, Sphere, builtin_scene, load_scene
 from ..errors import ConfigurationError
 from ..runtime import RunResult, SafetySupervisor, run_loop
+from .common import check_plant
 
 __all__ = [
     "Session",
@@ -193,7 +195,8 @@ class Session:
     """A wired simulated session, ready for :func:`~cablehaptics.runtime.run_loop`.
 
     Attributes:
-        spec: The device spec (its initial lengths are the true lengths at the start pose).
+        spec: The simulated device's spec (its initial lengths are the true lengths at the start
+            pose, where the encoders were initialised), which the controller uses.
         scene: The virtual environment.
         device: The :class:`~cablehaptics.simulation.SimulatedDevice`.
         controller: The :class:`~cablehaptics.control.AdmittanceController`, reset at the start.
@@ -242,6 +245,9 @@ def build_session(
 ) -> Session:
     """Wire a simulated device, a controller, a supervisor and a hand on a scene.
 
+    The one wiring of every closed loop: ``cablehaptics run``, the demo, the benchmarks and every
+    experiment (which drive ``device`` and ``controller`` directly, without the supervisor).
+
     Args:
         scene: A Scene, a built-in scene name, a scene TOML file, or ``None`` (``box_sphere``).
         device: A DeviceSpec, a device TOML file, or ``None`` (the paper's device).
@@ -274,8 +280,6 @@ def build_session(
         start = np.asarray(start_position, dtype=float)
         if start.shape != (3,) or not np.all(np.isfinite(start)):
             raise ConfigurationError("start_position", start_position, "3 finite numbers [m]")
-    # Encoders are initialised at the start pose: the initial lengths are the true ones there.
-    spec = base.with_geometry(base.mechanism.anchors, base.mechanism.cable_lengths(start))
     duration = None
     if isinstance(hand, str) and hand == "explore":
         times, points = exploration_script(the_scene, start)
@@ -292,8 +296,9 @@ def build_session(
         hand_model = hand
     else:
         raise ConfigurationError("hand", hand, "'explore', a HandModel, a hand TOML file, or None")
+    check_plant(plant)
     dev = SimulatedDevice(
-        spec,
+        base,
         plant=plant,
         hand=hand_model,
         start_position=start,
@@ -301,6 +306,9 @@ def build_session(
         seed=seed,
         **(device_options or {}),
     )
+    # The encoders are initialised at the start pose: the device's spec has initial_lengths =
+    # the true cable lengths there, and the controller must use the same.
+    spec = dev.spec
     controller = AdmittanceController(spec, the_scene, dt=dt, **(controller_options or {}))
     controller.reset(start)
     supervisor = SafetySupervisor(spec, dt=dt, **(supervisor_options or {}))

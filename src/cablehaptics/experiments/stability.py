@@ -43,8 +43,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import CableHapticsError
+from .common import check_plant, figure
 from .metrics import limit_cycle_amplitude, port_energy
-from .rig import build_rig, check_plant, figure
+from .scenarios import build_session
 
 __all__ = ["StabilityRun", "classify_run", "run_stability", "stability_grid"]
 
@@ -185,7 +186,7 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
         "max_penetration": math.nan, "final_penetration": math.nan,
     }
     try:
-        rig = build_rig(scene, plant=plant, hand=hand, start_position=start, seed=task["seed"])
+        rig = build_session(scene, plant=plant, hand=hand, start_position=start, seed=task["seed"])
         from .recording import record_closed_loop
 
         def stop(t: float, out) -> bool:

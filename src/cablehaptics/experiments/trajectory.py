@@ -26,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from .common import check_plant, figure, spec_parameters
 from .metrics import high_frequency_rms
-from .rig import build_rig, check_plant, figure, spec_parameters
+from .scenarios import build_session
 
 __all__ = ["OSCILLATION_TOLERANCE", "run_trajectory"]
 
@@ -100,7 +101,7 @@ def run_trajectory(
     path = _path(scale)
     scene = builtin_scene("box_sphere")
     hand = HandModel.following(path)
-    rig = build_rig(scene, plant=plant, hand=hand, start_position=path[0][1], seed=0)
+    rig = build_session(scene, plant=plant, hand=hand, start_position=path[0][1], seed=0)
     duration = path[-1][0] + 0.3 * scale
     rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
     truth = rec.true_position
