@@ -27,6 +27,7 @@ from typing import Any
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigurationError
+from ._kernels import BOX, PARAM, box_contact
 from .shape import Shape, _number, _vector
 
 __all__ = ["Box"]
@@ -71,6 +72,8 @@ class Box(Shape):
         self._half = (0.5 * self._size[0], 0.5 * self._size[1], 0.5 * self._size[2])
         hx, hy, hz = self._half
         self._bound = math.sqrt(hx * hx + hy * hy + hz * hz)
+        # p = 0 selects the nearest-face normal in the kernel (a given exponent is > 0).
+        self._args = (*self._center, hx, hy, hz, 0.0 if edge_exponent is None else edge_exponent)
 
     @property
     def center(self) -> tuple[float, float, float]:
@@ -111,38 +114,13 @@ class Box(Shape):
 
     def contact_floats(self, x: float, y: float, z: float) -> tuple[float, float, float, float]:
         """``(g, nx, ny, nz)`` at P = (x, y, z) [m, base frame]; see the module docstring."""
-        cx, cy, cz = self._center
-        hx, hy, hz = self._half
-        dx = x - cx
-        dy = y - cy
-        dz = z - cz
-        ax = dx if dx >= 0.0 else -dx
-        ay = dy if dy >= 0.0 else -dy
-        az = dz if dz >= 0.0 else -dz
-        qx = ax - hx
-        qy = ay - hy
-        qz = az - hz
-        ox = qx if qx > 0.0 else 0.0
-        oy = qy if qy > 0.0 else 0.0
-        oz = qz if qz > 0.0 else 0.0
-        outside = math.sqrt(ox * ox + oy * oy + oz * oz)
-        qmax = qx if qx >= qy and qx >= qz else (qy if qy >= qz else qz)
-        g = outside + (qmax if qmax < 0.0 else 0.0)
-        p = self._edge_exponent
-        if p is not None:
-            return (g, *_weighted_normal(dx, dy, dz, hx, hy, hz, p))
-        if outside > 0.0:
-            inv = 1.0 / outside
-            sx = inv if dx >= 0.0 else -inv
-            sy = inv if dy >= 0.0 else -inv
-            sz = inv if dz >= 0.0 else -inv
-            return g, ox * sx, oy * sy, oz * sz
-        # Inside or on the surface: the nearest face is the one with the largest q.
-        if qmax == qx:
-            return g, (1.0 if dx >= 0.0 else -1.0), 0.0, 0.0
-        if qmax == qy:
-            return g, 0.0, (1.0 if dy >= 0.0 else -1.0), 0.0
-        return g, 0.0, 0.0, (1.0 if dz >= 0.0 else -1.0)
+        return box_contact(x, y, z, *self._args)
+
+    def _packed(self) -> list[float]:
+        # A hair beyond the bound, so that a point on the bounding sphere is still evaluated.
+        row = self._packed_common(BOX, self._center, self._bound * self._bound * (1.0 + 1e-12))
+        row[PARAM : PARAM + 7] = self._args
+        return row
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -155,36 +133,3 @@ class Box(Shape):
             out["edge_exponent"] = self._edge_exponent
         return out
 
-
-def _weighted_normal(
-    dx: float, dy: float, dz: float, hx: float, hy: float, hz: float, p: float
-) -> tuple[float, float, float]:
-    """Eqs. (27)-(28): eta = sum_k n_k / |d_k|^p over the six faces, normalised."""
-    # |d_k| for the faces +x, -x, +y, -y, +z, -z (d_k = +-d - h).
-    a1 = abs(dx - hx)
-    a2 = abs(dx + hx)
-    a3 = abs(dy - hy)
-    a4 = abs(dy + hy)
-    a5 = abs(dz - hz)
-    a6 = abs(dz + hz)
-    smallest = min(a1, a2, a3, a4, a5, a6)
-    if smallest == 0.0:
-        # On a face plane: the limit of the weighting is the normal of the face(s) through P.
-        w1, w2, w3, w4, w5, w6 = (1.0 if a == 0.0 else 0.0 for a in (a1, a2, a3, a4, a5, a6))
-    else:
-        # Scaled by smallest^p: the same direction as eq. (27), with weights in (0, 1].
-        w1 = (smallest / a1) ** p
-        w2 = (smallest / a2) ** p
-        w3 = (smallest / a3) ** p
-        w4 = (smallest / a4) ** p
-        w5 = (smallest / a5) ** p
-        w6 = (smallest / a6) ** p
-    ex = w1 - w2
-    ey = w3 - w4
-    ez = w5 - w6
-    norm = math.sqrt(ex * ex + ey * ey + ez * ez)  # eq. (28)
-    if norm == 0.0:
-        # Only at the exact centre of a cube-like symmetry, where eta vanishes: take +z.
-        return 0.0, 0.0, 1.0
-    inv = 1.0 / norm
-    return ex * inv, ey * inv, ez * inv

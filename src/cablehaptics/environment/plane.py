@@ -8,6 +8,7 @@ from typing import Any
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigurationError
+from ._kernels import PARAM, PLANE, plane_contact
 from .shape import Shape, _vector
 
 __all__ = ["Plane"]
@@ -47,6 +48,7 @@ class Plane(Shape):
         px, py, pz = self._point
         nx, ny, nz = self._normal
         self._offset = nx * px + ny * py + nz * pz
+        self._args = (nx, ny, nz, self._offset)
 
     @property
     def point(self) -> tuple[float, float, float]:
@@ -65,8 +67,12 @@ class Plane(Shape):
 
     def contact_floats(self, x: float, y: float, z: float) -> tuple[float, float, float, float]:
         """``(g, nx, ny, nz)`` at P = (x, y, z) [m, base frame]."""
-        nx, ny, nz = self._normal
-        return nx * x + ny * y + nz * z - self._offset, nx, ny, nz
+        return plane_contact(x, y, z, *self._args)
+
+    def _packed(self) -> list[float]:
+        row = self._packed_common(PLANE, (0.0, 0.0, 0.0), math.inf)
+        row[PARAM : PARAM + 4] = self._args
+        return row
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -29,7 +29,6 @@ object and the field, for example ``objects[2].radius``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -39,8 +38,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import float_buffer
 from ..config import Table, load_toml
 from ..errors import ConfigurationError
+from ._kernels import scene_contact
 from .box import Box
 from .plane import Plane
 from .shape import Shape, _number, _vector
@@ -124,35 +125,30 @@ class Scene:
         self._compile()
 
     def _compile(self) -> None:
-        """Per-object rows for :meth:`contact_floats`.
+        """The packed scene of :mod:`._kernels` (one row per object) for the kernels.
 
-        Planes: ``(nx, ny, nz, offset, K_c, c_w)`` with g = n . p - offset. Bounded objects:
-        ``(cx, cy, cz, r^2, radius, contact, K_c, c_w)`` with their bounding sphere (centre,
-        squared radius) and their ``contact_floats``; spheres have ``contact=None`` and are
-        evaluated inline with their ``radius``.
+        Objects that are not a Plane, Sphere or Box are kept aside and evaluated in Python
+        through their own ``contact_floats``.
         """
-        planes = []
-        bounded = []
+        rows: list[float] = []
         for obj in self._objects:
-            if isinstance(obj, Plane):
-                nx, ny, nz = obj.unit_normal
-                planes.append((nx, ny, nz, obj.offset, obj.stiffness, obj.damping))
-                continue
-            bound = obj.bounding_sphere
-            if isinstance(obj, Sphere):
-                (cx, cy, cz), r = bound
-                bounded.append((cx, cy, cz, r * r, r, None, obj.stiffness, obj.damping))
-                continue
-            if bound is None:
-                # An unbounded shape other than a plane: always evaluate it.
-                (cx, cy, cz), r2 = (0.0, 0.0, 0.0), math.inf
-            else:
-                (cx, cy, cz), r = bound
-                # A hair beyond r, so that a point on the bounding sphere is still evaluated.
-                r2 = r * r * (1.0 + 1e-12)
-            bounded.append((cx, cy, cz, r2, 0.0, obj.contact_floats, obj.stiffness, obj.damping))
-        self._planes = tuple(planes)
-        self._bounded = tuple(bounded)
+            rows.extend(obj._packed())
+        self._packed = float_buffer(rows)
+        self._others = tuple(
+            (o.contact_floats, o.stiffness, o.damping)
+            for o in self._objects
+            if not isinstance(o, Plane | Sphere | Box)
+        )
+
+    @property
+    def packed(self) -> Any:
+        """The packed objects for the kernels (float64 array under numba, else a list)."""
+        return self._packed
+
+    @property
+    def has_other_shapes(self) -> bool:
+        """Whether an object is not a Plane, Sphere or Box (evaluated outside the kernels)."""
+        return bool(self._others)
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -268,63 +264,10 @@ class Scene:
             sum_k c_w,k n_k n_k^T of eq. (26) [N s/m]; the deepest penetration [m] (>= 0); the
             number of objects in contact.
         """
-        fx = fy = fz = sxx = sxy = sxz = syy = syz = szz = depth = 0.0
-        count = 0
-        for a, b, c, d, stiffness, cw in self._planes:
-            g = a * x + b * y + c * z - d
-            if g < 0.0:
-                k = -stiffness * g  # eq. (25): f_c = -K_c n g, g < 0
-                fx += k * a
-                fy += k * b
-                fz += k * c
-                wx = cw * a  # eq. (26): c_w n n^T
-                wy = cw * b
-                sxx += wx * a
-                sxy += wx * b
-                sxz += wx * c
-                syy += wy * b
-                syz += wy * c
-                szz += cw * c * c
-                if -g > depth:
-                    depth = -g
-                count += 1
-        for cx, cy, cz, r2, radius, contact, stiffness, cw in self._bounded:
-            ex = x - cx
-            ey = y - cy
-            ez = z - cz
-            d2 = ex * ex + ey * ey + ez * ez
-            if d2 >= r2:
-                continue
-            if contact is None:
-                # A sphere: inside its bounding sphere is inside it; g = |p - c| - r.
-                d = math.sqrt(d2)
-                g = d - radius
-                if d == 0.0:
-                    nx, ny, nz = 0.0, 0.0, 1.0
-                else:
-                    nx = ex / d
-                    ny = ey / d
-                    nz = ez / d
-            else:
-                g, nx, ny, nz = contact(x, y, z)
-                if not g < 0.0:
-                    continue
-            k = -stiffness * g  # eq. (25)
-            fx += k * nx
-            fy += k * ny
-            fz += k * nz
-            wx = cw * nx  # eq. (26)
-            wy = cw * ny
-            sxx += wx * nx
-            sxy += wx * ny
-            sxz += wx * nz
-            syy += wy * ny
-            syz += wy * nz
-            szz += cw * nz * nz
-            if -g > depth:
-                depth = -g
-            count += 1
-        return fx, fy, fz, sxx, sxy, sxz, syy, syz, szz, depth, count
+        out = scene_contact(self._packed, len(self._objects), x, y, z)
+        if self._others:
+            out = _add_contacts(out, self._others, x, y, z)
+        return out
 
     # ------------------------------------------------------------------ I/O
     def to_dict(self) -> dict[str, Any]:
@@ -429,3 +372,25 @@ def _read_object(t: Table) -> Shape:
         ) from None
 
 
+
+
+def _add_contacts(total: tuple, others: tuple, x: float, y: float, z: float) -> tuple:
+    """Add the contacts of shapes outside the kernels to a :func:`scene_contact` result."""
+    fx, fy, fz, sxx, sxy, sxz, syy, syz, szz, depth, count = total
+    for contact, stiffness, cw in others:
+        g, nx, ny, nz = contact(x, y, z)
+        if not g < 0.0:
+            continue
+        k = -stiffness * g  # eq. (25)
+        fx += k * nx
+        fy += k * ny
+        fz += k * nz
+        sxx += cw * nx * nx  # eq. (26)
+        sxy += cw * nx * ny
+        sxz += cw * nx * nz
+        syy += cw * ny * ny
+        syz += cw * ny * nz
+        szz += cw * nz * nz
+        depth = max(depth, -g)
+        count += 1
+    return fx, fy, fz, sxx, sxy, sxz, syy, syz, szz, depth, count

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigurationError
+from ._kernels import DAMPING, KIND, OTHER, ROW, STIFFNESS
 
 __all__ = ["Shape"]
 
@@ -133,6 +134,24 @@ class Shape(ABC):
             return np.zeros((3, 3))
         n = np.array([nx, ny, nz])
         return self._damping * np.outer(n, n)
+
+    def _packed(self) -> list[float]:
+        """This object as a row of a packed scene (:mod:`._kernels`).
+
+        The built-in shapes return their kernel parameters; any other shape is marked
+        :data:`~._kernels.OTHER` and evaluated by the scene through its ``contact_floats``.
+        """
+        return self._packed_common(OTHER, (0.0, 0.0, 0.0), 0.0)
+
+    def _packed_common(
+        self, kind: float, center: tuple[float, float, float], bound2: float
+    ) -> list[float]:
+        row = [0.0] * ROW
+        row[KIND] = kind
+        row[STIFFNESS] = self._stiffness
+        row[DAMPING] = self._damping
+        row[3:7] = [center[0], center[1], center[2], bound2]
+        return row
 
     # ------------------------------------------------------------------ I/O
     @abstractmethod

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from numpy.typing import ArrayLike
 
+from ._kernels import PARAM, SPHERE, sphere_contact
 from .shape import Shape, _number, _vector
 
 __all__ = ["Sphere"]
@@ -39,6 +39,7 @@ class Sphere(Shape):
         super().__init__(stiffness, damping, name)
         self._center = _vector("center", center, "m")
         self._radius = _number("radius", radius, "m", positive=True)
+        self._args = (*self._center, self._radius)
 
     @property
     def center(self) -> tuple[float, float, float]:
@@ -60,15 +61,13 @@ class Sphere(Shape):
         The normal is radial, (p - center) / |p - center|; at the centre itself, where it is
         undefined, it is taken as +z.
         """
-        cx, cy, cz = self._center
-        dx = x - cx
-        dy = y - cy
-        dz = z - cz
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if d == 0.0:
-            return -self._radius, 0.0, 0.0, 1.0
-        inv = 1.0 / d
-        return d - self._radius, dx * inv, dy * inv, dz * inv
+        return sphere_contact(x, y, z, *self._args)
+
+    def _packed(self) -> list[float]:
+        # Inside the bounding sphere is inside the ball: the kernel's cull is exact here.
+        row = self._packed_common(SPHERE, self._center, self._radius * self._radius)
+        row[PARAM : PARAM + 4] = self._args
+        return row
 
     def to_dict(self) -> dict[str, Any]:
         return {
