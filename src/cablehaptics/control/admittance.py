@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigurationError
+from ._kernels import admittance_step, phi, symmetric_eigen_floats
 
 __all__ = ["AdmittanceModel", "symmetric_eigen"]
 
@@ -158,51 +159,12 @@ class AdmittanceModel:
         Returns:
             The new velocity ``(vx, vy, vz)``, base frame [m/s].
         """
-        vx = self._vx
-        vy = self._vy
-        vz = self._vz
-        m = self._mass
-        c = self._c
         if dt != self._cached_dt:
             self._cache(dt)
-        if rank == 0 or (rank == 1 and sxx + syy + szz == 0.0):
-            if self._exact:
-                # Phi = phi(c/m) 1: v + phi/m (f - c v)
-                k = self._free_gain
-                vx += k * (fx - c * vx)
-                vy += k * (fy - c * vy)
-                vz += k * (fz - c * vz)
-            else:
-                k = dt / (m + dt * c)
-                vx += k * (fx - c * vx)
-                vy += k * (fy - c * vy)
-                vz += k * (fz - c * vz)
-        elif not self._exact:
-            vx, vy, vz = _semi_implicit(vx, vy, vz, fx, fy, fz, m, c, dt, sxx, sxy, sxz, syy,
-                                        syz, szz)
-        else:
-            # Residual force w = f - C v [N], with C = c 1 + S, eq. (17) times m_p.
-            wx = fx - c * vx - (sxx * vx + sxy * vy + sxz * vz)
-            wy = fy - c * vy - (sxy * vx + syy * vy + syz * vz)
-            wz = fz - c * vz - (sxz * vx + syz * vy + szz * vz)
-            inv_m = 1.0 / m
-            if rank == 1:
-                cw = sxx + syy + szz
-                phi1 = self._phi_free
-                phi2 = _phi((c + cw) * inv_m, dt)
-                k1 = phi1 * inv_m
-                k2 = (phi2 - phi1) * inv_m / cw
-                vx += k1 * wx + k2 * (sxx * wx + sxy * wy + sxz * wz)
-                vy += k1 * wy + k2 * (sxy * wx + syy * wy + syz * wz)
-                vz += k1 * wz + k2 * (sxz * wx + syz * wy + szz * wz)
-            else:
-                lam, vec = symmetric_eigen(c + sxx, sxy, sxz, c + syy, syz, c + szz)
-                for k in range(3):
-                    ex, ey, ez = vec[k]
-                    gain = _phi(lam[k] * inv_m, dt) * inv_m * (ex * wx + ey * wy + ez * wz)
-                    vx += gain * ex
-                    vy += gain * ey
-                    vz += gain * ez
+        vx, vy, vz = admittance_step(
+            self._vx, self._vy, self._vz, fx, fy, fz, self._mass, self._c, dt, sxx, sxy, sxz,
+            syy, syz, szz, rank, self._exact, self._free_gain, self._phi_free,
+        )
         self._vx = vx
         self._vy = vy
         self._vz = vz
@@ -210,40 +172,8 @@ class AdmittanceModel:
 
     def _cache(self, dt: float) -> None:
         self._cached_dt = dt
-        self._phi_free = _phi(self._c / self._mass, dt)
+        self._phi_free = phi(self._c / self._mass, dt)
         self._free_gain = self._phi_free / self._mass
-
-
-def _phi(a: float, dt: float) -> float:
-    """phi(a) = int_0^dt exp(-a s) ds = (1 - exp(-a dt)) / a [s], with phi(0) = dt."""
-    if a == 0.0:
-        return dt
-    return -math.expm1(-a * dt) / a
-
-
-def _semi_implicit(vx, vy, vz, fx, fy, fz, m, c, dt, sxx, sxy, sxz, syy, syz, szz):
-    """Solve (m 1 + dt C) v' = m v + dt f by the adjugate of the symmetric 3x3 matrix."""
-    a11 = m + dt * (c + sxx)
-    a22 = m + dt * (c + syy)
-    a33 = m + dt * (c + szz)
-    a12 = dt * sxy
-    a13 = dt * sxz
-    a23 = dt * syz
-    bx = m * vx + dt * fx
-    by = m * vy + dt * fy
-    bz = m * vz + dt * fz
-    c11 = a22 * a33 - a23 * a23
-    c12 = a13 * a23 - a12 * a33
-    c13 = a12 * a23 - a13 * a22
-    c22 = a11 * a33 - a13 * a13
-    c23 = a12 * a13 - a11 * a23
-    c33 = a11 * a22 - a12 * a12
-    inv = 1.0 / (a11 * c11 + a12 * c12 + a13 * c13)
-    return (
-        (c11 * bx + c12 * by + c13 * bz) * inv,
-        (c12 * bx + c22 * by + c23 * bz) * inv,
-        (c13 * bx + c23 * by + c33 * bz) * inv,
-    )
 
 
 def symmetric_eigen(
@@ -261,40 +191,10 @@ def symmetric_eigen(
         ``(eigenvalues, eigenvectors)``: three eigenvalues (unsorted) and the three matching unit
         eigenvectors, each a 3-tuple, mutually orthogonal.
     """
-    a = [[axx, axy, axz], [axy, ayy, ayz], [axz, ayz, azz]]
-    v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-    scale = axx * axx + ayy * ayy + azz * azz + 2.0 * (axy * axy + axz * axz + ayz * ayz)
-    for _sweep in range(32):
-        off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2]
-        if off <= 1e-36 * scale or off == 0.0:
-            break
-        for p, q in ((0, 1), (0, 2), (1, 2)):
-            apq = a[p][q]
-            if apq == 0.0:
-                continue
-            theta = (a[q][q] - a[p][p]) / (2.0 * apq)
-            t = math.copysign(1.0, theta) / (abs(theta) + math.hypot(theta, 1.0))
-            cos = 1.0 / math.sqrt(t * t + 1.0)
-            sin = t * cos
-            for k in range(3):  # A <- A P
-                akp = a[k][p]
-                akq = a[k][q]
-                a[k][p] = cos * akp - sin * akq
-                a[k][q] = sin * akp + cos * akq
-            for k in range(3):  # A <- P^T A
-                apk = a[p][k]
-                aqk = a[q][k]
-                a[p][k] = cos * apk - sin * aqk
-                a[q][k] = sin * apk + cos * aqk
-            a[p][q] = a[q][p] = 0.0
-            for k in range(3):  # V <- V P
-                vkp = v[k][p]
-                vkq = v[k][q]
-                v[k][p] = cos * vkp - sin * vkq
-                v[k][q] = sin * vkp + cos * vkq
-    values = (a[0][0], a[1][1], a[2][2])
-    vectors = tuple((v[0][k], v[1][k], v[2][k]) for k in range(3))
-    return values, vectors
+    e = symmetric_eigen_floats(
+        float(axx), float(axy), float(axz), float(ayy), float(ayz), float(azz)
+    )
+    return (e[0], e[1], e[2]), ((e[3], e[4], e[5]), (e[6], e[7], e[8]), (e[9], e[10], e[11]))
 
 
 def _scalar(field: str, value, unit: str, *, positive: bool) -> float:

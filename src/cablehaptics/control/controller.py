@@ -67,9 +67,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import HAVE_NUMBA, float_buffer
 from ..device.spec import DeviceSpec
 from ..environment.scene import Scene
 from ..errors import ConfigurationError, DeviceError, KinematicsError
+from . import _kernels as K
+from ._kernels import control_step as _control_step
+from ._kernels import finish_stage as _finish_stage
+from ._kernels import fk_stage as _fk_stage
+from ._kernels import inertial_feedforward as _inertial_feedforward
+from ._kernels import static_tensions as _static_tensions
 from .admittance import AdmittanceModel, _scalar, _vec3
 from .velocity_loop import VelocityLoop
 
@@ -84,6 +91,8 @@ _PRETENSION_FRACTION = 0.3
 #: Standard gravity [m/s^2], along -z of the base frame.
 GRAVITY = 9.81
 _INF = math.inf
+#: The upper triangle of a symmetric 3x3 matrix: (xx, xy, xz, yy, yz, zz).
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 #: Fraction of the reel-only velocity-loop pole per step used by :func:`default_velocity_gain`.
 _GAIN_FRACTION = 1.0
@@ -212,22 +221,10 @@ class AdmittanceController:
         mech = spec.mechanism
         self._mechanism = mech
         self._m = mech.n_cables
-        b = mech.effective_anchors
-        self._b_rows = tuple((float(r[0]), float(r[1]), float(r[2])) for r in b)
-        self._fk = mech.fk_floats
-        self._contact = scene.contact_floats
-        self._model_step = self._model.step_floats
         self._gravity = scene.gravity_force
-        self._kp = self._loop.gain
-        self._tau_min = self._loop.min_torque
-        self._tau_max = self._loop.max_torque
-        self._reel_ff = "reel" in terms
-        self._platform_ff = "platform" in terms
         self._static_ff = "static" in terms or "inertial" in terms
-        self._weight_ff = "static" in terms
-        self._inertial_ff = "inertial" in terms
         t_lo = spec.actuator.min_tension
-        t_hi = self._tau_max / spec.reel.radius
+        t_hi = self._loop.max_torque / spec.reel.radius
         if pretension is None:
             pretension = max(_PRETENSION_FRACTION * t_hi, t_lo)
         t_ref = _scalar("pretension", pretension, "N", positive=False)
@@ -236,22 +233,57 @@ class AdmittanceController:
                 "pretension", pretension, f"a tension in [{t_lo:g}, {t_hi:g}] N"
             )
         self._t_ref = t_ref
-        self._t_lo = t_lo
-        self._t_hi = t_hi
-        self._radius = spec.reel.radius
-        weight = (spec.platform.mass + spec.sensor.handle_mass) * GRAVITY
-        self._weight_z = -weight if self._weight_ff else 0.0
-        self._static_fs = 1.0 if self._weight_ff else 0.0
-        self._inertial_mass = spec.platform.mass if self._inertial_ff else 0.0
-        self._fkj = mech.fk_floats_jacobian
-        self._reel_ff_gain = spec.reel.rotor_inertia / spec.reel.radius
-        self._platform_ff_gain = spec.reel.radius * spec.platform.mass
-        self._zeros = (0.0,) * self._m
-        self._free_inline = method == "exact"
         self._model._cache(self._dt)
+        self._prm = float_buffer(self._parameters(terms, t_lo, t_hi))
+        self._scene_data = scene.packed
+        m = self._m
+        self._state = float_buffer([0.0] * (K.S_UNITS + 3 * m))
+        self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
+        self._snapshot = self._out.tolist if HAVE_NUMBA else self._out.copy
+        self._others = scene.has_other_shapes
+        self._coerce = False
+        self._cables = (
+            slice(K.O_CABLES, K.O_CABLES + m),
+            slice(K.O_CABLES + m, K.O_CABLES + 2 * m),
+            slice(K.O_CABLES + 2 * m, K.O_CABLES + 3 * m),
+            slice(K.O_CABLES + 3 * m, K.O_CABLES + 4 * m) if self._static_ff else slice(0, 0),
+        )
         self._started = False
-        self._x = self._y = self._z = 0.0
-        self._px = self._py = self._pz = 0.0
+
+    def _parameters(self, terms: frozenset[str], t_lo: float, t_hi: float) -> list[float]:
+        """The kernels' parameter buffer (indices ``P_*`` of :mod:`._kernels`)."""
+        spec = self._spec
+        model = self._model
+        prm = [0.0] * (K.P_ANCHORS + 3 * self._m)
+        prm[K.P_M] = self._m
+        prm[K.P_DT] = self._dt
+        prm[K.P_KP] = self._loop.gain
+        prm[K.P_TAU_MIN] = self._loop.min_torque
+        prm[K.P_TAU_MAX] = self._loop.max_torque
+        prm[K.P_MASS] = model.mass
+        prm[K.P_C] = model.damping
+        prm[K.P_FREE_GAIN] = model._free_gain
+        prm[K.P_PHI_FREE] = model._phi_free
+        prm[K.P_EXACT] = 1.0 if model.method == "exact" else 0.0
+        prm[K.P_GRAVITY : K.P_GRAVITY + 3] = self._gravity
+        prm[K.P_STATIC] = 1.0 if self._static_ff else 0.0
+        prm[K.P_T_REF] = self._t_ref
+        prm[K.P_T_LO] = t_lo
+        prm[K.P_T_HI] = t_hi
+        prm[K.P_RADIUS] = spec.reel.radius
+        weight = (spec.platform.mass + spec.sensor.handle_mass) * GRAVITY
+        prm[K.P_WEIGHT_Z] = -weight if "static" in terms else 0.0
+        prm[K.P_STATIC_FS] = 1.0 if "static" in terms else 0.0
+        prm[K.P_INERTIAL_MASS] = spec.platform.mass if "inertial" in terms else 0.0
+        prm[K.P_REEL] = 1.0 if "reel" in terms else 0.0
+        prm[K.P_REEL_GAIN] = spec.reel.rotor_inertia / spec.reel.radius
+        prm[K.P_PLATFORM] = 1.0 if "platform" in terms else 0.0
+        prm[K.P_PLATFORM_GAIN] = spec.reel.radius * spec.platform.mass
+        prm[K.P_FK_TOL] = self._fk_tol
+        prm[K.P_FK_MAX] = self._fk_max
+        prm[K.P_OBJECTS] = len(self._scene.objects)
+        prm[K.P_ANCHORS :] = [float(v) for v in self._mechanism.effective_anchors.ravel()]
+        return prm
 
     # ------------------------------------------------------------------ parameters and state
     @property
@@ -273,14 +305,23 @@ class AdmittanceController:
         return self._kp
 
     @property
+    def _kp(self) -> float:
+        return self._prm[K.P_KP]
+
+    @_kp.setter
+    def _kp(self, value: float) -> None:
+        # The step kernel reads K_p from the parameter buffer (tests set it to check the sign).
+        self._prm[K.P_KP] = float(value)
+
+    @property
     def min_torque(self) -> float:
         """tau_min [N m]."""
-        return self._tau_min
+        return self._loop.min_torque
 
     @property
     def max_torque(self) -> float:
         """tau_max [N m]."""
-        return self._tau_max
+        return self._loop.max_torque
 
     @property
     def feedforward(self) -> str:
@@ -300,7 +341,7 @@ class AdmittanceController:
     @property
     def position(self) -> NDArray[np.float64] | None:
         """Last platform position, base frame [m], shape (3,); ``None`` before the first step."""
-        return np.array([self._x, self._y, self._z]) if self._started else None
+        return np.array(self._state[K.S_X : K.S_X + 3]) if self._started else None
 
     def reset(self, position: ArrayLike, velocity: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Start from a known platform position and model velocity.
@@ -312,13 +353,12 @@ class AdmittanceController:
         Raises:
             ConfigurationError: If a vector is malformed.
         """
-        self._x, self._y, self._z = _vec3("position", position, "m")
+        x, y, z = _vec3("position", position, "m")
         self._model.reset(velocity)
         vx, vy, vz = self._model.velocity_floats
         dt = self._dt
-        self._px = self._x - vx * dt
-        self._py = self._y - vy * dt
-        self._pz = self._z - vz * dt
+        # The warm start extrapolates from the position one step back along the velocity.
+        self._state[K.S_X : K.S_X + 6] = (x, y, z, x - vx * dt, y - vy * dt, z - vz * dt)
         self._started = True
 
     # ------------------------------------------------------------------ the control step
@@ -354,154 +394,78 @@ class AdmittanceController:
             raise DeviceError(
                 f"controller step: sensor force {tuple(sensor_force)!r} [N] is not finite"
             )
-        dt = self._dt
         model = self._model
         vx0 = model._vx
         vy0 = model._vy
         vz0 = model._vz
-        if self._started:
-            # Warm start: the last position extrapolated by the last FK motion (second order
-            # accurate, a few um at 1 kHz, so one Gauss-Newton step usually converges).
-            x = self._x
-            y = self._y
-            z = self._z
-            x, y, z = x + x - self._px, y + y - self._py, z + z - self._pz
-        else:
+        state = self._state
+        if not self._started:
             x, y, z = self._cold_start(lengths)
-            self._x, self._y, self._z = x, y, z
-        # 1. forward kinematics, warm-started; it returns the rows u_i of J (eq. 4) and
-        # (J^T J)^-1 it used, one Gauss-Newton step (~ um) before the answer.
-        x, y, z, rms, iterations, converged, units, inv = self._fkj(
-            lengths, x, y, z, self._fk_tol, self._fk_max
-        )
-        if not converged:
+            state[K.S_X : K.S_X + 6] = (x, y, z, x, y, z)  # no extrapolation from a cold start
+        rho = tuple(lengths)
+        rates = tuple(cable_velocities)
+        if self._coerce:
+            rho = tuple([float(v) for v in rho])
+            rates = tuple([float(v) for v in rates])
+        out = self._out
+        prm = self._prm
+        try:
+            if self._others:
+                status = self._step_with_other_shapes(
+                    rho, rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out
+                )
+            else:
+                # 1.-6. in one kernel (module docstring; ._kernels.control_step)
+                status = _control_step(
+                    rho, rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, self._scene_data, state, out
+                )
+        except Exception:
+            if not HAVE_NUMBA or self._coerce:
+                raise
+            # numba cannot type a mix of ints and floats: pass floats from now on.
+            self._coerce = True
+            return self.step(lengths, cable_velocities, sensor_force)
+        v = self._snapshot()
+        if status != K.OK:
             raise KinematicsError(
                 f"controller step: forward kinematics failed for lengths {list(lengths)!r} [m] "
-                f"(RMS residual {rms:.3e} m after {iterations} iterations)",
+                f"(RMS residual {v[K.O_RMS]:.3e} m after {int(v[K.O_ITER])} iterations)",
                 lengths=list(lengths),
-                residual=rms,
+                residual=v[K.O_RMS],
             )
-        # 2. environment, eq. (24)-(26)
-        fcx, fcy, fcz, sxx, sxy, sxz, syy, syz, szz, depth, count = self._contact(x, y, z)
-        gravity = self._gravity
-        fx = fsx + gravity[0] + fcx
-        fy = fsy + gravity[1] + fcy
-        fz = fsz + gravity[2] + fcz
-        # 3. admittance, eq. (19)
-        if count == 0 and self._free_inline:
-            # Free space, exact: v + phi(c/m)/m (f - c v), inlined (the model's own fast path).
-            k = model._free_gain
-            c = model._c
-            vx = vx0 + k * (fx - c * vx0)
-            vy = vy0 + k * (fy - c * vy0)
-            vz = vz0 + k * (fz - c * vz0)
-            model._vx = vx
-            model._vy = vy
-            model._vz = vz
-        else:
-            vx, vy, vz = self._model_step(fx, fy, fz, dt, sxx, sxy, sxz, syy, syz, szz, count)
-        # 4.-6. rho_dot_d = J xd (eq. 20), tau = r t_ff + K_p (rho_dot - rho_dot_d) (eq. 21),
-        # saturated to [tau_min, tau_max] (eq. 23)
-        kp = self._kp
-        desired = [ux * vx + uy * vy + uz * vz for ux, uy, uz in units]
-        if self._static_ff:
-            tensions = self._static_tensions(
-                units, inv, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt
-            )
-            r = self._radius
-            raw = [
-                r * t + kp * (rd - d)
-                for t, rd, d in zip(tensions, cable_velocities, desired)  # noqa: B905
-            ]
-        else:
-            tensions = ()
-            raw = [kp * (rd - d) for rd, d in zip(cable_velocities, desired)]  # noqa: B905
-        if self._reel_ff or self._platform_ff:
-            ff = self._feedforward_torques(x, y, z, vx, vy, vz, vx0, vy0, vz0)
-            raw = [t + f for t, f in zip(raw, ff, strict=True)]
-        lo = self._tau_min
-        hi = self._tau_max
-        self._px = self._x
-        self._py = self._y
-        self._pz = self._z
-        self._x = x
-        self._y = y
-        self._z = z
+        vx = v[3]
+        vy = v[4]
+        vz = v[5]
+        model._vx = vx
+        model._vy = vy
+        model._vz = vz
         self._started = True
+        desired, raw, torques, tensions = self._cables
         return ControlOutput(
-            (x, y, z),
+            (v[0], v[1], v[2]),
             (vx, vy, vz),
             (fsx, fsy, fsz),
-            gravity,
-            (fcx, fcy, fcz),
-            (fx, fy, fz),
-            count > 0,
-            depth,
-            tuple(desired),
-            tuple(raw),
-            tuple([(hi if t > hi else t) if t > lo else lo for t in raw]),  # NaN -> lo
-            rms,
-            iterations,
-            tensions,
+            self._gravity,
+            (v[6], v[7], v[8]),
+            (v[9], v[10], v[11]),
+            v[12] > 0.0,
+            v[13],
+            tuple(v[desired]),
+            tuple(v[raw]),
+            tuple(v[torques]),
+            v[14],
+            int(v[15]),
+            tuple(v[tensions]),
         )
 
-    def _static_tensions(self, units, inv, fsx, fsy, fsz, ax, ay, az) -> tuple[float, ...]:
-        """Tensions t_ff [N] with J^T t_ff = h, closest to t_ref 1 within the bounds (module doc).
-
-        ``units`` are the rows of J, ``inv`` the entries of (J^T J)^-1, (ax, ay, az) the model's
-        acceleration [m/s^2], base frame.
-        """
-        t_ref = self._t_ref
-        k = self._static_fs
-        mass = self._inertial_mass
-        sx = sy = sz = 0.0
-        for ux, uy, uz in units:
-            sx += ux
-            sy += uy
-            sz += uz
-        # h - t_ref J^T 1, with h = f_s + M g - m a
-        hx = k * fsx - mass * ax
-        hy = k * fsy - mass * ay
-        hz = k * fsz + self._weight_z - mass * az
-        qx = hx - t_ref * sx
-        qy = hy - t_ref * sy
-        qz = hz - t_ref * sz
-        c11, c12, c13, c22, c23, c33 = inv
-        yx = c11 * qx + c12 * qy + c13 * qz
-        yy = c12 * qx + c22 * qy + c23 * qz
-        yz = c13 * qx + c23 * qy + c33 * qz
-        t = tuple([t_ref + ux * yx + uy * yy + uz * yz for ux, uy, uz in units])
-        lo = self._t_lo
-        hi = self._t_hi
-        if min(t) >= lo and max(t) <= hi:
-            return t
-        # A bound is active: clip lambda of t_p + lambda d to the interval the bounds allow.
-        px = c11 * hx + c12 * hy + c13 * hz
-        py = c12 * hx + c22 * hy + c23 * hz
-        pz = c13 * hx + c23 * hy + c33 * hz
-        wx = c11 * sx + c12 * sy + c13 * sz
-        wy = c12 * sx + c22 * sy + c23 * sz
-        wz = c13 * sx + c23 * sy + c33 * sz
-        lam_lo = -_INF
-        lam_hi = _INF
-        pairs = []
-        for ux, uy, uz in units:
-            tp = ux * px + uy * py + uz * pz
-            d = 1.0 - (ux * wx + uy * wy + uz * wz)
-            pairs.append((tp, d))
-            if d > 1e-12:
-                lam_lo = max(lam_lo, (lo - tp) / d)
-                lam_hi = min(lam_hi, (hi - tp) / d)
-            elif d < -1e-12:
-                lam_lo = max(lam_lo, (hi - tp) / d)
-                lam_hi = min(lam_hi, (lo - tp) / d)
-        if lam_lo <= lam_hi:
-            lam = min(max(t_ref, lam_lo), lam_hi)
-        elif math.isfinite(lam_lo + lam_hi):
-            lam = 0.5 * (lam_lo + lam_hi)  # infeasible: split the violation
-        else:
-            lam = t_ref
-        return tuple([min(max(tp + lam * d, lo), hi) for tp, d in pairs])
+    def _step_with_other_shapes(self, rho, rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out):
+        """The step in two kernels, with the scene's contact (shapes of its own) in between."""
+        status = _fk_stage(rho, prm, state, out)
+        if status != K.OK:
+            return status
+        contact = self._scene.contact_floats(out[K.O_POS], out[K.O_POS + 1], out[K.O_POS + 2])
+        _finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact)
+        return K.OK
 
     def feedforward_tensions(
         self,
@@ -530,10 +494,11 @@ class AdmittanceController:
         ax, ay, az = _vec3("acceleration", acceleration, "m/s^2")
         jac = self._mechanism.jacobian((x, y, z))
         inv_mat = np.linalg.inv(jac.T @ jac)
-        inv = tuple(float(inv_mat[i, j]) for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2),
-                                                      (2, 2)))
-        units = [tuple(float(v) for v in row) for row in jac]
-        return np.array(self._static_tensions(units, inv, fx, fy, fz, ax, ay, az))
+        inv = float_buffer(inv_mat[i, j] for i, j in _UPPER)
+        units = float_buffer(jac.ravel())
+        out = float_buffer([0.0] * self._m)
+        _static_tensions(self._prm, units, 0, inv, 0, fx, fy, fz, ax, ay, az, out, 0)
+        return np.array(out, dtype=float)
 
     def feedforward_torques(
         self, position: ArrayLike, velocity: ArrayLike, acceleration: ArrayLike
@@ -549,54 +514,11 @@ class AdmittanceController:
         vx, vy, vz = _vec3("velocity", velocity, "m/s")
         ax, ay, az = _vec3("acceleration", acceleration, "m/s^2")
         dt = self._dt
-        return np.array(
-            self._feedforward_torques(x, y, z, vx, vy, vz, vx - ax * dt, vy - ay * dt, vz - az * dt)
+        out = float_buffer([0.0] * self._m)
+        _inertial_feedforward(
+            self._prm, x, y, z, vx, vy, vz, vx - ax * dt, vy - ay * dt, vz - az * dt, out, 0
         )
-
-    def _feedforward_torques(self, x, y, z, vx, vy, vz, vx0, vy0, vz0) -> list[float]:
-        inv_dt = 1.0 / self._dt
-        ax = (vx - vx0) * inv_dt
-        ay = (vy - vy0) * inv_dt
-        az = (vz - vz0) * inv_dt
-        vv = vx * vx + vy * vy + vz * vz
-        rows = []
-        for bx, by, bz in self._b_rows:
-            dx = x - bx
-            dy = y - by
-            dz = z - bz
-            rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-            rows.append((dx / rho, dy / rho, dz / rho, rho))
-        out = [0.0] * len(rows)
-        if self._reel_ff:
-            k = self._reel_ff_gain
-            for i, (ux, uy, uz, rho) in enumerate(rows):
-                uv = ux * vx + uy * vy + uz * vz
-                rho_ddot = ux * ax + uy * ay + uz * az + (vv - uv * uv) / rho
-                out[i] -= k * rho_ddot  # tau_ff = -(I / radius) rho_ddot_d
-        if self._platform_ff:
-            # s = (J^T J)^-1 a by the adjugate, then tau_ff = -radius m J s
-            a11 = a12 = a13 = a22 = a23 = a33 = 0.0
-            for ux, uy, uz, _ in rows:
-                a11 += ux * ux
-                a12 += ux * uy
-                a13 += ux * uz
-                a22 += uy * uy
-                a23 += uy * uz
-                a33 += uz * uz
-            c11 = a22 * a33 - a23 * a23
-            c12 = a13 * a23 - a12 * a33
-            c13 = a12 * a23 - a13 * a22
-            c22 = a11 * a33 - a13 * a13
-            c23 = a12 * a13 - a11 * a23
-            c33 = a11 * a22 - a12 * a12
-            inv = 1.0 / (a11 * c11 + a12 * c12 + a13 * c13)
-            sx = (c11 * ax + c12 * ay + c13 * az) * inv
-            sy = (c12 * ax + c22 * ay + c23 * az) * inv
-            sz = (c13 * ax + c23 * ay + c33 * az) * inv
-            k = self._platform_ff_gain
-            for i, (ux, uy, uz, _) in enumerate(rows):
-                out[i] -= k * (ux * sx + uy * sy + uz * sz)
-        return out
+        return np.array(out, dtype=float)
 
     def _cold_start(self, lengths: Sequence[float]) -> tuple[float, float, float]:
         values = [float(v) for v in lengths]

@@ -1,0 +1,578 @@
+"""The control step's math as kernels: the one implementation of Section IV-A's per-step code.
+
+Written in the numba-compatible subset of :mod:`cablehaptics._jit`: jitted when numba is present,
+plain Python (on lists) otherwise. :class:`~cablehaptics.control.AdmittanceModel` and
+:class:`~cablehaptics.control.AdmittanceController` are thin wrappers around these functions; the
+module docstrings of ``admittance.py`` and ``controller.py`` give the equations.
+
+Buffers of :func:`control_step` (flat float buffers, preallocated by the controller):
+
+- ``prm``: the parameters, at the ``P_*`` indices, then the m effective anchors b_i = a_i - r_i
+  (base frame [m]) from :data:`P_ANCHORS`;
+- ``state``: the last position ``[S_X:S_X + 3]`` and the one before ``[S_PX:S_PX + 3]`` [m]
+  (the warm start extrapolates them), then scratch: (J^T J)^-1 ``[S_INV:S_INV + 6]`` and the rows
+  u_i of J ``[S_UNITS:S_UNITS + 3 m]`` of forward kinematics' last iterate;
+- ``out``: what the step computed, at the ``O_*`` indices, then four blocks of m floats: rho_dot_d,
+  the unsaturated torques, the torques, the feed-forward tensions.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._jit import maybe_jit
+from ..environment._kernels import scene_contact
+
+# Parameter indices of ``prm``.
+P_M = 0  # number of cables m
+P_DT = 1  # control period [s]
+P_KP = 2  # K_p [N m s/m]
+P_TAU_MIN = 3  # [N m]
+P_TAU_MAX = 4  # [N m]
+P_MASS = 5  # m_p [kg]
+P_C = 6  # c [N s/m]
+P_FREE_GAIN = 7  # phi(c / m_p) / m_p [s/kg]
+P_PHI_FREE = 8  # phi(c / m_p) [s]
+P_EXACT = 9  # 1: exact integration, 0: semi-implicit Euler
+P_GRAVITY = 10  # f_g, 3 floats [N]
+P_STATIC = 13  # 1: force feed-forward on
+P_T_REF = 14  # t_ref [N]
+P_T_LO = 15  # t_min [N]
+P_T_HI = 16  # t_max [N]
+P_RADIUS = 17  # reel radius [m]
+P_WEIGHT_Z = 18  # -M g if the weight is fed forward, else 0 [N]
+P_STATIC_FS = 19  # 1 if the sensor force is fed forward, else 0
+P_INERTIAL_MASS = 20  # m if the inertial term is on, else 0 [kg]
+P_REEL = 21  # 1: reel-inertia feed-forward on
+P_REEL_GAIN = 22  # I / radius [kg m]
+P_PLATFORM = 23  # 1: least-norm platform feed-forward on
+P_PLATFORM_GAIN = 24  # radius m [kg m]
+P_FK_TOL = 25  # [m]
+P_FK_MAX = 26  # iteration limit
+P_OBJECTS = 27  # number of objects of the packed scene
+P_ANCHORS = 28
+# State indices of ``state``.
+S_X = 0
+S_PX = 3
+S_INV = 6
+S_UNITS = 12
+# Output indices of ``out``.
+O_POS = 0
+O_VEL = 3
+O_CONTACT = 6
+O_FORCE = 9
+O_COUNT = 12
+O_DEPTH = 13
+O_RMS = 14
+O_ITER = 15
+O_CABLES = 16
+
+#: Forward kinematics' early exit (as in :mod:`cablehaptics.kinematics.mechanism`): a step below
+#: 1 um [m^2] with the lengths consistent to 0.1 mm [m^2 per cable].
+QUADRATIC_STEP2 = 1e-12
+QUADRATIC_EE = 1e-8
+
+OK = 0
+FK_FAILED = 1
+
+
+@maybe_jit
+def phi(a, dt):
+    """phi(a) = int_0^dt exp(-a s) ds = (1 - exp(-a dt)) / a [s], with phi(0) = dt."""
+    if a == 0.0:
+        return dt
+    return -math.expm1(-a * dt) / a
+
+
+@maybe_jit
+def symmetric_eigen_floats(axx, axy, axz, ayy, ayz, azz):
+    """Cyclic Jacobi eigen-decomposition of a symmetric 3x3 matrix.
+
+    Returns:
+        12 floats: the three eigenvalues, then the three unit eigenvectors (x, y, z each).
+    """
+    a = [axx, axy, axz, axy, ayy, ayz, axz, ayz, azz]  # row-major 3x3
+    v = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    scale = axx * axx + ayy * ayy + azz * azz + 2.0 * (axy * axy + axz * axz + ayz * ayz)
+    for _sweep in range(32):
+        off = a[1] * a[1] + a[2] * a[2] + a[5] * a[5]
+        if off <= 1e-36 * scale or off == 0.0:
+            break
+        for pair in range(3):
+            p = 0 if pair < 2 else 1
+            q = 1 if pair == 0 else 2
+            apq = a[3 * p + q]
+            if apq == 0.0:
+                continue
+            theta = (a[3 * q + q] - a[3 * p + p]) / (2.0 * apq)
+            t = math.copysign(1.0, theta) / (abs(theta) + math.hypot(theta, 1.0))
+            cos = 1.0 / math.sqrt(t * t + 1.0)
+            sin = t * cos
+            for k in range(3):  # A <- A P
+                akp = a[3 * k + p]
+                akq = a[3 * k + q]
+                a[3 * k + p] = cos * akp - sin * akq
+                a[3 * k + q] = sin * akp + cos * akq
+            for k in range(3):  # A <- P^T A
+                apk = a[3 * p + k]
+                aqk = a[3 * q + k]
+                a[3 * p + k] = cos * apk - sin * aqk
+                a[3 * q + k] = sin * apk + cos * aqk
+            a[3 * p + q] = 0.0
+            a[3 * q + p] = 0.0
+            for k in range(3):  # V <- V P
+                vkp = v[3 * k + p]
+                vkq = v[3 * k + q]
+                v[3 * k + p] = cos * vkp - sin * vkq
+                v[3 * k + q] = sin * vkp + cos * vkq
+    return (
+        a[0], a[4], a[8],
+        v[0], v[3], v[6],
+        v[1], v[4], v[7],
+        v[2], v[5], v[8],
+    )  # fmt: skip
+
+
+@maybe_jit
+def semi_implicit_step(vx, vy, vz, fx, fy, fz, m, c, dt, sxx, sxy, sxz, syy, syz, szz):
+    """Solve (m 1 + dt C) v' = m v + dt f, C = c 1 + S, by the adjugate of the 3x3 matrix."""
+    a11 = m + dt * (c + sxx)
+    a22 = m + dt * (c + syy)
+    a33 = m + dt * (c + szz)
+    a12 = dt * sxy
+    a13 = dt * sxz
+    a23 = dt * syz
+    bx = m * vx + dt * fx
+    by = m * vy + dt * fy
+    bz = m * vz + dt * fz
+    c11 = a22 * a33 - a23 * a23
+    c12 = a13 * a23 - a12 * a33
+    c13 = a12 * a23 - a13 * a22
+    c22 = a11 * a33 - a13 * a13
+    c23 = a12 * a13 - a11 * a23
+    c33 = a11 * a22 - a12 * a12
+    inv = 1.0 / (a11 * c11 + a12 * c12 + a13 * c13)
+    return (
+        (c11 * bx + c12 * by + c13 * bz) * inv,
+        (c12 * bx + c22 * by + c23 * bz) * inv,
+        (c13 * bx + c23 * by + c33 * bz) * inv,
+    )
+
+
+@maybe_jit
+def admittance_step(
+    vx, vy, vz, fx, fy, fz, m, c, dt, sxx, sxy, sxz, syy, syz, szz, rank, exact, free_gain,
+    phi_free,
+):
+    """One step of eq. (19) with C = c 1 + S for f held over dt; the new velocity (3 floats).
+
+    ``rank``: 0 for S = 0, 1 for S = c_w n n^T with a unit n, else a general symmetric S.
+    ``free_gain`` = phi(c/m)/m and ``phi_free`` = phi(c/m) for this dt (exact method).
+    """
+    if rank == 0 or (rank == 1 and sxx + syy + szz == 0.0):
+        if exact:
+            # Phi = phi(c/m) 1: v + phi/m (f - c v)
+            k = free_gain
+        else:
+            k = dt / (m + dt * c)
+        return vx + k * (fx - c * vx), vy + k * (fy - c * vy), vz + k * (fz - c * vz)
+    if not exact:
+        return semi_implicit_step(vx, vy, vz, fx, fy, fz, m, c, dt, sxx, sxy, sxz, syy, syz, szz)
+    # Residual force w = f - C v [N], with C = c 1 + S, eq. (17) times m_p.
+    wx = fx - c * vx - (sxx * vx + sxy * vy + sxz * vz)
+    wy = fy - c * vy - (sxy * vx + syy * vy + syz * vz)
+    wz = fz - c * vz - (sxz * vx + syz * vy + szz * vz)
+    inv_m = 1.0 / m
+    if rank == 1:
+        # Phi = phi1 1 + (phi2 - phi1) S / c_w with c_w = trace(S)
+        cw = sxx + syy + szz
+        phi1 = phi_free
+        phi2 = phi((c + cw) * inv_m, dt)
+        k1 = phi1 * inv_m
+        k2 = (phi2 - phi1) * inv_m / cw
+        return (
+            vx + k1 * wx + k2 * (sxx * wx + sxy * wy + sxz * wz),
+            vy + k1 * wy + k2 * (sxy * wx + syy * wy + syz * wz),
+            vz + k1 * wz + k2 * (sxz * wx + syz * wy + szz * wz),
+        )
+    # Phi = sum_k phi(lambda_k / m) e_k e_k^T over the eigenpairs of C
+    e = symmetric_eigen_floats(c + sxx, sxy, sxz, c + syy, syz, c + szz)
+    for k in range(3):
+        ex = e[3 + 3 * k]
+        ey = e[4 + 3 * k]
+        ez = e[5 + 3 * k]
+        gain = phi(e[k] * inv_m, dt) * inv_m * (ex * wx + ey * wy + ez * wz)
+        vx += gain * ex
+        vy += gain * ey
+        vz += gain * ez
+    return vx, vy, vz
+
+
+@maybe_jit
+def fk_stage(lengths, prm, state, out):
+    """Warm-started Gauss-Newton forward kinematics, as ``Mechanism.fk_floats_jacobian``.
+
+    Starts at the last position extrapolated by the last FK motion (``state``); writes the
+    position, RMS residual and iteration count to ``out`` and the rows u_i of J and (J^T J)^-1
+    of the last iterate to the scratch of ``state``; the position state itself is not changed.
+
+    Returns:
+        :data:`OK`, or :data:`FK_FAILED` if it did not converge.
+    """
+    m = int(prm[P_M])
+    tol = prm[P_FK_TOL]
+    max_iterations = int(prm[P_FK_MAX])
+    x0 = state[S_X]
+    y0 = state[S_X + 1]
+    z0 = state[S_X + 2]
+    x = x0 + x0 - state[S_PX]
+    y = y0 + y0 - state[S_PX + 1]
+    z = z0 + z0 - state[S_PX + 2]
+    tol2 = tol * tol
+    step2 = math.inf
+    c11 = c12 = c13 = c22 = c23 = c33 = 0.0
+    iteration = 0
+    while iteration < max_iterations:
+        iteration += 1
+        a11 = a12 = a13 = a22 = a23 = a33 = 0.0
+        g1 = g2 = g3 = 0.0
+        ee = 0.0
+        for i in range(m):
+            b = P_ANCHORS + 3 * i
+            dx = x - prm[b]
+            dy = y - prm[b + 1]
+            dz = z - prm[b + 2]
+            rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if rho == 0.0:
+                return _fk_failed(out, x, y, z, math.inf, iteration)
+            inv = 1.0 / rho
+            ux = dx * inv
+            uy = dy * inv
+            uz = dz * inv
+            u = S_UNITS + 3 * i
+            state[u] = ux
+            state[u + 1] = uy
+            state[u + 2] = uz
+            e = rho - lengths[i]
+            a11 += ux * ux
+            a12 += ux * uy
+            a13 += ux * uz
+            a22 += uy * uy
+            a23 += uy * uz
+            a33 += uz * uz
+            g1 += ux * e
+            g2 += uy * e
+            g3 += uz * e
+            ee += e * e
+        # Solve the symmetric 3x3 normal equations by the adjugate.
+        c11 = a22 * a33 - a23 * a23
+        c12 = a13 * a23 - a12 * a33
+        c13 = a12 * a23 - a13 * a22
+        det = a11 * c11 + a12 * c12 + a13 * c13
+        if not det > 1e-14:
+            return _fk_failed(out, x, y, z, math.inf, iteration)
+        inv_det = 1.0 / det
+        c11 *= inv_det
+        c12 *= inv_det
+        c13 *= inv_det
+        c22 = (a11 * a33 - a13 * a13) * inv_det
+        c23 = (a12 * a13 - a11 * a23) * inv_det
+        c33 = (a11 * a22 - a12 * a12) * inv_det
+        sx = -(c11 * g1 + c12 * g2 + c13 * g3)
+        sy = -(c12 * g1 + c22 * g2 + c23 * g3)
+        sz = -(c13 * g1 + c23 * g2 + c33 * g3)
+        x += sx
+        y += sy
+        z += sz
+        step2 = sx * sx + sy * sy + sz * sz
+        if step2 <= tol2 or (step2 <= QUADRATIC_STEP2 and ee <= QUADRATIC_EE * m):
+            # The residual at the answer, linearised: |e + J s|^2 = |e|^2 + (J^T e) . s.
+            after = ee + g1 * sx + g2 * sy + g3 * sz
+            rms = math.sqrt(after / m) if after > 0.0 else 0.0
+            _fk_store(state, out, x, y, z, rms, iteration, c11, c12, c13, c22, c23, c33)
+            return OK
+    # Slow (linear) convergence on inconsistent lengths: accept a nanometre step.
+    finite = math.isfinite(x + y + z)
+    if not finite:
+        return _fk_failed(out, x, y, z, math.inf, max_iterations)
+    total = 0.0
+    for i in range(m):
+        b = P_ANCHORS + 3 * i
+        dx = x - prm[b]
+        dy = y - prm[b + 1]
+        dz = z - prm[b + 2]
+        e = math.sqrt(dx * dx + dy * dy + dz * dz) - lengths[i]
+        total += e * e
+    rms = math.sqrt(total / m)
+    if not step2 <= 1e-18:
+        return _fk_failed(out, x, y, z, rms, max_iterations)
+    _fk_store(state, out, x, y, z, rms, max_iterations, c11, c12, c13, c22, c23, c33)
+    return OK
+
+
+@maybe_jit
+def _fk_failed(out, x, y, z, rms, iterations):
+    out[O_POS] = x
+    out[O_POS + 1] = y
+    out[O_POS + 2] = z
+    out[O_RMS] = rms
+    out[O_ITER] = iterations
+    return FK_FAILED
+
+
+@maybe_jit
+def _fk_store(state, out, x, y, z, rms, iterations, c11, c12, c13, c22, c23, c33):
+    out[O_POS] = x
+    out[O_POS + 1] = y
+    out[O_POS + 2] = z
+    out[O_RMS] = rms
+    out[O_ITER] = iterations
+    state[S_INV] = c11
+    state[S_INV + 1] = c12
+    state[S_INV + 2] = c13
+    state[S_INV + 3] = c22
+    state[S_INV + 4] = c23
+    state[S_INV + 5] = c33
+
+
+@maybe_jit
+def static_tensions(prm, units, u0, inv, i0, fsx, fsy, fsz, ax, ay, az, out, o0):
+    """The force feed-forward's tensions t_ff [N] into ``out[o0:o0 + m]`` (controller docs).
+
+    J^T t_ff = h with h = f_s + M g - m a, closest to t_ref 1 within [t_min, t_max]: the rows
+    u_i of J are ``units[u0 + 3 i:u0 + 3 i + 3]``, (J^T J)^-1 is ``inv[i0:i0 + 6]`` (xx, xy, xz,
+    yy, yz, zz), (ax, ay, az) the model's acceleration [m/s^2], base frame.
+    """
+    m = int(prm[P_M])
+    t_ref = prm[P_T_REF]
+    k = prm[P_STATIC_FS]
+    mass = prm[P_INERTIAL_MASS]
+    lo = prm[P_T_LO]
+    hi = prm[P_T_HI]
+    sx = sy = sz = 0.0
+    for i in range(m):
+        u = u0 + 3 * i
+        sx += units[u]
+        sy += units[u + 1]
+        sz += units[u + 2]
+    # h - t_ref J^T 1, with h = f_s + M g - m a
+    hx = k * fsx - mass * ax
+    hy = k * fsy - mass * ay
+    hz = k * fsz + prm[P_WEIGHT_Z] - mass * az
+    qx = hx - t_ref * sx
+    qy = hy - t_ref * sy
+    qz = hz - t_ref * sz
+    c11 = inv[i0]
+    c12 = inv[i0 + 1]
+    c13 = inv[i0 + 2]
+    c22 = inv[i0 + 3]
+    c23 = inv[i0 + 4]
+    c33 = inv[i0 + 5]
+    yx = c11 * qx + c12 * qy + c13 * qz
+    yy = c12 * qx + c22 * qy + c23 * qz
+    yz = c13 * qx + c23 * qy + c33 * qz
+    feasible = True
+    for i in range(m):
+        u = u0 + 3 * i
+        t = t_ref + units[u] * yx + units[u + 1] * yy + units[u + 2] * yz
+        out[o0 + i] = t
+        if not (t >= lo and t <= hi):
+            feasible = False
+    if feasible:
+        return
+    # A bound is active: clip lambda of t_p + lambda d to the interval the bounds allow.
+    px = c11 * hx + c12 * hy + c13 * hz
+    py = c12 * hx + c22 * hy + c23 * hz
+    pz = c13 * hx + c23 * hy + c33 * hz
+    wx = c11 * sx + c12 * sy + c13 * sz
+    wy = c12 * sx + c22 * sy + c23 * sz
+    wz = c13 * sx + c23 * sy + c33 * sz
+    lam_lo = -math.inf
+    lam_hi = math.inf
+    for i in range(m):
+        u = u0 + 3 * i
+        ux = units[u]
+        uy = units[u + 1]
+        uz = units[u + 2]
+        tp = ux * px + uy * py + uz * pz
+        d = 1.0 - (ux * wx + uy * wy + uz * wz)
+        if d > 1e-12:
+            lam_lo = max(lam_lo, (lo - tp) / d)
+            lam_hi = min(lam_hi, (hi - tp) / d)
+        elif d < -1e-12:
+            lam_lo = max(lam_lo, (hi - tp) / d)
+            lam_hi = min(lam_hi, (lo - tp) / d)
+    if lam_lo <= lam_hi:
+        lam = min(max(t_ref, lam_lo), lam_hi)
+    elif math.isfinite(lam_lo + lam_hi):
+        lam = 0.5 * (lam_lo + lam_hi)  # infeasible: split the violation
+    else:
+        lam = t_ref
+    for i in range(m):
+        u = u0 + 3 * i
+        ux = units[u]
+        uy = units[u + 1]
+        uz = units[u + 2]
+        tp = ux * px + uy * py + uz * pz
+        d = 1.0 - (ux * wx + uy * wy + uz * wz)
+        out[o0 + i] = min(max(tp + lam * d, lo), hi)
+
+
+@maybe_jit
+def inertial_feedforward(prm, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, o0):
+    """Add the reel and platform inertial feed-forward tau_ff [N m] to ``out[o0:o0 + m]``.
+
+    At the position p = (x, y, z) [m], for the model velocity going from v0 to v over dt (base
+    frame [m/s]); the terms selected by ``prm``; see the controller's module docstring.
+    """
+    m = int(prm[P_M])
+    inv_dt = 1.0 / prm[P_DT]
+    ax = (vx - vx0) * inv_dt
+    ay = (vy - vy0) * inv_dt
+    az = (vz - vz0) * inv_dt
+    vv = vx * vx + vy * vy + vz * vz
+    reel = prm[P_REEL] != 0.0
+    platform = prm[P_PLATFORM] != 0.0
+    sx = sy = sz = 0.0
+    if platform:
+        # s = (J^T J)^-1 a by the adjugate, then tau_ff = -radius m J s
+        a11 = a12 = a13 = a22 = a23 = a33 = 0.0
+        for i in range(m):
+            b = P_ANCHORS + 3 * i
+            dx = x - prm[b]
+            dy = y - prm[b + 1]
+            dz = z - prm[b + 2]
+            rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+            ux = dx / rho
+            uy = dy / rho
+            uz = dz / rho
+            a11 += ux * ux
+            a12 += ux * uy
+            a13 += ux * uz
+            a22 += uy * uy
+            a23 += uy * uz
+            a33 += uz * uz
+        c11 = a22 * a33 - a23 * a23
+        c12 = a13 * a23 - a12 * a33
+        c13 = a12 * a23 - a13 * a22
+        c22 = a11 * a33 - a13 * a13
+        c23 = a12 * a13 - a11 * a23
+        c33 = a11 * a22 - a12 * a12
+        inv = 1.0 / (a11 * c11 + a12 * c12 + a13 * c13)
+        sx = (c11 * ax + c12 * ay + c13 * az) * inv
+        sy = (c12 * ax + c22 * ay + c23 * az) * inv
+        sz = (c13 * ax + c23 * ay + c33 * az) * inv
+    for i in range(m):
+        b = P_ANCHORS + 3 * i
+        dx = x - prm[b]
+        dy = y - prm[b + 1]
+        dz = z - prm[b + 2]
+        rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+        ux = dx / rho
+        uy = dy / rho
+        uz = dz / rho
+        ff = 0.0
+        if reel:
+            uv = ux * vx + uy * vy + uz * vz
+            rho_ddot = ux * ax + uy * ay + uz * az + (vv - uv * uv) / rho
+            ff -= prm[P_REEL_GAIN] * rho_ddot  # tau_ff = -(I / radius) rho_ddot_d
+        if platform:
+            ff -= prm[P_PLATFORM_GAIN] * (ux * sx + uy * sy + uz * sz)
+        out[o0 + i] += ff
+
+
+@maybe_jit
+def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
+    """Steps 2-6 of the control step after :func:`fk_stage` (the controller's module docs).
+
+    ``contact`` is the scene's summed contact at the FK position (:func:`scene_contact`'s 11
+    values). Writes everything to ``out`` and advances the position state.
+    """
+    m = int(prm[P_M])
+    dt = prm[P_DT]
+    x = out[O_POS]
+    y = out[O_POS + 1]
+    z = out[O_POS + 2]
+    fcx, fcy, fcz, sxx, sxy, sxz, syy, syz, szz, depth, count = contact
+    # 2. environment, eq. (24)
+    fx = fsx + prm[P_GRAVITY] + fcx
+    fy = fsy + prm[P_GRAVITY + 1] + fcy
+    fz = fsz + prm[P_GRAVITY + 2] + fcz
+    # 3. admittance, eq. (19)
+    vx, vy, vz = admittance_step(
+        vx0, vy0, vz0, fx, fy, fz, prm[P_MASS], prm[P_C], dt, sxx, sxy, sxz, syy, syz, szz,
+        count, prm[P_EXACT] != 0.0, prm[P_FREE_GAIN], prm[P_PHI_FREE],
+    )
+    out[O_VEL] = vx
+    out[O_VEL + 1] = vy
+    out[O_VEL + 2] = vz
+    out[O_CONTACT] = fcx
+    out[O_CONTACT + 1] = fcy
+    out[O_CONTACT + 2] = fcz
+    out[O_FORCE] = fx
+    out[O_FORCE + 1] = fy
+    out[O_FORCE + 2] = fz
+    out[O_COUNT] = count
+    out[O_DEPTH] = depth
+    # 4. rho_dot_d = J xd, eq. (20), with the rows of J from forward kinematics
+    desired = O_CABLES
+    raw = O_CABLES + m
+    torques = O_CABLES + 2 * m
+    tensions = O_CABLES + 3 * m
+    for i in range(m):
+        u = S_UNITS + 3 * i
+        out[desired + i] = state[u] * vx + state[u + 1] * vy + state[u + 2] * vz
+    # 5. tau = r t_ff + K_p (rho_dot - rho_dot_d), eq. (21), + inertial terms
+    kp = prm[P_KP]
+    if prm[P_STATIC] != 0.0:
+        static_tensions(
+            prm, state, S_UNITS, state, S_INV, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt,
+            (vz - vz0) / dt, out, tensions,
+        )
+        r = prm[P_RADIUS]
+        for i in range(m):
+            out[raw + i] = r * out[tensions + i] + kp * (rates[i] - out[desired + i])
+    else:
+        for i in range(m):
+            out[raw + i] = kp * (rates[i] - out[desired + i])
+    if prm[P_REEL] != 0.0 or prm[P_PLATFORM] != 0.0:
+        inertial_feedforward(prm, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, raw)
+    # 6. saturation, eq. (23): min(max(tau, tau_min), tau_max), NaN -> tau_min
+    lo = prm[P_TAU_MIN]
+    hi = prm[P_TAU_MAX]
+    for i in range(m):
+        t = out[raw + i]
+        out[torques + i] = (hi if t > hi else t) if t > lo else lo
+    state[S_PX] = state[S_X]
+    state[S_PX + 1] = state[S_X + 1]
+    state[S_PX + 2] = state[S_X + 2]
+    state[S_X] = x
+    state[S_X + 1] = y
+    state[S_X + 2] = z
+
+
+@maybe_jit
+def control_step(lengths, rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, scene, state, out):
+    """One whole control step: forward kinematics, the scene, the admittance step, J, the velocity
+    law, the feed-forward and the saturation.
+
+    Args:
+        lengths: Encoder lengths rho [m], m floats.
+        rates: Measured rho_dot [m/s], m floats.
+        fsx, fsy, fsz: Sensor force f_s, base frame [N].
+        vx0, vy0, vz0: Model velocity at the start of the step, base frame [m/s].
+        prm, state, out: The buffers of the module docstring.
+        scene: The packed scene of :mod:`cablehaptics.environment._kernels`.
+
+    Returns:
+        :data:`OK` (``out`` and ``state`` updated) or :data:`FK_FAILED` (position state
+        unchanged; ``out`` holds forward kinematics' last iterate, residual and iterations).
+    """
+    status = fk_stage(lengths, prm, state, out)
+    if status != OK:
+        return status
+    contact = scene_contact(
+        scene, int(prm[P_OBJECTS]), out[O_POS], out[O_POS + 1], out[O_POS + 2]
+    )
+    finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact)
+    return OK
