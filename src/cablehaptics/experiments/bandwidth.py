@@ -1,19 +1,29 @@
 """Section V bandwidth: tracking of a sinusoidal velocity command of increasing frequency.
 
-Method (stepped sine). For each test frequency f, the admittance model is driven by an injected
-force f_inj(t) = m_p dv/dt + c v along base x (added to the sensor reading), which makes the
-model's velocity x_dot (the command fed through J to the velocity loop) a sine
-v(t) = V sin(2 pi f t) of amplitude V = 0.05 m/s. After 0.15 s of settling, a least-squares sine
-fit (with offset and drift) over a whole number of periods gives the amplitude and phase of the
-recorded model velocity (the command) and of the true platform position x; the platform velocity
-is the position's fit times j 2 pi f. The tracking gain is |platform velocity| / |command| [dB]
-and the phase their difference [deg]. The -3 dB bandwidth is interpolated in log frequency.
+Method (stepped sine). The paper: "a sinusoidal velocity command of increasing frequency, without
+any human intervention. The input command was well followed until 10 Hz". The command is the
+velocity loop's input (Fig. 5): for each test frequency f the loop of
+:class:`~.velocity_command.VelocityCommandLoop` (the controller's own gains, limits, feed-forward
+and kinematics, its admittance model bypassed) tracks v(t) = V sin(2 pi f t) along base x,
+V = 0.05 m/s. After 0.15 s of settling, a least-squares sine fit (with offset and drift) over a
+whole number of periods gives the amplitude and phase of the command and of the true platform
+position x; the platform velocity is the position's fit times j 2 pi f. The tracking gain is
+|platform velocity| / |command| [dB] and the phase their difference [deg]. The -3 dB bandwidth is
+the first downward crossing, interpolated in log frequency.
 
-Cases: no hand on the handle, and the impedance hand model holding it (default arm impedance,
-its target fixed at the start pose); each without and with the controller's inertial feed-forward
-(``feedforward="both"``: reel inertia and platform mass, the paper's future work). With the
-rigid-body plant the platform's tilt is recorded too and its oscillation amplitude reported at each
-frequency, to look for the rotation-induced oscillation the paper sees near 10 Hz.
+Cases: three controllers, the paper's law (``feedforward="none"``), the default (``"static"``:
+tensions balancing the measured force and the platform's weight) and the default plus the
+inertial terms of the paper's future work (``"full"``: the platform's share of the command's
+acceleration and the reels' inertia), each with no hand on the handle and with the impedance hand
+model holding it (default arm impedance, its target fixed at the start pose; the hand resists the
+motion as a spring, damper and mass that the sensor measures). With the rigid-body plant the
+platform's tilt is recorded too and its peak-to-peak amplitude reported at each frequency, to
+look for the rotation-induced oscillation the paper sees near 10 Hz.
+
+An earlier version drove the admittance model with a force added to the sensor reading. With a
+force feed-forward the controller also pushes that force onto the real platform, as if a hand had
+applied it, and with the hand holding, the admittance model turned the hand's resistance into a
+smaller command: neither measured the velocity loop.
 """
 
 from __future__ import annotations
@@ -29,11 +39,16 @@ import numpy as np
 from .common import check_plant, figure, spec_parameters
 from .metrics import bandwidth_3db, sine_fit
 from .scenarios import build_session
+from .velocity_command import VelocityCommandLoop, sine_command
 
 __all__ = ["run_bandwidth"]
 
 _AMPLITUDE = 0.05
 _SETTLE = 0.15
+
+
+#: The controllers compared: the paper's law, the default, the default with inertial terms.
+FEEDFORWARDS = ("none", "static", "full")
 
 
 def _tone(task: dict[str, Any]) -> dict[str, Any]:
@@ -43,22 +58,16 @@ def _tone(task: dict[str, Any]) -> dict[str, Any]:
     from .recording import record_closed_loop
 
     f = task["frequency"]
-    scene = builtin_scene("free")
-    m, c = scene.mass, scene.damping
     w = 2.0 * math.pi * f
-    amp = _AMPLITUDE
     cycles = max(3, math.ceil(0.3 * f))
     duration = _SETTLE + cycles / f
-
-    def force(t: float) -> tuple[float, float, float]:
-        return (m * amp * w * math.cos(w * t) + c * amp * math.sin(w * t), 0.0, 0.0)
-
     hand = HandModel.holding() if task["hand"] else None
-    options = {"feedforward": "both" if task["feedforward"] else "none"}
-    rig = build_session(scene, plant=task["plant"], hand=hand, seed=0, controller_options=options)
+    options = {"feedforward": task["feedforward"]}
+    rig = build_session(builtin_scene("free"), plant=task["plant"], hand=hand, seed=0,
+                        controller_options=options)
+    loop = VelocityCommandLoop(rig.controller, sine_command(_AMPLITUDE, f), rig.start_position)
     extra = ("platform_tilt",) if task["plant"] == "rigid" else ()
-    rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt,
-                             injected_force=force, extra=extra)
+    rec = record_closed_loop(rig.device, loop, duration, dt=rig.dt, extra=extra)
     keep = rec.time >= duration - cycles / f - 1e-9
     t = rec.time[keep]
     command = sine_fit(t, rec.model_velocity[keep, 0], f)
@@ -68,7 +77,7 @@ def _tone(task: dict[str, Any]) -> dict[str, Any]:
     phase = (phase + 180.0) % 360.0 - 180.0
     off_axis = float(np.max(np.ptp(rec.true_position[keep][:, 1:], axis=0)))
     out = {**task, "gain_db": 20.0 * math.log10(gain), "phase_deg": phase,
-           "off_axis_ptp_m": off_axis}
+           "off_axis_ptp_m": off_axis, "min_tension_n": float(np.nanmin(rec.tensions[keep]))}
     if "platform_tilt" in rec.extra:
         tilt = rec.extra["platform_tilt"][keep]
         out["tilt_ptp_rad"] = float(np.nanmax(tilt) - np.nanmin(tilt))
@@ -88,8 +97,10 @@ def run_bandwidth(
 
     Returns:
         The metrics: ``frequencies_hz``, ``gain_db``, ``phase_deg``, ``bandwidth_hz`` (no hand,
-        no feed-forward; ``None`` if above the tested range), ``cases`` (the same per case:
-        ``hand`` x ``feedforward``), ``bandwidth_gain_from_feedforward_hz`` and the summary.
+        the paper's law; ``None`` if above the tested range), ``cases`` (the same per case,
+        ``hand`` x ``feedforward``, with ``tracking_band_hz``: where the gain first leaves
+        +-3 dB), ``tracking_band_widening_from_inertial_hz`` (``"full"`` against ``"static"``,
+        also ``..._with_hand_hz``) and the summary.
     """
     from .executor import ProcessExecutor
 
@@ -98,7 +109,7 @@ def run_bandwidth(
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     freqs = [2.0, 8.0, 20.0, 50.0] if quick else np.geomspace(1.5, 80.0, 12).round(3).tolist()
-    combos = [(False, False), (True, False), (False, True), (True, True)]
+    combos = [(h, ff) for ff in FEEDFORWARDS for h in (False, True)]
     tasks = [{"plant": plant, "hand": h, "feedforward": ff, "frequency": float(f)}
              for h, ff in combos for f in freqs]
     ex = executor if executor is not None else ProcessExecutor()
@@ -110,39 +121,54 @@ def run_bandwidth(
     cases = []
     for h, ff in combos:
         rows = [r for r in runs if r["hand"] == h and r["feedforward"] == ff]
+        f_list = [r["frequency"] for r in rows]
         gains = [r["gain_db"] for r in rows]
         case = {
             "hand": h, "feedforward": ff,
-            "frequencies_hz": [r["frequency"] for r in rows],
+            "frequencies_hz": f_list,
             "gain_db": gains, "phase_deg": [r["phase_deg"] for r in rows],
-            "bandwidth_hz": bandwidth_3db([r["frequency"] for r in rows], gains),
+            "bandwidth_hz": bandwidth_3db(f_list, gains),
+            # where the gain first leaves +-3 dB, by a drop or by a resonance peak
+            "tracking_band_hz": bandwidth_3db(f_list, [-abs(g) for g in gains]),
             "peak_gain_db": max(gains),
             "peak_frequency_hz": rows[int(np.argmax(gains))]["frequency"],
             "off_axis_ptp_m": [r["off_axis_ptp_m"] for r in rows],
+            "min_tension_n": min(r["min_tension_n"] for r in rows),
         }
         if "tilt_ptp_rad" in rows[0]:
             case["tilt_ptp_rad"] = [r["tilt_ptp_rad"] for r in rows]
+            k = int(np.argmax(case["tilt_ptp_rad"]))
+            case["tilt_peak_frequency_hz"] = f_list[k]
+            case["tilt_peak_rad"] = case["tilt_ptp_rad"][k]
         cases.append(case)
-    base = cases[0]
+
+    def find(hand: bool, ff: str) -> dict[str, Any]:
+        return next(c for c in cases if c["hand"] == hand and c["feedforward"] == ff)
+
+    base = find(False, "none")
 
     fig = figure(7.5, 6.0)
     ax_g, ax_p = fig.subplots(2, 1, sharex=True)
-    for case in cases:
-        label = (f"{'hand holding' if case['hand'] else 'no hand'}, "
-                 f"{'feed-forward' if case['feedforward'] else 'no feed-forward'}")
-        ax_g.semilogx(case["frequencies_hz"], case["gain_db"], "o-", ms=3, label=label)
-        ax_p.semilogx(case["frequencies_hz"], case["phase_deg"], "o-", ms=3)
-    ax_g.axhline(-3.0, color="k", ls=":", lw=0.8)
+    for k, case in enumerate(cases):
+        label = f"{case['feedforward']}, {'hand holding' if case['hand'] else 'no hand'}"
+        style = "s--" if case["hand"] else "o-"
+        color = f"C{k // 2}"
+        ax_g.semilogx(case["frequencies_hz"], case["gain_db"], style, ms=3, color=color,
+                      label=label)
+        ax_p.semilogx(case["frequencies_hz"], case["phase_deg"], style, ms=3, color=color)
+    for level in (-3.0, 3.0):
+        ax_g.axhline(level, color="k", ls=":", lw=0.8)
+    ax_g.axvline(10.0, color="0.6", ls="-.", lw=0.8)
     ax_g.set_ylabel("tracking gain [dB]")
-    ax_g.set_title(f"Velocity tracking, platform / command ({plant} plant)")
-    ax_g.legend(fontsize=7)
+    ax_g.set_title(f"Velocity command tracking, platform / command ({plant} plant)")
+    ax_g.legend(fontsize=7, ncol=2)
     ax_p.set_ylabel("phase [deg]")
     ax_p.set_xlabel("frequency [Hz]")
     fig.savefig(out / "bode.png", dpi=110)
 
-    def widen(hand: bool) -> float | None:
-        a = next(c for c in cases if c["hand"] == hand and not c["feedforward"])["bandwidth_hz"]
-        b = next(c for c in cases if c["hand"] == hand and c["feedforward"])["bandwidth_hz"]
+    def widen(hand: bool, ff: str) -> float | None:
+        a = find(hand, "static")["tracking_band_hz"]
+        b = find(hand, ff)["tracking_band_hz"]
         return None if a is None or b is None else b - a
 
     bw = base["bandwidth_hz"]
@@ -150,9 +176,10 @@ def run_bandwidth(
         "experiment": "bandwidth",
         "title": "Bandwidth: tracking of a sinusoidal velocity command",
         "description": (
-            "Stepped sines of velocity commanded to the admittance model (along base x), no hand "
-            "then the hand holding, without and with the inertial feed-forward; gain and phase "
-            "from least-squares sine fits of the true platform motion against the command."
+            "Stepped sines of velocity commanded to the velocity loop (along base x), without a "
+            "hand then with the hand holding, for the paper's law, the default force "
+            "feed-forward and the full (inertial) feed-forward; gain and phase from "
+            "least-squares sine fits of the true platform motion against the command."
         ),
         "plant": plant,
         "quick": quick,
@@ -162,28 +189,41 @@ def run_bandwidth(
         "bandwidth_hz": bw,
         "bandwidth_above_range": bw is None,
         "cases": cases,
-        "bandwidth_gain_from_feedforward_hz": widen(False),
-        "bandwidth_gain_from_feedforward_with_hand_hz": widen(True),
+        "tracking_band_widening_from_inertial_hz": widen(False, "full"),
+        "tracking_band_widening_from_inertial_with_hand_hz": widen(True, "full"),
         "figures": ["bode.png"],
         "elapsed_s": time.perf_counter() - started,
         "parameters": {"command_amplitude_m_s": _AMPLITUDE, "axis": "base x",
-                       "settle_s": _SETTLE, "device": spec_parameters(_spec())},
+                       "settle_s": _SETTLE, "feedforwards": list(FEEDFORWARDS),
+                       "device": spec_parameters(_spec())},
     }
+    paper = {"none": "well followed until 10 Hz (the paper's law)",
+             "static": "(the default: force feed-forward)",
+             "full": "future work: an inertial feed-forward widens it"}
     summary = []
     for case in cases:
-        label = (f"{'hand' if case['hand'] else 'no hand'}"
-                 f"{', feed-forward' if case['feedforward'] else ''}")
+        label = f"{case['feedforward']}, {'hand' if case['hand'] else 'no hand'}"
+        top = case["frequencies_hz"][-1]
         summary.append({
             "quantity": f"-3 dB bandwidth ({label})",
-            "value": case["bandwidth_hz"] if case["bandwidth_hz"] is not None
-            else f"> {case['frequencies_hz'][-1]:g}",
-            "unit": "Hz", "paper": "well followed until 10 Hz" if not case["feedforward"]
-            else "future work: feed-forward widens it",
+            "value": case["bandwidth_hz"] if case["bandwidth_hz"] is not None else f"> {top:g}",
+            "unit": "Hz", "paper": paper[case["feedforward"]],
             "headline": not case["hand"],
         })
+        summary.append({
+            "quantity": f"gain within +-3 dB up to ({label})",
+            "value": case["tracking_band_hz"] if case["tracking_band_hz"] is not None
+            else f"> {top:g}",
+            "unit": "Hz", "paper": "well followed until 10 Hz"})
         summary.append({"quantity": f"gain peak ({label})", "value": case["peak_gain_db"],
                         "unit": f"dB at {case['peak_frequency_hz']:g} Hz",
                         "paper": "rigid plant: rotation oscillation near 10 Hz"})
+        if "tilt_peak_rad" in case:
+            summary.append({"quantity": f"largest platform tilt ({label})",
+                            "value": case["tilt_peak_rad"],
+                            "unit": f"rad p-p at {case['tilt_peak_frequency_hz']:g} Hz",
+                            "paper": "oscillations caused by unconstrained end-effector "
+                                     "rotations near 10 Hz; smaller with a hand"})
     metrics["summary"] = summary
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics

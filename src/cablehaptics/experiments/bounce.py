@@ -3,30 +3,55 @@
 The model. The virtual object is the admittance model's mass m_p under virtual gravity
 f_g = (0, 0, -m_p g) (eq. 24), with free-space damping c, dropped from rest at a height h_0 above
 a penalty floor (a :class:`~cablehaptics.environment.Plane`) of stiffness K_c and normal damping
-c_w (eqs. 25-26). Nobody holds the handle (no hand model): the device alone renders the ball, and
-the platform's height is read back from the encoders by forward kinematics, as in the paper.
+c_w (eqs. 25-26). Nobody holds the handle (no hand model): the paper does not say whether a hand
+held it, and a hand would be part of the ball (its mass and damping enter the admittance model
+through the sensor), so the device alone renders the ball, and the platform's height is read back
+from the encoders by forward kinematics, as in the paper.
+
+The ball's parameters are those of the built-in ``floor`` scene, "adjusted to resemble those of a
+bouncing ball" within what the device can render: m_p = 0.5 kg, K_c = 1e4 N/m, c_w = 16 N s/m
+(contact 22 ms, zeta = 0.113, e = 0.70), dropped from 0.1 m. Two bounds rule the choice. The
+sampled spring must satisfy c_w > K_c T / 2 (Colgate and Schenkel: 16 > 5 N s/m at 1 kHz; the
+earlier default K_c = 1e5 N/m with c_w = 45 N s/m violated it, 45 < 50), and the platform must
+follow the model's acceleration in contact, v omega = 200 m/s^2 here, within the motors' torque
+(the earlier 1 kg ball on 1e5 N/m asked 540 m/s^2 and saturated them). The free-space damping is
+c = 0 (the scene's 0.2 N s/m of "air drag" takes 20 % of the energy in each flight, which the
+restitution reference has not).
 
 The reference ("a real ball"). A free ball whose coefficient of restitution e is the one the
 spring-damper contact implies: with zeta = (c + c_w) / (2 sqrt(K_c m_p)) < 1, a linear
 spring-damper (Kelvin-Voigt) contact returns the ball after half a damped period with
 e = exp(-zeta pi / sqrt(1 - zeta^2)), so the apex heights are h_k = h_0 e^(2k). That formula
-neglects gravity during the contact and drag in flight, so the default scene has c = 0 (no energy
-lost in flight: model damping c would dissipate in flight too) and a stiff contact
-(omega = sqrt(K_c / m_p) = 316 rad/s, zeta = 0.071, e = 0.80) that lasts about 10 ms, for which
-the formula is within 5 % of the ideal model over three bounces. To separate what the formula
-neglects from what the closed loop adds, the experiment also integrates the ideal model (point
+neglects gravity during the contact; the experiment also integrates the ideal model (point
 mass, gravity, c, the same piecewise contact law, step 10 us): its apexes are
 ``ideal_apex_heights``.
 
-What the closed loop adds. The velocity loop tracks the model's velocity with a small lag, the
-handle's mass above the sensor (``sensor.handle_mass``) is real inertia that the sensor cannot
-see, the sensor is noisy and low-passed, and the contact is evaluated at the encoders' position,
-one control period late. Each bounce accumulates these, which is the slow divergence that Fig. 8
-shows after a close first bounce.
+What the closed loop adds. The contact force is computed at the platform's measured position,
+not at a position of the model's own. If the platform lags the model by a delay d, the floor is a
+delayed spring, whose force K_c x(t - d) ~ K_c x - K_c d x_dot adds the damping -K_c d: each
+0.1 ms of lag removes 1 N s/m of the 16, and e^2 (the apex ratio) rises by about 4 %, bounce after
+bounce; a lead adds damping. So the apexes depend on how closely the platform follows the model
+through the 200 m/s^2 of the contact: the experiment measures that delay in each contact
+(``contact_delays_ms``, from the true velocity against the model's) for the paper's law
+(``"none"``), the default force feed-forward (``"static"``), and the default with the inertial
+terms (``"full"``: the platform's share of the model's acceleration and the reels' inertia), which
+is the rendering the apexes are reported for: only it makes the cables accelerate the platform
+with the model. The handle's mass above the sensor (0.05 kg) is inertia the sensor reads as a
+user force, so the rendered ball weighs m_p + m_h with the weight m_p g:
+``rendered_restitution`` is the e of that mass.
+
+What the formula misses. At these renderable parameters the contact lasts 22 ms, in which
+gravity takes g T = 0.22 m/s from a 1.4 m/s impact, more at each slower bounce: the ideal model's
+apexes fall 6, 14 and 25 % below h_0 e^(2k) (``formula_errors_percent``). The closed loop is
+therefore also compared with the ideal model (``errors_vs_ideal_percent``, the loop's own error)
+and with a free ball whose e is matched on the first bounce (``matched_restitution``), the way a
+real ball is compared in Fig. 8: close on the first bounce, diverging slowly after, because the
+virtual ball's restitution falls as its impact speed does.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -36,22 +61,30 @@ from typing import Any
 import numpy as np
 
 from .common import check_plant, figure, spec_parameters
-from .metrics import apex_heights, contact_restitution, reference_apex_heights
+from .metrics import (
+    apex_heights,
+    contact_restitution,
+    reference_apex_heights,
+    tracking_delay,
+)
 from .recording import record_closed_loop
 from .scenarios import build_session
 
-__all__ = ["BOUNCE_DEFAULTS", "ideal_bounce", "run_bounce"]
+__all__ = ["BOUNCE_DEFAULTS", "BOUNCE_FEEDFORWARDS", "ideal_bounce", "run_bounce"]
 
 #: Default parameters of the virtual ball: mass m_p [kg], floor stiffness K_c [N/m], floor
 #: damping c_w [N s/m], free-space damping c [N s/m], drop height h_0 [m], gravity g [m/s^2].
 BOUNCE_DEFAULTS: dict[str, float] = {
-    "mass": 1.0,
-    "stiffness": 1.0e5,
-    "damping": 45.0,
+    "mass": 0.5,
+    "stiffness": 1.0e4,
+    "damping": 16.0,
     "model_damping": 0.0,
-    "drop_height": 0.15,
+    "drop_height": 0.10,
     "gravity": 9.81,
 }
+
+#: The controllers compared; the first is the one whose apexes are reported.
+BOUNCE_FEEDFORWARDS = ("full", "static", "none")
 
 
 def ideal_bounce(
@@ -96,6 +129,47 @@ def ideal_bounce(
     return np.array(times), np.array(heights)
 
 
+def _drop(params: dict[str, float], plant: str, feedforward: str, duration: float):
+    """One drop through the closed loop; returns the recording and the floor height [m]."""
+    from ..device.spec import paper_device
+    from ..environment import Plane, Scene
+
+    m, g = params["mass"], params["gravity"]
+    start = paper_device().home_position()
+    floor_z = float(start[2]) - params["drop_height"]
+    floor = Plane((0.0, 0.0, floor_z), (0.0, 0.0, 1.0), stiffness=params["stiffness"],
+                  damping=params["damping"], name="floor")
+    scene = Scene([floor], gravity_force=(0.0, 0.0, -m * g), mass=m,
+                  damping=params["model_damping"], name="bounce")
+    session = build_session(scene, plant=plant, hand=None, start_position=start, seed=0,
+                            controller_options={"feedforward": feedforward})
+    rec = record_closed_loop(session.device, session.controller, duration, dt=session.dt)
+    return rec, floor_z, scene, session
+
+
+def _contact_delays(rec, count: int = 3) -> list[float]:
+    """Delay [ms] of the platform's true vertical velocity behind the model's, per contact."""
+    contact = np.append(rec.in_contact.astype(np.int8), 0)
+    starts = np.nonzero(np.diff(np.append(0, contact)) == 1)[0]
+    ends = np.nonzero(np.diff(np.append(0, contact)) == -1)[0]
+    v_true = rec.true_velocity[:, 2]
+    # model_velocity[k] is the velocity at the end of step k, at t_k + dt
+    v_model = np.interp(rec.time, rec.time + rec.dt, rec.model_velocity[:, 2])
+    out = []
+    for a, b in list(zip(starts, ends, strict=False))[:count]:
+        window = slice(max(int(a) - 5, 0), min(int(b) + 5, rec.time.size))
+        if window.stop - window.start < 10:
+            break
+        d = tracking_delay(rec.time[window], v_model[window], v_true[window],
+                           max_delay=5e-3, resolution=2.5e-5)
+        out.append(1e3 * d)
+    return out
+
+
+def _errors(measured: list[float], reference: list[float]) -> list[float]:
+    return [100.0 * (a - r) / r for a, r in zip(measured, reference, strict=False)]
+
+
 def run_bounce(
     out_dir: str | Path,
     *,
@@ -109,17 +183,19 @@ def run_bounce(
     Args:
         out_dir: Directory for ``bounce.png`` and ``metrics.json``.
         plant: ``"lumped"`` or ``"rigid"``.
-        quick: Record 1.0 s (three bounces) instead of 2.0 s.
-        executor: Unused (one run); accepted for a uniform interface.
+        quick: Record 1.0 s (three bounces) instead of 1.5 s.
+        executor: Unused (three short runs); accepted for a uniform interface.
         **overrides: Any key of :data:`BOUNCE_DEFAULTS`.
 
     Returns:
         The metrics: ``apex_heights``, ``reference_apex_heights``, ``ideal_apex_heights`` [m],
-        ``apex_errors_percent``, ``mass`` [kg], ``stiffness`` [N/m], ``damping`` [N s/m],
-        ``model_damping`` [N s/m], ``restitution``, ``drop_height`` [m], and the report summary.
+        ``apex_errors_percent``, ``effective_restitutions`` (sqrt(h_k / h_(k-1)) per bounce),
+        ``divergence_percent_per_bounce`` (slope of the apex error over the bounce number),
+        ``contact_delays_ms``, ``mass`` [kg], ``stiffness`` [N/m], ``damping`` [N s/m],
+        ``model_damping`` [N s/m], ``restitution``, ``rendered_restitution``, ``drop_height``
+        [m], ``feedforward_cases`` (the same for each controller of
+        :data:`BOUNCE_FEEDFORWARDS`) and the report summary.
     """
-    from ..environment import Plane, Scene
-
     check_plant(plant)
     params = dict(BOUNCE_DEFAULTS)
     for key, value in overrides.items():
@@ -134,43 +210,75 @@ def run_bounce(
     m, k, cw, c = params["mass"], params["stiffness"], params["damping"], params["model_damping"]
     h0, g = params["drop_height"], params["gravity"]
     restitution = contact_restitution(m, k, c + cw)
-    duration = 1.0 if quick else 2.0
-
-    from ..device.spec import paper_device
-
-    start = paper_device().home_position()
-    floor_z = float(start[2]) - h0
-    floor = Plane((0.0, 0.0, floor_z), (0.0, 0.0, 1.0), stiffness=k, damping=cw, name="floor")
-    scene = Scene([floor], gravity_force=(0.0, 0.0, -m * g), mass=m, damping=c, name="bounce")
-    rig = build_session(scene, plant=plant, hand=None, start_position=start, seed=0)
-    rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
-    height = rec.position[:, 2] - floor_z
-    true_height = rec.true_position[:, 2] - floor_z
-    measured = apex_heights(height)
+    duration = 1.0 if quick else 1.5
     t_ideal, h_ideal = ideal_bounce(m, k, cw, c, h0, g, duration)
     ideal = apex_heights(h_ideal)
-    count = len(measured)
-    reference = reference_apex_heights(h0, restitution, max(count, 3))
-    errors = [100.0 * (a - r) / r for a, r in zip(measured, reference, strict=False)]
+    reference = reference_apex_heights(h0, restitution, max(len(ideal), 3))
+
+    cases: dict[str, dict[str, Any]] = {}
+    records = {}
+    handle_mass = 0.0
+    for ff in BOUNCE_FEEDFORWARDS:
+        rec, floor_z, scene, session = _drop(params, plant, ff, duration)
+        handle_mass = session.spec.sensor.handle_mass
+        height = rec.position[:, 2] - floor_z
+        measured = apex_heights(height)
+        ref = reference_apex_heights(h0, restitution, max(len(measured), 3))
+        errors = _errors(measured, ref)
+        chain = [h0, *measured]
+        cases[ff] = {
+            "apex_heights": measured,
+            "true_apex_heights": apex_heights(rec.true_position[:, 2] - floor_z),
+            "apex_errors_percent": errors,
+            "effective_restitutions": [math.sqrt(b / a) for a, b in itertools.pairwise(chain)],
+            "divergence_percent_per_bounce": (
+                float(np.polyfit(np.arange(1, len(errors) + 1), errors, 1)[0])
+                if len(errors) >= 2 else None
+            ),
+            "contact_delays_ms": _contact_delays(rec),
+            "max_penetration": float(max(0.0, -float(np.min(height)))),
+            "min_tension_n": float(np.nanmin(rec.tensions[5:])),
+            "slack_fraction": float(np.mean(np.nanmin(rec.tensions, axis=1) < 0.5)),
+            "peak_torque_nm": float(np.max(rec.torques)),
+        }
+        records[ff] = (rec, height)
+    for case in cases.values():
+        case["errors_vs_ideal_percent"] = _errors(case["apex_heights"], ideal)
+    # A free ball "set to match": its e is the ideal model's over the first bounce.
+    matched_e = math.sqrt(ideal[0] / h0) if ideal else restitution
+    matched = reference_apex_heights(h0, matched_e, max(len(ideal), 3))
+    main_ff = BOUNCE_FEEDFORWARDS[0]
+    main = cases[main_ff]
+    measured = main["apex_heights"]
+    errors = main["apex_errors_percent"]
     first3 = errors[:3]
     within = len(first3) == 3 and all(abs(e) <= 10.0 for e in first3)
+    rendered = contact_restitution(m + handle_mass, k, c + cw)
 
     fig = figure()
     ax = fig.add_subplot()
-    ax.plot(rec.time, height, label="virtual ball through the closed loop (encoders)")
-    ax.plot(t_ideal, h_ideal, "--", lw=1, label="ideal model (no device in the loop)")
+    for n, ff in enumerate(BOUNCE_FEEDFORWARDS):
+        rec, height = records[ff]
+        ax.plot(rec.time, height, lw=1.4 if n == 0 else 0.8, color=f"C{n}",
+                label=f"virtual ball, closed loop, feedforward={ff!r} (encoders)")
+        if n == 0:
+            idx = apex_heights(height, return_indices=True)
+            ax.plot(rec.time[idx], height[idx], "o", ms=4, color="C0")
+    ax.plot(t_ideal, h_ideal, "--", lw=1, color="0.3", label="ideal model (no device in the loop)")
     ref_t, ref_h = _reference_curve(h0, restitution, g, duration)
-    ax.plot(ref_t, ref_h, ":", lw=1.2, label=f"free ball, e = {restitution:.3f}")
-    apex_index = apex_heights(height, return_indices=True)
-    ax.plot(rec.time[apex_index], height[apex_index], "o", ms=4, color="C0")
+    ax.plot(ref_t, ref_h, ":", lw=1.4, color="k", label=f"free ball, e = {restitution:.3f}")
+    ref_t, ref_h = _reference_curve(h0, matched_e, g, duration)
+    ax.plot(ref_t, ref_h, "-.", lw=1.0, color="C3",
+            label=f"free ball matched on bounce 1, e = {matched_e:.3f}")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("height above the floor [m]")
     ax.set_title(f"Fig. 8: bounce, m_p = {m:g} kg, K_c = {k:g} N/m, c_w = {cw:g} N s/m ({plant})")
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="upper right", fontsize=7)
     fig.savefig(out / "bounce.png", dpi=110)
 
     first = errors[0] if errors else math.nan
+    delays = main["contact_delays_ms"]
     metrics: dict[str, Any] = {
         "experiment": "bounce",
         "title": "Bounce (Fig. 8): virtual ball against a free ball",
@@ -178,10 +286,12 @@ def run_bounce(
             "A virtual mass under virtual gravity dropped on a spring-damper floor, rendered "
             "through the closed loop with nobody holding the handle, against a free ball with "
             "the restitution e = exp(-zeta pi / sqrt(1 - zeta^2)) that the contact implies, "
-            "zeta = (c + c_w) / (2 sqrt(K_c m_p)); apex heights h_k = h_0 e^(2k)."
+            "zeta = (c + c_w) / (2 sqrt(K_c m_p)); apex heights h_k = h_0 e^(2k). Reported for "
+            f"feedforward={main_ff!r}, with the other controllers for comparison."
         ),
         "plant": plant,
         "quick": quick,
+        "feedforward": main_ff,
         "mass": m,
         "stiffness": k,
         "damping": cw,
@@ -189,31 +299,47 @@ def run_bounce(
         "gravity": g,
         "drop_height": h0,
         "restitution": restitution,
+        "rendered_restitution": rendered,
+        "handle_mass": handle_mass,
         "damping_ratio": (c + cw) / (2.0 * math.sqrt(k * m)),
+        "sampled_spring_bound_n_s_m": k * 1e-3 / 2.0,
+        "peak_model_acceleration_m_s2": math.sqrt(2.0 * g * h0) * math.sqrt(k / m),
         "apex_heights": measured,
-        "true_apex_heights": apex_heights(true_height),
-        "reference_apex_heights": reference[: max(count, 3)],
-        "ideal_apex_heights": ideal[: max(count, 3)],
+        "true_apex_heights": main["true_apex_heights"],
+        "reference_apex_heights": reference[: max(len(measured), 3)],
+        "ideal_apex_heights": ideal[: max(len(measured), 3)],
         "apex_errors_percent": errors,
+        "formula_errors_percent": _errors(ideal, reference)[: max(len(measured), 3)],
+        "errors_vs_ideal_percent": main["errors_vs_ideal_percent"],
+        "matched_restitution": matched_e,
+        "matched_reference_apex_heights": matched[: max(len(measured), 3)],
+        "errors_vs_matched_percent": _errors(measured, matched),
+        "ideal_errors_vs_matched_percent": _errors(ideal, matched)[: max(len(measured), 3)],
+        "effective_restitutions": main["effective_restitutions"],
+        "divergence_percent_per_bounce": main["divergence_percent_per_bounce"],
+        "contact_delays_ms": delays,
         "first_three_within_10_percent": within,
-        "max_penetration": float(max(0.0, -float(np.min(height)))),
+        "max_penetration": main["max_penetration"],
+        "feedforward_cases": cases,
         "figures": ["bounce.png"],
         "elapsed_s": time.perf_counter() - started,
         "parameters": {
             "scene": scene.to_dict(),
             "duration_s": duration,
-            "control_dt_s": rig.dt,
+            "control_dt_s": session.dt,
             "hand": "none (handle free)",
-            "device": spec_parameters(rig.spec),
+            "device": spec_parameters(session.spec),
         },
         "notes": [
             "Reference: a free ball with the contact's restitution. The ideal-model curve "
             "integrates the same contact law with gravity acting during contact, which the "
             "restitution formula neglects; the difference between the two is the formula's "
             "error, the rest is the closed loop's.",
+            "A platform delay d behind the model acts as the damping -K_c d in the contact "
+            f"(-{k * 1e-4:g} N s/m per 0.1 ms against c_w = {cw:g} N s/m).",
         ],
     }
-    metrics["summary"] = [
+    summary = [
         {"quantity": "restitution e implied by the contact", "value": restitution, "unit": "",
          "paper": "ball parameters adjusted to resemble a real ball"},
         {"quantity": "first apex error vs free ball", "value": first, "unit": "%",
@@ -221,9 +347,29 @@ def run_bounce(
          "met": bool(errors) and abs(first) <= 10.0},
         {"quantity": "apex errors, bounces 1-3", "value": first3, "unit": "%",
          "paper": "target: all within 10 %", "met": within, "headline": True},
-        {"quantity": "apex errors, all bounces", "value": errors, "unit": "%",
+        {"quantity": "the formula's own error (ideal model vs free ball), bounces 1-3",
+         "value": metrics["formula_errors_percent"][:3], "unit": "%",
+         "paper": "(gravity during the 22 ms contact, which e neglects)"},
+        {"quantity": "apex errors vs the ideal virtual ball, bounces 1-3",
+         "value": main["errors_vs_ideal_percent"][:3], "unit": "%",
+         "paper": "the closed loop's own error", "headline": True,
+         "met": all(abs(e) <= 10.0 for e in main["errors_vs_ideal_percent"][:3])},
+        {"quantity": f"apex errors vs a free ball matched on bounce 1 (e = {matched_e:.3f})",
+         "value": metrics["errors_vs_matched_percent"][:4], "unit": "%",
+         "paper": "close on the first bounce, slow divergence after"},
+        {"quantity": "apex error drift per bounce", "value":
+         main["divergence_percent_per_bounce"], "unit": "% / bounce",
          "paper": "diverges slowly in subsequent bounces"},
+        {"quantity": "platform delay behind the model, per contact", "value": delays,
+         "unit": "ms", "paper": "(each 0.1 ms of lag: -1 N s/m of contact damping)"},
     ]
+    for ff in BOUNCE_FEEDFORWARDS[1:]:
+        summary.append({"quantity": f"apex errors, bounces 1-3, feedforward={ff!r}",
+                        "value": cases[ff]["apex_errors_percent"][:3], "unit": "%",
+                        "paper": "(comparison: delays "
+                                 f"{', '.join(f'{d:.2f}' for d in cases[ff]['contact_delays_ms'])}"
+                                 " ms)"})
+    metrics["summary"] = summary
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
 

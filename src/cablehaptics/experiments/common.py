@@ -13,7 +13,7 @@ import numpy as np
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 
-__all__ = ["PLANTS", "check_plant", "figure", "spec_parameters"]
+__all__ = ["PLANTS", "check_plant", "equal_aspect_3d", "figure", "spec_parameters"]
 
 #: The simulated plants an experiment can run on.
 PLANTS = ("lumped", "rigid")
@@ -39,3 +39,28 @@ def figure(width: float = 7.0, height: float = 4.5):
     from matplotlib.figure import Figure
 
     return Figure(figsize=(width, height), layout="constrained")
+
+
+def equal_aspect_3d(ax, points: np.ndarray, margin: float = 0.02) -> tuple[float, float, float]:
+    """Give a 3D axes the limits of ``points`` and a box aspect equal to their ranges.
+
+    One metre is then as long on every axis, so spheres look round and boxes keep their shape.
+
+    Args:
+        ax: A matplotlib 3D axes.
+        points: The points to frame, shape (n, 3) [m]; non-finite rows are ignored.
+        margin: Added on each side of every axis [m].
+
+    Returns:
+        The box aspect set: the x, y and z ranges [m].
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    lo = pts.min(axis=0) - margin
+    hi = pts.max(axis=0) + margin
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ranges = tuple(float(v) for v in hi - lo)
+    ax.set_box_aspect(ranges)
+    return ranges

@@ -26,6 +26,7 @@ __all__ = [
     "port_energy",
     "reference_apex_heights",
     "sine_fit",
+    "tracking_delay",
 ]
 
 
@@ -223,6 +224,43 @@ def apex_heights(heights: ArrayLike, *, min_height: float = 1e-3, return_indices
         apexes.append(float(seg[k]))
         indices.append(int(a + k))
     return indices if return_indices else apexes
+
+
+def tracking_delay(
+    timepts: ArrayLike,
+    reference: ArrayLike,
+    signal: ArrayLike,
+    *,
+    max_delay: float,
+    resolution: float,
+) -> float:
+    """The delay d of ``signal`` behind ``reference``: the d minimising sum (s(t) - r(t - d))^2.
+
+    A grid search over d in [-max_delay, max_delay] with step ``resolution``, the reference
+    interpolated linearly (held at its end values outside its span). A negative d is a lead.
+
+    Args:
+        timepts: Sample times [s], shape (n,), increasing.
+        reference: The reference r at ``timepts``, shape (n,).
+        signal: The signal s at ``timepts``, shape (n,).
+        max_delay: Largest |d| searched [s].
+        resolution: Grid step [s].
+
+    Returns:
+        d [s].
+    """
+    t = _vector("timepts", timepts, min_length=3)
+    r = _vector("reference", reference, min_length=3)
+    y = _vector("signal", signal, min_length=3)
+    if not t.shape == r.shape == y.shape:
+        raise ConfigurationError("signal", f"{y.size} samples", f"{t.size} samples, like timepts")
+    if np.any(np.diff(t) <= 0):
+        raise ConfigurationError("timepts", "non-increasing samples", "increasing times [s]")
+    span = _positive("max_delay", max_delay)
+    step = _positive("resolution", resolution)
+    delays = np.arange(-span, span + 0.5 * step, step)
+    cost = [float(np.sum((y - np.interp(t - d, t, r)) ** 2)) for d in delays]
+    return float(delays[int(np.argmin(cost))])
 
 
 def force_direction_jumps(forces: ArrayLike, *, min_force: float = 1e-6) -> NDArray[np.float64]:

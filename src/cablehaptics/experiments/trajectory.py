@@ -47,6 +47,7 @@ def _path(scale: float) -> list[tuple[float, tuple[float, float, float]]]:
     pts = [
         (0.0, (0.542, 0.729, 0.699)),  # home
         (0.6, (0.50, 0.80, 0.80)),  # free motion
+        (1.0, (0.56, 0.74, 1.00)),  # up beside the box, clear of its +x face (x = 0.47)
         (1.2, (0.40, 0.72, 1.06)),  # above the box
         (1.6, (0.40, 0.72, 1.00)),  # press 2 cm into the top face (z = 1.02)
         (2.4, (0.49, 0.72, 1.00)),  # slide past the +x edge (x = 0.47)
