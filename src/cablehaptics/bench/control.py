@@ -15,14 +15,26 @@ Keys (targets in :mod:`cablehaptics.bench.runner`):
 - ``control_baseline_max_torque_difference``: the largest difference [N m] between the baseline's
   torques and the ``feedforward="none"`` step's along the path (they compute the same thing, up
   to the step using J from forward kinematics' last iterate).
+- ``control_torques_at_min_fraction`` (and ``..._paper_law``): the share of commanded torques at
+  tau_min, to show that the cables pull along the path.
+- ``control_first_step_s``: import, construction and the first step in a fresh interpreter [s]
+  (with numba: loading the kernels from numba's disk cache, or compiling them the first time).
 
-The path: the handle circles at 0.25 m/s through the Fig. 7 box and sphere plus a floor, a side
-wall and a second ball (5 objects), so that about a fifth of the steps are in contact; encoder
-lengths are quantised to the paper device's 7.7 um counts and the sensor force carries its noise.
+The path is recorded in closed loop on the simulated paper device: an impedance hand drags the
+handle at 0.25 m/s around a circle through the Fig. 7 box and sphere plus a floor, a side wall
+and a second ball (5 objects), pushing into them, under the paper's law, so that about a quarter
+of the steps are in contact and the cables pull; encoder lengths are quantised to the paper
+device's 7.7 um counts and the sensor force carries its noise. The steps are then replayed,
+timed, on fresh controllers. Only the torques of each step are kept while timing, so that the
+garbage collector's pauses are those of the step itself, not of 20000 stored outputs.
 """
 
 from __future__ import annotations
 
+import gc
+import math
+import subprocess
+import sys
 import time
 from typing import Any
 
@@ -31,6 +43,7 @@ import numpy as np
 from ..control import AdmittanceController
 from ..device import DeviceSpec, paper_device
 from ..environment import Plane, Scene, Sphere, builtin_scene
+from ..simulation import HandModel, SimulatedDevice
 
 __all__ = ["benchmark_scene", "run"]
 
@@ -46,31 +59,44 @@ def benchmark_scene() -> Scene:
     return base.with_objects([*base.objects, *extra])
 
 
-def _path(spec: DeviceSpec, n: int, dt: float, seed: int = 0):
-    """Encoder lengths, cable velocities and sensor forces along a circle through the scene."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) * dt
-    center = np.array([0.43, 0.90, 0.85])
+def _path(spec: DeviceSpec, scene: Scene, n: int, dt: float, seed: int = 0):
+    """Encoder lengths, cable velocities and sensor forces recorded in closed loop.
+
+    An impedance hand (:meth:`HandModel.following`) drags the handle of the simulated paper
+    device (lumped plant, quantised encoders, sensor noise) around a circle through the scene,
+    under the paper's velocity law (``feedforward="none"``), so that it pushes into the objects
+    and the cables hold the platform with their velocity errors.
+    Returns the start position and the three per-step input lists.
+    """
+    center = (0.43, 0.90, 0.85)
     radius, speed = 0.2, 0.25
     w = speed / radius
-    pos = center + np.stack(
-        [radius * np.cos(w * t), radius * np.sin(w * t), 0.25 * radius * np.sin(2 * w * t)], 1
+
+    def target(t: float) -> tuple[float, float, float]:
+        return (
+            center[0] + radius * math.cos(w * t),
+            center[1] + radius * math.sin(w * t),
+            center[2] + 0.25 * radius * math.sin(2 * w * t),
+        )
+
+    start = target(0.0)
+    device = SimulatedDevice(
+        spec, hand=HandModel.following(target), start_position=start, control_dt=dt, seed=seed
     )
-    vel = np.stack(
-        [-speed * np.sin(w * t), speed * np.cos(w * t), 0.5 * speed * np.cos(2 * w * t)], 1
-    )
-    mech = spec.mechanism
-    count = spec.reel.length_per_count
-    lengths = np.round(mech.cable_lengths(pos) / count) * count
-    rho_dot = np.einsum("nij,nj->ni", mech.jacobian(pos), vel)
-    force = 3.0 * np.stack([np.cos(w * t), np.sin(w * t), -np.ones(n)], 1)
-    force += rng.normal(scale=spec.sensor.noise_std, size=force.shape)
-    return (
-        pos,
-        lengths.tolist(),
-        rho_dot.tolist(),
-        [tuple(f) for f in force.tolist()],
-    )
+    ctrl = AdmittanceController(spec, scene, dt=dt, feedforward="none")
+    ctrl.reset(start)
+    lengths, rho_dot, forces = [], [], []
+    for _ in range(n):
+        rho = device.read_cable_lengths()
+        rates = device.read_cable_velocities()
+        force = device.read_force()
+        device.command_torques(ctrl.step(rho, rates, force).torques)
+        device.advance(dt)
+        lengths.append(rho)
+        rho_dot.append(rates)
+        forces.append(force)
+    device.close()
+    return start, lengths, rho_dot, forces
 
 
 class _NumpyStep:
@@ -167,45 +193,69 @@ def _percentiles(times_ns: list[int]) -> tuple[float, float]:
     return times[len(times) // 2] / 1e3, times[min(len(times) - 1, int(0.99 * len(times)))] / 1e3
 
 
+def _first_step_seconds() -> float:
+    """Import, build and take the first step in a fresh interpreter [s] (jit cache included)."""
+    code = (
+        "import time; t = time.perf_counter(); import cablehaptics as ch; "
+        "from cablehaptics.bench.control import benchmark_scene; "
+        "spec = ch.paper_device(); p = spec.home_position(); "
+        "c = ch.AdmittanceController(spec, benchmark_scene()); c.reset(p); "
+        "c.step(spec.mechanism.cable_lengths(p).tolist(), [0.0] * spec.n_cables, (0.0, 0.0, 1.0)); "
+        "print(time.perf_counter() - t)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=600
+    )
+    return float(done.stdout.split()[-1])
+
+
 def run(quick: bool) -> dict[str, Any]:
     """Time the control step and its numpy baseline; returns the keys of the module docstring."""
     spec = paper_device()
     scene = benchmark_scene()
     dt = 1e-3
     n = 3000 if quick else 20000
-    pos, lengths, rho_dot, forces = _path(spec, n, dt)
+    start, lengths, rho_dot, forces = _path(spec, scene, n, dt)
+    clock = time.perf_counter_ns
     results = {}
     for feedforward in ("static", "none"):
         ctrl = AdmittanceController(spec, scene, dt=dt, feedforward=feedforward)
-        clock = time.perf_counter_ns
         step = ctrl.step
-        # Warm-up pass (caches, branch history), then the timed pass.
-        for repeat in range(2):
-            ctrl.reset(pos[0])
+        # Warm-up pass (caches, branch history), then the timed pass. Only the torques are
+        # kept (one small tuple a step), so that the collector's pauses are those of the step
+        # and not of a growing store of 20000 outputs.
+        for _repeat in range(2):
+            ctrl.reset(start)
             times = [0] * n
-            outputs = []
+            torques = [()] * n
+            iterations = [0] * n
+            contact = [False] * n
+            gc.collect()
             for k in range(n):
                 t0 = clock()
                 out = step(lengths[k], rho_dot[k], forces[k])
                 times[k] = clock() - t0
-                if repeat:
-                    outputs.append(out)
-        results[feedforward] = (times, outputs)
-    times, outputs = results["none"]
+                torques[k] = out.torques
+                iterations[k] = out.fk_iterations
+                contact[k] = out.in_contact
+        results[feedforward] = (times, torques, iterations, contact)
+    times, paper_torques, iterations, contact = results["none"]
     paper_median, paper_p99 = _percentiles(times)
-    times = results["static"][0]
+    times, torques = results["static"][:2]
     median, p99 = _percentiles(times)
+    tau = np.array(torques)
     baseline = _NumpyStep(spec, scene, dt, ctrl.velocity_gain)
     n_base = n // 3
-    baseline.reset(pos[0])
+    baseline.reset(start)
     base_times = [0] * n_base
     diff = 0.0
     for k in range(n_base):
         t0 = clock()
-        tau = baseline.step(lengths[k], rho_dot[k], forces[k])
+        tau_base = baseline.step(lengths[k], rho_dot[k], forces[k])
         base_times[k] = clock() - t0
-        diff = max(diff, float(np.abs(tau - outputs[k].torques).max()))
+        diff = max(diff, float(np.abs(tau_base - paper_torques[k]).max()))
     base_median, base_p99 = _percentiles(base_times)
+    paper_tau = np.array(paper_torques)
     return {
         "control_step_us_median": median,
         "control_step_us_p99": p99,
@@ -213,9 +263,12 @@ def run(quick: bool) -> dict[str, Any]:
         "control_step_us_p99_paper_law": paper_p99,
         "control_step_us_median_baseline": base_median,
         "control_step_us_p99_baseline": base_p99,
-        "control_fk_iterations_mean": sum(o.fk_iterations for o in outputs) / n,
-        "control_contact_fraction": sum(o.in_contact for o in outputs) / n,
+        "control_fk_iterations_mean": sum(iterations) / n,
+        "control_contact_fraction": sum(contact) / n,
         "control_baseline_max_torque_difference": diff,
+        "control_torques_at_min_fraction": float(np.mean(tau <= spec.min_torque)),
+        "control_torques_at_min_fraction_paper_law": float(np.mean(paper_tau <= spec.min_torque)),
+        "control_first_step_s": _first_step_seconds(),
         "control_steps_timed": n,
     }
 
