@@ -63,6 +63,7 @@ def plot_trajectory(log: Any, scene: Any = None) -> Any:
         ax.set_xlim(mid[0] - half, mid[0] + half)
         ax.set_ylim(mid[1] - half, mid[1] + half)
         ax.set_zlim(mid[2] - half, mid[2] + half)
+        ax.set_box_aspect((1.0, 1.0, 1.0))  # equal ranges in a cube: spheres look round
     ax.legend(loc="upper left", fontsize="small")
     return fig
 

@@ -1,16 +1,29 @@
 """Fig. 7: free motion, then a box (planes and sharp edges), then a sphere, traced by the hand.
 
 The scene is ``builtin_scene("box_sphere")`` at its default (rigid) contact gains. The impedance
-hand (default arm impedance) moves freely from the home pose, presses 2 cm into the box's top
-face, slides over it and past its +x edge, presses into the side face going down, leaves, moves
-freely to the sphere, presses 2 cm into it at its top and slides a quarter circle over its
-surface, then leaves.
+hand (default arm impedance) moves freely from the home pose, up beside the box, presses 2 cm into
+the box's top face, slides over it and past its +x edge, presses into the side face going down,
+leaves, moves freely to the sphere, presses 2 cm into it at its top and slides a quarter circle
+over its surface, then leaves. (An earlier path went straight from the free-motion point to above
+the box and struck the box's lower +x edge at 0.9 s, at speed: that impact slackened a cable,
+0.0 N.)
+
+The controller is the one a demanding user would choose (:data:`DEMANDING_CONTROLLER`): the full
+feed-forward (the platform and reels follow the model's accelerations) with a 50 N pretension.
+The controller's defaults (static feed-forward, 30 N) are run too. With them the least tension
+is 1.1 N, when the hand lands on the box's top face (t = 1.49 s): the sensor force jumps from
+-1.5 N to -48 N in 10 ms, the static feed-forward gives the lower cable 1 its floor t_min = 5 N
+(the pretension's share in the null space is not enough to keep it above), its motor sits at
+tau_min, where the P correction saturates, and the reel's own inertia (I / r^2 = 0.15 kg at the
+cable), accelerated with the cable, takes 4 N of the 5. With 50 N of pretension the feed-forward
+keeps every cable above t_min (least tension 6.1 N after the start, largest 84 N of 100 N).
 
 Metrics:
 
 - ``max_penetration`` per object [m], from the true platform position and each object's signed
   distance;
-- ``min_tension`` [N], the least true cable tension over the run;
+- ``min_tension`` [N], the least true cable tension over the run (the start included, where the
+  device holds t_min), and ``default_controller`` (the same for the controller's defaults);
 - ``surface_oscillation`` per object: the RMS of the penetration signal above
   ``cutoff_hz`` (20 Hz) over the longest stretch of contact with that object [m], and
   ``sustained_oscillation`` (whether that RMS exceeds 20 um, about 2.6 encoder counts).
@@ -26,11 +39,19 @@ from typing import Any
 
 import numpy as np
 
-from .common import check_plant, figure, spec_parameters
+from .common import check_plant, equal_aspect_3d, figure, spec_parameters
 from .metrics import high_frequency_rms
 from .scenarios import build_session
 
-__all__ = ["OSCILLATION_TOLERANCE", "run_trajectory"]
+__all__ = ["DEFAULT_CONTROLLER", "DEMANDING_CONTROLLER", "OSCILLATION_TOLERANCE",
+           "run_trajectory"]
+
+#: The controller a demanding user would choose: the inertial feed-forward (the platform follows
+#: the model's accelerations) and a pretension of 50 N (half of t_max), which keeps every cable
+#: above t_min = 5 N through the presses (measured least tension 6.1 N, largest 84 N).
+DEMANDING_CONTROLLER: dict[str, Any] = {"feedforward": "full", "pretension": 50.0}
+#: The controller's defaults (static feed-forward, pretension 0.3 t_max = 30 N), for comparison.
+DEFAULT_CONTROLLER: dict[str, Any] = {}
 
 #: Surface oscillation RMS above which a contact counts as vibrating [m].
 OSCILLATION_TOLERANCE = 2.0e-5
@@ -62,6 +83,34 @@ def _path(scale: float) -> list[tuple[float, tuple[float, float, float]]]:
     return [(t * scale, p) for t, p in pts]
 
 
+def _tour(scene, path, plant: str, duration: float, controller_options: dict[str, Any]):
+    """One run of the tour: the recording, the session and the per-object contact metrics."""
+    from ..simulation import HandModel
+    from .recording import record_closed_loop
+
+    hand = HandModel.following(path)
+    rig = build_session(scene, plant=plant, hand=hand, start_position=path[0][1], seed=0,
+                        controller_options=dict(controller_options))
+    rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
+    penetration: dict[str, float] = {}
+    oscillation: dict[str, float] = {}
+    sustained: dict[str, bool] = {}
+    depth_signals = {}
+    for obj in scene.objects:
+        g = np.array([obj.contact_floats(*p)[0] for p in rec.true_position])
+        depth = np.maximum(0.0, -g)
+        depth_signals[obj.name] = depth
+        penetration[obj.name] = float(depth.max())
+        run = _longest_run(depth > 0.0)
+        samples = depth[run]
+        if samples.size >= 64:
+            oscillation[obj.name] = high_frequency_rms(samples, rec.dt, _CUTOFF_HZ)
+        else:
+            oscillation[obj.name] = 0.0
+        sustained[obj.name] = oscillation[obj.name] > OSCILLATION_TOLERANCE
+    return rec, rig, penetration, oscillation, sustained, depth_signals
+
+
 def _longest_run(mask: np.ndarray) -> slice:
     best, start, best_slice = 0, None, slice(0, 0)
     for i, v in enumerate(np.append(mask, False)):
@@ -91,8 +140,6 @@ def run_trajectory(
         ``duration`` [s], and the report summary.
     """
     from ..environment import builtin_scene
-    from ..simulation import HandModel
-    from .recording import record_closed_loop
 
     check_plant(plant)
     out = Path(out_dir)
@@ -101,28 +148,14 @@ def run_trajectory(
     scale = 0.5 if quick else 1.0
     path = _path(scale)
     scene = builtin_scene("box_sphere")
-    hand = HandModel.following(path)
-    rig = build_session(scene, plant=plant, hand=hand, start_position=path[0][1], seed=0)
     duration = path[-1][0] + 0.3 * scale
-    rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
-    truth = rec.true_position
-    penetration: dict[str, float] = {}
-    oscillation: dict[str, float] = {}
-    sustained: dict[str, bool] = {}
-    depth_signals = {}
-    for obj in scene.objects:
-        g = np.array([obj.contact_floats(*p)[0] for p in truth])
-        depth = np.maximum(0.0, -g)
-        depth_signals[obj.name] = depth
-        penetration[obj.name] = float(depth.max())
-        run = _longest_run(depth > 0.0)
-        samples = depth[run]
-        if samples.size >= 64:
-            oscillation[obj.name] = high_frequency_rms(samples, rec.dt, _CUTOFF_HZ)
-        else:
-            oscillation[obj.name] = 0.0
-        sustained[obj.name] = oscillation[obj.name] > OSCILLATION_TOLERANCE
+    runs = {name: _tour(scene, path, plant, duration, options)
+            for name, options in (("demanding", DEMANDING_CONTROLLER),
+                                  ("default", DEFAULT_CONTROLLER))}
+    rec, rig, penetration, oscillation, sustained, depth_signals = runs["demanding"]
     min_tension = float(np.nanmin(rec.tensions))
+    default = runs["default"]
+    default_min_tension = float(np.nanmin(default[0].tensions))
 
     fig = figure(7.0, 6.0)
     ax = fig.add_subplot(projection="3d")
@@ -134,6 +167,7 @@ def run_trajectory(
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.set_title("Fig. 7: trajectory in the box-and-sphere scene")
+    equal_aspect_3d(ax, np.vstack([rec.position, targets, *_scene_extent(scene)]))
     ax.legend(fontsize=8)
     fig.savefig(out / "trajectory.png", dpi=110)
 
@@ -143,9 +177,12 @@ def run_trajectory(
         a1.plot(rec.time, 1e3 * depth, label=name)
     a1.set_ylabel("penetration [mm]")
     a1.legend(fontsize=8)
-    a2.plot(rec.time, rec.tensions)
+    a2.plot(rec.time, rec.tensions, lw=1.0)
+    a2.plot(default[0].time, np.min(default[0].tensions, axis=1), "k--", lw=0.7,
+            label="least tension, default controller")
     a2.axhline(rig.spec.actuator.min_tension, color="k", ls=":", lw=0.8)
     a2.set_ylabel("cable tensions [N]")
+    a2.legend(fontsize=7)
     a2.set_xlabel("time [s]")
     fig2.savefig(out / "trajectory_signals.png", dpi=110)
 
@@ -155,8 +192,11 @@ def run_trajectory(
         "title": "Trajectory (Fig. 7): free motion, a box and a sphere",
         "description": (
             "The scripted hand moves freely, presses on and slides over the box (planes and a "
-            "sharp edge), then over the sphere, at the scene's default rigid contact gains."
+            "sharp edge), then over the sphere, at the scene's default rigid contact gains. "
+            "Controller: the full (inertial) feed-forward with a 50 N pretension, a demanding "
+            "user's choice; the controller's defaults are run too, for comparison."
         ),
+        "controller": dict(DEMANDING_CONTROLLER),
         "plant": plant,
         "quick": quick,
         "duration": duration,
@@ -165,6 +205,14 @@ def run_trajectory(
         "surface_oscillation": oscillation,
         "sustained_oscillation": sustained,
         "oscillation_cutoff_hz": _CUTOFF_HZ,
+        "max_tension": float(np.nanmax(rec.tensions)),
+        "default_controller": {
+            "options": "feedforward='static', pretension 30 N (the defaults)",
+            "min_tension": default_min_tension,
+            "max_tension": float(np.nanmax(default[0].tensions)),
+            "max_penetration": default[2],
+            "surface_oscillation": default[3],
+        },
         "figures": ["trajectory.png", "trajectory_signals.png"],
         "elapsed_s": time.perf_counter() - started,
         "parameters": {
@@ -179,7 +227,11 @@ def run_trajectory(
         for name, v in penetration.items()
     ] + [
         {"quantity": "least cable tension", "value": min_tension, "unit": "N",
-         "paper": f"kept >= tau_min / radius = {rig.spec.actuator.min_tension:g} N (eq. 23)"},
+         "paper": f"kept >= tau_min / radius = {rig.spec.actuator.min_tension:g} N (eq. 23)",
+         "headline": True, "met": min_tension >= 0.9 * rig.spec.actuator.min_tension},
+        {"quantity": "least cable tension, default controller (static, 30 N)",
+         "value": default_min_tension, "unit": "N",
+         "paper": "the reels' inertia slackens the cable the feed-forward sets at t_min"},
     ] + [
         {"quantity": f"surface oscillation above {_CUTOFF_HZ:g} Hz, {name}", "value": v,
          "unit": "m", "paper": "contacts sharp and convincing, without vibration"}
@@ -190,6 +242,22 @@ def run_trajectory(
     ]
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
+
+
+def _scene_extent(scene) -> list[np.ndarray]:
+    """Corner points of each object's bounding box [m], base frame."""
+    out = []
+    for obj in scene.objects:
+        data = obj.to_dict()
+        c = np.asarray(data["center"], dtype=float)
+        if data["type"] == "sphere":
+            h = np.full(3, float(data["radius"]))
+        elif data["type"] == "box":
+            h = 0.5 * np.asarray(data["size"], dtype=float)
+        else:
+            continue
+        out.append(np.array([c - h, c + h]))
+    return out
 
 
 def _draw_scene(ax, scene) -> None:
