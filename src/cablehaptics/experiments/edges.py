@@ -12,10 +12,23 @@ Metrics, per case:
 - ``max_direction_jump_deg``: the largest change of direction of the contact force f_c between
   two consecutive control steps [deg per step]; the nearest-face normal flips by up to 90 degrees
   where the two faces are equally near.
-- ``sideways_push_n``: the sideways push felt at the edge, the largest component of f_c along
-  +x (the side face's outward normal, i.e. pushing the hand off the top face past the edge) while
-  the platform is still over the top face (x < 0.43 m, within 1 cm below its plane) [N]; and
-  ``sideways_impulse_ns``, its time integral there [N s].
+- The push away from the vertical face that Fig. 6(a) shows, measured on the component of f_c
+  along +x (the top face's tangent toward the outside of the vertical face, whose outward normal it
+  is) while rounding the corner (in contact, within 1 cm of the edge along x and z):
+  ``sideways_impulse_ns``, its time integral [N s]; ``sideways_push_onset_n_per_step``, its largest
+  rise in one control step [N/step], the suddenness a user feels as a push; ``sideways_push_n``,
+  its peak [N]; ``corner_time_s``, the time spent rounding the corner.
+
+What they show. At the corner scene's rigid K_c = 2e4 N/m the platform sinks about 1 mm into the
+top face, so the band where the vertical face is the nearer one is 1 mm wide: the nearest-face
+normal turns f_c fully sideways, in one step, over that band only. The weighted normal tilts f_c
+gradually over a band a few penetration depths wide, the wider the lower p, so its impulse is not
+smaller (p = 1 gives the most); what sets the Fig. 6(a) artefact apart is the suddenness: the
+largest one-step rise of the sideways force (4.5 N for the nearest face, 1.9 N for p = 2) and the
+direction jump (90 against 49 degrees), which approach the nearest-face values as p grows (the
+weighting tends to the nearest face as p goes to infinity). The impulse: 0.0045 N s for the
+nearest face (one step of 4.5 N before the platform leaves the top face), 0.036, 0.008, 0.005 and
+0.005 N s for p = 1, 2, 4 and 8.
 """
 
 from __future__ import annotations
@@ -38,6 +51,8 @@ EDGE_EXPONENTS: tuple[float | None, ...] = (None, 1.0, 2.0, 4.0, 8.0)
 
 _EDGE_X = 0.43
 _TOP_Z = 0.80
+#: Half width of the corner region, along x and z [m].
+_CORNER = 0.01
 _Y = 0.88
 
 
@@ -66,15 +81,24 @@ def _edge_case(task: dict[str, Any]) -> dict[str, Any]:
     duration = path[-1][0] + 0.2 * task["scale"]
     rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
     jumps = force_direction_jumps(rec.contact_force)
-    # On the top face's layer: over the top face (x < edge) and within 1 cm below its plane,
-    # where a faithful wall pushes straight up.
-    over_top = (rec.position[:, 0] < _EDGE_X) & (rec.position[:, 2] > _TOP_Z - 0.01)
-    push = np.where(over_top & rec.in_contact, rec.contact_force[:, 0], 0.0)
+    # Rounding the corner: in contact within _CORNER of the edge along both x and z.
+    x, z = rec.position[:, 0], rec.position[:, 2]
+    corner = rec.in_contact & (x > _EDGE_X - _CORNER) & (z > _TOP_Z - _CORNER)
+    # The push away from the vertical face: f_c along +x, the top face's tangent toward the
+    # outside of the vertical face (its outward normal).
+    push = np.where(corner, np.maximum(rec.contact_force[:, 0], 0.0), 0.0)
+    onset = np.diff(push)[corner[1:] & corner[:-1]]
+    # The older measure: over the top face's layer (x < edge, within 1 cm below its plane).
+    over_top = (x < _EDGE_X) & (z > _TOP_Z - 0.01) & rec.in_contact
+    layer = np.where(over_top, rec.contact_force[:, 0], 0.0)
     return {
         "edge_exponent": task["edge_exponent"],
         "max_direction_jump_deg": float(jumps.max()) if jumps.size else 0.0,
-        "sideways_push_n": float(max(0.0, push.max())),
-        "sideways_impulse_ns": float(np.sum(np.maximum(push, 0.0)) * rec.dt),
+        "sideways_impulse_ns": float(np.sum(push) * rec.dt),
+        "sideways_push_onset_n_per_step": float(max(0.0, onset.max())) if onset.size else 0.0,
+        "sideways_push_n": float(push.max()),
+        "corner_time_s": float(np.sum(corner) * rec.dt),
+        "top_layer_sideways_push_n": float(max(0.0, layer.max())),
         "max_penetration_m": float(rec.penetration.max()),
         "path_xz": np.round(rec.position[::5][:, [0, 2]], 5).tolist(),
         "force_xz": np.round(rec.contact_force[::5][:, [0, 2]], 4).tolist(),
@@ -96,8 +120,9 @@ def run_edges(
 
     Returns:
         The metrics: ``cases`` (one dict per normal: ``edge_exponent`` (None = nearest face),
-        ``max_direction_jump_deg``, ``sideways_push_n``, ``sideways_impulse_ns``,
-        ``max_penetration_m``) and the report summary.
+        ``max_direction_jump_deg``, ``sideways_impulse_ns``, ``sideways_push_onset_n_per_step``,
+        ``sideways_push_n``, ``corner_time_s``, ``top_layer_sideways_push_n`` (the earlier
+        measure), ``max_penetration_m``) and the report summary.
     """
     from .executor import ProcessExecutor
 
@@ -168,10 +193,15 @@ def run_edges(
          "paper": "Fig. 6(b): smooth, matches what a user expects", "headline": True,
          "met": best["max_direction_jump_deg"] < nearest["max_direction_jump_deg"]},
     ] + [
-        {"quantity": f"sideways push at the edge, {_label(c['edge_exponent'])}",
-         "value": c["sideways_push_n"], "unit": "N",
+        {"quantity": f"sideways impulse rounding the corner, {_label(c['edge_exponent'])}",
+         "value": c["sideways_impulse_ns"], "unit": "N s",
          "paper": "artificial push away from the vertical face" if c["edge_exponent"] is None
          else ""}
+        for c in cases
+    ] + [
+        {"quantity": f"sideways push onset, {_label(c['edge_exponent'])}",
+         "value": c["sideways_push_onset_n_per_step"], "unit": "N/step",
+         "paper": "f_c suddenly changes direction" if c["edge_exponent"] is None else ""}
         for c in cases
     ]
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))

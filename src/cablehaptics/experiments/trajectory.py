@@ -12,8 +12,9 @@ The controller is the one a demanding user would choose (:data:`DEMANDING_CONTRO
 feed-forward (the platform and reels follow the model's accelerations) with a 50 N pretension.
 The controller's defaults (static feed-forward, 30 N) are run too. With them the least tension
 is 1.1 N, when the hand lands on the box's top face (t = 1.49 s): the sensor force jumps from
--1.5 N to -48 N in 10 ms, the static feed-forward gives the lower cable 1 its floor t_min = 5 N
-(the pretension's share in the null space is not enough to keep it above), its motor sits at
+-1.5 N to -48 N in 10 ms, the static feed-forward gives cable 0 (anchor a_1, on the floor)
+its floor t_min = 5 N (the pretension's share in the null space is not enough to keep it
+above), its motor sits at
 tau_min, where the P correction saturates, and the reel's own inertia (I / r^2 = 0.15 kg at the
 cable), accelerated with the cable, takes 4 N of the 5. With 50 N of pretension the feed-forward
 keeps every cable above t_min (least tension 6.1 N after the start, largest 84 N of 100 N).
