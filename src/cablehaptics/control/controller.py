@@ -1,9 +1,12 @@
 """One control step of the haptic device (Section IV, Fig. 5): the object the runtime calls.
 
-Per step, on plain floats:
+Per step, in one call of the kernel :func:`._kernels.control_step` (compiled by numba when it is
+installed, the ``fast`` extra; the same function in plain Python otherwise), on preallocated
+float buffers; :meth:`AdmittanceController.step` checks the inputs, calls it once and builds the
+:class:`ControlOutput`:
 
 1. forward kinematics from the encoder lengths, warm-started at the last position advanced by the
-   model velocity over dt (``Mechanism.fk_floats``);
+   model velocity over dt (Gauss-Newton as ``Mechanism.fk_floats_jacobian``);
 2. the environment force at that position: f = f_s + f_g + f_c, eq. (24), with the penalty
    contacts of eq. (25) and their normal damping c_w n n^T, eq. (26);
 3. the admittance step, eq. (19), integrated exactly for f held over dt (or semi-implicitly);
@@ -93,6 +96,8 @@ GRAVITY = 9.81
 _INF = math.inf
 #: The upper triangle of a symmetric 3x3 matrix: (xx, xy, xz, yy, yz, zz).
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+#: Element types passed to the step kernel as they are.
+_FLOATS = frozenset((float, np.float64))
 
 #: Fraction of the reel-only velocity-loop pole per step used by :func:`default_velocity_gain`.
 _GAIN_FRACTION = 1.0
@@ -105,7 +110,7 @@ class ControlOutput:
     Attributes:
         position: Platform position p from forward kinematics, base frame [m].
         model_velocity: Admittance-model velocity xd at the end of the step, base frame [m/s].
-        sensor_force: The user's force f_s, as given, base frame [N].
+        sensor_force: The user's force f_s, as given (as floats), base frame [N].
         gravity_force: The scene's non-contact force f_g, base frame [N].
         contact_force: The summed contact force f_c of eq. (25), base frame [N].
         total_force: f = f_s + f_g + f_c, eq. (24), base frame [N].
@@ -402,11 +407,16 @@ class AdmittanceController:
         if not self._started:
             x, y, z = self._cold_start(lengths)
             state[K.S_X : K.S_X + 6] = (x, y, z, x, y, z)  # no extrapolation from a cold start
+        # The kernel is compiled for float tuples; other element types (ints, float32) would
+        # compile another specialisation in the middle of the loop, so they become floats.
         rho = tuple(lengths)
         rates = tuple(cable_velocities)
-        if self._coerce:
+        if self._coerce or type(rho[0]) not in _FLOATS or type(rates[0]) not in _FLOATS:
             rho = tuple([float(v) for v in rho])
             rates = tuple([float(v) for v in rates])
+        fsx = float(fsx)
+        fsy = float(fsy)
+        fsz = float(fsz)
         out = self._out
         prm = self._prm
         try:
@@ -422,7 +432,7 @@ class AdmittanceController:
         except Exception:
             if not HAVE_NUMBA or self._coerce:
                 raise
-            # numba cannot type a mix of ints and floats: pass floats from now on.
+            # numba cannot type a tuple mixing ints and floats: pass floats from now on.
             self._coerce = True
             return self.step(lengths, cable_velocities, sensor_force)
         v = self._snapshot()
