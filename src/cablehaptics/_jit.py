@@ -8,6 +8,13 @@ lists of floats, which is correct but slower. Set the environment variable
 
 Used by the simulation's plant kernels and by the control step (environment contacts, the
 admittance step, forward kinematics, the velocity law).
+
+Compiled kernels are cached on disk (``cache=True``, in ``__pycache__`` next to the source): the
+first call compiles (seconds), later processes load them (milliseconds). numba checks only the
+time stamp of the file that defines a cached kernel, not of the files of the kernels it calls:
+after editing, say, ``environment/_kernels.py``, the control step's cached kernel is stale until
+``control/_kernels.py`` changes too or the ``__pycache__`` files are removed
+(``tests/test_control_kernels.py`` compares the jitted with the pure-Python path and catches it).
 """
 
 from __future__ import annotations
