@@ -130,3 +130,21 @@ def test_limit_cycle_amplitude_tells_sustained_from_decaying():
     assert last < 0.2 * prev
     with pytest.raises(ConfigurationError, match="window"):
         metrics.limit_cycle_amplitude(sustained, dt, window=0.9)
+
+
+@given(delay=st.floats(-2e-3, 2e-3), frequency=st.floats(2.0, 30.0))
+@settings(max_examples=25, deadline=None)
+def test_tracking_delay_recovers_a_known_shift(delay, frequency):
+    t = np.arange(0.0, 0.4, 1e-4)
+    reference = np.sin(2 * np.pi * frequency * t)
+    signal = np.sin(2 * np.pi * frequency * (t - delay))
+    d = metrics.tracking_delay(t, reference, signal, max_delay=3e-3, resolution=2e-5)
+    assert d == pytest.approx(delay, abs=2e-5)
+
+
+def test_tracking_delay_rejects_bad_input():
+    t = np.arange(10.0)
+    with pytest.raises(ConfigurationError, match="signal"):
+        metrics.tracking_delay(t, t, t[:5], max_delay=1.0, resolution=0.1)
+    with pytest.raises(ConfigurationError, match="max_delay"):
+        metrics.tracking_delay(t, t, t, max_delay=-1.0, resolution=0.1)

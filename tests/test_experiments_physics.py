@@ -51,10 +51,26 @@ def test_bounce_quick(tmp_path):
         math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)))
     ref = metrics["reference_apex_heights"]
     assert all(b < a for a, b in itertools.pairwise(ref))
-    # The ideal model differs from the formula only by gravity during contact: a few percent.
-    np.testing.assert_allclose(metrics["ideal_apex_heights"][:3], ref[:3], rtol=0.06)
-    assert metrics["apex_heights"] and all(np.isfinite(metrics["apex_heights"]))
-    assert all(h > 0 for h in metrics["apex_heights"])
+    # The default ball is renderable: the sampled spring's bound c_w > K T / 2 holds.
+    assert metrics["damping"] > metrics["sampled_spring_bound_n_s_m"]
+    # Gravity during the 22 ms contact, which the restitution formula neglects, lowers the
+    # ideal model's apexes below h_0 e^(2k), more at each slower bounce.
+    formula = metrics["formula_errors_percent"][:3]
+    assert all(-40 < e < 0 for e in formula) and formula[2] < formula[0]
+    # With the inertial feed-forward the closed loop renders the ideal ball: its first three
+    # apexes within 10 % of the ideal model's.
+    assert metrics["feedforward"] == "full"
+    assert len(metrics["apex_heights"]) >= 3
+    assert all(abs(e) < 10.0 for e in metrics["errors_vs_ideal_percent"][:3])
+    # The mechanism: a platform lagging the model injects energy (the delayed spring's -K d
+    # damping). The static feed-forward lags by more than a millisecond and overshoots the ideal
+    # apexes; the paper's law lags more still.
+    cases = metrics["feedforward_cases"]
+    lag = {ff: float(np.mean(c["contact_delays_ms"])) for ff, c in cases.items()}
+    assert lag["none"] > lag["static"] > 1.0 > abs(lag["full"])
+    assert cases["static"]["apex_heights"][0] > 1.5 * metrics["ideal_apex_heights"][0]
+    # A free ball matched on the first bounce is close there.
+    assert abs(metrics["errors_vs_matched_percent"][0]) < 5.0
 
 
 def test_bounce_rejects_unknown_override(tmp_path):
@@ -72,8 +88,12 @@ def test_edges_quick(tmp_path):
     # Fig. 6(a): the nearest-face normal flips by 90 degrees in one step under the edge.
     assert nearest["max_direction_jump_deg"] == pytest.approx(90.0, abs=5.0)
     assert weighted["max_direction_jump_deg"] < nearest["max_direction_jump_deg"]
+    # ... and the sideways push comes on more suddenly than with the weighted normal.
+    assert nearest["sideways_push_onset_n_per_step"] > weighted["sideways_push_onset_n_per_step"]
     for c in metrics["cases"]:
-        assert c["sideways_push_n"] >= 0 and math.isfinite(c["sideways_impulse_ns"])
+        assert c["sideways_push_n"] >= c["sideways_push_onset_n_per_step"] >= 0
+        # The impulse is at most the peak times the time spent rounding the corner.
+        assert 0 <= c["sideways_impulse_ns"] <= c["sideways_push_n"] * c["corner_time_s"] + 1e-12
         assert 0 < c["max_penetration_m"] < 0.05
 
 
@@ -83,8 +103,13 @@ def test_trajectory_quick(tmp_path):
     assert set(metrics["max_penetration"]) == {"box", "sphere"}
     for name, depth in metrics["max_penetration"].items():
         assert 0.0 < depth < 0.05, name  # the hand touched each object, none was broken
-    assert 0.0 <= metrics["min_tension"] < 100.0
     assert all(v >= 0 and math.isfinite(v) for v in metrics["surface_oscillation"].values())
+    # The demanding controller (inertial feed-forward, 50 N) keeps every cable taut, within the
+    # motors' 100 N; the defaults let a cable's tension fall below t_min at a press.
+    t_min = 5.0
+    assert t_min - 1e-6 <= metrics["min_tension"] and metrics["max_tension"] < 100.0
+    assert metrics["default_controller"]["min_tension"] < t_min
+    assert not any(metrics["sustained_oscillation"].values())
 
 
 def test_bandwidth_quick(tmp_path):
@@ -97,7 +122,18 @@ def test_bandwidth_quick(tmp_path):
     assert bw is None or bw > 0
     # The loop lags more at high frequency: phase at the top below phase at the bottom.
     assert metrics["phase_deg"][-1] < metrics["phase_deg"][0]
-    assert len(metrics["cases"]) == 4
+    cases = {(c["feedforward"], c["hand"]): c for c in metrics["cases"]}
+    assert set(cases) == {(ff, h) for ff in ("none", "static", "full") for h in (False, True)}
+    # With the force feed-forward the cables hold the platform's weight and the hand's measured
+    # force, so the velocity command is followed at low frequency, hand or not (within 1 dB);
+    # the paper's law alone holds every tension with a velocity error and falls short.
+    for ff in ("static", "full"):
+        for hand in (False, True):
+            assert abs(cases[ff, hand]["gain_db"][0]) < 1.0, (ff, hand)
+    assert cases["none", False]["gain_db"][0] < cases["static", False]["gain_db"][0] - 1.0
+    assert cases["none", True]["gain_db"][0] < -6.0
+    # The inertial terms cut the phase lag at the loop's resonance (20 Hz).
+    assert cases["full", False]["phase_deg"][2] > cases["static", False]["phase_deg"][2] + 10.0
 
 
 def test_unknown_experiment_and_plant(tmp_path):

@@ -132,7 +132,7 @@ def run_trajectory(
     Args:
         out_dir: Directory for ``trajectory.png``, ``trajectory_signals.png``, ``metrics.json``.
         plant: ``"lumped"`` or ``"rigid"``.
-        quick: The same tour at 0.5 times the duration (faster hand).
+        quick: Accepted for a uniform interface; the tour is the same (about 4 s of compute).
         executor: Unused (one run); accepted for a uniform interface.
 
     Returns:
@@ -146,7 +146,9 @@ def run_trajectory(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    scale = 0.5 if quick else 1.0
+    # The tour at its own pace even when quick: at twice the speed, presses land hard enough to
+    # slacken a cable with either controller (measured: least tension 0.0 N both ways).
+    scale = 1.0
     path = _path(scale)
     scene = builtin_scene("box_sphere")
     duration = path[-1][0] + 0.3 * scale
