@@ -19,6 +19,13 @@ with the contract's names. A fault takes effect at the first period boundary at 
 
 Sensor faults accept ``duration`` [s] (default: until the end of the run); cables are numbered
 from 0, like ``read_cable_lengths()``.
+
+Speed: with the numba plants (lumped, and rigid with the numba backend) a period is one kernel
+call (:mod:`._period`): the torque clipping, the physics, the encoder counting, the sensor's
+noise and saturation and the ground truth for the log all run in numba, and the Python side
+evaluates the hand's target once, writes one slice and reads one ``tolist``. ``command_torques``
+only checks the count and that the torques are finite; readings and diagnostics come from the
+period's cached report.
 """
 
 from __future__ import annotations
@@ -34,10 +41,12 @@ import numpy as np
 from ..device.interface import Device
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError, DeviceError
+from ._period import IoLayout, readout
 from .encoder import Encoders
+from .encoder import buffer_size as encoder_buffer_size
 from .hand import HandModel, load_hand_script
 from .lumped import LumpedPlant
-from .plant import Plant, diagnostics_layout
+from .plant import KernelPlant, Plant, diagnostics_layout
 from .reel import clip_torque
 from .rigidbody import RigidBodyPlant
 from .sensor import ForceSensor
@@ -175,21 +184,42 @@ class SimulatedDevice(Device):
         self.rigid_backend = rigid_backend if plant == "rigid" else None
         self.hand = bound
         self.control_dt = float(control_dt)
-        self._spec = replace(spec, initial_lengths=np.array(self._plant.start_lengths))
+        self._dt_tolerance = 1e-9 * self.control_dt
+        plant_obj = self._plant
+        m = self._m = plant_obj.n_cables
+        self._spec = replace(spec, initial_lengths=np.array(plant_obj.start_lengths))
+        self._kernel = isinstance(plant_obj, KernelPlant)
+        plant_layout = diagnostics_layout(plant_obj.diagnostics())
+        n_plant = sum(max(size, 1) for _, size in plant_layout)
+        lay = self._layout = IoLayout(m, n_plant if self._kernel else 0)
+        self._io = io = lay.allocate(spec.actuator.max_torque)
         self._encoders = Encoders(
-            self._plant.start_lengths,
+            plant_obj.start_lengths,
             spec.reel.length_per_count,
             self.control_dt,
             velocity_filter_hz,
+            buffer=io[lay.encoders : lay.encoders + encoder_buffer_size(m)],
         )
-        self._sensor = ForceSensor(spec.sensor, seed)
+        self._sensor = ForceSensor(spec.sensor, seed, buffer=io[lay.sensor :])
+        self._report = io[lay.report : lay.report + lay.report_size]
+        self._command = io[lay.command : lay.command + m]
+        self._command_hand = io[lay.command : lay.command + m + 6]
+        self._hand_at = bound.target_and_rate if (bound is not None and self._kernel) else None
         self._max_torque = spec.actuator.max_torque
-        self._commanded = list(self._plant.initial_torques)
-        self._applied = [clip_torque(t, self._max_torque) for t in self._commanded]
+        self._commanded: tuple[float, ...] = tuple(float(t) for t in plant_obj.initial_torques)
         self._faults: list[Fault] = []
+        self._pending: list[Fault] = []
         self._sensor_faults: list[Fault] = []
         self._closed = False
-        self._sample()
+        # report slices: lengths, velocities, force reading, plant diagnostics, sensor state
+        self._f = lay.force
+        self._d0 = lay.diagnostics
+        self._d1 = lay.sensor_state
+        self._values: tuple[float, ...] | None = None
+        full = (*plant_layout, ("commanded_torques", m), ("sensor_true_force", 3))
+        self._diag_layout = full
+        self._build_diagnostics = _dict_builder(full)
+        self._sample_now()
 
     # ------------------------------------------------------------------ Device interface
     @property
@@ -209,15 +239,17 @@ class SimulatedDevice(Device):
 
     def read_cable_lengths(self) -> list[float]:
         """Encoder cable lengths rho_i [m]: initial lengths + paid-out length, quantised."""
-        return self._encoders.lengths()
+        return self._rep[: self._m]
 
     def read_cable_velocities(self) -> list[float]:
         """Count-difference cable velocities rho_dot_i over the last period [m/s]."""
-        return self._encoders.velocities()
+        return self._rep[self._m : self._f]
 
     def read_force(self) -> tuple[float, float, float]:
         """The sensor's reading of the user's force on the handle, base frame [N]."""
-        reading = self._reading
+        r = self._rep
+        f = self._f
+        reading = (r[f], r[f + 1], r[f + 2])
         if self._sensor_faults:
             now = self._plant.time
             for fault in self._sensor_faults:
@@ -226,8 +258,8 @@ class SimulatedDevice(Device):
                         return _NAN3
                     if fault.name == "sensor_stale":
                         return fault.held  # type: ignore[return-value]
-                    r = self._sensor.spec.range
-                    return tuple(math.copysign(r, v) for v in reading)  # type: ignore[return-value]
+                    lim = self._sensor.spec.range
+                    return tuple(math.copysign(lim, v) for v in reading)  # type: ignore[return-value]
         return reading
 
     def command_torques(self, torques: Sequence[float]) -> None:
@@ -238,20 +270,19 @@ class SimulatedDevice(Device):
         Raises:
             DeviceError: If the number of torques is wrong or one is not finite.
         """
-        m = self._plant.n_cables
-        if len(torques) != m:
-            raise DeviceError(f"command_torques: got {len(torques)} torques: expected {m} [N m]")
-        commanded = [float(t) for t in torques]
+        if len(torques) != self._m:
+            raise DeviceError(
+                f"command_torques: got {len(torques)} torques: expected {self._m} [N m]"
+            )
+        commanded = tuple(map(float, torques))
         if not math.isfinite(sum(commanded)):  # a nan or inf (or an overflowing sum)
             for i, t in enumerate(commanded):
                 if not math.isfinite(t):
                     raise DeviceError(
                         f"command_torques: torques[{i}] = {t!r}: expected a finite torque [N m]"
                     )
-        limit = self._max_torque
-        low = -limit
         self._commanded = commanded
-        self._applied = [limit if t > limit else (low if t < low else t) for t in commanded]
+        self._values = None
 
     def advance(self, dt: float) -> None:
         """Integrate the plant over one control period dt [s] (must equal ``control_dt``).
@@ -261,14 +292,30 @@ class SimulatedDevice(Device):
         """
         if self._closed:
             raise DeviceError("advance: the simulated device is closed")
-        if abs(dt - self.control_dt) > 1e-9 * self.control_dt:
+        if abs(dt - self.control_dt) > self._dt_tolerance:
             raise DeviceError(
                 f"advance: dt = {dt!r} s: expected the control period {self.control_dt!r} s"
             )
-        self._plant.step(self._applied)
-        if self._faults:
-            self._apply_due_faults()
-        self._sample()
+        plant = self._plant
+        end = (plant._steps + 1) * self.control_dt
+        if self._pending:
+            self._apply_due_faults(end, cuts=False)
+        self._sensor.draw()
+        if self._kernel:
+            hand_at = self._hand_at
+            if hand_at is not None:
+                self._command_hand[:] = self._commanded + hand_at(end)
+            else:
+                self._command[:] = self._commanded
+            plant.run_period(self._io)  # type: ignore[attr-defined]
+        else:
+            limit = self._max_torque
+            plant.step([clip_torque(t, limit) for t in self._commanded])
+            self._readout()
+        self._rep = self._report.tolist()
+        self._values = None
+        if self._pending:
+            self._apply_due_faults(end, cuts=True)
 
     def time(self) -> float:
         """Simulated time [s]."""
@@ -283,23 +330,26 @@ class SimulatedDevice(Device):
         R), ``platform_tilt`` [rad] and ``angular_velocity`` (3, platform frame) [rad/s]. All
         vectors in the base frame unless said. Values are tuples of floats or floats; the dict
         is new at every call. :meth:`diagnostics_values` is the same data as one flat tuple."""
-        out = self._plant.diagnostics()
-        out["commanded_torques"] = tuple(self._commanded)
-        out["sensor_true_force"] = self._plant.sensor_state
-        return out
+        return self._build_diagnostics(self.diagnostics_values())
 
     def diagnostics_values(self) -> tuple[float, ...]:
         """The values of :meth:`diagnostics` as one flat tuple of floats, in its key order (each
         vector's components in order), laid out by :meth:`diagnostics_layout`. The cheap
-        per-period form for a logger: about 1 us against several for the dict."""
-        return (
-            self._plant.diagnostics_values() + tuple(self._commanded) + self._plant.sensor_state
-        )
+        per-period form for a logger (cached until the next command or period)."""
+        values = self._values
+        if values is None:
+            r = self._rep
+            if self._kernel:
+                values = (*r[self._d0 : self._d1], *self._commanded, *r[self._d1 :])
+            else:
+                values = (*self._plant.diagnostics_values(), *self._commanded, *r[self._d1 :])
+            self._values = values
+        return values
 
     def diagnostics_layout(self) -> tuple[tuple[str, int], ...]:
         """``(key, size)`` of each :meth:`diagnostics` signal in order (size 0: a scalar), the
         layout of :meth:`diagnostics_values`; constant over a run."""
-        return diagnostics_layout(self.diagnostics())
+        return self._diag_layout
 
     def close(self) -> None:
         """Stop the simulation; further ``advance`` calls raise."""
@@ -353,9 +403,12 @@ class SimulatedDevice(Device):
             raise ConfigurationError(f"{name}.duration", duration, "a positive duration [s]")
         fault = Fault(name, float(at_time), dict(params))
         self._faults.append(fault)
+        self._pending.append(fault)
         if name in _SENSOR_FAULTS:
             self._sensor_faults.append(fault)
-        self._apply_due_faults()
+        self._apply_due_faults(self._plant.time, cuts=True)
+        self._rep = self._report.tolist()
+        self._values = None
         return fault
 
     @property
@@ -363,26 +416,61 @@ class SimulatedDevice(Device):
         """Every scheduled fault, applied or pending."""
         return list(self._faults)
 
-    def _apply_due_faults(self) -> None:
-        now = self._plant.time
-        for fault in self._faults:
-            if fault.applied or fault.at_time > now + _EPS:
+    def _apply_due_faults(self, now: float, *, cuts: bool) -> None:
+        """Apply the pending faults due at ``now`` [s]. Within a period, all but the cable cuts
+        go before the read-out (an encoder jump is seen by the period's velocity, a stale
+        reading freezes the previous one), the cuts after the physics (the period's physics
+        still has the cable)."""
+        left = []
+        for fault in self._pending:
+            if fault.at_time > now + _EPS or (fault.name == "cable_slack" and not cuts):
+                left.append(fault)
                 continue
             fault.applied = True
             if fault.name == "sensor_stale":
-                fault.held = self._reading
+                r = self._rep
+                f = self._f
+                fault.held = (r[f], r[f + 1], r[f + 2])
             elif fault.name == "encoder_jump":
                 self._encoders.jump(fault.params["cable"], fault.params["size"])
             elif fault.name == "cable_slack":
                 self._plant.cut_cable(fault.params["cable"])
+        self._pending = left
 
-    def _sample(self) -> None:
-        self._encoders.sample(self._plant.paid_out)
-        # a stale fault due now freezes the reading of the previous sample
-        for fault in self._sensor_faults:
-            if fault.name == "sensor_stale" and fault.held is None:
-                fault.held = self._reading
-        self._reading = self._sensor.read(self._plant.sensor_state)
+    # ------------------------------------------------------------------ read-out
+    def _readout(self) -> None:
+        """Latch the encoders and read the sensor of a plant without a period kernel."""
+        plant = self._plant
+        sx, sy, sz = plant.sensor_state
+        paid = np.array(plant.paid_out, dtype=float)
+        readout(self._io, paid, 0, sx, sy, sz, self._m)
+
+    def _sample_now(self) -> None:
+        """The read-out at t = 0 (consumes the first noise sample, as every sample does)."""
+        self._sensor.draw()
+        if self._kernel:
+            self._plant.sample_into(self._io)  # type: ignore[attr-defined]
+        else:
+            self._readout()
+        self._rep = self._report.tolist()
+
+
+def _dict_builder(layout: Sequence[tuple[str, int]]) -> Any:
+    """A function building the :meth:`SimulatedDevice.diagnostics` dict from the flat values:
+    one dict display with constant slices (generated once per device, about 1 us a call)."""
+    items = []
+    i = 0
+    for key, size in layout:
+        if size == 0:
+            items.append(f"{key!r}: v[{i}]")
+            i += 1
+        else:
+            items.append(f"{key!r}: v[{i}:{i + size}]")
+            i += size
+    src = "def build(v):\n    return {" + ", ".join(items) + "}\n"
+    namespace: dict[str, Any] = {}
+    exec(compile(src, "<cablehaptics.simulation.device.diagnostics>", "exec"), namespace)
+    return namespace["build"]
 
 
 #: Time tolerance for "at or after at_time" [s].

@@ -117,23 +117,45 @@ class WaypointScript:
         self.times = ts
         self.values = vals
         self.interpolation = interpolation
+        self._linear = interpolation == "linear"
+        # per waypoint: its value a and the step d = b - a to the next one (zero for the last)
+        self._steps = [
+            (*a, b[0] - a[0], b[1] - a[1], b[2] - a[2])
+            for a, b in zip(vals, vals[1:] + vals[-1:], strict=True)
+        ]
+        # the cached segment: waypoint index and the interval [lo, hi) of t it covers
+        self._i = 0
+        self._lo = math.inf
+        self._hi = -math.inf
 
     def _segment(self, t: float) -> tuple[int, float, float]:
+        """(i, s, ds/dt) at t: waypoint i, the profile s in [0, 1] towards waypoint i + 1, and its
+        rate [1/s]. The last interior segment found is cached, so a monotone sweep in t (the
+        plant's) costs one comparison per call instead of a search."""
+        if self._lo <= t < self._hi:
+            lo = self._i
+        else:
+            ts = self.times
+            if t <= ts[0] or len(ts) == 1:
+                return 0, 0.0, 0.0
+            if t >= ts[-1]:
+                return len(ts) - 2, 1.0, 0.0
+            lo = self._i if t >= ts[self._i] else 0
+            hi = len(ts) - 1
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if ts[mid] <= t:
+                    lo = mid
+                else:
+                    hi = mid
+            self._i = lo
+            # segment 0 excludes its start time (held, with zero rate, like t < ts[0])
+            self._lo = ts[lo] if lo > 0 else math.nextafter(ts[0], math.inf)
+            self._hi = ts[lo + 1]
         ts = self.times
-        if t <= ts[0] or len(ts) == 1:
-            return 0, 0.0, 0.0
-        if t >= ts[-1]:
-            return len(ts) - 2, 1.0, 0.0
-        lo, hi = 0, len(ts) - 1
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if ts[mid] <= t:
-                lo = mid
-            else:
-                hi = mid
         span = ts[lo + 1] - ts[lo]
         u = (t - ts[lo]) / span
-        if self.interpolation == "linear":
+        if self._linear:
             return lo, u, 1.0 / span
         s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
         ds = 30.0 * u * u * (1.0 - u) * (1.0 - u) / span
@@ -142,16 +164,20 @@ class WaypointScript:
     def __call__(self, t: float) -> Vector:
         """The value at time t [s]."""
         i, s, _ = self._segment(t)
-        a = self.values[i]
-        b = self.values[min(i + 1, len(self.values) - 1)]
-        return (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), a[2] + s * (b[2] - a[2]))
+        ax, ay, az, dx, dy, dz = self._steps[i]
+        return (ax + s * dx, ay + s * dy, az + s * dz)
 
     def rate(self, t: float) -> Vector:
         """The time derivative at t [unit/s]."""
         i, _, ds = self._segment(t)
-        a = self.values[i]
-        b = self.values[min(i + 1, len(self.values) - 1)]
-        return (ds * (b[0] - a[0]), ds * (b[1] - a[1]), ds * (b[2] - a[2]))
+        _, _, _, dx, dy, dz = self._steps[i]
+        return (ds * dx, ds * dy, ds * dz)
+
+    def evaluate(self, t: float) -> tuple[float, float, float, float, float, float]:
+        """The value and its time derivative at t [s] in one call: ``(*self(t), *self.rate(t))``."""
+        i, s, ds = self._segment(t)
+        ax, ay, az, dx, dy, dz = self._steps[i]
+        return (ax + s * dx, ay + s * dy, az + s * dz, ds * dx, ds * dy, ds * dz)
 
     def shifted(self, origin: Sequence[float]) -> WaypointScript:
         """The same script with every value offset by ``origin``."""
@@ -219,6 +245,7 @@ class HandModel:
             raise ConfigurationError(
                 "hand.script", list(value), "a callable returning 3 finite floats at t = 0"
             )
+        object.__setattr__(self, "_sampler", self._make_sampler())
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -278,6 +305,36 @@ class HandModel:
         b = self.script(t - _FD_STEP)
         h = 0.5 / _FD_STEP
         return ((a[0] - b[0]) * h, (a[1] - b[1]) * h, (a[2] - b[2]) * h)
+
+    def target_and_rate(self, t: float) -> tuple[float, float, float, float, float, float]:
+        """:meth:`target` and :meth:`target_rate` at t [s] in one call, base frame (6 floats);
+        in force mode the force [N] and three zeros (a force hand has no rate input). This is
+        what the plant evaluates once per control period."""
+        return self._sampler(t)  # type: ignore[attr-defined, no-any-return]
+
+    def _make_sampler(self) -> Callable[[float], tuple[float, ...]]:
+        ox, oy, oz = self._origin
+        script = self.script
+        if self.mode == "force":
+
+            def force_only(t: float) -> tuple[float, ...]:
+                v = script(t)
+                return (float(v[0]) + ox, float(v[1]) + oy, float(v[2]) + oz, 0.0, 0.0, 0.0)
+
+            return force_only
+        if isinstance(script, WaypointScript):
+            evaluate = script.evaluate
+
+            def waypoints(t: float) -> tuple[float, ...]:
+                x, y, z, vx, vy, vz = evaluate(t)
+                return (x + ox, y + oy, z + oz, vx, vy, vz)
+
+            return waypoints
+
+        def generic(t: float) -> tuple[float, ...]:
+            return self.target(t) + self.target_rate(t)
+
+        return generic
 
     def force(
         self,

@@ -40,13 +40,14 @@ import numpy as np
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 from ._jit import HAVE_NUMBA, maybe_jit
+from ._period import begin_period, end_period
 from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
 from .cable import cable_elastic_energy, cable_elastic_tension
 from .hand import HandModel
 from .plant import KernelPlant, start_tensions
 from .sensor import lowpass_coefficient
 
-__all__ = ["LumpedPlant", "lumped_substeps"]
+__all__ = ["LumpedPlant", "lumped_period", "lumped_substeps"]
 
 GRAVITY = 9.81
 
@@ -191,6 +192,17 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
         outputs[3 * m + 3 + i] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
+@maybe_jit
+def lumped_period(state, cables, params, inputs, outputs, io, m, nsub):
+    """One control period of the simulated device on the lumped plant (see :mod:`._period`):
+    torques and hand target from ``io``, ``nsub`` physics steps (0: only the read-out), then the
+    encoders, the force sensor and the ground truth into ``io``'s report."""
+    if nsub > 0:
+        begin_period(io, inputs, m)
+        lumped_substeps(state, cables, params, inputs, outputs, m, nsub)
+    end_period(io, state, outputs, inputs, m, _TH)
+
+
 def kernel_params(
     spec: DeviceSpec,
     dt: float,
@@ -303,25 +315,16 @@ class LumpedPlant(KernelPlant):
         self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
         hold = [reel.radius * (t + (t * t) / (2.0 * ea)) for t in tensions]
         self.initial_torques = [float(v) for v in hold]
-        self._applied = list(self.initial_torques)
+        self._start_inputs(self.initial_torques)
         self._read_state()
 
     # ------------------------------------------------------------------ stepping
-    def step(self, torques: Sequence[float]) -> None:
-        """Advance one control period with the applied (already limited) torques [N m]."""
-        m = self._m
-        applied = list(torques)
-        self._applied = applied
-        if self.hand is not None:
-            self._inputs[:] = applied + list(self._hand_inputs())
-        else:
-            self._inputs[:m] = applied
+    _period_kernel = staticmethod(lumped_period)
+
+    def _substeps(self, nsub: int) -> None:
         lumped_substeps(
-            self._state, self._cables, self._params, self._inputs, self._outputs, m, self.substeps
+            self._state, self._cables, self._params, self._inputs, self._outputs, self._m, nsub
         )
-        self._steps += 1
-        self.time = self._steps * self.control_dt
-        self._read_state()
 
     @property
     def position(self) -> tuple[float, float, float]:

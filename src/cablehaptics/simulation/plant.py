@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..device.spec import DeviceSpec
-from ..errors import ConfigurationError
+from ..errors import ConfigurationError, DeviceError
 from ..kinematics.mechanism import Mechanism
 from ._jit import HAVE_NUMBA
 from .hand import HandModel
@@ -127,20 +127,29 @@ def diagnostics_layout(diagnostics: dict[str, object]) -> tuple[tuple[str, int],
 class KernelPlant(Plant):
     """Shared Python side of the plants stepped by a numba-compatible kernel.
 
-    A subclass keeps its state in ``self._state`` and the kernel's outputs in
-    ``self._outputs`` (numpy arrays with numba, lists without), calls :meth:`_read_state`
-    after each kernel call (one ``tolist`` each), and defines :meth:`_diagnostics_tuple` and
-    :meth:`diagnostics`. The flat diagnostics tuple is built at most once per period.
+    A subclass keeps its state in ``self._state``, its torque and hand inputs in ``self._inputs``
+    (the torques first) and the kernel's outputs in ``self._outputs`` (numpy arrays with numba,
+    lists without), sets ``_period_kernel`` (its ``*_period`` kernel, see :mod:`._period`),
+    defines :meth:`_substeps`, :meth:`_diagnostics_tuple` and :meth:`diagnostics`, and calls
+    :meth:`_read_state` after any change to its arrays. The Python
+    lists ``_s``, ``_o`` and ``_applied`` are made from the arrays only when read, and the flat
+    diagnostics tuple at most once per period.
     """
 
     _m: int
+    _cables: Any
+    _params: Any
     _state: Any
+    _inputs: Any
     _outputs: Any
-    _s: list[float]
-    _o: list[float]
+    _stale = True
+    _s_list: list[float]
+    _o_list: list[float]
+    _a_list: list[float]
     _values: tuple[float, ...] | None = None
     _hand_mode = 0
     _hand_end: tuple[float, tuple[float, ...]] | None = None
+    _period_kernel: Any
 
     def _hand_inputs(self) -> tuple[float, ...]:
         """The hand's targets at the period's start and end, x0 v0 x1 v1 (12 floats)."""
@@ -151,24 +160,90 @@ class KernelPlant(Plant):
         if cached is not None and cached[0] == t0:
             start = cached[1]
         else:
-            start = self._hand_target(hand, t0)
-        end = self._hand_target(hand, t1)
+            start = hand.target_and_rate(t0)  # type: ignore[union-attr]
+        end = hand.target_and_rate(t1)  # type: ignore[union-attr]
         self._hand_end = (t1, end)
         return start + end
 
-    def _hand_target(self, hand: HandModel, t: float) -> tuple[float, ...]:
-        if self._hand_mode == 1:
-            return hand.target(t) + hand.target_rate(t)
-        return (*hand.target(t), 0.0, 0.0, 0.0)
+    def _start_inputs(self, torques: Sequence[float]) -> None:
+        """Fill the inputs before the first period: the holding torques, and the hand's target
+        at t = 0 as the end of the period before (the start of the first)."""
+        m = self._m
+        self._inputs[:m] = [float(t) for t in torques]
+        if self.hand is not None:
+            self._inputs[m + 6 : m + 12] = list(self.hand.target_and_rate(0.0))
 
     def _read_state(self) -> None:
-        if HAVE_NUMBA:
-            self._s = self._state.tolist()
-            self._o = self._outputs.tolist()
-        else:
-            self._s = list(self._state)
-            self._o = list(self._outputs)
+        self._stale = True
         self._values = None
+
+    def _sync(self) -> None:
+        m = self._m
+        if HAVE_NUMBA:
+            self._s_list = self._state.tolist()
+            self._o_list = self._outputs.tolist()
+            self._a_list = self._inputs[:m].tolist()
+        else:
+            self._s_list = list(self._state)
+            self._o_list = list(self._outputs)
+            self._a_list = self._inputs[:m]
+        self._stale = False
+
+    @property
+    def _s(self) -> list[float]:
+        if self._stale:
+            self._sync()
+        return self._s_list
+
+    @property
+    def _o(self) -> list[float]:
+        if self._stale:
+            self._sync()
+        return self._o_list
+
+    @property
+    def _applied(self) -> list[float]:
+        if self._stale:
+            self._sync()
+        return self._a_list
+
+    def step(self, torques: Sequence[float]) -> None:
+        """Advance one control period with the applied (already limited) torques [N m]."""
+        m = self._m
+        if len(torques) != m:
+            raise DeviceError(f"step: got {len(torques)} torques: expected {m} [N m]")
+        applied = [float(t) for t in torques]
+        if self.hand is not None:
+            self._inputs[:] = applied + list(self._hand_inputs())
+        else:
+            self._inputs[:m] = applied
+        self._substeps(self.substeps)
+        self._steps += 1
+        self.time = self._steps * self.control_dt
+        self._read_state()
+
+    @abstractmethod
+    def _substeps(self, nsub: int) -> None:
+        """Run the plant's sub-step kernel on its arrays."""
+
+    def run_period(self, io: np.ndarray) -> None:
+        """Advance one control period as the simulated device does, in one kernel call: the
+        torques and the hand's target come from, and the read-out and ground truth go to, the
+        device's period array ``io`` (:mod:`._period`)."""
+        self._period_kernel(
+            self._state, self._cables, self._params, self._inputs, self._outputs, io, self._m,
+            self.substeps,
+        )
+        self._steps += 1
+        self.time = self._steps * self.control_dt
+        self._stale = True
+        self._values = None
+
+    def sample_into(self, io: np.ndarray) -> None:
+        """The read-out and ground truth of the current state into ``io`` without stepping."""
+        self._period_kernel(
+            self._state, self._cables, self._params, self._inputs, self._outputs, io, self._m, 0
+        )
 
     @abstractmethod
     def _diagnostics_tuple(self) -> tuple[float, ...]:

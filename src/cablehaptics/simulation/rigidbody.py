@@ -45,6 +45,7 @@ from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 from ..kinematics.mechanism import Mechanism
 from ._jit import HAVE_NUMBA, maybe_jit
+from ._period import begin_period, end_period
 from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
 from .cable import cable_elastic_energy, cable_elastic_tension
 from .hand import HandModel
@@ -70,7 +71,7 @@ from .lumped import (
 )
 from .plant import KernelPlant, start_tensions
 
-__all__ = ["RigidBodyPlant", "frame_inertia", "rigid_substeps"]
+__all__ = ["RigidBodyPlant", "frame_inertia", "rigid_period", "rigid_substeps"]
 
 # state layout: p, p_dot, p_ddot, sensor low-pass, motor work, quaternion, omega (platform frame)
 _P, _V, _A, _S, _W, _Q, _OM, _TH = 0, 3, 6, 9, 12, 13, 17, 20
@@ -324,6 +325,24 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
     outputs[o + 8] = r22
 
 
+@maybe_jit
+def rigid_period(state, cables, params, inputs, outputs, io, m, nsub):
+    """One control period of the simulated device on the rigid-body plant (see :mod:`._period`):
+    as :func:`~.lumped.lumped_period`, and the ground truth adds R (9, row-major), the tilt
+    [rad] and omega (3, platform frame) [rad/s]."""
+    if nsub > 0:
+        begin_period(io, inputs, m)
+        rigid_substeps(state, cables, params, inputs, outputs, m, nsub)
+    d = end_period(io, state, outputs, inputs, m, _TH)
+    o = 4 * m + 3
+    for k in range(9):
+        io[d + k] = outputs[o + k]
+    io[d + 9] = 2.0 * math.acos(min(1.0, abs(state[_Q])))
+    io[d + 10] = state[_OM]
+    io[d + 11] = state[_OM + 1]
+    io[d + 12] = state[_OM + 2]
+
+
 def frame_inertia(spec: DeviceSpec) -> np.ndarray:
     """Inertia about P of the platform as a tetrahedral frame, platform frame [kg m^2], (3, 3).
 
@@ -499,25 +518,16 @@ class RigidBodyPlant(KernelPlant):
         self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
         hold = [reel.radius * (t + (t * t) / (2.0 * ea)) for t in tensions]
         self.initial_torques = [float(v) for v in hold]
-        self._applied = list(self.initial_torques)
+        self._start_inputs(self.initial_torques)
         self._refresh()
 
     # ------------------------------------------------------------------ stepping
-    def step(self, torques: Sequence[float]) -> None:
-        """Advance one control period with the applied (already limited) torques [N m]."""
-        m = self._m
-        applied = list(torques)
-        self._applied = applied
-        if self.hand is not None:
-            self._inputs[:] = applied + list(self._hand_inputs())
-        else:
-            self._inputs[:m] = applied
+    _period_kernel = staticmethod(rigid_period)
+
+    def _substeps(self, nsub: int) -> None:
         rigid_substeps(
-            self._state, self._cables, self._params, self._inputs, self._outputs, m, self.substeps
+            self._state, self._cables, self._params, self._inputs, self._outputs, self._m, nsub
         )
-        self._steps += 1
-        self.time = self._steps * self.control_dt
-        self._read_state()
 
     def _refresh(self) -> None:
         """Recompute the lengths and R of the current pose without stepping."""
