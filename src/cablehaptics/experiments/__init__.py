@@ -23,6 +23,7 @@ from .recording import Recording, record_closed_loop
 from .report import build_report
 from .stability import run_stability
 from .trajectory import run_trajectory
+from .velocity_command import VelocityCommandLoop
 
 __all__ = [
     "EXPERIMENTS",
@@ -31,6 +32,7 @@ __all__ = [
     "ProcessExecutor",
     "Recording",
     "SerialExecutor",
+    "VelocityCommandLoop",
     "build_report",
     "make_executor",
     "record_closed_loop",
