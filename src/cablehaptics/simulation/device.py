@@ -31,6 +31,7 @@ period's cached report.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -202,8 +203,10 @@ class SimulatedDevice(Device):
         )
         self._sensor = ForceSensor(spec.sensor, seed, buffer=io[lay.sensor :])
         self._report = io[lay.report : lay.report + lay.report_size]
-        self._command = io[lay.command : lay.command + m]
-        self._command_hand = io[lay.command : lay.command + m + 6]
+        # struct.pack_into on the array's buffer: cheaper than a numpy slice assignment
+        self._pack_command = struct.Struct(f"{m}d").pack_into
+        self._pack_command_hand = struct.Struct(f"{m + 6}d").pack_into
+        self._command_at = 8 * lay.command
         self._hand_at = bound.target_and_rate if (bound is not None and self._kernel) else None
         self._max_torque = spec.actuator.max_torque
         self._commanded: tuple[float, ...] = tuple(float(t) for t in plant_obj.initial_torques)
@@ -304,9 +307,9 @@ class SimulatedDevice(Device):
         if self._kernel:
             hand_at = self._hand_at
             if hand_at is not None:
-                self._command_hand[:] = self._commanded + hand_at(end)
+                self._pack_command_hand(self._io, self._command_at, *self._commanded, *hand_at(end))
             else:
-                self._command[:] = self._commanded
+                self._pack_command(self._io, self._command_at, *self._commanded)
             plant.run_period(self._io)  # type: ignore[attr-defined]
         else:
             limit = self._max_torque

@@ -35,11 +35,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
-from ._jit import HAVE_NUMBA, maybe_jit
+from ._jit import maybe_jit
 from ._period import begin_period, end_period
 from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
 from .cable import cable_elastic_energy, cable_elastic_tension
@@ -47,7 +45,7 @@ from .hand import HandModel
 from .plant import KernelPlant, start_tensions
 from .sensor import lowpass_coefficient
 
-__all__ = ["LumpedPlant", "lumped_period", "lumped_substeps"]
+__all__ = ["LumpedPlant", "lumped_period", "lumped_run", "lumped_substeps"]
 
 GRAVITY = 9.81
 
@@ -203,6 +201,17 @@ def lumped_period(state, cables, params, inputs, outputs, io, m, nsub):
     end_period(io, state, outputs, inputs, m, _TH)
 
 
+@maybe_jit
+def lumped_run(buf, io):
+    """:func:`lumped_period` on the plant's arrays packed in one buffer (one cheap call from
+    Python; layout in :meth:`~.plant.KernelPlant._pack_arrays`)."""
+    lumped_period(
+        buf[int(buf[0]) : int(buf[1])], buf[int(buf[1]) : int(buf[2])],
+        buf[int(buf[2]) : int(buf[3])], buf[int(buf[3]) : int(buf[4])],
+        buf[int(buf[4]) : int(buf[5])], io, int(buf[6]), int(buf[7]),
+    )
+
+
 def kernel_params(
     spec: DeviceSpec,
     dt: float,
@@ -302,14 +311,10 @@ class LumpedPlant(KernelPlant):
             raise ConfigurationError("start_velocity", list(start_velocity), "3 finite numbers")
         state[_P : _P + 3] = [float(v) for v in p0]
         state[_V : _V + 3] = v0
-        self._state = np.array(state, dtype=float) if HAVE_NUMBA else state
-        self._cables = np.array(cables, dtype=float) if HAVE_NUMBA else cables
-        self._params = np.array(params, dtype=float) if HAVE_NUMBA else params
-        self._inputs = np.zeros(m + 12) if HAVE_NUMBA else [0.0] * (m + 12)
         outputs = [0.0] * (4 * m + 3)
         outputs[:m] = [float(t) for t in tensions]
         outputs[3 * m + 3 :] = [float(v) for v in rho0]
-        self._outputs = np.array(outputs, dtype=float) if HAVE_NUMBA else outputs
+        self._pack_arrays(m, state, cables, params, [0.0] * (m + 12), outputs)
         self._ea = ea
         self._m = m
         self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
@@ -320,6 +325,7 @@ class LumpedPlant(KernelPlant):
 
     # ------------------------------------------------------------------ stepping
     _period_kernel = staticmethod(lumped_period)
+    _packed_kernel = staticmethod(lumped_run)
 
     def _substeps(self, nsub: int) -> None:
         lumped_substeps(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -151,6 +152,38 @@ class KernelPlant(Plant):
     _hand_end: tuple[float, tuple[float, ...]] | None = None
     _period_kernel: Any
 
+    _buffer: np.ndarray | None = None
+    _packed_kernel: Any
+
+    def _pack_arrays(
+        self,
+        m: int,
+        state: list[float],
+        cables: list[float],
+        params: list[float],
+        inputs: list[float],
+        outputs: list[float],
+    ) -> None:
+        """Set ``_state``, ``_cables``, ``_params``, ``_inputs`` and ``_outputs``. With numba they
+        are views of one buffer, which starts with 8 floats: the offsets of the five arrays and
+        of the buffer's end, m and the sub-step count, so the device's period is one call of
+        ``_packed_kernel(buffer, io)`` (two array arguments instead of six and two integers:
+        numba's dispatch costs about 0.15 us per argument). Without numba they are the lists."""
+        arrays = (state, cables, params, inputs, outputs)
+        if not HAVE_NUMBA:
+            self._state, self._cables, self._params, self._inputs, self._outputs = arrays
+            return
+        bounds = [8]
+        for a in arrays:
+            bounds.append(bounds[-1] + len(a))
+        buf = np.zeros(bounds[-1])
+        buf[:8] = [*bounds, m, self.substeps]
+        views = [buf[lo:hi] for lo, hi in itertools.pairwise(bounds)]
+        for view, a in zip(views, arrays, strict=True):
+            view[:] = a
+        self._buffer = buf
+        self._state, self._cables, self._params, self._inputs, self._outputs = views
+
     def _hand_inputs(self) -> tuple[float, ...]:
         """The hand's targets at the period's start and end, x0 v0 x1 v1 (12 floats)."""
         hand = self.hand
@@ -230,10 +263,14 @@ class KernelPlant(Plant):
         """Advance one control period as the simulated device does, in one kernel call: the
         torques and the hand's target come from, and the read-out and ground truth go to, the
         device's period array ``io`` (:mod:`._period`)."""
-        self._period_kernel(
-            self._state, self._cables, self._params, self._inputs, self._outputs, io, self._m,
-            self.substeps,
-        )
+        buf = self._buffer
+        if buf is not None:
+            self._packed_kernel(buf, io)
+        else:
+            self._period_kernel(
+                self._state, self._cables, self._params, self._inputs, self._outputs, io,
+                self._m, self.substeps,
+            )
         self._steps += 1
         self.time = self._steps * self.control_dt
         self._stale = True

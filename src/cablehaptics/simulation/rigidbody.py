@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 from ..kinematics.mechanism import Mechanism
-from ._jit import HAVE_NUMBA, maybe_jit
+from ._jit import maybe_jit
 from ._period import begin_period, end_period
 from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
 from .cable import cable_elastic_energy, cable_elastic_tension
@@ -71,7 +71,7 @@ from .lumped import (
 )
 from .plant import KernelPlant, start_tensions
 
-__all__ = ["RigidBodyPlant", "frame_inertia", "rigid_period", "rigid_substeps"]
+__all__ = ["RigidBodyPlant", "frame_inertia", "rigid_period", "rigid_run", "rigid_substeps"]
 
 # state layout: p, p_dot, p_ddot, sensor low-pass, motor work, quaternion, omega (platform frame)
 _P, _V, _A, _S, _W, _Q, _OM, _TH = 0, 3, 6, 9, 12, 13, 17, 20
@@ -343,6 +343,17 @@ def rigid_period(state, cables, params, inputs, outputs, io, m, nsub):
     io[d + 12] = state[_OM + 2]
 
 
+@maybe_jit
+def rigid_run(buf, io):
+    """:func:`rigid_period` on the plant's arrays packed in one buffer (one cheap call from
+    Python; layout in :meth:`~.plant.KernelPlant._pack_arrays`)."""
+    rigid_period(
+        buf[int(buf[0]) : int(buf[1])], buf[int(buf[1]) : int(buf[2])],
+        buf[int(buf[2]) : int(buf[3])], buf[int(buf[3]) : int(buf[4])],
+        buf[int(buf[4]) : int(buf[5])], io, int(buf[6]), int(buf[7]),
+    )
+
+
 def frame_inertia(spec: DeviceSpec) -> np.ndarray:
     """Inertia about P of the platform as a tetrahedral frame, platform frame [kg m^2], (3, 3).
 
@@ -508,11 +519,7 @@ class RigidBodyPlant(KernelPlant):
         state[_Q : _Q + 4] = quaternion_from_matrix(rot)
         outputs = [0.0] * (4 * m + 12)
         outputs[:m] = [float(t) for t in tensions]
-        self._state = np.array(state, dtype=float) if HAVE_NUMBA else state
-        self._cables = np.array(cables, dtype=float) if HAVE_NUMBA else cables
-        self._params = np.array(params, dtype=float) if HAVE_NUMBA else params
-        self._inputs = np.zeros(m + 12) if HAVE_NUMBA else [0.0] * (m + 12)
-        self._outputs = np.array(outputs, dtype=float) if HAVE_NUMBA else outputs
+        self._pack_arrays(m, state, cables, params, [0.0] * (m + 12), outputs)
         self._ea = ea
         self._m = m
         self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
@@ -523,6 +530,7 @@ class RigidBodyPlant(KernelPlant):
 
     # ------------------------------------------------------------------ stepping
     _period_kernel = staticmethod(rigid_period)
+    _packed_kernel = staticmethod(rigid_run)
 
     def _substeps(self, nsub: int) -> None:
         rigid_substeps(
