@@ -7,6 +7,7 @@ import pytest
 
 import cablehaptics as ch
 from cablehaptics.simulation import (
+    NOISE_BLOCK,
     Encoders,
     ForceSensor,
     HandModel,
@@ -133,3 +134,45 @@ def test_sensor_bandwidth_and_handle_inertia_in_the_plant():
     assert alpha == pytest.approx(1.0 - math.exp(-2 * math.pi * 500.0 * 1e-4))
     # and the acceleration is F / M
     assert np.allclose(dev.diagnostics()["true_acceleration"], np.array(force) / mass)
+
+
+def test_sensor_noise_stream_does_not_depend_on_the_block_size():
+    """Reading k uses the generator's normals 3k..3k+2, across block refills: the readings of a
+    sensor equal bias + std * z_k + the force, z drawn all at once from the same seed."""
+    spec = ch.SensorSpec(noise_std=0.3, bias=(0.5, -1.0, 0.25), range=2.0)
+    sensor = ForceSensor(spec, seed=11)
+    n = 3 * NOISE_BLOCK + 5
+    rng = np.random.default_rng(3)
+    forces = rng.uniform(-2.5, 2.5, (n, 3))
+    got = np.array([sensor.read(tuple(f)) for f in forces.tolist()])
+    z = np.random.default_rng(11).standard_normal((n, 3))
+    expected = np.clip(forces + (z * 0.3 + np.array([0.5, -1.0, 0.25])), -2.0, 2.0)
+    assert np.array_equal(got, expected)  # the same floating-point operations, in order
+    assert 0 < np.mean(np.abs(got) == 2.0) < 0.5  # saturation was exercised, not everywhere
+
+
+def test_device_readings_are_the_sensor_and_encoder_models_of_its_ground_truth():
+    """The device's in-kernel read-out against the models applied to its ground truth: the
+    force reading from the low-passed true force and the seed's normals (bias, noise, range),
+    the encoders from the paid-out cable (floor counts, count-difference velocity)."""
+    spec = ch.paper_device()
+    hand = HandModel.following([(0.0, (0, 0, 0)), (0.2, (0.06, -0.04, 0.03))], relative=True)
+    dev = SimulatedDevice(spec, hand=hand, seed=9)
+    n = 2 * NOISE_BLOCK + 7
+    z = np.random.default_rng(9).standard_normal((n + 1, 3))
+    s = spec.sensor
+    lpc = spec.reel.length_per_count
+    initial = np.array(dev.spec.initial_lengths)
+    previous = np.zeros(4)
+    for k in range(n + 1):
+        true = np.array(dev.diagnostics()["sensor_true_force"])
+        expected = np.clip(true + (z[k] * s.noise_std + np.array(s.bias)), -s.range, s.range)
+        assert np.array_equal(dev.read_force(), expected)
+        counts = np.floor(np.array(dev.plant.paid_out) / lpc)
+        assert np.array_equal(dev.read_cable_lengths(), initial + counts * lpc)
+        assert np.allclose(dev.read_cable_velocities(), (counts - previous) * lpc / 1e-3,
+                           rtol=1e-12, atol=1e-12)
+        previous = counts
+        dev.command_torques(dev.plant.initial_torques)
+        dev.advance(1e-3)
+    assert np.max(np.abs(previous)) > 100  # the cables really moved

@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import cablehaptics as ch
 from cablehaptics.errors import ConfigurationError
@@ -125,3 +127,40 @@ def test_force_script_from_toml_drives_the_device(tmp_path):
     for _ in range(20):
         dev.advance(1e-3)
     assert dev.diagnostics()["hand_force"] == pytest.approx((0.0, 0.0, 4.0))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    gaps=st.lists(st.floats(0.01, 2.0), min_size=0, max_size=6),
+    queries=st.lists(st.floats(-1.0, 12.0), min_size=1, max_size=40),
+    linear=st.booleans(),
+    data=st.data(),
+)
+def test_cached_segment_gives_the_values_of_a_fresh_search(gaps, queries, linear, data):
+    """The waypoint script caches its current segment; in any order of calls (forward sweeps,
+    jumps back, the ends and the waypoint times themselves) it answers exactly as a fresh
+    script searching from scratch, and ``evaluate`` is ``(*script(t), *script.rate(t))``."""
+    times = np.concatenate([[0.5], 0.5 + np.cumsum(gaps)]).tolist()
+    values = [(float(i), -2.0 * i, 0.5 * i * i) for i in range(len(times))]
+    kind = "linear" if linear else "smooth"
+    cached = WaypointScript(times, values, kind)
+    sweep = sorted(queries) + queries + times + data.draw(st.permutations(times))
+    for t in sweep:
+        fresh = WaypointScript(times, values, kind)
+        both = cached.evaluate(t)
+        assert both == (*fresh(t), *fresh.rate(t))
+        assert both == (*cached(t), *cached.rate(t))
+
+
+def test_hand_target_and_rate_is_target_then_rate():
+    hand = HandModel.following(
+        [(0.0, (0, 0, 0)), (0.4, (0.1, 0.0, -0.05)), (1.0, (0.0, 0.1, 0.0))], relative=True
+    ).bound((0.5, 0.6, 0.7))
+    push = HandModel.pushing([(0.0, (0, 0, 0)), (1.0, (2.0, -1.0, 3.0))])
+    curve = HandModel.following(lambda t: (math.sin(t), math.cos(t), t * t))
+    for t in (-0.1, 0.0, 0.2, 0.4, 0.77, 1.0, 3.0):
+        assert hand.target_and_rate(t) == hand.target(t) + hand.target_rate(t)
+        assert push.target_and_rate(t) == (*push.target(t), 0.0, 0.0, 0.0)
+        assert curve.target_and_rate(t) == curve.target(t) + curve.target_rate(t)
+    rate = curve.target_and_rate(0.3)[3:]
+    assert rate == pytest.approx((math.cos(0.3), -math.sin(0.3), 0.6), abs=1e-8)

@@ -22,7 +22,7 @@ from .lumped import LumpedPlant
 from .plant import Plant, start_tensions
 from .reel import clip_torque, reel_velocity_step
 from .rigidbody import RigidBodyPlant, frame_inertia
-from .sensor import ForceSensor, lowpass_coefficient
+from .sensor import NOISE_BLOCK, ForceSensor, lowpass_coefficient
 
 __all__ = [
     "DEFAULT_HAND_DAMPING",
@@ -30,6 +30,7 @@ __all__ = [
     "DEFAULT_HAND_STIFFNESS",
     "FAULTS",
     "HAVE_NUMBA",
+    "NOISE_BLOCK",
     "PLANTS",
     "RIGID_BACKENDS",
     "Encoders",
