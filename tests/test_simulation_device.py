@@ -185,3 +185,53 @@ def test_fault_arguments_are_checked(spec):
         dev.schedule_fault("sensor_nan", 0.1, cable=1)
     with pytest.raises(ConfigurationError, match="at_time"):
         dev.schedule_fault("sensor_nan", -1.0)
+
+
+_PARITY_SCRIPT = """
+import json, sys
+import cablehaptics as ch
+from cablehaptics.simulation import HandModel, SimulatedDevice
+out = []
+for plant in ("lumped", "rigid"):
+    hand = HandModel.following(
+        [(0.0, (0, 0, 0)), (0.05, (0.05, -0.03, 0.02)), (0.1, (0.0, 0.04, -0.02))], relative=True
+    )
+    dev = SimulatedDevice(ch.paper_device(), plant=plant, hand=hand, seed=4)
+    dev.schedule_fault("encoder_jump", 0.03, cable=1, size=0.002)
+    dev.schedule_fault("cable_slack", 0.09, cable=3)
+    for k in range(120):
+        dev.command_torques([0.25 + 0.1 * (i == k % 4) for i in range(4)])
+        dev.advance(1e-3)
+    out.append(
+        dev.read_cable_lengths() + dev.read_cable_velocities() + list(dev.read_force())
+        + list(dev.diagnostics_values())
+    )
+json.dump(out, sys.stdout)
+"""
+
+
+@pytest.mark.skipif(not ch.simulation.HAVE_NUMBA, reason="needs numba for the jitted path")
+def test_jitted_period_kernel_matches_the_pure_python_path():
+    """The same device run jitted (this process) and in plain Python (a subprocess with
+    CABLEHAPTICS_NO_NUMBA=1): the kernels are one source, so the runs agree (they are in fact
+    bit-identical). Catches a stale on-disk kernel cache, too."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    def run(env):
+        done = subprocess.run(
+            [sys.executable, "-c", _PARITY_SCRIPT], env=env, capture_output=True, text=True,
+            check=True, timeout=300,
+        )
+        return json.loads(done.stdout)
+
+    base = {k: v for k, v in os.environ.items() if k != "CABLEHAPTICS_NO_NUMBA"}
+    jitted = run(base)
+    plain = run({**base, "CABLEHAPTICS_NO_NUMBA": "1"})
+    m = 4
+    for fast, slow, n_diag in zip(jitted, plain, (15 + 5 * m, 28 + 5 * m), strict=True):
+        assert len(fast) == len(slow) == 2 * m + 3 + n_diag
+        assert np.allclose(fast, slow, rtol=1e-12, atol=1e-12)
+    assert jitted[0][:m] != jitted[1][:m]  # two different plants really ran

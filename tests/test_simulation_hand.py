@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 import cablehaptics as ch
 from cablehaptics.errors import ConfigurationError
 from cablehaptics.simulation import HandModel, SimulatedDevice, WaypointScript, load_hand_script
+from cablehaptics.simulation.hand import waypoint_table, waypoint_target
 
 
 def _msd_step(t, step, mass, k, b):
@@ -145,11 +146,17 @@ def test_cached_segment_gives_the_values_of_a_fresh_search(gaps, queries, linear
     kind = "linear" if linear else "smooth"
     cached = WaypointScript(times, values, kind)
     sweep = sorted(queries) + queries + times + data.draw(st.permutations(times))
+    # and the kernel's copy (numba, or the same function in Python) on the table of a hand
+    hand = HandModel.following(cached, relative=True).bound((0.3, -0.2, 0.1))
+    table = np.array([0.0, *waypoint_table(hand), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    out = len(table) - 6
     for t in sweep:
         fresh = WaypointScript(times, values, kind)
         both = cached.evaluate(t)
         assert both == (*fresh(t), *fresh.rate(t))
         assert both == (*cached(t), *cached.rate(t))
+        waypoint_target(table, 1, t, out)
+        assert tuple(table[out:].tolist()) == hand.target_and_rate(t)
 
 
 def test_hand_target_and_rate_is_target_then_rate():

@@ -13,13 +13,17 @@ Layout of ``io`` for m cables (offsets stored as floats in its header):
 ``io[0]``                  torque limit ``actuator.max_torque`` [N m]
 ``io[1]``, ``io[2]``       offsets E of the encoder buffer and S of the sensor buffer
 ``io[3]``, ``io[4]``       offset R of the report and the size D of the plant's diagnostics in it
-``io[5 : 5+m]``            commanded torques [N m] (clipped into the plant's torque inputs)
-``io[5+m : 11+m]``         the hand's target and rate at the period's end, base frame (6)
-E = 11 + m                 the encoder buffer (:mod:`.encoder`); its readings start the report:
+``io[5]``                  offset W of the hand's waypoint table, 0 if none (then Python
+                           evaluates the hand's script into ``io[7+m : 13+m]``)
+``io[6]``                  the period's end time [s]
+``io[7 : 7+m]``            commanded torques [N m] (clipped into the plant's torque inputs)
+``io[7+m : 13+m]``         the hand's target and rate at the period's end, base frame (6)
+E = 13 + m                 the encoder buffer (:mod:`.encoder`); its readings start the report:
 R = E + 4 + 4 m            report: encoder lengths (m) [m], velocities (m) [m/s], force reading
                            (3) [N], the plant's diagnostics values (D, or 0 when the plant does not
                            write them), the sensor's low-passed true force (3) [N]
 S = R + 2 m + 6 + D        the sensor buffer (:mod:`.sensor`)
+W = S + 6 + 3 NOISE_BLOCK  the waypoint table (:func:`.hand.waypoint_table`), if any
 =========================  ========================================================================
 """
 
@@ -30,12 +34,13 @@ import numpy as np
 from ._jit import maybe_jit
 from .encoder import encoders_sample
 from .encoder import readings_offset as encoder_readings_offset
+from .hand import waypoint_target
 from .sensor import buffer_size as sensor_buffer_size
 from .sensor import sensor_read
 
 __all__ = ["IoLayout", "begin_period", "end_period", "readout"]
 
-_LIMIT, _E, _S, _R, _D, _CMD = 0, 1, 2, 3, 4, 5
+_LIMIT, _E, _S, _R, _D, _W, _TEND, _CMD = 0, 1, 2, 3, 4, 5, 6, 7
 
 
 class IoLayout:
@@ -43,15 +48,17 @@ class IoLayout:
 
     Attributes:
         size: Length of ``io``.
-        command: Offset of the commanded torques (m), followed by the hand's target (6).
+        end_time: Offset of the period's end time, followed by the commanded torques (m) at
+            ``command`` and the hand's target (6).
         encoders, sensor: Offsets of the encoder and sensor buffers.
         report: Offset of the report; ``report_size`` its length.
         force: Offset of the force reading within the report; ``diagnostics`` of the plant's
             diagnostics in it; ``sensor_state`` of the sensor's true force in it.
     """
 
-    def __init__(self, m: int, n_diagnostics: int) -> None:
+    def __init__(self, m: int, n_diagnostics: int, n_waypoint_table: int = 0) -> None:
         self.m = m
+        self.end_time = _TEND
         self.command = _CMD
         self.encoders = _CMD + m + 6
         self.report = self.encoders + encoder_readings_offset(m)
@@ -60,7 +67,8 @@ class IoLayout:
         self.sensor_state = self.diagnostics + n_diagnostics
         self.report_size = self.sensor_state + 3
         self.sensor = self.report + self.report_size
-        self.size = self.sensor + sensor_buffer_size()
+        self.waypoints = self.sensor + sensor_buffer_size() if n_waypoint_table else 0
+        self.size = self.sensor + sensor_buffer_size() + n_waypoint_table
         self.n_diagnostics = n_diagnostics
 
     def allocate(self, max_torque: float) -> np.ndarray:
@@ -71,19 +79,24 @@ class IoLayout:
         io[_S] = self.sensor
         io[_R] = self.report
         io[_D] = self.n_diagnostics
+        io[_W] = self.waypoints
         return io
 
 
 @maybe_jit
 def begin_period(io, inputs, m):
     """Start a period: the plant's torques tau_i = the commanded ones clipped to the limit, and
-    the hand's target moves on (last period's end is this one's start)."""
+    the hand's target moves on (last period's end is this one's start; the new end from the
+    waypoint table if there is one)."""
+    h = _CMD + m
+    w = int(io[_W])
+    if w > 0:
+        waypoint_target(io, w, io[_TEND], h)
     lim = io[_LIMIT]
     low = -lim
     for i in range(m):
         t = io[_CMD + i]
         inputs[i] = lim if t > lim else (low if t < low else t)
-    h = _CMD + m
     for j in range(6):
         inputs[m + j] = inputs[m + 6 + j]
         inputs[m + 6 + j] = io[h + j]

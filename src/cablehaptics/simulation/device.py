@@ -45,7 +45,7 @@ from ..errors import ConfigurationError, DeviceError
 from ._period import IoLayout, readout
 from .encoder import Encoders
 from .encoder import buffer_size as encoder_buffer_size
-from .hand import HandModel, load_hand_script
+from .hand import HandModel, load_hand_script, waypoint_table
 from .lumped import LumpedPlant
 from .plant import KernelPlant, Plant, diagnostics_layout
 from .reel import clip_torque
@@ -192,8 +192,11 @@ class SimulatedDevice(Device):
         self._kernel = isinstance(plant_obj, KernelPlant)
         plant_layout = diagnostics_layout(plant_obj.diagnostics())
         n_plant = sum(max(size, 1) for _, size in plant_layout)
-        lay = self._layout = IoLayout(m, n_plant if self._kernel else 0)
+        table = waypoint_table(bound) if (bound is not None and self._kernel) else None
+        lay = self._layout = IoLayout(m, n_plant if self._kernel else 0, len(table or ()))
         self._io = io = lay.allocate(spec.actuator.max_torque)
+        if table is not None:
+            io[lay.waypoints :] = table
         self._encoders = Encoders(
             plant_obj.start_lengths,
             spec.reel.length_per_count,
@@ -204,10 +207,15 @@ class SimulatedDevice(Device):
         self._sensor = ForceSensor(spec.sensor, seed, buffer=io[lay.sensor :])
         self._report = io[lay.report : lay.report + lay.report_size]
         # struct.pack_into on the array's buffer: cheaper than a numpy slice assignment
-        self._pack_command = struct.Struct(f"{m}d").pack_into
-        self._pack_command_hand = struct.Struct(f"{m + 6}d").pack_into
-        self._command_at = 8 * lay.command
-        self._hand_at = bound.target_and_rate if (bound is not None and self._kernel) else None
+        self._pack_command = struct.Struct(f"{m + 1}d").pack_into
+        self._pack_command_hand = struct.Struct(f"{m + 7}d").pack_into
+        self._command_at = 8 * lay.end_time
+        # the hand's script in Python, when the kernel cannot evaluate it from a waypoint table
+        self._hand_at = (
+            bound.target_and_rate
+            if (bound is not None and self._kernel and table is None)
+            else None
+        )
         self._max_torque = spec.actuator.max_torque
         self._commanded: tuple[float, ...] = tuple(float(t) for t in plant_obj.initial_torques)
         self._faults: list[Fault] = []
@@ -307,9 +315,11 @@ class SimulatedDevice(Device):
         if self._kernel:
             hand_at = self._hand_at
             if hand_at is not None:
-                self._pack_command_hand(self._io, self._command_at, *self._commanded, *hand_at(end))
+                self._pack_command_hand(
+                    self._io, self._command_at, end, *self._commanded, *hand_at(end)
+                )
             else:
-                self._pack_command(self._io, self._command_at, *self._commanded)
+                self._pack_command(self._io, self._command_at, end, *self._commanded)
             plant.run_period(self._io)  # type: ignore[attr-defined]
         else:
             limit = self._max_torque

@@ -51,6 +51,7 @@ from typing import Any
 
 from ..config import Table, load_toml
 from ..errors import ConfigurationError
+from ._jit import maybe_jit
 
 __all__ = [
     "DEFAULT_HAND_DAMPING",
@@ -59,6 +60,8 @@ __all__ = [
     "HandModel",
     "WaypointScript",
     "load_hand_script",
+    "waypoint_table",
+    "waypoint_target",
 ]
 
 #: Default arm stiffness at the hand [N/m] (Mussa-Ivaldi et al. 1985; Tsuji et al. 1995).
@@ -360,6 +363,79 @@ class HandModel:
             k[i] * (x[i] - position[i]) + b[i] * (v[i] - velocity[i]) - m * acceleration[i]
             for i in range(3)
         )  # type: ignore[return-value]
+
+
+# waypoint table layout (from offset w): n, linear flag, force flag, origin (3), cached segment
+# i and the end time of its interval, then the times (n) and per waypoint a (3), b - a (3)
+_WN, _WLIN, _WFORCE, _WORIGIN, _WSEG, _WHI, _WTIMES = 0, 1, 2, 3, 6, 7, 8
+
+
+def waypoint_table(hand: HandModel) -> list[float] | None:
+    """The hand's script as a flat table for :func:`waypoint_target`, or ``None`` if its script
+    is not a :class:`WaypointScript` (``8 + 7 n`` floats for n waypoints)."""
+    script = hand.script
+    if not isinstance(script, WaypointScript):
+        return None
+    table = [float(len(script.times)), float(script._linear), float(hand.mode == "force")]
+    table += [*hand._origin, 0.0, -math.inf, *script.times]
+    for step in script._steps:
+        table += step
+    return table
+
+
+@maybe_jit
+def waypoint_target(buf, w, t, out):
+    """The hand's target and rate at t [s] from the table at ``buf[w]`` into ``buf[out : out +
+    6]``: :meth:`HandModel.target_and_rate` in numba, the same operations in the same order
+    (so the same floats), caching the segment in the table."""
+    n = int(buf[w + _WN])
+    tt = w + _WTIMES
+    i = int(buf[w + _WSEG])
+    interior = True
+    s = 0.0
+    ds = 0.0
+    if not (t < buf[w + _WHI] and (t >= buf[tt + i] if i > 0 else t > buf[tt])):
+        if t <= buf[tt] or n == 1:
+            i = 0
+            interior = False
+        elif t >= buf[tt + n - 1]:
+            i = n - 2
+            interior = False
+            s = 1.0
+        else:
+            lo = i if t >= buf[tt + i] else 0
+            hi = n - 1
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if buf[tt + mid] <= t:
+                    lo = mid
+                else:
+                    hi = mid
+            i = lo
+            buf[w + _WSEG] = i
+            buf[w + _WHI] = buf[tt + i + 1]
+    if interior:
+        span = buf[tt + i + 1] - buf[tt + i]
+        u = (t - buf[tt + i]) / span
+        if buf[w + _WLIN] > 0.5:
+            s = u
+            ds = 1.0 / span
+        else:
+            s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+            ds = 30.0 * u * u * (1.0 - u) * (1.0 - u) / span
+    a = tt + n + 6 * i
+    o = w + _WORIGIN
+    buf[out] = (buf[a] + s * buf[a + 3]) + buf[o]
+    buf[out + 1] = (buf[a + 1] + s * buf[a + 4]) + buf[o + 1]
+    buf[out + 2] = (buf[a + 2] + s * buf[a + 5]) + buf[o + 2]
+    if buf[w + _WFORCE] > 0.5:
+        buf[out + 3] = 0.0
+        buf[out + 4] = 0.0
+        buf[out + 5] = 0.0
+    else:
+        buf[out + 3] = ds * buf[a + 3]
+        buf[out + 4] = ds * buf[a + 4]
+        buf[out + 5] = ds * buf[a + 5]
 
 
 def _script(target: Any, interpolation: str) -> Script:
