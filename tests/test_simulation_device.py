@@ -235,3 +235,27 @@ def test_jitted_period_kernel_matches_the_pure_python_path():
         assert len(fast) == len(slow) == 2 * m + 3 + n_diag
         assert np.allclose(fast, slow, rtol=1e-12, atol=1e-12)
     assert jitted[0][:m] != jitted[1][:m]  # two different plants really ran
+
+
+@pytest.mark.parametrize("plant", ["lumped", "rigid"])
+def test_diagnostics_dict_and_flat_values_agree(spec, plant):
+    """diagnostics(), diagnostics_values() and diagnostics_layout() describe the same data,
+    also between command_torques and advance (commanded: the new command; the rest: the last
+    period), and the dict is new at every call."""
+    dev = _moving_device(spec, plant=plant)
+    for k in range(30):
+        dev.command_torques([0.2 + 0.01 * k, 0.3, 0.25, 0.2])
+        d = dev.diagnostics()
+        assert d is not dev.diagnostics()
+        flat = []
+        for (key, size), (name, value) in zip(dev.diagnostics_layout(), d.items(), strict=True):
+            assert key == name and (size == 0) == isinstance(value, float)
+            assert size == 0 or (isinstance(value, tuple) and len(value) == size)
+            flat += [value] if size == 0 else list(value)
+        assert tuple(flat) == dev.diagnostics_values()
+        assert d["commanded_torques"] == (0.2 + 0.01 * k, 0.3, 0.25, 0.2)
+        assert d["true_position"] == dev.plant.position
+        assert d["tensions"] == tuple(dev.plant.tensions)
+        assert d["applied_torques"] == tuple(dev.plant.applied_torques)
+        assert d["sensor_true_force"] == dev.plant.sensor_state
+        dev.advance(DT)

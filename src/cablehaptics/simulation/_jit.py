@@ -5,7 +5,8 @@ numba keys a cached kernel on the source of the file that defines it, not on the
 kernels it calls: the device's period kernel (``lumped.lumped_period``) inlines kernels of
 :mod:`._period`, :mod:`.encoder`, :mod:`.sensor`, :mod:`.hand`, :mod:`._substep`, :mod:`.cable`
 and :mod:`.reel`, and would keep running their old code after an edit of one of those alone.
-So at import this module fingerprints the sources of every module of the package, and when the
+So at import this module fingerprints the sources of every module of the package that defines
+kernels (uses ``@maybe_jit``), and when the
 fingerprint differs from the one stored next to the cache (``__pycache__/kernels.sha256``) it
 removes the package's cached kernels (``*.nbi``, ``*.nbc``) first: after any edit every kernel
 recompiles once (a few seconds), and never runs stale.
@@ -26,8 +27,10 @@ _STAMP = "kernels.sha256"
 def _fingerprint(package: Path) -> str:
     digest = hashlib.sha256()
     for path in sorted(package.glob("*.py")):
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
+        source = path.read_bytes()
+        if b"@maybe_jit" in source:
+            digest.update(path.name.encode())
+            digest.update(source)
     return digest.hexdigest()
 
 

@@ -23,7 +23,8 @@ from 0, like ``read_cable_lengths()``.
 Speed: with the numba plants (lumped, and rigid with the numba backend) a period is one kernel
 call (:mod:`._period`): the torque clipping, the physics, the encoder counting, the sensor's
 noise and saturation and the ground truth for the log all run in numba, and the Python side
-evaluates the hand's target once, writes one slice and reads one ``tolist``. ``command_torques``
+packs the commands with one ``struct.pack_into`` and reads the report with one ``unpack_from``
+(waypoint hands are evaluated in the kernel too). ``command_torques``
 only checks the count and that the torques are finite; readings and diagnostics come from the
 period's cached report.
 """
@@ -205,7 +206,8 @@ class SimulatedDevice(Device):
             buffer=io[lay.encoders : lay.encoders + encoder_buffer_size(m)],
         )
         self._sensor = ForceSensor(spec.sensor, seed, buffer=io[lay.sensor :])
-        self._report = io[lay.report : lay.report + lay.report_size]
+        self._unpack_report = struct.Struct(f"{lay.report_size}d").unpack_from
+        self._report_at = 8 * lay.report
         # struct.pack_into on the array's buffer: cheaper than a numpy slice assignment
         self._pack_command = struct.Struct(f"{m + 1}d").pack_into
         self._pack_command_hand = struct.Struct(f"{m + 7}d").pack_into
@@ -224,12 +226,13 @@ class SimulatedDevice(Device):
         self._closed = False
         # report slices: lengths, velocities, force reading, plant diagnostics, sensor state
         self._f = lay.force
+        # the report tuple always holds the plant's values (spliced in without a kernel)
         self._d0 = lay.diagnostics
-        self._d1 = lay.sensor_state
+        self._d1 = lay.diagnostics + n_plant
         self._values: tuple[float, ...] | None = None
         full = (*plant_layout, ("commanded_torques", m), ("sensor_true_force", 3))
         self._diag_layout = full
-        self._build_diagnostics = _dict_builder(full)
+        self._build_diagnostics = _dict_builder(plant_layout, self._d0)
         self._sample_now()
 
     # ------------------------------------------------------------------ Device interface
@@ -250,17 +253,15 @@ class SimulatedDevice(Device):
 
     def read_cable_lengths(self) -> list[float]:
         """Encoder cable lengths rho_i [m]: initial lengths + paid-out length, quantised."""
-        return self._rep[: self._m]
+        return list(self._rep[: self._m])
 
     def read_cable_velocities(self) -> list[float]:
         """Count-difference cable velocities rho_dot_i over the last period [m/s]."""
-        return self._rep[self._m : self._f]
+        return list(self._rep[self._m : self._f])
 
     def read_force(self) -> tuple[float, float, float]:
         """The sensor's reading of the user's force on the handle, base frame [N]."""
-        r = self._rep
-        f = self._f
-        reading = (r[f], r[f + 1], r[f + 2])
+        reading = self._rep[self._f : self._d0]
         if self._sensor_faults:
             now = self._plant.time
             for fault in self._sensor_faults:
@@ -325,7 +326,9 @@ class SimulatedDevice(Device):
             limit = self._max_torque
             plant.step([clip_torque(t, limit) for t in self._commanded])
             self._readout()
-        self._rep = self._report.tolist()
+        self._rep = self._unpack_report(self._io, self._report_at)
+        if not self._kernel:
+            self._splice_plant_values()
         self._values = None
         if self._pending:
             self._apply_due_faults(end, cuts=True)
@@ -343,7 +346,7 @@ class SimulatedDevice(Device):
         R), ``platform_tilt`` [rad] and ``angular_velocity`` (3, platform frame) [rad/s]. All
         vectors in the base frame unless said. Values are tuples of floats or floats; the dict
         is new at every call. :meth:`diagnostics_values` is the same data as one flat tuple."""
-        return self._build_diagnostics(self.diagnostics_values())
+        return self._build_diagnostics(self._rep, self._commanded)  # type: ignore[no-any-return]
 
     def diagnostics_values(self) -> tuple[float, ...]:
         """The values of :meth:`diagnostics` as one flat tuple of floats, in its key order (each
@@ -352,11 +355,7 @@ class SimulatedDevice(Device):
         values = self._values
         if values is None:
             r = self._rep
-            if self._kernel:
-                values = (*r[self._d0 : self._d1], *self._commanded, *r[self._d1 :])
-            else:
-                values = (*self._plant.diagnostics_values(), *self._commanded, *r[self._d1 :])
-            self._values = values
+            values = self._values = r[self._d0 : self._d1] + self._commanded + r[self._d1 :]
         return values
 
     def diagnostics_layout(self) -> tuple[tuple[str, int], ...]:
@@ -420,7 +419,9 @@ class SimulatedDevice(Device):
         if name in _SENSOR_FAULTS:
             self._sensor_faults.append(fault)
         self._apply_due_faults(self._plant.time, cuts=True)
-        self._rep = self._report.tolist()
+        self._rep = self._unpack_report(self._io, self._report_at)
+        if not self._kernel:
+            self._splice_plant_values()
         self._values = None
         return fault
 
@@ -441,9 +442,7 @@ class SimulatedDevice(Device):
                 continue
             fault.applied = True
             if fault.name == "sensor_stale":
-                r = self._rep
-                f = self._f
-                fault.held = (r[f], r[f + 1], r[f + 2])
+                fault.held = self._rep[self._f : self._d0]
             elif fault.name == "encoder_jump":
                 self._encoders.jump(fault.params["cable"], fault.params["size"])
             elif fault.name == "cable_slack":
@@ -465,22 +464,31 @@ class SimulatedDevice(Device):
             self._plant.sample_into(self._io)  # type: ignore[attr-defined]
         else:
             self._readout()
-        self._rep = self._report.tolist()
+        self._rep = self._unpack_report(self._io, self._report_at)
+        if not self._kernel:
+            self._splice_plant_values()
+
+    def _splice_plant_values(self) -> None:
+        r = self._rep
+        self._rep = r[: self._d0] + self._plant.diagnostics_values() + r[self._d0 :]
 
 
-def _dict_builder(layout: Sequence[tuple[str, int]]) -> Any:
-    """A function building the :meth:`SimulatedDevice.diagnostics` dict from the flat values:
-    one dict display with constant slices (generated once per device, about 1 us a call)."""
+def _dict_builder(plant_layout: Sequence[tuple[str, int]], start: int) -> Any:
+    """A function ``build(r, c)`` of the :meth:`SimulatedDevice.diagnostics` dict from the report
+    tuple ``r`` (the plant's values from ``start``, then the sensor's true force) and the
+    commanded torques ``c``: one dict display of constant slices, generated once per device."""
     items = []
-    i = 0
-    for key, size in layout:
+    i = start
+    for key, size in plant_layout:
         if size == 0:
-            items.append(f"{key!r}: v[{i}]")
+            items.append(f"{key!r}: r[{i}]")
             i += 1
         else:
-            items.append(f"{key!r}: v[{i}:{i + size}]")
+            items.append(f"{key!r}: r[{i}:{i + size}]")
             i += size
-    src = "def build(v):\n    return {" + ", ".join(items) + "}\n"
+    items.append("'commanded_torques': c")
+    items.append(f"'sensor_true_force': r[{i}:{i + 3}]")
+    src = "def build(r, c):\n    return {" + ", ".join(items) + "}\n"
     namespace: dict[str, Any] = {}
     exec(compile(src, "<cablehaptics.simulation.device.diagnostics>", "exec"), namespace)
     return namespace["build"]
