@@ -10,17 +10,23 @@ Used by the simulation's plant kernels and by the control step (environment cont
 admittance step, forward kinematics, the velocity law).
 
 Compiled kernels are cached on disk (``cache=True``, in ``__pycache__`` next to the source): the
-first call compiles (seconds), later processes load them (milliseconds). numba checks only the
-time stamp of the file that defines a cached kernel, not of the files of the kernels it calls:
-after editing, say, ``environment/_kernels.py``, the control step's cached kernel is stale until
-``control/_kernels.py`` changes too or the ``__pycache__`` files are removed
-(``tests/test_control_kernels.py`` compares the jitted with the pure-Python path and catches it).
+first call compiles (seconds), later processes load them (milliseconds). numba keys a cached
+kernel on the file that defines it, not on the files of the kernels it calls (the control step's
+kernel inlines the environment's contact kernels; the device's period kernel inlines the
+encoder, sensor, hand and sub-step kernels), so an edit of a callee alone would leave a stale
+caller running. At import this module therefore fingerprints the sources of every module of the
+package that defines kernels (uses ``@maybe_jit``) and, when the fingerprint differs from the one
+stored in ``cablehaptics/__pycache__/kernels.sha256``, removes every cached kernel of the package
+first: after any edit each kernel recompiles once, and none ever runs stale. The parity tests
+(``tests/test_control_kernels.py``, the simulation's) compare the jitted with the pure-Python path.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any, TypeVar
 
 __all__ = ["HAVE_NUMBA", "float_buffer", "maybe_jit"]
@@ -36,6 +42,40 @@ try:  # pragma: no cover - depends on the environment
 except ImportError:  # pragma: no cover - depends on the environment
     _numba = None
     HAVE_NUMBA = False
+
+
+_STAMP = "kernels.sha256"
+
+
+def _fingerprint(package: Path) -> str:
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        source = path.read_bytes()
+        if b"@maybe_jit" in source:
+            digest.update(str(path.relative_to(package)).encode())
+            digest.update(source)
+    return digest.hexdigest()
+
+
+def _invalidate_stale_kernels(package: Path) -> None:
+    """Remove the package's cached kernels if any kernel source changed since they were made."""
+    try:
+        current = _fingerprint(package)
+        stamp = package / "__pycache__" / _STAMP
+        if stamp.is_file() and stamp.read_text().strip() == current:
+            return
+        for cache in package.rglob("__pycache__"):
+            for pattern in ("*.nbi", "*.nbc"):
+                for path in cache.glob(pattern):
+                    path.unlink(missing_ok=True)
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(current + "\n")
+    except OSError:  # pragma: no cover - a read-only install: its sources do not change
+        return
+
+
+if HAVE_NUMBA:  # pragma: no branch
+    _invalidate_stale_kernels(Path(__file__).resolve().parent)
 
 
 def maybe_jit(func: F) -> F:
