@@ -7,6 +7,7 @@ calibration feeding back into the device spec. Units are SI throughout; see
 drive-train sign conventions.
 """
 
+from .calibration import CalibrationResult, Gauge, calibrate, minimum_poses, synthesize
 from .control import AdmittanceController, AdmittanceModel, ControlOutput
 from .device import (
     ActuatorSpec,
@@ -43,6 +44,8 @@ from .kinematics import (
     workspace_map,
     workspace_summary,
 )
+from .runtime import RunLog, RunResult, SafetySupervisor, export_csv, load_log, run_loop
+from .simulation import HandModel, SimulatedDevice, WaypointScript, load_hand_script
 
 __version__ = "0.1.0"
 
@@ -54,6 +57,7 @@ __all__ = [
     "CableHapticsError",
     "CableSpec",
     "CalibrationError",
+    "CalibrationResult",
     "ConfigurationError",
     "ControlOutput",
     "Device",
@@ -62,28 +66,42 @@ __all__ = [
     "ForceBall",
     "ForcePolytope",
     "ForwardKinematicsResult",
+    "Gauge",
+    "HandModel",
     "KinematicsError",
     "Mechanism",
     "Plane",
     "PlatformSpec",
     "ReelSpec",
+    "RunLog",
+    "RunResult",
     "SafetyError",
+    "SafetySupervisor",
     "Scene",
     "SensorSpec",
     "Shape",
+    "SimulatedDevice",
     "Sphere",
     "TensionDistribution",
+    "WaypointScript",
     "WorkspaceMap",
     "WorkspaceSummary",
     "__version__",
     "builtin_scene",
+    "calibrate",
     "condition_number_map",
     "distribute_tensions",
+    "export_csv",
     "is_wrench_feasible",
     "load_device",
+    "load_hand_script",
+    "load_log",
     "load_scene",
+    "minimum_poses",
     "paper_device",
     "renderable_force_radius",
+    "run_loop",
+    "synthesize",
     "workspace_map",
     "workspace_summary",
 ]
