@@ -235,3 +235,68 @@ def test_bad_parameters_name_the_field(spec):
         SafetySupervisor(spec, workspace_box=([1, 1, 1], [0, 2, 2]))
     with pytest.raises(ConfigurationError, match=r"ramp_time = inf: expected a finite"):
         SafetySupervisor(spec, ramp_time=math.inf)
+
+
+_KINDS = ["ok", "ok", "ok", "ok", "nan_force", "saturated", "same_force", "nan_length",
+          "jump", "inf_rate", "runaway", "outside", "residual", "demand", "low_torque",
+          "nan_torque", "short"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(_KINDS), st.floats(-1.0, 1.0)), min_size=1,
+                max_size=40))
+def test_fast_paths_do_exactly_what_the_full_checks_do(kinds):
+    """The supervisor's fast paths against its full checks (the reference), step by step."""
+    from types import SimpleNamespace
+
+    spec = ch.paper_device()
+    fast = SafetySupervisor(spec, stale_steps=3, slack_steps=2, saturation_timeout=0.003)
+    full = SafetySupervisor(spec, stale_steps=3, slack_steps=2, saturation_timeout=0.003)
+    p0 = spec.home_position()
+    lengths = spec.mechanism.cable_lengths(p0).tolist()
+    m = spec.n_cables
+    force = (1.0, 2.0, 3.0)
+    tau_ok = (0.5 * (spec.min_torque + spec.actuator.max_torque),) * m
+    for k, (kind, u) in enumerate(kinds):
+        t = 1e-3 * k
+        lengths = [v + 1e-4 * u for v in lengths]
+        rates = [0.1 * u] * m
+        force = (force[0] + u, 2.0, 3.0) if kind != "same_force" else force
+        position = (float(p0[0]) + 0.01 * u, float(p0[1]), float(p0[2]))
+        torques, demand, residual = tau_ok, tau_ok, 1e-5
+        if kind == "nan_force":
+            force = (math.nan, 0.0, 0.0)
+        elif kind == "saturated":
+            force = (spec.sensor.range, 0.0, 0.0)
+        elif kind == "nan_length":
+            lengths = [math.nan, *lengths[1:]]
+        elif kind == "jump":
+            lengths = [lengths[0] + 0.05, *lengths[1:]]
+        elif kind == "inf_rate":
+            rates = [math.inf, *rates[1:]]
+        elif kind == "runaway":
+            rates = [-10.0, *rates[1:]]
+        elif kind == "outside":
+            position = (10.0, 0.0, 0.0)
+        elif kind == "residual":
+            residual = 1.0
+        elif kind == "demand":
+            demand = (10.0 * spec.actuator.max_torque,) * m
+        elif kind == "low_torque":
+            torques = (-1.0,) * m
+        elif kind == "nan_torque":
+            torques = (math.nan,) * m
+        elif kind == "short":
+            rates = rates[:-1]
+        out = SimpleNamespace(position=position, torques=torques, torques_unsaturated=demand,
+                              fk_residual=residual)
+        ok_fast = fast.check_inputs(t, list(lengths), rates, force)
+        ok_full = full._check_inputs_full(t, list(lengths), rates, force)
+        assert ok_fast == ok_full, (k, kind)
+        cmd_fast = fast.command(t, out if ok_fast else None)
+        cmd_full = full._command_full(t, out if ok_full else None)
+        np.testing.assert_array_equal(cmd_fast, cmd_full)
+        state = ("mode", "finished", "counts", "_active", "_same_force", "_last_force",
+                 "_slack_count", "_saturated", "_last_torques", "_step")
+        assert [getattr(fast, a) for a in state] == [getattr(full, a) for a in state], (k, kind)
+    assert fast.events == full.events

@@ -69,6 +69,18 @@ class Device(ABC):
         """
         return {}
 
+    def diagnostics_values(self) -> tuple[float, ...]:
+        """The values of :meth:`diagnostics` as one flat tuple, in its key order (each vector's
+        components in order): what the log records each period. This default flattens the dict;
+        a device may override it with a cheaper form that gives the same values."""
+        out: list[float] = []
+        for value in self.diagnostics().values():
+            if isinstance(value, int | float):
+                out.append(value)
+            else:
+                out.extend(value)  # type: ignore[call-overload]
+        return tuple(out)
+
     def close(self) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Release the hardware; commands zero torque first on hardware drivers."""
 

@@ -36,6 +36,7 @@ controller was not stepped.
 
 from __future__ import annotations
 
+import array
 import ctypes
 import ctypes.util
 import gc
@@ -211,6 +212,12 @@ class RunResult:
         return out
 
 
+class _Unsupervised:
+    """Stands in for the supervisor's ``mode`` in an unsupervised run (always normal)."""
+
+    mode = 0
+
+
 class _NanOutput:
     """Stands in for a ControlOutput in a step where the controller was not stepped."""
 
@@ -291,28 +298,24 @@ def log_columns(
     return cols, units, layout
 
 
-def _record_function(pack: Callable[..., bytes], layout: list[tuple[str, int]]) -> Callable:
-    """Generate ``record(t, wall, late, comp, o, L, V, tc, mode, d) -> bytes`` for a layout.
+def _flat_diagnostics(device: Any) -> Callable[[], tuple[float, ...]]:
+    """The device's ``diagnostics_values`` (flat diagnostics), or one that flattens its dict
+    (for a duck-typed device that does not derive from :class:`Device`)."""
+    values = getattr(device, "diagnostics_values", None)
+    if values is not None:
+        return values  # type: ignore[no-any-return]
+    diagnostics = device.diagnostics
 
-    Generated code is used so that one record costs one ``struct.pack`` call with every value
-    unpacked in place (measured ~3 us for 60 columns on the 2-core test machine, against ~7 us
-    for ``array.extend`` of the pieces).
-    """
-    parts = []
-    for key, size in layout:
-        parts.append(f"d[{key!r}]" if size == 0 else f"*d[{key!r}]")
-    diag = ", ".join(parts)
-    src = (
-        "def record(t, wall, late, comp, o, L, V, tc, mode, d):\n"
-        "    return pack(t, wall, late, comp, *o.position, *o.model_velocity, *o.sensor_force,\n"
-        "        *o.gravity_force, *o.contact_force, *o.total_force, o.in_contact,\n"
-        "        o.penetration, o.fk_residual, o.fk_iterations, *L, *V,\n"
-        "        *o.desired_cable_velocities, *o.torques_unsaturated, *o.torques, *tc, mode"
-        + (f",\n        {diag})\n" if diag else ")\n")
-    )
-    namespace: dict[str, Any] = {"pack": pack}
-    exec(compile(src, "<cablehaptics.runtime.loop.record>", "exec"), namespace)
-    return namespace["record"]
+    def flatten() -> tuple[float, ...]:
+        out: list[float] = []
+        for v in diagnostics().values():
+            if isinstance(v, bool | int | float | np.floating | np.integer):
+                out.append(v)
+            else:
+                out.extend(v)
+        return tuple(out)
+
+    return flatten
 
 
 def run_loop(
@@ -379,6 +382,13 @@ def run_loop(
     sleep = sleep or time.sleep
 
     columns, units, layout = log_columns(m, device.diagnostics())
+    diag = _flat_diagnostics(device)
+    n_diag = sum(size or 1 for _key, size in layout)
+    if len(diag()) != n_diag:
+        raise DeviceError(
+            f"diagnostics_values() gave {len(diag())} values: expected {n_diag}, the "
+            f"diagnostics layout {layout}"
+        )
     meta = {"rate": rate, "dt": dt, "duration": duration, "realtime": bool(realtime),
             "n_cables": m, "simulated": bool(getattr(device, "simulated", False))}
     meta.update(metadata or {})
@@ -390,7 +400,11 @@ def run_loop(
             )
     else:
         writer = LogWriter(log, columns, units=units, metadata=meta)
-    record = _record_function(writer.pack, layout)
+    # One record is one struct.pack call with every value unpacked in place, written inline
+    # below (a function call per record costs more); the diagnostics come as one flat tuple
+    # (about 1.8 us for 86 columns on the 2-core test machine, against 3.0 us unpacking the
+    # diagnostics dict key by key).
+    pack = writer.pack
     push = writer.push
 
     stop_flag = [False]
@@ -409,9 +423,10 @@ def run_loop(
     events_local: list[dict[str, Any]] = []
 
     nan_output = _NanOutput(m)
-    latenesses: list[float] = []
-    computes: list[float] = []
-    wakes: list[float] = []
+    # Timing buffers preallocated (filled by index, no list growth in the loop).
+    computes = array.array("d", bytes(8 * n_steps))
+    latenesses = array.array("d", bytes(8 * n_steps) if realtime else b"")
+    wakes = array.array("d", bytes(8 * n_steps) if realtime else b"")
     overruns = 0
     stopped_by: str | None = None
     fifo = mlock = False
@@ -422,15 +437,20 @@ def run_loop(
     read_v = device.read_cable_velocities
     read_f = device.read_force
     send = device.command_torques
-    diag = device.diagnostics
     advance = device.advance
     dev_time = device.time
+    moded: Any = supervisor if supervisor is not None else _Unsupervised
+    if supervisor is not None:
+        check_inputs = supervisor.check_inputs
+        command = supervisor.command
     nan = math.nan
     k = 0
     try:
         if realtime:
             fifo, mlock, restore = _enter_realtime(priority)
-            gc.disable()
+        # No collector pauses during the run (the loop makes no reference cycles); in
+        # simulation too, where a collection of the whole heap costs many periods.
+        gc.disable()
         t_start = clock()
         deadline = t_start
         last_flush = t_start
@@ -455,32 +475,37 @@ def run_loop(
                 torques = out.torques
             else:
                 out = None
-                if supervisor.check_inputs(t, lengths, velocities, force):
+                if check_inputs(t, lengths, velocities, force):
                     try:
                         out = step_fn(lengths, velocities, force)
                     except CableHapticsError as exc:
                         supervisor.controller_failed(t, exc)
                 if stop_flag[0] and supervisor.mode != 3:
                     supervisor.request_stop(t, "operator_stop")
-                torques = supervisor.command(t, out)
+                torques = command(t, out)
                 if out is None:
                     out = nan_output
             send(torques)
             d = diag()
             advance(dt)
             end = clock()
+            comp = end - now
             try:
-                push(record(t, now - t_start, late, end - now, out, lengths, velocities,
-                            torques, supervisor.mode if supervisor is not None else 0, d))
+                o = out
+                push(pack(t, now - t_start, late, comp, *o.position, *o.model_velocity,
+                          *o.sensor_force, *o.gravity_force, *o.contact_force, *o.total_force,
+                          o.in_contact, o.penetration, o.fk_residual, o.fk_iterations,
+                          *lengths, *velocities, *o.desired_cable_velocities,
+                          *o.torques_unsaturated, *o.torques, *torques, moded.mode, *d))
             except struct.error as exc:
                 raise DeviceError(
                     f"step {k}: a diagnostics value or reading changed size ({exc}); expected "
                     f"the layout {layout} and {m} cables"
                 ) from exc
-            computes.append(end - now)
+            computes[k] = comp
             if realtime:
-                latenesses.append(late)
-                wakes.append(now)
+                latenesses[k] = late
+                wakes[k] = now
                 deadline += dt
                 if end > deadline:
                     overruns += 1
@@ -510,19 +535,18 @@ def run_loop(
         writer.close()  # flushed and closed: what was logged up to the error stays readable
         raise
     finally:
-        if realtime:
-            if gc_was_enabled:
-                gc.enable()
-            if restore is not None:
-                restore()
+        if gc_was_enabled:
+            gc.enable()
+        if realtime and restore is not None:
+            restore()
         if old_handler is not None:
             signal.signal(signal.SIGINT, old_handler)
         if supervisor is not None:
             supervisor.event_sink = None
         writer.flush()
     steps_run = k + 1
-    timing = _timing_stats(realtime, rate, steps_run, t_end - t_start, computes, latenesses,
-                           wakes, overruns, fifo, mlock)
+    timing = _timing_stats(realtime, rate, steps_run, t_end - t_start, computes[:steps_run],
+                           latenesses[:steps_run], wakes[:steps_run], overruns, fifo, mlock)
     writer.close(timing.to_dict())
     if progress is not None:
         progress(min(steps_run * dt, duration), duration)

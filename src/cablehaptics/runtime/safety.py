@@ -218,6 +218,9 @@ class SafetySupervisor:
         ]
         self._box = None if workspace_box is None else _box(workspace_box)
         self._outside = _outside_function(self._facets, self._box)
+        self._inputs_ok, self._command_ok = _fast_path_functions(
+            self.n_cables, self._facets, self._box
+        )
         self.event_sink: Callable[[dict[str, Any]], None] | None = None
         self.reset()
 
@@ -269,6 +272,33 @@ class SafetySupervisor:
         Returns:
             False if a reading is not finite (the controller must not see it), else True.
         """
+        # Fast path: no fault active and every reading well inside its limits. It does exactly
+        # what the full checks below would do in that case (they are the reference).
+        last = self._last_lengths
+        if (
+            last is not None
+            and not self._active
+            and self._inputs_ok(
+                lengths, velocities, force, last, self._last_force, self.force_limit,
+                self.jump, self.max_cable_speed,
+            )
+        ):
+            self._t = t
+            self._step += 1
+            self._last_lengths = lengths
+            if self.stale_steps is not None:
+                self._same_force = 0
+                self._last_force = force
+            return True
+        return self._check_inputs_full(t, lengths, velocities, force)
+
+    def _check_inputs_full(
+        self,
+        t: float,
+        lengths: Sequence[float],
+        velocities: Sequence[float],
+        force: Sequence[float],
+    ) -> bool:
         self._t = t
         self._step += 1
         active = self._active
@@ -336,6 +366,26 @@ class SafetySupervisor:
         Returns:
             Winding torques [N m], m floats, positive pulls.
         """
+        # Fast path: normal mode, no fault active or counting, the platform inside the
+        # workspace, no demand above tau_max and the torques in [tau_min, tau_max]: the full
+        # checks below would change nothing but the last torques.
+        if (
+            output is not None
+            and self.mode == NORMAL
+            and not self._active
+            and not self._slack_count
+            and not self._saturated
+            and self._command_ok(
+                output.torques, output.torques_unsaturated, output.position,
+                output.fk_residual, self.slack_residual, self.tau_min, self.tau_max,
+            )
+        ):
+            torques = output.torques
+            self._last_torques = torques
+            return torques  # type: ignore[no-any-return]
+        return self._command_full(t, output)
+
+    def _command_full(self, t: float, output: Any | None) -> tuple[float, ...]:
         active = self._active
         if output is not None:
             torques = output.torques
@@ -446,6 +496,65 @@ class SafetySupervisor:
             self.stop_reason = reason
         else:
             self._ramp_to = self._hold
+
+
+def _fast_path_functions(
+    m: int,
+    facets: Sequence[tuple[float, float, float, float]],
+    box: tuple[float, ...] | None,
+) -> tuple[Callable[..., bool], Callable[..., bool]]:
+    """Compile the supervisor's fast-path tests for m cables: plain float compares, unrolled.
+
+    ``inputs_ok(L, V, F, last_L, last_F, f_lim, jump, v_max)`` is True iff every force
+    component is in (-f_lim, f_lim), the force differs from ``last_F``, every length changed by
+    at most ``jump`` since ``last_L`` and every rate is in [-v_max, inf). ``command_ok(T, U, p,
+    residual, residual_max, tau_min, tau_max)`` is True iff ``residual <= residual_max``, every
+    demand U is <= tau_max, every torque T is in [tau_min, tau_max] and p is inside every
+    shrunk facet (and the box). A NaN fails every compare, so NaN and inf readings, like a
+    reading of the wrong size, make them False and send the step to the full checks. Generated
+    code: about 0.6 us and 0.5 us for four cables, against 2.4 us and 2.1 us for the full checks
+    (measured on the 2-core test machine).
+    """
+    idx = range(m)
+    ls = ", ".join(f"l{i}" for i in idx)
+    ps = ", ".join(f"q{i}" for i in idx)
+    vs = ", ".join(f"v{i}" for i in idx)
+    jumps = " and ".join(f"-jump <= l{i} - q{i} <= jump" for i in idx)
+    rates = " and ".join(f"-v_max <= v{i} < _INF" for i in idx)
+    src_in = (
+        "def inputs_ok(L, V, F, last_L, last_F, f_lim, jump, v_max):\n"
+        "    try:\n"
+        f"        {ls}, = L\n        {ps}, = last_L\n        {vs}, = V\n"
+        "        fx, fy, fz = F\n"
+        "    except (TypeError, ValueError):\n"
+        "        return False\n"
+        "    return (-f_lim < fx < f_lim and -f_lim < fy < f_lim and -f_lim < fz < f_lim\n"
+        f"            and F != last_F and {jumps}\n            and {rates})\n"
+    )
+    ts = ", ".join(f"t{i}" for i in idx)
+    us = ", ".join(f"u{i}" for i in idx)
+    demands = " and ".join(f"u{i} <= tau_max" for i in idx)
+    torques = " and ".join(f"tau_min <= t{i} <= tau_max" for i in idx)
+    inside = [f"{a!r} * x + {b!r} * y + {c!r} * z + {d!r} <= 0.0" for a, b, c, d in facets]
+    if box is not None:
+        lo, hi = box[:3], box[3:]
+        inside.append(
+            f"{lo[0]!r} <= x <= {hi[0]!r} and {lo[1]!r} <= y <= {hi[1]!r} "
+            f"and {lo[2]!r} <= z <= {hi[2]!r}"
+        )
+    src_cmd = (
+        "def command_ok(T, U, p, residual, residual_max, tau_min, tau_max):\n"
+        "    try:\n"
+        f"        {ts}, = T\n        {us}, = U\n        x, y, z = p\n"
+        "    except (TypeError, ValueError):\n"
+        "        return False\n"
+        f"    return (residual <= residual_max and {demands}\n            and {torques}\n"
+        f"            and {' and '.join(inside)})\n"
+    )
+    namespace: dict[str, Any] = {"_INF": math.inf}
+    exec(compile(src_in, "<cablehaptics.runtime.safety.inputs_ok>", "exec"), namespace)
+    exec(compile(src_cmd, "<cablehaptics.runtime.safety.command_ok>", "exec"), namespace)
+    return namespace["inputs_ok"], namespace["command_ok"]
 
 
 def _outside_function(
