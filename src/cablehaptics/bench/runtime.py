@@ -84,7 +84,8 @@ class _NullDevice:
         return self._v
 
     def read_force(self):
-        return (0.1, 0.2, 0.3)
+        # A reading that changes every period, as a live sensor's does (a frozen one is a fault).
+        return (0.1 + self._t, 0.2, 0.3)
 
     def command_torques(self, torques):
         pass
@@ -97,6 +98,17 @@ class _NullDevice:
 
     def diagnostics(self):
         return self._d
+
+    def diagnostics_values(self):
+        # What a real device offers the loop: its diagnostics as one flat tuple.
+        return self._flat
+
+    @property
+    def _flat(self):
+        flat = getattr(self, "_flat_cache", None)
+        if flat is None:
+            flat = self._flat_cache = tuple(v for value in self._d.values() for v in value)
+        return flat
 
 
 class _NullController:
