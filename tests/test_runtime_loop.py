@@ -112,8 +112,25 @@ def test_realtime_bookkeeping_with_a_fake_clock(spec):
     # Sleep then spin: every sleep ends spin_time (200 us) before a deadline.
     assert all(s > 0 for s in clock.sleeps)
     wall = res.log["wall_time"]
-    assert wall[-1] == pytest.approx(49e-3 + late[-1], abs=2e-5)  # no drift
+    # The schedule starts when the first period ends (0.3 ms of work), then never drifts.
+    assert wall[1] == pytest.approx(0.3e-3 + 1e-3, abs=2e-5)
+    assert wall[-1] == pytest.approx(wall[1] + 48e-3 + late[-1], abs=2e-5)
     assert t.lateness_us_max == pytest.approx(600, abs=20)
+
+
+def test_slow_first_period_opens_the_schedule_without_overruns(spec):
+    # The first period pays start-up costs (25 ms here, as loading compiled kernels can take);
+    # the fixed-rate schedule starts when it ends, so no burst of catch-up overruns follows.
+    clock = FakeClock(tick=1e-6)
+    dev = FakeDevice(spec, clock=clock, work=lambda k: 25e-3 if k == 0 else 0.3e-3)
+    sup = SafetySupervisor(spec)
+    res = run_loop(dev, FakeController(spec), duration=0.05, realtime=True, supervisor=sup,
+                   clock=clock, sleep=clock.sleep, priority=None)
+    assert res.stopped_by is None and res.n_steps == 50
+    assert res.timing.overruns == 0 and res.events == []
+    late = res.log["lateness"]
+    assert np.all(late[1:] >= 0) and np.all(late[1:] < 2e-5)
+    assert res.log["wall_time"][1] == pytest.approx(25e-3 + 1e-3, abs=2e-5)
 
 
 def test_sustained_overruns_stop_the_loop(spec):

@@ -506,6 +506,11 @@ def run_loop(
             if realtime:
                 latenesses[k] = late
                 wakes[k] = now
+                if k == 0:
+                    # The first period pays one-off start-up costs (loading compiled kernels,
+                    # the first sensor read, page faults): the fixed-rate schedule starts
+                    # when it ends, instead of opening with a burst of overruns.
+                    deadline = end
                 deadline += dt
                 if end > deadline:
                     overruns += 1
