@@ -40,14 +40,12 @@ from ..errors import ConfigurationError
 from ._jit import maybe_jit
 from ._period import begin_period, end_period
 from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
-from .cable import cable_elastic_energy, cable_elastic_tension
+from .cable import cable_elastic_tension
 from .hand import HandModel
 from .plant import KernelPlant, start_tensions
 from .sensor import lowpass_coefficient
 
 __all__ = ["LumpedPlant", "lumped_period", "lumped_run", "lumped_substeps"]
-
-GRAVITY = 9.81
 
 # state layout
 _P, _V, _A, _S, _W, _TH = 0, 3, 6, 9, 12, 13
@@ -286,11 +284,7 @@ class LumpedPlant(KernelPlant):
         ea = spec.cable_stiffness_ea
         tmin = spec.actuator.min_tension if initial_tension is None else float(initial_tension)
         p0 = self.start_position
-        moving = spec.platform.mass + spec.sensor.handle_mass
-        self.physical_mass = moving
-        hand_mass = hand.mass if hand is not None else 0.0
-        self.total_mass = moving + hand_mass
-        self.gravity_force_z = -moving * GRAVITY if gravity else 0.0
+        moving = self._set_masses(hand, gravity)
         tensions = start_tensions(mech, p0, (0.0, 0.0, self.gravity_force_z), tmin)
         rho0 = mech.cable_lengths(p0)
         free0 = rho0 * ea / (ea + tensions)
@@ -316,14 +310,14 @@ class LumpedPlant(KernelPlant):
         outputs[3 * m + 3 :] = [float(v) for v in rho0]
         self._pack_arrays(m, state, cables, params, [0.0] * (m + 12), outputs)
         self._ea = ea
-        self._m = m
-        self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
-        hold = [reel.radius * (t + (t * t) / (2.0 * ea)) for t in tensions]
-        self.initial_torques = [float(v) for v in hold]
-        self._start_inputs(self.initial_torques)
+        self._start_holding(m, tensions, hand)
         self._read_state()
 
     # ------------------------------------------------------------------ stepping
+    _TH_AT = _TH
+    _CABLE_STRIDE = _CB
+    _FREE_AT = 3
+    _ACTIVE_AT = 4
     _period_kernel = staticmethod(lumped_period)
     _packed_kernel = staticmethod(lumped_run)
 
@@ -331,132 +325,3 @@ class LumpedPlant(KernelPlant):
         lumped_substeps(
             self._state, self._cables, self._params, self._inputs, self._outputs, self._m, nsub
         )
-
-    @property
-    def position(self) -> tuple[float, float, float]:
-        """Platform point P, base frame [m]."""
-        s = self._s
-        return (s[0], s[1], s[2])
-
-    @property
-    def velocity(self) -> tuple[float, float, float]:
-        """Velocity of P, base frame [m/s]."""
-        s = self._s
-        return (s[3], s[4], s[5])
-
-    @property
-    def acceleration(self) -> tuple[float, float, float]:
-        """Acceleration of P over the last physics step, base frame [m/s^2]."""
-        s = self._s
-        return (s[6], s[7], s[8])
-
-    @property
-    def sensor_state(self) -> tuple[float, float, float]:
-        """The sensor's low-passed true force f_hand - m_h a, base frame [N]."""
-        s = self._s
-        return (s[9], s[10], s[11])
-
-    @property
-    def motor_work(self) -> float:
-        """Work done by the motors on the reels since t = 0 [J]."""
-        return self._s[12]
-
-    @property
-    def reel_angles(self) -> list[float]:
-        """Reel angles theta_i since t = 0 [rad] (positive pays out)."""
-        return self._s[_TH : _TH + self._m]
-
-    @property
-    def reel_rates(self) -> list[float]:
-        """Reel rates theta_dot_i [rad/s]."""
-        return self._s[_TH + self._m : _TH + 2 * self._m]
-
-    @property
-    def paid_out(self) -> list[float]:
-        """Cable paid out by each drum since t = 0, radius * theta_i [m]."""
-        m = self._m
-        return self._o[2 * m + 3 : 3 * m + 3]
-
-    # ------------------------------------------------------------------ faults and truth
-    def cut_cable(self, cable: int) -> None:
-        """Detach cable ``cable`` (0-based) from the platform: it never pulls again."""
-        self._cables[cable * _CB + 4] = 0.0
-
-    @property
-    def tensions(self) -> list[float]:
-        """Cable tensions t_i at the end of the last physics step [N]."""
-        return self._o[: self._m]
-
-    @property
-    def applied_torques(self) -> list[float]:
-        """Motor torques applied over the last period [N m] (positive winds in)."""
-        return list(self._applied)
-
-    @property
-    def hand_force(self) -> tuple[float, float, float]:
-        """The hand's force on the handle at the last physics step, base frame [N]."""
-        o = self._o
-        m = self._m
-        return (o[m], o[m + 1], o[m + 2])
-
-    def cable_lengths(self) -> list[float]:
-        """True geometric cable lengths |p + r_i - a_i| [m]."""
-        m = self._m
-        return self._o[3 * m + 3 : 4 * m + 3]
-
-    def _diagnostics_tuple(self) -> tuple[float, ...]:
-        s = self._s
-        o = self._o
-        m = self._m
-        return tuple(
-            s[0:9] + o[3 * m + 3 : 4 * m + 3] + o[:m] + self._applied + o[m : m + 3]
-            + s[_TH + m : _TH + 2 * m]
-        )
-
-    def diagnostics(self) -> dict[str, object]:
-        """Ground-truth signals of the plant, by name (see :class:`Plant`)."""
-        v = self.diagnostics_values()
-        m = self._m
-        return {
-            "true_position": v[0:3],
-            "true_velocity": v[3:6],
-            "true_acceleration": v[6:9],
-            "true_cable_lengths": v[9 : 9 + m],
-            "tensions": v[9 + m : 9 + 2 * m],
-            "applied_torques": v[9 + 2 * m : 9 + 3 * m],
-            "hand_force": v[9 + 3 * m : 12 + 3 * m],
-            "reel_rates": v[12 + 3 * m : 12 + 4 * m],
-        }
-
-    def free_lengths(self) -> list[float]:
-        """Unstretched span lengths L_i = L_i0 + radius theta_i [m]."""
-        r = self.spec.reel.radius
-        return [
-            self._cables[i * _CB + 3] + r * th for i, th in enumerate(self.reel_angles)
-        ]
-
-    def energy(self) -> dict[str, float]:
-        """Mechanical energy terms [J]: kinetic (platform, hand and reels), gravity, cables, and
-        the work done by the motors; ``total`` = kinetic + gravity + elastic - motor work is
-        conserved with friction and damping off and constant torques."""
-        v2 = sum(v * v for v in self.velocity)
-        kinetic = 0.5 * self.total_mass * v2
-        inertia = self.spec.reel.rotor_inertia
-        reels = 0.5 * inertia * sum(w * w for w in self.reel_rates)
-        gravity = -self.gravity_force_z * self.position[2]
-        ea = self._ea
-        elastic = 0.0
-        for i, (rho, free) in enumerate(
-            zip(self.cable_lengths(), self.free_lengths(), strict=True)
-        ):
-            if self._cables[i * _CB + 4] > 0.5:
-                elastic += cable_elastic_energy(rho, free, ea)
-        total = kinetic + reels + gravity + elastic - self.motor_work
-        return {
-            "kinetic": kinetic,
-            "reels": reels,
-            "gravity": gravity,
-            "elastic": elastic,
-            "motor_work": self.motor_work,
-            "total": total,
-        }

@@ -14,9 +14,13 @@ from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError, DeviceError
 from ..kinematics.mechanism import Mechanism
 from ._jit import HAVE_NUMBA
+from .cable import cable_elastic_energy
 from .hand import HandModel
 
-__all__ = ["KernelPlant", "Plant", "diagnostics_layout", "start_tensions"]
+__all__ = ["GRAVITY", "KernelPlant", "Plant", "diagnostics_layout", "start_tensions"]
+
+#: Real gravity of the simulated plants, acting along -z of the base frame [m/s^2].
+GRAVITY = 9.81
 
 
 class Plant(ABC):
@@ -130,9 +134,12 @@ class KernelPlant(Plant):
 
     A subclass keeps its state in ``self._state``, its torque and hand inputs in ``self._inputs``
     (the torques first) and the kernel's outputs in ``self._outputs`` (numpy arrays with numba,
-    lists without), sets ``_period_kernel`` (its ``*_period`` kernel, see :mod:`._period`),
-    defines :meth:`_substeps`, :meth:`_diagnostics_tuple` and :meth:`diagnostics`, and calls
-    :meth:`_read_state` after any change to its arrays. The Python
+    lists without), sets ``_period_kernel`` (its ``*_period`` kernel, see :mod:`._period`) and
+    the layout constants ``_TH_AT``, ``_CABLE_STRIDE``, ``_FREE_AT`` and ``_ACTIVE_AT``, defines
+    :meth:`_substeps`, and calls :meth:`_read_state` after any change to its arrays. The state,
+    truth, diagnostics and energy read-outs common to both kernels' layouts live here; a plant
+    with more state extends :meth:`_diagnostics_list`, :meth:`diagnostics` and
+    :meth:`_rotation_energy`. The Python
     lists ``_s``, ``_o`` and ``_applied`` are made from the arrays only when read, and the flat
     diagnostics tuple at most once per period.
     """
@@ -154,6 +161,38 @@ class KernelPlant(Plant):
 
     _buffer: np.ndarray | None = None
     _packed_kernel: Any
+
+    # where the subclass's kernel keeps things: state[_TH_AT:] holds theta (m) then theta_dot (m);
+    # a cable's record is _CABLE_STRIDE floats, with L_i0 at _FREE_AT and the active flag at
+    # _ACTIVE_AT. Both kernels start the state with p, p_dot, p_ddot, sensor low-pass, work.
+    _TH_AT: int
+    _CABLE_STRIDE: int
+    _FREE_AT: int
+    _ACTIVE_AT: int
+    _ea: float
+    total_mass: float
+    gravity_force_z: float
+
+    def _set_masses(self, hand: HandModel | None, gravity: bool) -> float:
+        """Set ``physical_mass`` (platform + handle), ``total_mass`` (+ the hand) [kg] and
+        ``gravity_force_z`` (real gravity on the platform and handle, base frame z) [N]; returns
+        the physical (moving) mass [kg]."""
+        moving = self.spec.platform.mass + self.spec.sensor.handle_mass
+        self.physical_mass = moving
+        self.total_mass = moving + (hand.mass if hand is not None else 0.0)
+        self.gravity_force_z = -moving * GRAVITY if gravity else 0.0
+        return moving
+
+    def _start_holding(self, m: int, tensions: Sequence[float], hand: HandModel | None) -> None:
+        """Set the torques that hold the start ``tensions`` [N] (``initial_torques``, the drum
+        torque radius (t + t^2 / (2 EA)) [N m]) as the first inputs, once the arrays are packed."""
+        ea = self._ea
+        radius = self.spec.reel.radius
+        self._m = m
+        self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
+        hold = [radius * (t + (t * t) / (2.0 * ea)) for t in tensions]
+        self.initial_torques = [float(v) for v in hold]
+        self._start_inputs(self.initial_torques)
 
     def _pack_arrays(
         self,
@@ -282,9 +321,146 @@ class KernelPlant(Plant):
             self._state, self._cables, self._params, self._inputs, self._outputs, io, self._m, 0
         )
 
-    @abstractmethod
+    def _diagnostics_list(self) -> list[float]:
+        """The flat diagnostics of the current state in :meth:`diagnostics`' order."""
+        s = self._s
+        o = self._o
+        m = self._m
+        th = self._TH_AT
+        return (
+            s[0:9] + o[3 * m + 3 : 4 * m + 3] + o[:m] + self._applied + o[m : m + 3]
+            + s[th + m : th + 2 * m]
+        )
+
     def _diagnostics_tuple(self) -> tuple[float, ...]:
         """Build the flat diagnostics tuple of the current state."""
+        return tuple(self._diagnostics_list())
+
+    def diagnostics(self) -> dict[str, object]:
+        """Ground-truth signals of the plant, by name (see :class:`Plant`)."""
+        v = self.diagnostics_values()
+        m = self._m
+        return {
+            "true_position": v[0:3],
+            "true_velocity": v[3:6],
+            "true_acceleration": v[6:9],
+            "true_cable_lengths": v[9 : 9 + m],
+            "tensions": v[9 + m : 9 + 2 * m],
+            "applied_torques": v[9 + 2 * m : 9 + 3 * m],
+            "hand_force": v[9 + 3 * m : 12 + 3 * m],
+            "reel_rates": v[12 + 3 * m : 12 + 4 * m],
+        }
+
+    # ------------------------------------------------------------------ state
+    @property
+    def position(self) -> tuple[float, float, float]:
+        """Platform point P, base frame [m]."""
+        s = self._s
+        return (s[0], s[1], s[2])
+
+    @property
+    def velocity(self) -> tuple[float, float, float]:
+        """Velocity of P, base frame [m/s]."""
+        s = self._s
+        return (s[3], s[4], s[5])
+
+    @property
+    def acceleration(self) -> tuple[float, float, float]:
+        """Acceleration of P over the last physics step, base frame [m/s^2]."""
+        s = self._s
+        return (s[6], s[7], s[8])
+
+    @property
+    def sensor_state(self) -> tuple[float, float, float]:
+        """The sensor's low-passed true force f_hand - m_h a, base frame [N]."""
+        s = self._s
+        return (s[9], s[10], s[11])
+
+    @property
+    def motor_work(self) -> float:
+        """Work done by the motors on the reels since t = 0 [J]."""
+        return self._s[12]
+
+    @property
+    def reel_angles(self) -> list[float]:
+        """Reel angles theta_i since t = 0 [rad] (positive pays out)."""
+        return self._s[self._TH_AT : self._TH_AT + self._m]
+
+    @property
+    def reel_rates(self) -> list[float]:
+        """Reel rates theta_dot_i [rad/s]."""
+        return self._s[self._TH_AT + self._m : self._TH_AT + 2 * self._m]
+
+    @property
+    def paid_out(self) -> list[float]:
+        """Cable paid out by each drum since t = 0, radius * theta_i [m]."""
+        m = self._m
+        return self._o[2 * m + 3 : 3 * m + 3]
+
+    # ------------------------------------------------------------------ faults and truth
+    def cut_cable(self, cable: int) -> None:
+        """Detach cable ``cable`` (0-based) from the platform: it never pulls again."""
+        self._cables[cable * self._CABLE_STRIDE + self._ACTIVE_AT] = 0.0
+
+    @property
+    def tensions(self) -> list[float]:
+        """Cable tensions t_i at the end of the last physics step [N]."""
+        return self._o[: self._m]
+
+    @property
+    def applied_torques(self) -> list[float]:
+        """Motor torques applied over the last period [N m] (positive winds in)."""
+        return list(self._applied)
+
+    @property
+    def hand_force(self) -> tuple[float, float, float]:
+        """The hand's force on the handle at the last physics step, base frame [N]."""
+        o = self._o
+        m = self._m
+        return (o[m], o[m + 1], o[m + 2])
+
+    def cable_lengths(self) -> list[float]:
+        """True geometric cable lengths |p + R r_i - a_i| [m] (R = 1 on the lumped plant)."""
+        m = self._m
+        return self._o[3 * m + 3 : 4 * m + 3]
+
+    def free_lengths(self) -> list[float]:
+        """Unstretched span lengths L_i = L_i0 + radius theta_i [m]."""
+        r = self.spec.reel.radius
+        stride = self._CABLE_STRIDE
+        at = self._FREE_AT
+        return [self._cables[i * stride + at] + r * th for i, th in enumerate(self.reel_angles)]
+
+    def _rotation_energy(self) -> float | None:
+        """Rotational kinetic energy of the platform [J], ``None`` for a point mass."""
+        return None
+
+    def energy(self) -> dict[str, float]:
+        """Mechanical energy terms [J]: kinetic (translation, rotation 1/2 omega . I omega on a
+        rigid platform, reels), gravity, cables, and the motors' work; ``total`` = kinetic +
+        rotation + reels + gravity + elastic - motor work is conserved with friction and damping
+        off and constant torques."""
+        kinetic = 0.5 * self.total_mass * sum(v * v for v in self.velocity)
+        rotation = self._rotation_energy()
+        reels = 0.5 * self.spec.reel.rotor_inertia * sum(v * v for v in self.reel_rates)
+        gravity = -self.gravity_force_z * self.position[2]
+        elastic = 0.0
+        stride = self._CABLE_STRIDE
+        active = self._ACTIVE_AT
+        for i, (rho, free) in enumerate(
+            zip(self.cable_lengths(), self.free_lengths(), strict=True)
+        ):
+            if self._cables[i * stride + active] > 0.5:
+                elastic += cable_elastic_energy(rho, free, self._ea)
+        spin = 0.0 if rotation is None else rotation
+        total = kinetic + spin + reels + gravity + elastic - self.motor_work
+        terms = {"kinetic": kinetic}
+        if rotation is not None:
+            terms["rotation"] = rotation
+        terms.update(
+            reels=reels, gravity=gravity, elastic=elastic, motor_work=self.motor_work, total=total
+        )
+        return terms
 
     def diagnostics_values(self) -> tuple[float, ...]:
         """The values of :meth:`diagnostics` flattened into one tuple (cached per period)."""

@@ -43,13 +43,12 @@ from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 from ..kinematics.mechanism import Mechanism
 from .hand import HandModel
-from .plant import Plant, start_tensions
+from .plant import GRAVITY, Plant, start_tensions
 from .rigidbody import check_inertia, check_rotation
 from .sensor import lowpass_coefficient
 
 __all__ = ["RigidPlant", "rotation_matrix"]
 
-GRAVITY = 9.81
 #: Length of the straight drum segment behind each anchor [m].
 _DRUM_SEGMENT = 0.1
 

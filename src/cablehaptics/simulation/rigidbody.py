@@ -47,7 +47,7 @@ from ..kinematics.mechanism import Mechanism
 from ._jit import maybe_jit
 from ._period import begin_period, end_period
 from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
-from .cable import cable_elastic_energy, cable_elastic_tension
+from .cable import cable_elastic_tension
 from .hand import HandModel
 from .lumped import (
     _ALPHA,
@@ -66,7 +66,6 @@ from .lumped import (
     _RADIUS,
     _VISCOUS,
     _ZETA,
-    GRAVITY,
     kernel_params,
 )
 from .plant import KernelPlant, start_tensions
@@ -487,10 +486,7 @@ class RigidBodyPlant(KernelPlant):
         v0 = [float(v) for v in start_velocity]
         if len(v0) != 3 or not all(math.isfinite(v) for v in v0):
             raise ConfigurationError("start_velocity", list(start_velocity), "3 finite numbers")
-        moving = spec.platform.mass + spec.sensor.handle_mass
-        self.physical_mass = moving
-        self.total_mass = moving + (hand.mass if hand is not None else 0.0)
-        self.gravity_force_z = -moving * GRAVITY if gravity else 0.0
+        moving = self._set_masses(hand, gravity)
         self.inertia = inertia
         p0 = self.start_position
         attach = np.asarray(mech.attachments, dtype=float)
@@ -521,14 +517,14 @@ class RigidBodyPlant(KernelPlant):
         outputs[:m] = [float(t) for t in tensions]
         self._pack_arrays(m, state, cables, params, [0.0] * (m + 12), outputs)
         self._ea = ea
-        self._m = m
-        self._hand_mode = 0 if hand is None else (1 if hand.mode == "position" else 2)
-        hold = [reel.radius * (t + (t * t) / (2.0 * ea)) for t in tensions]
-        self.initial_torques = [float(v) for v in hold]
-        self._start_inputs(self.initial_torques)
+        self._start_holding(m, tensions, hand)
         self._refresh()
 
     # ------------------------------------------------------------------ stepping
+    _TH_AT = _TH
+    _CABLE_STRIDE = _CB
+    _FREE_AT = 6
+    _ACTIVE_AT = 7
     _period_kernel = staticmethod(rigid_period)
     _packed_kernel = staticmethod(rigid_run)
 
@@ -558,35 +554,6 @@ class RigidBodyPlant(KernelPlant):
 
     # ------------------------------------------------------------------ state
     @property
-    def position(self) -> tuple[float, float, float]:
-        """Platform point P, base frame [m]."""
-        s = self._s
-        return (s[0], s[1], s[2])
-
-    @property
-    def velocity(self) -> tuple[float, float, float]:
-        """Velocity of P, base frame [m/s]."""
-        s = self._s
-        return (s[3], s[4], s[5])
-
-    @property
-    def acceleration(self) -> tuple[float, float, float]:
-        """Acceleration of P over the last physics step, base frame [m/s^2]."""
-        s = self._s
-        return (s[6], s[7], s[8])
-
-    @property
-    def sensor_state(self) -> tuple[float, float, float]:
-        """The sensor's low-passed true force f_hand - m_h a, base frame [N]."""
-        s = self._s
-        return (s[9], s[10], s[11])
-
-    @property
-    def motor_work(self) -> float:
-        """Work done by the motors on the reels since t = 0 [J]."""
-        return self._s[_W]
-
-    @property
     def quaternion(self) -> tuple[float, float, float, float]:
         """Orientation as a unit quaternion (w, x, y, z), platform to base frame."""
         s = self._s
@@ -609,107 +576,26 @@ class RigidBodyPlant(KernelPlant):
         """Rotation angle of the platform from the base frame's orientation [rad]."""
         return 2.0 * math.acos(min(1.0, abs(self._s[_Q])))
 
-    @property
-    def reel_angles(self) -> list[float]:
-        """Reel angles theta_i since t = 0 [rad] (positive pays out)."""
-        return self._s[_TH : _TH + self._m]
-
-    @property
-    def reel_rates(self) -> list[float]:
-        """Reel rates theta_dot_i [rad/s]."""
-        return self._s[_TH + self._m : _TH + 2 * self._m]
-
-    @property
-    def paid_out(self) -> list[float]:
-        """Cable paid out by each drum since t = 0, radius * theta_i [m]."""
-        m = self._m
-        return self._o[2 * m + 3 : 3 * m + 3]
-
-    # ------------------------------------------------------------------ faults and truth
-    def cut_cable(self, cable: int) -> None:
-        """Detach cable ``cable`` (0-based) from the platform: it never pulls again."""
-        self._cables[cable * _CB + 7] = 0.0
-
-    @property
-    def tensions(self) -> list[float]:
-        """Cable tensions t_i at the last physics step [N]."""
-        return self._o[: self._m]
-
-    @property
-    def applied_torques(self) -> list[float]:
-        """Motor torques applied over the last period [N m] (positive winds in)."""
-        return list(self._applied)
-
-    @property
-    def hand_force(self) -> tuple[float, float, float]:
-        """The hand's force on the handle at the last physics step, base frame [N]."""
+    def _diagnostics_list(self) -> list[float]:
         o = self._o
         m = self._m
-        return (o[m], o[m + 1], o[m + 2])
-
-    def cable_lengths(self) -> list[float]:
-        """True geometric cable lengths |p + R r_i - a_i| [m]."""
-        m = self._m
-        return self._o[3 * m + 3 : 4 * m + 3]
-
-    def free_lengths(self) -> list[float]:
-        """Unstretched span lengths L_i = L_i0 + radius theta_i [m]."""
-        r = self.spec.reel.radius
-        return [self._cables[i * _CB + 6] + r * th for i, th in enumerate(self.reel_angles)]
-
-    def _diagnostics_tuple(self) -> tuple[float, ...]:
-        s = self._s
-        o = self._o
-        m = self._m
-        return tuple(
-            s[0:9] + o[3 * m + 3 : 4 * m + 3] + o[:m] + self._applied + o[m : m + 3]
-            + s[_TH + m : _TH + 2 * m] + o[4 * m + 3 : 4 * m + 12] + [self.tilt]
-            + s[_OM : _OM + 3]
+        return (
+            super()._diagnostics_list() + o[4 * m + 3 : 4 * m + 12] + [self.tilt]
+            + self._s[_OM : _OM + 3]
         )
 
     def diagnostics(self) -> dict[str, object]:
         """Ground truth (see :class:`~.plant.Plant`), plus ``platform_rotation`` (9, row-major
         R), ``platform_tilt`` [rad] and ``angular_velocity`` (3, platform frame) [rad/s]."""
+        diagnostics = super().diagnostics()
         v = self.diagnostics_values()
-        m = self._m
-        n = 12 + 3 * m
-        return {
-            "true_position": v[0:3],
-            "true_velocity": v[3:6],
-            "true_acceleration": v[6:9],
-            "true_cable_lengths": v[9 : 9 + m],
-            "tensions": v[9 + m : 9 + 2 * m],
-            "applied_torques": v[9 + 2 * m : 9 + 3 * m],
-            "hand_force": v[9 + 3 * m : n],
-            "reel_rates": v[n : n + m],
-            "platform_rotation": v[n + m : n + m + 9],
-            "platform_tilt": v[n + m + 9],
-            "angular_velocity": v[n + m + 10 : n + m + 13],
-        }
+        n = 12 + 4 * self._m
+        diagnostics["platform_rotation"] = v[n : n + 9]
+        diagnostics["platform_tilt"] = v[n + 9]
+        diagnostics["angular_velocity"] = v[n + 10 : n + 13]
+        return diagnostics
 
-    def energy(self) -> dict[str, float]:
-        """Mechanical energy terms [J]: kinetic (translation, rotation 1/2 omega . I omega,
-        reels), gravity, cables, and the motors' work; ``total`` = kinetic + rotation + reels +
-        gravity + elastic - motor work is conserved with friction and damping off and constant
-        torques."""
-        kinetic = 0.5 * self.total_mass * sum(v * v for v in self.velocity)
+    def _rotation_energy(self) -> float:
+        """Rotational kinetic energy 1/2 omega . I omega [J] (omega in the platform frame)."""
         w = np.array(self.angular_velocity)
-        rotation = 0.5 * float(w @ self.inertia @ w)
-        reels = 0.5 * self.spec.reel.rotor_inertia * sum(v * v for v in self.reel_rates)
-        gravity = -self.gravity_force_z * self.position[2]
-        elastic = 0.0
-        for i, (rho, free) in enumerate(
-            zip(self.cable_lengths(), self.free_lengths(), strict=True)
-        ):
-            if self._cables[i * _CB + 7] > 0.5:
-                elastic += cable_elastic_energy(rho, free, self._ea)
-        total = kinetic + rotation + reels + gravity + elastic - self.motor_work
-        return {
-            "kinetic": kinetic,
-            "rotation": rotation,
-            "reels": reels,
-            "gravity": gravity,
-            "elastic": elastic,
-            "motor_work": self.motor_work,
-            "total": total,
-        }
+        return 0.5 * float(w @ self.inertia @ w)
