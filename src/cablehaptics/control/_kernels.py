@@ -22,6 +22,7 @@ import math
 
 from .._jit import maybe_jit
 from ..environment._kernels import scene_contact
+from ..kinematics._kernels import FK_OK, gauss_newton_fk
 
 # Parameter indices of ``prm``.
 P_M = 0  # number of cables m
@@ -55,7 +56,7 @@ P_ANCHORS = 28
 S_X = 0
 S_PX = 3
 S_INV = 6
-S_UNITS = 12
+S_UNITS = 12  # = S_INV + 6: gauss_newton_fk writes the units after the inverse
 # Output indices of ``out``.
 O_POS = 0
 O_VEL = 3
@@ -66,11 +67,6 @@ O_DEPTH = 13
 O_RMS = 14
 O_ITER = 15
 O_CABLES = 16
-
-#: Forward kinematics' early exit (as in :mod:`cablehaptics.kinematics.mechanism`): a step below
-#: 1 um [m^2] with the lengths consistent to 0.1 mm [m^2 per cable].
-QUADRATIC_STEP2 = 1e-12
-QUADRATIC_EE = 1e-8
 
 OK = 0
 FK_FAILED = 1
@@ -212,127 +208,29 @@ def admittance_step(
 def fk_stage(lengths, prm, state, out):
     """Warm-started Gauss-Newton forward kinematics, as ``Mechanism.fk_floats_jacobian``.
 
-    Starts at the last position extrapolated by the last FK motion (``state``); writes the
-    position, RMS residual and iteration count to ``out`` and the rows u_i of J and (J^T J)^-1
-    of the last iterate to the scratch of ``state``; the position state itself is not changed.
+    The kernel :func:`cablehaptics.kinematics._kernels.gauss_newton_fk` started at the last
+    position extrapolated by the last FK motion (``state``); writes the position, RMS residual
+    (linearised at the answer) and iteration count to ``out`` and the rows u_i of J and
+    (J^T J)^-1 of the last iterate to the scratch of ``state``; the position state itself is not
+    changed.
 
     Returns:
         :data:`OK`, or :data:`FK_FAILED` if it did not converge.
     """
-    m = int(prm[P_M])
-    tol = prm[P_FK_TOL]
-    max_iterations = int(prm[P_FK_MAX])
     x0 = state[S_X]
     y0 = state[S_X + 1]
     z0 = state[S_X + 2]
-    x = x0 + x0 - state[S_PX]
-    y = y0 + y0 - state[S_PX + 1]
-    z = z0 + z0 - state[S_PX + 2]
-    tol2 = tol * tol
-    step2 = math.inf
-    c11 = c12 = c13 = c22 = c23 = c33 = 0.0
-    iteration = 0
-    while iteration < max_iterations:
-        iteration += 1
-        a11 = a12 = a13 = a22 = a23 = a33 = 0.0
-        g1 = g2 = g3 = 0.0
-        ee = 0.0
-        for i in range(m):
-            b = P_ANCHORS + 3 * i
-            dx = x - prm[b]
-            dy = y - prm[b + 1]
-            dz = z - prm[b + 2]
-            rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if rho == 0.0:
-                return _fk_failed(out, x, y, z, math.inf, iteration)
-            inv = 1.0 / rho
-            ux = dx * inv
-            uy = dy * inv
-            uz = dz * inv
-            u = S_UNITS + 3 * i
-            state[u] = ux
-            state[u + 1] = uy
-            state[u + 2] = uz
-            e = rho - lengths[i]
-            a11 += ux * ux
-            a12 += ux * uy
-            a13 += ux * uz
-            a22 += uy * uy
-            a23 += uy * uz
-            a33 += uz * uz
-            g1 += ux * e
-            g2 += uy * e
-            g3 += uz * e
-            ee += e * e
-        # Solve the symmetric 3x3 normal equations by the adjugate.
-        c11 = a22 * a33 - a23 * a23
-        c12 = a13 * a23 - a12 * a33
-        c13 = a12 * a23 - a13 * a22
-        det = a11 * c11 + a12 * c12 + a13 * c13
-        if not det > 1e-14:
-            return _fk_failed(out, x, y, z, math.inf, iteration)
-        inv_det = 1.0 / det
-        c11 *= inv_det
-        c12 *= inv_det
-        c13 *= inv_det
-        c22 = (a11 * a33 - a13 * a13) * inv_det
-        c23 = (a12 * a13 - a11 * a23) * inv_det
-        c33 = (a11 * a22 - a12 * a12) * inv_det
-        sx = -(c11 * g1 + c12 * g2 + c13 * g3)
-        sy = -(c12 * g1 + c22 * g2 + c23 * g3)
-        sz = -(c13 * g1 + c23 * g2 + c33 * g3)
-        x += sx
-        y += sy
-        z += sz
-        step2 = sx * sx + sy * sy + sz * sz
-        if step2 <= tol2 or (step2 <= QUADRATIC_STEP2 and ee <= QUADRATIC_EE * m):
-            # The residual at the answer, linearised: |e + J s|^2 = |e|^2 + (J^T e) . s.
-            after = ee + g1 * sx + g2 * sy + g3 * sz
-            rms = math.sqrt(after / m) if after > 0.0 else 0.0
-            _fk_store(state, out, x, y, z, rms, iteration, c11, c12, c13, c22, c23, c33)
-            return OK
-    # Slow (linear) convergence on inconsistent lengths: accept a nanometre step.
-    finite = math.isfinite(x + y + z)
-    if not finite:
-        return _fk_failed(out, x, y, z, math.inf, max_iterations)
-    total = 0.0
-    for i in range(m):
-        b = P_ANCHORS + 3 * i
-        dx = x - prm[b]
-        dy = y - prm[b + 1]
-        dz = z - prm[b + 2]
-        e = math.sqrt(dx * dx + dy * dy + dz * dz) - lengths[i]
-        total += e * e
-    rms = math.sqrt(total / m)
-    if not step2 <= 1e-18:
-        return _fk_failed(out, x, y, z, rms, max_iterations)
-    _fk_store(state, out, x, y, z, rms, max_iterations, c11, c12, c13, c22, c23, c33)
-    return OK
-
-
-@maybe_jit
-def _fk_failed(out, x, y, z, rms, iterations):
+    x, y, z, rms, iterations, status = gauss_newton_fk(
+        lengths, prm, P_ANCHORS, int(prm[P_M]), x0 + x0 - state[S_PX],
+        y0 + y0 - state[S_PX + 1], z0 + z0 - state[S_PX + 2], prm[P_FK_TOL],
+        int(prm[P_FK_MAX]), True, state, S_INV,
+    )
     out[O_POS] = x
     out[O_POS + 1] = y
     out[O_POS + 2] = z
     out[O_RMS] = rms
     out[O_ITER] = iterations
-    return FK_FAILED
-
-
-@maybe_jit
-def _fk_store(state, out, x, y, z, rms, iterations, c11, c12, c13, c22, c23, c33):
-    out[O_POS] = x
-    out[O_POS + 1] = y
-    out[O_POS + 2] = z
-    out[O_RMS] = rms
-    out[O_ITER] = iterations
-    state[S_INV] = c11
-    state[S_INV + 1] = c12
-    state[S_INV + 2] = c13
-    state[S_INV + 3] = c22
-    state[S_INV + 4] = c23
-    state[S_INV + 5] = c33
+    return OK if status == FK_OK else FK_FAILED
 
 
 @maybe_jit

@@ -17,21 +17,29 @@ Frames and conventions (stated once, used everywhere in cablehaptics):
   so the cables together apply W t with the structure matrix W = -J^T.
 
 Forward kinematics depends only on the *effective anchors* b_i = a_i - r_i, since
-rho_i = |p - b_i|. It is a small nonlinear least-squares problem solved by Gauss-Newton in plain
-Python floats (faster than numpy for 3 unknowns), started from the exact linear solution of the
-differences of squared lengths when no guess is given.
+rho_i = |p - b_i|. It is a small nonlinear least-squares problem solved by Gauss-Newton on floats
+(faster than numpy for 3 unknowns) in the kernel :mod:`cablehaptics.kinematics._kernels`, the one
+implementation shared with the control step (jitted with numba when installed), started from the
+exact linear solution of the differences of squared lengths when no guess is given.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import HAVE_NUMBA, float_buffer
 from ..errors import ConfigurationError, KinematicsError
+from ._kernels import FK_OK, FK_SINGULAR, gauss_newton_fk
+
+if HAVE_NUMBA:  # pragma: no branch - depends on the environment
+    from numba.core.errors import TypingError as _NumbaTypingError
+else:  # pragma: no cover - depends on the environment
+    _NumbaTypingError = TypeError
 
 __all__ = ["ForwardKinematicsResult", "Mechanism"]
 
@@ -39,10 +47,6 @@ __all__ = ["ForwardKinematicsResult", "Mechanism"]
 _COPLANAR_RTOL = 1e-6
 #: Smallest distance [m] between two anchors (or two attachments) that counts as distinct.
 _DUPLICATE_TOL = 1e-6
-#: Early-exit thresholds of the Gauss-Newton loop: squared step [m^2] and mean squared residual
-#: [m^2] below which quadratic convergence makes the next step negligible.
-_QUADRATIC_STEP2 = 1e-12
-_QUADRATIC_EE = 1e-8
 
 
 @dataclass(frozen=True)
@@ -101,10 +105,9 @@ class Mechanism:
         self._anchors.setflags(write=False)
         self._attachments.setflags(write=False)
         # Plain-float copies for the per-step code path.
-        self._bx = [float(v) for v in b[:, 0]]
-        self._by = [float(v) for v in b[:, 1]]
-        self._bz = [float(v) for v in b[:, 2]]
-        self._b_rows = list(zip(self._bx, self._by, self._bz, strict=True))
+        self._b_rows = [(float(bx), float(by), float(bz)) for bx, by, bz in b]
+        # b_0, b_1, ... flat, for the forward-kinematics kernel.
+        self._b_flat = float_buffer(b.ravel())
         self._center = tuple(float(v) for v in a.mean(axis=0))
         self._linear = _LinearInitialiser(b)
 
@@ -302,7 +305,9 @@ class Mechanism:
     ) -> tuple[float, float, float, float, int, bool]:
         """Gauss-Newton forward kinematics on plain floats: the per-step code path.
 
-        No input checking is done here; callers in the control loop pass m finite lengths.
+        No input checking is done here; callers in the control loop pass m finite lengths. The
+        iteration is the kernel :func:`cablehaptics.kinematics._kernels.gauss_newton_fk` (jitted
+        with numba when installed).
 
         Args:
             lengths: Cable lengths rho [m], m floats.
@@ -312,69 +317,15 @@ class Mechanism:
 
         Returns:
             ``(x, y, z, rms_residual, iterations, converged)`` with the position in the base frame
-            [m] and the RMS length residual [m].
+            [m] and the RMS length residual [m]: on an early exit that of the iterate one step
+            before the answer; at the iteration limit (a nanometre step accepted) that at the
+            answer; infinite if the iteration hit an effective anchor or a singular J^T J.
         """
-        bx, by, bz = self._bx, self._by, self._bz
-        m = len(bx)
-        tol2 = tol * tol
-        sqrt = math.sqrt
-        for iteration in range(1, max_iterations + 1):
-            # Normal equations (J^T J) dp = -J^T e, accumulated in floats.
-            a11 = a12 = a13 = a22 = a23 = a33 = 0.0
-            g1 = g2 = g3 = 0.0
-            ee = 0.0
-            for i in range(m):
-                dx = x - bx[i]
-                dy = y - by[i]
-                dz = z - bz[i]
-                rho = sqrt(dx * dx + dy * dy + dz * dz)
-                if rho == 0.0:
-                    return x, y, z, math.inf, iteration, False
-                inv = 1.0 / rho
-                ux = dx * inv
-                uy = dy * inv
-                uz = dz * inv
-                e = rho - lengths[i]
-                a11 += ux * ux
-                a12 += ux * uy
-                a13 += ux * uz
-                a22 += uy * uy
-                a23 += uy * uz
-                a33 += uz * uz
-                g1 += ux * e
-                g2 += uy * e
-                g3 += uz * e
-                ee += e * e
-            # Solve the symmetric 3x3 system by its adjugate (Cramer's rule).
-            c11 = a22 * a33 - a23 * a23
-            c12 = a13 * a23 - a12 * a33
-            c13 = a12 * a23 - a13 * a22
-            det = a11 * c11 + a12 * c12 + a13 * c13
-            if not det > 1e-14:
-                return x, y, z, math.inf, iteration, False
-            c22 = a11 * a33 - a13 * a13
-            c23 = a12 * a13 - a11 * a23
-            c33 = a11 * a22 - a12 * a12
-            inv_det = 1.0 / det
-            sx = -(c11 * g1 + c12 * g2 + c13 * g3) * inv_det
-            sy = -(c12 * g1 + c22 * g2 + c23 * g3) * inv_det
-            sz = -(c13 * g1 + c23 * g2 + c33 * g3) * inv_det
-            x += sx
-            y += sy
-            z += sz
-            step2 = sx * sx + sy * sy + sz * sz
-            if step2 <= tol2 or (step2 <= _QUADRATIC_STEP2 and ee <= _QUADRATIC_EE * m):
-                # Converged: either the step is below tol, or the lengths are consistent to
-                # 0.1 mm and the step below 1 um, where Gauss-Newton's quadratic convergence
-                # leaves an error of order step^2 / rho, far below tol. The residual reported is
-                # that of the iterate one step before the answer.
-                return x, y, z, sqrt(ee / m), iteration, True
-        else:
-            # Slow (linear) convergence on inconsistent lengths: accept a nanometre step.
-            converged = math.isfinite(x + y + z) and step2 <= 1e-18
-            rms = self._rms(lengths, x, y, z) if math.isfinite(x + y + z) else math.inf
-            return x, y, z, rms, max_iterations, converged
-        raise AssertionError("unreachable")  # pragma: no cover
+        b = self._b_flat
+        x, y, z, rms, iterations, status = _run_kernel(
+            lengths, b, len(self._b_rows), x, y, z, tol, max_iterations, False, b, -1
+        )
+        return x, y, z, rms, iterations, status == FK_OK
 
     def fk_floats_jacobian(
         self,
@@ -405,77 +356,26 @@ class Mechanism:
             in s); the iteration count and convergence flag; ``units``, m tuples (u_x, u_y, u_z)
             (the rows of J, eq. 4, base frame); ``inverse``, the six distinct entries
             (xx, xy, xz, yy, yz, zz) of (J^T J)^-1. On failure ``units`` and ``inverse`` are
-            those of the last iterate (``inverse`` is empty if J^T J was singular).
+            those of the last iterate (``inverse`` is empty if J^T J was singular, and ``units``
+            stops before the cable whose effective anchor the iterate hit).
         """
-        rows = self._b_rows
-        m = len(rows)
-        tol2 = tol * tol
-        sqrt = math.sqrt
-        units: list = []
-        step2 = math.inf
-        for iteration in range(1, max_iterations + 1):
-            a11 = a12 = a13 = a22 = a23 = a33 = 0.0
-            g1 = g2 = g3 = 0.0
-            ee = 0.0
-            units = []
-            append = units.append
-            for (bx, by, bz), length in zip(rows, lengths):  # noqa: B905 (hot path)
-                dx = x - bx
-                dy = y - by
-                dz = z - bz
-                rho = sqrt(dx * dx + dy * dy + dz * dz)
-                if rho == 0.0:
-                    return x, y, z, math.inf, iteration, False, units, ()
-                inv = 1.0 / rho
-                ux = dx * inv
-                uy = dy * inv
-                uz = dz * inv
-                append((ux, uy, uz))
-                e = rho - length
-                a11 += ux * ux
-                a12 += ux * uy
-                a13 += ux * uz
-                a22 += uy * uy
-                a23 += uy * uz
-                a33 += uz * uz
-                g1 += ux * e
-                g2 += uy * e
-                g3 += uz * e
-                ee += e * e
-            c11 = a22 * a33 - a23 * a23
-            c12 = a13 * a23 - a12 * a33
-            c13 = a12 * a23 - a13 * a22
-            det = a11 * c11 + a12 * c12 + a13 * c13
-            if not det > 1e-14:
-                return x, y, z, math.inf, iteration, False, units, ()
-            inv_det = 1.0 / det
-            c11 *= inv_det
-            c12 *= inv_det
-            c13 *= inv_det
-            c22 = (a11 * a33 - a13 * a13) * inv_det
-            c23 = (a12 * a13 - a11 * a23) * inv_det
-            c33 = (a11 * a22 - a12 * a12) * inv_det
-            sx = -(c11 * g1 + c12 * g2 + c13 * g3)
-            sy = -(c12 * g1 + c22 * g2 + c23 * g3)
-            sz = -(c13 * g1 + c23 * g2 + c33 * g3)
-            x += sx
-            y += sy
-            z += sz
-            step2 = sx * sx + sy * sy + sz * sz
-            if step2 <= tol2 or (step2 <= _QUADRATIC_STEP2 and ee <= _QUADRATIC_EE * m):
-                after = ee + g1 * sx + g2 * sy + g3 * sz
-                rms = sqrt(after / m) if after > 0.0 else 0.0
-                return x, y, z, rms, iteration, True, units, (c11, c12, c13, c22, c23, c33)
-        converged = math.isfinite(x + y + z) and step2 <= 1e-18
-        rms = self._rms(lengths, x, y, z) if math.isfinite(x + y + z) else math.inf
-        return x, y, z, rms, max_iterations, converged, units, (c11, c12, c13, c22, c23, c33)
-
-    def _rms(self, lengths: Sequence[float], x: float, y: float, z: float) -> float:
-        total = 0.0
-        for (bx, by, bz), length in zip(self._b_rows, lengths, strict=True):
-            e = math.sqrt((x - bx) ** 2 + (y - by) ** 2 + (z - bz) ** 2) - length
-            total += e * e
-        return math.sqrt(total / len(self._b_rows))
+        m = len(self._b_rows)
+        work = float_buffer([0.0] * (6 + 3 * m))
+        x, y, z, rms, iterations, status = _run_kernel(
+            lengths, self._b_flat, m, x, y, z, tol, max_iterations, True, work, 0
+        )
+        w = work.tolist() if HAVE_NUMBA else work
+        n_units = m
+        if status == FK_SINGULAR:
+            # The units written before the iteration stopped: those before the first cable
+            # whose effective anchor the iterate lies on (all m if J^T J was singular).
+            for i, (bx, by, bz) in enumerate(self._b_rows):
+                if x == bx and y == by and z == bz:
+                    n_units = i
+                    break
+        units = [(w[k], w[k + 1], w[k + 2]) for k in range(6, 6 + 3 * n_units, 3)]
+        inverse = () if status == FK_SINGULAR else tuple(w[:6])
+        return x, y, z, rms, iterations, status == FK_OK, units, inverse
 
     def initial_position(self, lengths: ArrayLike) -> NDArray[np.float64]:
         """Linear least-squares position from differences of squared lengths [m], shape (3,).
@@ -502,6 +402,41 @@ class Mechanism:
             self._delaunay = Delaunay(self._effective)
         inside = self._delaunay.find_simplex(p) >= 0
         return bool(inside) if np.ndim(inside) == 0 else inside
+
+
+def _run_kernel(
+    lengths: Sequence[float],
+    anchors: Any,
+    m: int,
+    x: float,
+    y: float,
+    z: float,
+    tol: float,
+    max_iterations: int,
+    linearised: bool,
+    work: Any,
+    w0: int,
+) -> tuple[float, float, float, float, int, int]:
+    """Call :func:`gauss_newton_fk` with the effective anchors at offset 0 of ``anchors``.
+
+    Under numba a list of lengths is passed as a tuple (unboxed several times faster than a
+    list); a tuple that mixes ints and floats, which numba cannot index, as a float array.
+    """
+    if not HAVE_NUMBA:
+        return gauss_newton_fk(
+            lengths, anchors, 0, m, x, y, z, tol, max_iterations, linearised, work, w0
+        )
+    if not isinstance(lengths, np.ndarray):
+        lengths = tuple(lengths)
+    try:
+        return gauss_newton_fk(
+            lengths, anchors, 0, m, x, y, z, tol, max_iterations, linearised, work, w0
+        )
+    except _NumbaTypingError:
+        return gauss_newton_fk(
+            np.asarray(lengths, dtype=np.float64), anchors, 0, m, x, y, z, tol,
+            max_iterations, linearised, work, w0,
+        )
 
 
 class _LinearInitialiser:
