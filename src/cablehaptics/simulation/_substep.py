@@ -9,11 +9,110 @@ both kernels. See :mod:`.cable`, :mod:`.reel`, :mod:`.hand` and :mod:`.sensor` f
 
 from __future__ import annotations
 
+import math
+
 from ._jit import maybe_jit
-from .cable import cable_damping_coefficient
+from .cable import cable_damping_coefficient, cable_elastic_tension
 from .reel import reel_velocity_step
 
-__all__ = ["damped_tension", "drum_drive", "hand_spring_force", "lowpass_step", "reels_step"]
+__all__ = [
+    "cable_pull",
+    "damped_tension",
+    "drum_drive",
+    "hand_spring_force",
+    "handle_readout",
+    "kernel_scalars",
+    "lowpass_step",
+    "reels_step",
+    "store_translation",
+]
+
+# the scalar parameters both kernels read (the layout of :func:`.lumped.kernel_params`)
+_DT, _RADIUS, _INERTIA, _VISCOUS, _COULOMB, _EA, _ZETA, _MEFF, _MTOT, _FGZ = range(10)
+_MHANDLE, _ALPHA, _HMODE, _HK, _HB, _HMASS = 10, 11, 12, 13, 16, 19
+
+
+@maybe_jit
+def kernel_scalars(params):
+    """The shared scalar parameters, read once per kernel call: (dt [s], radius [m], inertia
+    [kg m^2], viscous [N m s/rad], coulomb [N m], EA [N], zeta, meff [kg], 1 / M [1/kg],
+    f_gravity_z [N], m_handle [kg], alpha, hand mode, m_hand [kg], kx, ky, kz [N/m],
+    bx, by, bz [N s/m])."""
+    return (
+        params[_DT], params[_RADIUS], params[_INERTIA], params[_VISCOUS], params[_COULOMB],
+        params[_EA], params[_ZETA], params[_MEFF], 1.0 / params[_MTOT], params[_FGZ],
+        params[_MHANDLE], params[_ALPHA], params[_HMODE], params[_HMASS],
+        params[_HK], params[_HK + 1], params[_HK + 2],
+        params[_HB], params[_HB + 1], params[_HB + 2],
+    )
+
+
+@maybe_jit
+def cable_pull(dx, dy, dz, cx, cy, cz, free, reel_speed, ea, zeta, meff):
+    """One cable's tension from its span vector: (t [N], t_el [N], ux, uy, uz), with u the unit
+    vector from the anchor to the attachment (base frame) and t = 0, u = 0 when slack.
+
+    Args:
+        dx, dy, dz: Attachment minus anchor, base frame [m] (rho = its norm, eq. 1).
+        cx, cy, cz: Velocity of the attachment, base frame [m/s].
+        free: Unstretched length L [m].
+        reel_speed: Pay-out speed radius * theta_dot [m/s].
+        ea, zeta, meff: As :func:`damped_tension`.
+    """
+    rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+    el = cable_elastic_tension(rho, free, ea)
+    if el > 0.0:
+        inv = 1.0 / rho
+        ux = dx * inv
+        uy = dy * inv
+        uz = dz * inv
+        rate = ux * cx + uy * cy + uz * cz - reel_speed
+        return damped_tension(el, rate, free, ea, zeta, meff), el, ux, uy, uz
+    return 0.0, el, 0.0, 0.0, 0.0
+
+
+@maybe_jit
+def handle_readout(gx, gy, gz, ax, ay, az, hmass, mhandle, sx, sy, sz, alpha):
+    """The hand's force on the handle g - m_hand a and the sensor's low-pass of it minus the
+    handle's inertia, base frame [N]: (hfx, hfy, hfz, sx, sy, sz)."""
+    hfx = gx - hmass * ax
+    hfy = gy - hmass * ay
+    hfz = gz - hmass * az
+    return (
+        hfx, hfy, hfz,
+        lowpass_step(sx, hfx - mhandle * ax, alpha),
+        lowpass_step(sy, hfy - mhandle * ay, alpha),
+        lowpass_step(sz, hfz - mhandle * az, alpha),
+    )
+
+
+@maybe_jit
+def store_translation(state, outputs, m, px, py, pz, vx, vy, vz, ax, ay, az, sx, sy, sz, work,
+                      hfx, hfy, hfz):
+    """Write p, p_dot, p_ddot, the sensor's low-pass and the motor work to ``state[0:13]`` and
+    the hand's force to ``outputs[m:m + 3]`` (the layout both kernels share)."""
+    state[0] = px
+    state[1] = py
+    state[2] = pz
+    state[3] = vx
+    state[4] = vy
+    state[5] = vz
+    state[6] = ax
+    state[7] = ay
+    state[8] = az
+    state[9] = sx
+    state[10] = sy
+    state[11] = sz
+    state[12] = work
+    outputs[m] = hfx
+    outputs[m + 1] = hfy
+    outputs[m + 2] = hfz
+
+
+@maybe_jit
+def lowpass_step(y: float, x: float, alpha: float) -> float:
+    """One exact step of the sensor's first-order low-pass, y + alpha (x - y) (:mod:`.sensor`)."""
+    return y + alpha * (x - y)
 
 
 @maybe_jit
@@ -97,9 +196,3 @@ def hand_spring_force(mode, s, inputs, h0, kx, ky, kz, bx, by, bz, px, py, pz, v
             inputs[h0 + 2] + s * (inputs[h0 + 8] - inputs[h0 + 2]),
         )
     return (0.0, 0.0, 0.0)
-
-
-@maybe_jit
-def lowpass_step(y: float, x: float, alpha: float) -> float:
-    """One exact step of the sensor's first-order low-pass, y + alpha (x - y) (:mod:`.sensor`)."""
-    return y + alpha * (x - y)

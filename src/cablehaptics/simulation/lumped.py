@@ -39,8 +39,31 @@ from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 from ._jit import maybe_jit
 from ._period import begin_period, end_period
-from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
-from .cable import cable_elastic_tension
+from ._substep import (
+    _ALPHA,
+    _COULOMB,
+    _DT,
+    _EA,
+    _FGZ,
+    _HB,
+    _HK,
+    _HMASS,
+    _HMODE,
+    _INERTIA,
+    _MEFF,
+    _MHANDLE,
+    _MTOT,
+    _RADIUS,
+    _VISCOUS,
+    _ZETA,
+    cable_pull,
+    drum_drive,
+    hand_spring_force,
+    handle_readout,
+    kernel_scalars,
+    reels_step,
+    store_translation,
+)
 from .hand import HandModel
 from .plant import KernelPlant, start_tensions
 from .sensor import lowpass_coefficient
@@ -49,9 +72,7 @@ __all__ = ["LumpedPlant", "lumped_period", "lumped_run", "lumped_substeps"]
 
 # state layout
 _P, _V, _A, _S, _W, _TH = 0, 3, 6, 9, 12, 13
-# params layout
-(_DT, _RADIUS, _INERTIA, _VISCOUS, _COULOMB, _EA, _ZETA, _MEFF, _MTOT, _FGZ, _MHANDLE, _ALPHA,
- _HMODE, _HK, _HB, _HMASS) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 16, 19)
+# params layout: that of :func:`._substep.kernel_scalars`
 _NPARAMS = 20
 # cables layout: 5 numbers per cable
 _CB = 5
@@ -75,26 +96,8 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
         m: Number of cables.
         nsub: Number of physics steps.
     """
-    dt = params[_DT]
-    radius = params[_RADIUS]
-    inertia = params[_INERTIA]
-    viscous = params[_VISCOUS]
-    coulomb = params[_COULOMB]
-    ea = params[_EA]
-    zeta = params[_ZETA]
-    meff = params[_MEFF]
-    inv_mass = 1.0 / params[_MTOT]
-    fgz = params[_FGZ]
-    mhandle = params[_MHANDLE]
-    alpha = params[_ALPHA]
-    mode = params[_HMODE]
-    hmass = params[_HMASS]
-    kx = params[_HK]
-    ky = params[_HK + 1]
-    kz = params[_HK + 2]
-    bx_ = params[_HB]
-    by_ = params[_HB + 1]
-    bz_ = params[_HB + 2]
+    (dt, radius, inertia, viscous, coulomb, ea, zeta, meff, inv_mass, fgz, mhandle, alpha,
+     mode, hmass, kx, ky, kz, bx_, by_, bz_) = kernel_scalars(params)
     px = state[_P]
     py = state[_P + 1]
     pz = state[_P + 2]
@@ -124,19 +127,12 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
             tension = 0.0
             el = 0.0
             if cables[base + 4] > 0.5:
-                dx = px - cables[base]
-                dy = py - cables[base + 1]
-                dz = pz - cables[base + 2]
-                rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-                free = cables[base + 3] + radius * state[th0 + i]
-                el = cable_elastic_tension(rho, free, ea)
+                tension, el, ux, uy, uz = cable_pull(
+                    px - cables[base], py - cables[base + 1], pz - cables[base + 2], vx, vy, vz,
+                    cables[base + 3] + radius * state[th0 + i], radius * state[om0 + i],
+                    ea, zeta, meff,
+                )
                 if el > 0.0:
-                    inv = 1.0 / rho
-                    ux = dx * inv
-                    uy = dy * inv
-                    uz = dz * inv
-                    rate = ux * vx + uy * vy + uz * vz - radius * state[om0 + i]
-                    tension = damped_tension(el, rate, free, ea, zeta, meff)
                     fx -= tension * ux
                     fy -= tension * uy
                     fz -= tension * uz
@@ -157,28 +153,12 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
         pz += dt * vz
         work += reels_step(state, th0, om0, outputs, d0, inputs, inertia, viscous, coulomb, dt, m)
         # the hand's force on the handle and the sensor's low-pass
-        hfx = gx - hmass * ax
-        hfy = gy - hmass * ay
-        hfz = gz - hmass * az
-        sx = lowpass_step(sx, hfx - mhandle * ax, alpha)
-        sy = lowpass_step(sy, hfy - mhandle * ay, alpha)
-        sz = lowpass_step(sz, hfz - mhandle * az, alpha)
-    state[_P] = px
-    state[_P + 1] = py
-    state[_P + 2] = pz
-    state[_V] = vx
-    state[_V + 1] = vy
-    state[_V + 2] = vz
-    state[_A] = ax
-    state[_A + 1] = ay
-    state[_A + 2] = az
-    state[_S] = sx
-    state[_S + 1] = sy
-    state[_S + 2] = sz
-    state[_W] = work
-    outputs[m] = hfx
-    outputs[m + 1] = hfy
-    outputs[m + 2] = hfz
+        hfx, hfy, hfz, sx, sy, sz = handle_readout(
+            gx, gy, gz, ax, ay, az, hmass, mhandle, sx, sy, sz, alpha
+        )
+    store_translation(
+        state, outputs, m, px, py, pz, vx, vy, vz, ax, ay, az, sx, sy, sz, work, hfx, hfy, hfz
+    )
     for i in range(m):
         outputs[2 * m + 3 + i] = radius * state[th0 + i]
         base = i * _CB

@@ -46,28 +46,17 @@ from ..errors import ConfigurationError
 from ..kinematics.mechanism import Mechanism
 from ._jit import maybe_jit
 from ._period import begin_period, end_period
-from ._substep import damped_tension, drum_drive, hand_spring_force, lowpass_step, reels_step
-from .cable import cable_elastic_tension
-from .hand import HandModel
-from .lumped import (
-    _ALPHA,
-    _COULOMB,
-    _DT,
-    _EA,
-    _FGZ,
-    _HB,
-    _HK,
-    _HMASS,
-    _HMODE,
-    _INERTIA,
-    _MEFF,
-    _MHANDLE,
-    _MTOT,
-    _RADIUS,
-    _VISCOUS,
-    _ZETA,
-    kernel_params,
+from ._substep import (
+    cable_pull,
+    drum_drive,
+    hand_spring_force,
+    handle_readout,
+    kernel_scalars,
+    reels_step,
+    store_translation,
 )
+from .hand import HandModel
+from .lumped import kernel_params
 from .plant import KernelPlant, start_tensions
 
 __all__ = ["RigidBodyPlant", "frame_inertia", "rigid_period", "rigid_run", "rigid_substeps"]
@@ -98,26 +87,8 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
         m: Number of cables.
         nsub: Number of physics steps (0 only refreshes the lengths and R).
     """
-    dt = params[_DT]
-    radius = params[_RADIUS]
-    inertia = params[_INERTIA]
-    viscous = params[_VISCOUS]
-    coulomb = params[_COULOMB]
-    ea = params[_EA]
-    zeta = params[_ZETA]
-    meff = params[_MEFF]
-    inv_mass = 1.0 / params[_MTOT]
-    fgz = params[_FGZ]
-    mhandle = params[_MHANDLE]
-    alpha = params[_ALPHA]
-    mode = params[_HMODE]
-    hmass = params[_HMASS]
-    kx = params[_HK]
-    ky = params[_HK + 1]
-    kz = params[_HK + 2]
-    bx_ = params[_HB]
-    by_ = params[_HB + 1]
-    bz_ = params[_HB + 2]
+    (dt, radius, inertia, viscous, coulomb, ea, zeta, meff, inv_mass, fgz, mhandle, alpha,
+     mode, hmass, kx, ky, kz, bx_, by_, bz_) = kernel_scalars(params)
     i00 = params[_I]
     i01 = params[_I + 1]
     i02 = params[_I + 2]
@@ -189,23 +160,14 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
                 ex = r00 * rx + r01 * ry + r02 * rz
                 ey = r10 * rx + r11 * ry + r12 * rz
                 ez = r20 * rx + r21 * ry + r22 * rz
-                dx = px + ex - cables[base]
-                dy = py + ey - cables[base + 1]
-                dz = pz + ez - cables[base + 2]
-                rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-                free = cables[base + 6] + radius * state[th0 + i]
-                el = cable_elastic_tension(rho, free, ea)
+                # the attachment's velocity p_dot + omega x (R r_i) gives the stretch rate
+                tension, el, ux, uy, uz = cable_pull(
+                    px + ex - cables[base], py + ey - cables[base + 1], pz + ez - cables[base + 2],
+                    vx + oy * ez - oz * ey, vy + oz * ex - ox * ez, vz + ox * ey - oy * ex,
+                    cables[base + 6] + radius * state[th0 + i], radius * state[om0 + i],
+                    ea, zeta, meff,
+                )
                 if el > 0.0:
-                    inv = 1.0 / rho
-                    ux = dx * inv
-                    uy = dy * inv
-                    uz = dz * inv
-                    # velocity of the attachment: p_dot + omega x (R r_i)
-                    cx = vx + oy * ez - oz * ey
-                    cy = vy + oz * ex - ox * ez
-                    cz = vz + ox * ey - oy * ex
-                    rate = ux * cx + uy * cy + uz * cz - radius * state[om0 + i]
-                    tension = damped_tension(el, rate, free, ea, zeta, meff)
                     gx_ = -tension * ux
                     gy_ = -tension * uy
                     gz_ = -tension * uz
@@ -264,25 +226,12 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
         qy = ny * norm
         qz = nz * norm
         work += reels_step(state, th0, om0, outputs, d0, inputs, inertia, viscous, coulomb, dt, m)
-        hfx = gx - hmass * ax
-        hfy = gy - hmass * ay
-        hfz = gz - hmass * az
-        sx = lowpass_step(sx, hfx - mhandle * ax, alpha)
-        sy = lowpass_step(sy, hfy - mhandle * ay, alpha)
-        sz = lowpass_step(sz, hfz - mhandle * az, alpha)
-    state[_P] = px
-    state[_P + 1] = py
-    state[_P + 2] = pz
-    state[_V] = vx
-    state[_V + 1] = vy
-    state[_V + 2] = vz
-    state[_A] = ax
-    state[_A + 1] = ay
-    state[_A + 2] = az
-    state[_S] = sx
-    state[_S + 1] = sy
-    state[_S + 2] = sz
-    state[_W] = work
+        hfx, hfy, hfz, sx, sy, sz = handle_readout(
+            gx, gy, gz, ax, ay, az, hmass, mhandle, sx, sy, sz, alpha
+        )
+    store_translation(
+        state, outputs, m, px, py, pz, vx, vy, vz, ax, ay, az, sx, sy, sz, work, hfx, hfy, hfz
+    )
     state[_Q] = qw
     state[_Q + 1] = qx
     state[_Q + 2] = qy
@@ -290,9 +239,6 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
     state[_OM] = wx
     state[_OM + 1] = wy
     state[_OM + 2] = wz
-    outputs[m] = hfx
-    outputs[m + 1] = hfy
-    outputs[m + 2] = hfz
     r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
     r01 = 2.0 * (qx * qy - qw * qz)
     r02 = 2.0 * (qx * qz + qw * qy)
