@@ -36,7 +36,6 @@ import math
 from collections.abc import Sequence
 
 from ..device.spec import DeviceSpec
-from ..errors import ConfigurationError
 from ._jit import maybe_jit
 from ._period import begin_period, end_period
 from ._substep import (
@@ -65,7 +64,7 @@ from ._substep import (
     store_translation,
 )
 from .hand import HandModel
-from .plant import KernelPlant, start_tensions
+from .plant import KernelPlant, checked_velocity, start_tensions
 from .sensor import lowpass_coefficient
 
 __all__ = ["LumpedPlant", "lumped_period", "lumped_run", "lumped_substeps"]
@@ -196,14 +195,18 @@ def kernel_params(
     hand: HandModel | None,
     total_mass: float,
     gravity_force_z: float,
-    meff: float,
+    moving_mass: float,
     friction: bool,
     cable_damping: bool,
     size: int,
 ) -> list[float]:
     """The scalar parameters shared by the lumped and rigid-body kernels (this module's layout),
-    in a list of ``size`` floats; the rigid-body kernel appends its own after index 19."""
+    in a list of ``size`` floats; the rigid-body kernel appends its own after index 19.
+    ``moving_mass`` [kg] (platform + handle) and the drum's reflected inertia I / radius^2 give
+    the reduced mass of the cable mode."""
     reel = spec.reel
+    reflected = reel.rotor_inertia / reel.radius**2
+    meff = moving_mass * reflected / (moving_mass + reflected)
     params = [0.0] * size
     params[_DT] = dt
     params[_RADIUS] = reel.radius
@@ -260,7 +263,6 @@ class LumpedPlant(KernelPlant):
         super().__init__(spec, start_position, hand, control_dt, substeps, gravity)
         m = self.n_cables
         mech = spec.mechanism
-        reel = spec.reel
         ea = spec.cable_stiffness_ea
         tmin = spec.actuator.min_tension if initial_tension is None else float(initial_tension)
         p0 = self.start_position
@@ -269,10 +271,8 @@ class LumpedPlant(KernelPlant):
         rho0 = mech.cable_lengths(p0)
         free0 = rho0 * ea / (ea + tensions)
         self.start_lengths = [float(v) for v in rho0]
-        reflected = reel.rotor_inertia / reel.radius**2
-        meff = moving * reflected / (moving + reflected)
         params = kernel_params(
-            spec, self.dt, hand, self.total_mass, self.gravity_force_z, meff, friction,
+            spec, self.dt, hand, self.total_mass, self.gravity_force_z, moving, friction,
             cable_damping, _NPARAMS,
         )
         cables = []
@@ -280,9 +280,7 @@ class LumpedPlant(KernelPlant):
             b = mech.effective_anchors[i]
             cables += [float(b[0]), float(b[1]), float(b[2]), float(free0[i]), 1.0]
         state = [0.0] * (_TH + 2 * m)
-        v0 = [float(v) for v in start_velocity]
-        if len(v0) != 3 or not all(math.isfinite(v) for v in v0):
-            raise ConfigurationError("start_velocity", list(start_velocity), "3 finite numbers")
+        v0 = checked_velocity(start_velocity)
         state[_P : _P + 3] = [float(v) for v in p0]
         state[_V : _V + 3] = v0
         outputs = [0.0] * (4 * m + 3)
@@ -298,10 +296,6 @@ class LumpedPlant(KernelPlant):
     _CABLE_STRIDE = _CB
     _FREE_AT = 3
     _ACTIVE_AT = 4
+    _substep_kernel = staticmethod(lumped_substeps)
     _period_kernel = staticmethod(lumped_period)
     _packed_kernel = staticmethod(lumped_run)
-
-    def _substeps(self, nsub: int) -> None:
-        lumped_substeps(
-            self._state, self._cables, self._params, self._inputs, self._outputs, self._m, nsub
-        )

@@ -17,7 +17,14 @@ from ._jit import HAVE_NUMBA
 from .cable import cable_elastic_energy
 from .hand import HandModel
 
-__all__ = ["GRAVITY", "KernelPlant", "Plant", "diagnostics_layout", "start_tensions"]
+__all__ = [
+    "GRAVITY",
+    "KernelPlant",
+    "Plant",
+    "checked_velocity",
+    "diagnostics_layout",
+    "start_tensions",
+]
 
 #: Real gravity of the simulated plants, acting along -z of the base frame [m/s^2].
 GRAVITY = 9.81
@@ -134,14 +141,14 @@ class KernelPlant(Plant):
 
     A subclass keeps its state in ``self._state``, its torque and hand inputs in ``self._inputs``
     (the torques first) and the kernel's outputs in ``self._outputs`` (numpy arrays with numba,
-    lists without), sets ``_period_kernel`` (its ``*_period`` kernel, see :mod:`._period`) and
-    the layout constants ``_TH_AT``, ``_CABLE_STRIDE``, ``_FREE_AT`` and ``_ACTIVE_AT``, defines
-    :meth:`_substeps`, and calls :meth:`_read_state` after any change to its arrays. The state,
-    truth, diagnostics and energy read-outs common to both kernels' layouts live here; a plant
-    with more state extends :meth:`_diagnostics_list`, :meth:`diagnostics` and
-    :meth:`_rotation_energy`. The Python
-    lists ``_s``, ``_o`` and ``_applied`` are made from the arrays only when read, and the flat
-    diagnostics tuple at most once per period.
+    lists without), sets ``_period_kernel`` (its ``*_period`` kernel, see :mod:`._period`),
+    ``_substep_kernel`` (its ``*_substeps`` kernel) and the layout constants ``_TH_AT``,
+    ``_CABLE_STRIDE``, ``_FREE_AT`` and ``_ACTIVE_AT``, and calls :meth:`_read_state` after any
+    change to its arrays. The state, truth, diagnostics and energy read-outs common to both
+    kernels' layouts live here; a plant with more state extends :meth:`_diagnostics_list`,
+    :meth:`diagnostics` and :meth:`_rotation_energy`. The Python lists ``_s``, ``_o`` and
+    ``_applied`` are made from the arrays only when read, and the flat diagnostics tuple at most
+    once per period.
     """
 
     _m: int
@@ -294,9 +301,13 @@ class KernelPlant(Plant):
         self.time = self._steps * self.control_dt
         self._read_state()
 
-    @abstractmethod
+    _substep_kernel: Any
+
     def _substeps(self, nsub: int) -> None:
         """Run the plant's sub-step kernel on its arrays."""
+        self._substep_kernel(
+            self._state, self._cables, self._params, self._inputs, self._outputs, self._m, nsub
+        )
 
     def run_period(self, io: np.ndarray) -> None:
         """Advance one control period as the simulated device does, in one kernel call: the
@@ -468,6 +479,14 @@ class KernelPlant(Plant):
         if values is None:
             values = self._values = self._diagnostics_tuple()
         return values
+
+
+def checked_velocity(start_velocity: Sequence[float]) -> list[float]:
+    """``start_velocity`` (base frame) [m/s] as 3 floats, or a ConfigurationError."""
+    v0 = [float(v) for v in start_velocity]
+    if len(v0) != 3 or not all(math.isfinite(v) for v in v0):
+        raise ConfigurationError("start_velocity", list(start_velocity), "3 finite numbers")
+    return v0
 
 
 def start_tensions(

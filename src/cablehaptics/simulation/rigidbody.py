@@ -57,7 +57,7 @@ from ._substep import (
 )
 from .hand import HandModel
 from .lumped import kernel_params
-from .plant import KernelPlant, start_tensions
+from .plant import KernelPlant, checked_velocity, start_tensions
 
 __all__ = ["RigidBodyPlant", "frame_inertia", "rigid_period", "rigid_run", "rigid_substeps"]
 
@@ -425,13 +425,10 @@ class RigidBodyPlant(KernelPlant):
         super().__init__(spec, start_position, hand, control_dt, substeps, gravity)
         m = self.n_cables
         mech = spec.mechanism
-        reel = spec.reel
         ea = spec.cable_stiffness_ea
         rot = check_rotation(start_rotation)
         inertia = check_inertia(spec, platform_inertia)
-        v0 = [float(v) for v in start_velocity]
-        if len(v0) != 3 or not all(math.isfinite(v) for v in v0):
-            raise ConfigurationError("start_velocity", list(start_velocity), "3 finite numbers")
+        v0 = checked_velocity(start_velocity)
         moving = self._set_masses(hand, gravity)
         self.inertia = inertia
         p0 = self.start_position
@@ -442,10 +439,8 @@ class RigidBodyPlant(KernelPlant):
         rho0 = np.linalg.norm(p0 + attach @ rot.T - mech.anchors, axis=1)
         free0 = rho0 * ea / (ea + tensions)
         self.start_lengths = [float(v) for v in rho0]
-        reflected = reel.rotor_inertia / reel.radius**2
-        meff = moving * reflected / (moving + reflected)
         params = kernel_params(
-            spec, self.dt, hand, self.total_mass, self.gravity_force_z, meff, friction,
+            spec, self.dt, hand, self.total_mass, self.gravity_force_z, moving, friction,
             cable_damping, _NPARAMS,
         )
         params[_I : _I + 9] = inertia.ravel().tolist()
@@ -471,13 +466,9 @@ class RigidBodyPlant(KernelPlant):
     _CABLE_STRIDE = _CB
     _FREE_AT = 6
     _ACTIVE_AT = 7
+    _substep_kernel = staticmethod(rigid_substeps)
     _period_kernel = staticmethod(rigid_period)
     _packed_kernel = staticmethod(rigid_run)
-
-    def _substeps(self, nsub: int) -> None:
-        rigid_substeps(
-            self._state, self._cables, self._params, self._inputs, self._outputs, self._m, nsub
-        )
 
     def _refresh(self) -> None:
         """Recompute the lengths and R of the current pose without stepping."""
