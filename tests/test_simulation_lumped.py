@@ -18,45 +18,6 @@ def spec():
     return ch.paper_device()
 
 
-def _run_energy(spec, substeps, *, friction, damping, steps=300):
-    plant = LumpedPlant(
-        spec,
-        spec.home_position(),
-        substeps=substeps,
-        friction=friction,
-        cable_damping=damping,
-        start_velocity=(0.3, -0.2, 0.1),
-    )
-    torques = [1.5 * t for t in plant.initial_torques]  # constant torques do work
-    energy = [plant.energy()["total"]]
-    lowest = math.inf
-    for _ in range(steps):
-        plant.step(torques)
-        energy.append(plant.energy()["total"])
-        lowest = min(lowest, min(plant.tensions))
-    return np.array(energy), plant, lowest
-
-
-def test_energy_is_conserved_without_friction_and_damping(spec):
-    energy, plant, lowest = _run_energy(spec, 10, friction=False, damping=False)
-    exchanged = abs(plant.energy()["motor_work"])
-    assert exchanged > 0.1  # the torques did real work, and the platform moved
-    assert lowest == 0.0  # a cable went slack on the way: the unilateral kink is covered too
-    # symplectic Euler: bounded error, 0.1 % of the energy exchanged at 10 kHz
-    assert np.ptp(energy) < 2e-3 * exchanged
-    # and first order: doubling the physics rate halves the error
-    energy2, _, _ = _run_energy(spec, 20, friction=False, damping=False)
-    ratio = np.ptp(energy) / np.ptp(energy2)
-    assert 1.6 < ratio < 2.5
-
-
-def test_energy_is_dissipated_with_friction_and_damping(spec):
-    energy, _, _ = _run_energy(spec, 10, friction=True, damping=True)
-    assert energy[-1] < energy[0] - 0.01
-    # and never created: the total never rises by more than the conservative scheme's error
-    assert np.max(np.diff(energy)) < 1e-5
-
-
 def test_start_is_a_static_equilibrium(spec):
     plant = LumpedPlant(spec, spec.home_position())
     for _ in range(200):

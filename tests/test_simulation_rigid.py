@@ -27,18 +27,6 @@ def plant(spec):
     return RigidPlant(spec, spec.home_position())
 
 
-def test_tendon_lengths_match_the_rigid_body_formula(spec, plant):
-    rng = np.random.default_rng(5)
-    mech = spec.mechanism
-    for _ in range(20):
-        p = spec.home_position() + rng.uniform(-0.15, 0.15, 3)
-        rot = rotation_matrix(rng.normal(size=3), rng.uniform(-0.5, 0.5))
-        plant.set_pose(p, rot)
-        expected = np.linalg.norm(p + mech.attachments @ rot.T - mech.anchors, axis=1)
-        assert np.allclose(plant.cable_lengths(), expected, atol=1e-12)
-        assert np.allclose(plant.rotation, rot, atol=1e-12)
-
-
 def test_a_15_degree_tilt_moves_the_constant_orientation_estimate_by_under_10_mm(spec, plant):
     """The paper: a change of 15 degrees in orientation induces an error in p of under 10 mm."""
     p = spec.home_position()

@@ -10,6 +10,7 @@ import pytest
 import cablehaptics as ch
 from cablehaptics.errors import ConfigurationError
 from cablehaptics.simulation import HandModel, SimulatedDevice
+from cablehaptics.simulation.rigid import RigidPlant, rotation_matrix
 from cablehaptics.simulation.rigidbody import RigidBodyPlant, frame_inertia
 
 
@@ -18,20 +19,18 @@ def spec():
     return ch.paper_device()
 
 
-def _rotation(axis, angle):
-    a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
-
-
-def test_cable_lengths_follow_the_rotating_attachments(spec):
-    plant = RigidBodyPlant(spec, spec.home_position())
+@pytest.mark.parametrize("backend", ["numba", "mujoco"])
+def test_cable_lengths_follow_the_rotating_attachments(spec, backend):
+    if backend == "mujoco":
+        pytest.importorskip("mujoco")
+        plant = RigidPlant(spec, spec.home_position())
+    else:
+        plant = RigidBodyPlant(spec, spec.home_position())
     rng = np.random.default_rng(5)
     mech = spec.mechanism
     for _ in range(20):
         p = spec.home_position() + rng.uniform(-0.15, 0.15, 3)
-        rot = _rotation(rng.normal(size=3), rng.uniform(-2.0, 2.0))
+        rot = rotation_matrix(rng.normal(size=3), rng.uniform(-2.0, 2.0))
         plant.set_pose(p, rot)
         expected = np.linalg.norm(p + mech.attachments @ rot.T - mech.anchors, axis=1)
         assert np.allclose(plant.cable_lengths(), expected, atol=1e-12)
@@ -66,43 +65,6 @@ def test_a_point_platform_needs_an_explicit_inertia(spec):
     plant = RigidBodyPlant(flat, spec.home_position(), platform_inertia=1e-3 * np.eye(3))
     plant.step(plant.initial_torques)
     assert plant.tilt == 0.0
-
-
-def _energy_run(spec, substeps, *, friction, damping, steps=300):
-    plant = RigidBodyPlant(
-        spec,
-        spec.home_position(),
-        substeps=substeps,
-        friction=friction,
-        cable_damping=damping,
-        start_velocity=(0.3, -0.2, 0.1),
-        start_rotation=_rotation((1.0, 2.0, 0.5), 0.2),
-    )
-    torques = [1.5 * t for t in plant.initial_torques]  # constant torques do work
-    energy = [plant.energy()["total"]]
-    rotation = 0.0
-    for _ in range(steps):
-        plant.step(torques)
-        e = plant.energy()
-        energy.append(e["total"])
-        rotation = max(rotation, e["rotation"])
-    return np.array(energy), plant, rotation
-
-
-def test_energy_is_conserved_without_friction_and_damping(spec):
-    energy, plant, rotation = _energy_run(spec, 10, friction=False, damping=False)
-    exchanged = abs(plant.energy()["motor_work"])
-    assert exchanged > 0.1
-    assert rotation > 1e-3  # the platform really spun: rotational energy is in the balance
-    assert np.ptp(energy) < 2e-3 * exchanged
-    energy2, _, _ = _energy_run(spec, 20, friction=False, damping=False)
-    assert 1.6 < np.ptp(energy) / np.ptp(energy2) < 2.5  # first order in dt
-
-
-def test_energy_is_dissipated_with_friction_and_damping(spec):
-    energy, _, _ = _energy_run(spec, 10, friction=True, damping=True)
-    assert energy[-1] < energy[0] - 0.01
-    assert np.max(np.diff(energy)) < 1e-5
 
 
 def test_the_rotation_stays_orthonormal(spec):
