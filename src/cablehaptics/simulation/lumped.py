@@ -64,7 +64,7 @@ from ._substep import (
     store_translation,
 )
 from .hand import HandModel
-from .plant import KernelPlant, checked_velocity, start_tensions
+from .plant import KernelPlant, checked_velocity
 from .sensor import lowpass_coefficient
 
 __all__ = ["LumpedPlant", "lumped_period", "lumped_run", "lumped_substeps"]
@@ -264,13 +264,10 @@ class LumpedPlant(KernelPlant):
         m = self.n_cables
         mech = spec.mechanism
         ea = spec.cable_stiffness_ea
-        tmin = spec.actuator.min_tension if initial_tension is None else float(initial_tension)
         p0 = self.start_position
         moving = self._set_masses(hand, gravity)
-        tensions = start_tensions(mech, p0, (0.0, 0.0, self.gravity_force_z), tmin)
         rho0 = mech.cable_lengths(p0)
-        free0 = rho0 * ea / (ea + tensions)
-        self.start_lengths = [float(v) for v in rho0]
+        tensions, free0 = self._pretension(mech, rho0, initial_tension)
         params = kernel_params(
             spec, self.dt, hand, self.total_mass, self.gravity_force_z, moving, friction,
             cable_damping, _NPARAMS,

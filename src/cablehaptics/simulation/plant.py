@@ -190,6 +190,23 @@ class KernelPlant(Plant):
         self.gravity_force_z = -moving * GRAVITY if gravity else 0.0
         return moving
 
+    def _pretension(
+        self, mechanism: Mechanism, rho0: np.ndarray, initial_tension: float | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The start tensions [N] (least-total, >= ``initial_tension`` or the actuator's
+        ``min_tension``, holding gravity at the start pose of ``mechanism``) and the free lengths
+        L_i0 = rho_i EA / (EA + t_i) [m] that stretch the start lengths ``rho0`` [m] to them;
+        sets ``start_lengths``."""
+        spec = self.spec
+        ea = spec.cable_stiffness_ea
+        tmin = spec.actuator.min_tension if initial_tension is None else float(initial_tension)
+        tensions = start_tensions(
+            mechanism, self.start_position, (0.0, 0.0, self.gravity_force_z), tmin
+        )
+        free0 = rho0 * ea / (ea + tensions)
+        self.start_lengths = [float(v) for v in rho0]
+        return tensions, free0
+
     def _start_holding(self, m: int, tensions: Sequence[float], hand: HandModel | None) -> None:
         """Set the torques that hold the start ``tensions`` [N] (``initial_torques``, the drum
         torque radius (t + t^2 / (2 EA)) [N m]) as the first inputs, once the arrays are packed."""

@@ -57,7 +57,7 @@ from ._substep import (
 )
 from .hand import HandModel
 from .lumped import kernel_params
-from .plant import KernelPlant, checked_velocity, start_tensions
+from .plant import KernelPlant, checked_velocity
 
 __all__ = ["RigidBodyPlant", "frame_inertia", "rigid_period", "rigid_run", "rigid_substeps"]
 
@@ -433,12 +433,10 @@ class RigidBodyPlant(KernelPlant):
         self.inertia = inertia
         p0 = self.start_position
         attach = np.asarray(mech.attachments, dtype=float)
-        tmin = spec.actuator.min_tension if initial_tension is None else float(initial_tension)
-        rotated = Mechanism(mech.anchors, attach @ rot.T)
-        tensions = start_tensions(rotated, p0, (0.0, 0.0, self.gravity_force_z), tmin)
         rho0 = np.linalg.norm(p0 + attach @ rot.T - mech.anchors, axis=1)
-        free0 = rho0 * ea / (ea + tensions)
-        self.start_lengths = [float(v) for v in rho0]
+        tensions, free0 = self._pretension(
+            Mechanism(mech.anchors, attach @ rot.T), rho0, initial_tension
+        )
         params = kernel_params(
             spec, self.dt, hand, self.total_mass, self.gravity_force_z, moving, friction,
             cable_damping, _NPARAMS,
