@@ -71,6 +71,15 @@ _CB = 8
 
 
 @maybe_jit
+def symmetric_3x3(params, at):
+    """The upper triangle (a00, a01, a02, a11, a12, a22) of the symmetric 3 x 3 matrix stored
+    row-major in ``params[at : at + 9]``."""
+    return (
+        params[at], params[at + 1], params[at + 2], params[at + 4], params[at + 5], params[at + 8]
+    )
+
+
+@maybe_jit
 def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
     """Advance the rigid-body plant by ``nsub`` physics steps (numba-compatible kernel).
 
@@ -89,18 +98,8 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
     """
     (dt, radius, inertia, viscous, coulomb, ea, zeta, meff, inv_mass, fgz, mhandle, alpha,
      mode, hmass, kx, ky, kz, bx_, by_, bz_) = kernel_scalars(params)
-    i00 = params[_I]
-    i01 = params[_I + 1]
-    i02 = params[_I + 2]
-    i11 = params[_I + 4]
-    i12 = params[_I + 5]
-    i22 = params[_I + 8]
-    j00 = params[_IINV]
-    j01 = params[_IINV + 1]
-    j02 = params[_IINV + 2]
-    j11 = params[_IINV + 4]
-    j12 = params[_IINV + 5]
-    j22 = params[_IINV + 8]
+    i00, i01, i02, i11, i12, i22 = symmetric_3x3(params, _I)
+    j00, j01, j02, j11, j12, j22 = symmetric_3x3(params, _IINV)
     px = state[_P]
     py = state[_P + 1]
     pz = state[_P + 2]
