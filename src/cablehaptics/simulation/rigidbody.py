@@ -71,6 +71,23 @@ _CB = 8
 
 
 @maybe_jit
+def rotation_of(qw, qx, qy, qz):
+    """The rotation R (platform to base frame) of the unit quaternion (w, x, y, z), row-major
+    (r00, r01, r02, r10, r11, r12, r20, r21, r22)."""
+    return (
+        1.0 - 2.0 * (qy * qy + qz * qz),
+        2.0 * (qx * qy - qw * qz),
+        2.0 * (qx * qz + qw * qy),
+        2.0 * (qx * qy + qw * qz),
+        1.0 - 2.0 * (qx * qx + qz * qz),
+        2.0 * (qy * qz - qw * qx),
+        2.0 * (qx * qz - qw * qy),
+        2.0 * (qy * qz + qw * qx),
+        1.0 - 2.0 * (qx * qx + qy * qy),
+    )
+
+
+@maybe_jit
 def symmetric_3x3(params, at):
     """The upper triangle (a00, a01, a02, a11, a12, a22) of the symmetric 3 x 3 matrix stored
     row-major in ``params[at : at + 9]``."""
@@ -129,15 +146,7 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
     for k in range(nsub):
         s = (k + 0.5) / nsub
         # R from q
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r01 = 2.0 * (qx * qy - qw * qz)
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r10 = 2.0 * (qx * qy + qw * qz)
-        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r20 = 2.0 * (qx * qz - qw * qy)
-        r21 = 2.0 * (qy * qz + qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_of(qw, qx, qy, qz)
         # angular velocity in the base frame
         ox = r00 * wx + r01 * wy + r02 * wz
         oy = r10 * wx + r11 * wy + r12 * wz
@@ -238,15 +247,7 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
     state[_OM] = wx
     state[_OM + 1] = wy
     state[_OM + 2] = wz
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_of(qw, qx, qy, qz)
     for i in range(m):
         outputs[2 * m + 3 + i] = radius * state[th0 + i]
         base = i * _CB
