@@ -22,6 +22,7 @@ __all__ = [
     "hand_spring_force",
     "handle_readout",
     "kernel_scalars",
+    "load_translation",
     "lowpass_step",
     "reels_step",
     "store_translation",
@@ -83,6 +84,16 @@ def handle_readout(gx, gy, gz, ax, ay, az, hmass, mhandle, sx, sy, sz, alpha):
         lowpass_step(sx, hfx - mhandle * ax, alpha),
         lowpass_step(sy, hfy - mhandle * ay, alpha),
         lowpass_step(sz, hfz - mhandle * az, alpha),
+    )
+
+
+@maybe_jit
+def load_translation(state):
+    """p (3) [m], p_dot (3) [m/s], the sensor's low-pass (3) [N] and the motor work [J] from
+    ``state`` (the layout both kernels share; p_ddot, at 6..8, is only written)."""
+    return (
+        state[0], state[1], state[2], state[3], state[4], state[5],
+        state[9], state[10], state[11], state[12],
     )
 
 

@@ -60,6 +60,7 @@ from ._substep import (
     hand_spring_force,
     handle_readout,
     kernel_scalars,
+    load_translation,
     reels_step,
     store_translation,
 )
@@ -97,16 +98,7 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
     """
     (dt, radius, inertia, viscous, coulomb, ea, zeta, meff, inv_mass, fgz, mhandle, alpha,
      mode, hmass, kx, ky, kz, bx_, by_, bz_) = kernel_scalars(params)
-    px = state[_P]
-    py = state[_P + 1]
-    pz = state[_P + 2]
-    vx = state[_V]
-    vy = state[_V + 1]
-    vz = state[_V + 2]
-    sx = state[_S]
-    sy = state[_S + 1]
-    sz = state[_S + 2]
-    work = state[_W]
+    px, py, pz, vx, vy, vz, sx, sy, sz, work = load_translation(state)
     th0 = _TH
     om0 = _TH + m
     d0 = m + 3

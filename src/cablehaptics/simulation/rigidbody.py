@@ -52,6 +52,7 @@ from ._substep import (
     hand_spring_force,
     handle_readout,
     kernel_scalars,
+    load_translation,
     reels_step,
     store_translation,
 )
@@ -117,16 +118,7 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
      mode, hmass, kx, ky, kz, bx_, by_, bz_) = kernel_scalars(params)
     i00, i01, i02, i11, i12, i22 = symmetric_3x3(params, _I)
     j00, j01, j02, j11, j12, j22 = symmetric_3x3(params, _IINV)
-    px = state[_P]
-    py = state[_P + 1]
-    pz = state[_P + 2]
-    vx = state[_V]
-    vy = state[_V + 1]
-    vz = state[_V + 2]
-    sx = state[_S]
-    sy = state[_S + 1]
-    sz = state[_S + 2]
-    work = state[_W]
+    px, py, pz, vx, vy, vz, sx, sy, sz, work = load_translation(state)
     qw = state[_Q]
     qx = state[_Q + 1]
     qy = state[_Q + 2]
