@@ -38,7 +38,7 @@ from .hand import waypoint_target
 from .sensor import buffer_size as sensor_buffer_size
 from .sensor import sensor_read
 
-__all__ = ["IoLayout", "begin_period", "end_period", "readout"]
+__all__ = ["IoLayout", "begin_period", "end_period", "readout", "unpack_buffer"]
 
 _LIMIT, _E, _S, _R, _D, _W, _TEND, _CMD = 0, 1, 2, 3, 4, 5, 6, 7
 
@@ -141,3 +141,14 @@ def end_period(io, state, outputs, inputs, m, th):
     for i in range(m):
         io[d + i] = state[th + m + i]
     return d + m
+
+
+@maybe_jit
+def unpack_buffer(buf):
+    """A kernel plant's packed buffer (:meth:`~.plant.KernelPlant._pack_arrays`) as its views
+    (state, cables, params, inputs, outputs) and the integers m and the sub-step count."""
+    return (
+        buf[int(buf[0]) : int(buf[1])], buf[int(buf[1]) : int(buf[2])],
+        buf[int(buf[2]) : int(buf[3])], buf[int(buf[3]) : int(buf[4])],
+        buf[int(buf[4]) : int(buf[5])], int(buf[6]), int(buf[7]),
+    )

@@ -37,7 +37,7 @@ from collections.abc import Sequence
 
 from ..device.spec import DeviceSpec
 from ._jit import maybe_jit
-from ._period import begin_period, end_period
+from ._period import begin_period, end_period, unpack_buffer
 from ._substep import (
     _ALPHA,
     _COULOMB,
@@ -174,11 +174,8 @@ def lumped_period(state, cables, params, inputs, outputs, io, m, nsub):
 def lumped_run(buf, io):
     """:func:`lumped_period` on the plant's arrays packed in one buffer (one cheap call from
     Python; layout in :meth:`~.plant.KernelPlant._pack_arrays`)."""
-    lumped_period(
-        buf[int(buf[0]) : int(buf[1])], buf[int(buf[1]) : int(buf[2])],
-        buf[int(buf[2]) : int(buf[3])], buf[int(buf[3]) : int(buf[4])],
-        buf[int(buf[4]) : int(buf[5])], io, int(buf[6]), int(buf[7]),
-    )
+    state, cables, params, inputs, outputs, m, nsub = unpack_buffer(buf)
+    lumped_period(state, cables, params, inputs, outputs, io, m, nsub)
 
 
 def kernel_params(

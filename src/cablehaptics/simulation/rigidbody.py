@@ -45,7 +45,7 @@ from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 from ..kinematics.mechanism import Mechanism
 from ._jit import maybe_jit
-from ._period import begin_period, end_period
+from ._period import begin_period, end_period, unpack_buffer
 from ._substep import (
     cable_pull,
     drum_drive,
@@ -284,11 +284,8 @@ def rigid_period(state, cables, params, inputs, outputs, io, m, nsub):
 def rigid_run(buf, io):
     """:func:`rigid_period` on the plant's arrays packed in one buffer (one cheap call from
     Python; layout in :meth:`~.plant.KernelPlant._pack_arrays`)."""
-    rigid_period(
-        buf[int(buf[0]) : int(buf[1])], buf[int(buf[1]) : int(buf[2])],
-        buf[int(buf[2]) : int(buf[3])], buf[int(buf[3]) : int(buf[4])],
-        buf[int(buf[4]) : int(buf[5])], io, int(buf[6]), int(buf[7]),
-    )
+    state, cables, params, inputs, outputs, m, nsub = unpack_buffer(buf)
+    rigid_period(state, cables, params, inputs, outputs, io, m, nsub)
 
 
 def frame_inertia(spec: DeviceSpec) -> np.ndarray:
