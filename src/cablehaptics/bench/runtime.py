@@ -152,10 +152,18 @@ def run(quick: bool) -> dict[str, Any]:
     except Exception as exc:  # the rigid plant is optional (MuJoCo extra)
         results["sim_rigid_realtime_factor"] = math.nan
         results["sim_rigid_error"] = f"{type(exc).__name__}: {exc}"
+    from ..runtime import SafetySupervisor
+
+    # The supervisor watches every period but is told never to stop on overruns, so that the
+    # statistics cover the whole duration (on a shared VM a host stall of tens of ms would
+    # otherwise end the run early and leave the numbers to a fraction of it).
     session = _session()
+    watcher = SafetySupervisor(session.spec, overrun_limit=10**9)
     res = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
-                   supervisor=session.supervisor)
+                   supervisor=watcher)
     t = res.timing
+    results["loop_steps"] = res.n_steps
+    results["loop_stopped_by"] = res.stopped_by
     results["loop_lateness_us_p99"] = t.lateness_us_p99
     results["loop_lateness_us_max"] = t.lateness_us_max
     results["loop_overrun_fraction"] = t.overrun_fraction
@@ -166,13 +174,12 @@ def run(quick: bool) -> dict[str, Any]:
     results["loop_mlockall"] = t.mlockall
     # Baseline: the same loop and absolute deadlines, paced by plain time.sleep (no spin, no
     # SCHED_FIFO).
-    from ..runtime import SafetySupervisor
-
     session = _session()
     patient = SafetySupervisor(session.spec, overrun_limit=10**9)  # measure, never stop
     base = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
                     supervisor=patient, spin_time=0.0, priority=None)
     results["loop_lateness_us_p99_baseline"] = base.timing.lateness_us_p99
     results["loop_overrun_fraction_baseline"] = base.timing.overrun_fraction
+    results["loop_steps_baseline"] = base.n_steps
     results["loop_drift_ms_relative_sleep"] = _relative_sleep_drift(min(rt_duration, 10.0))
     return results
