@@ -16,7 +16,7 @@ from typing import Any
 
 from .errors import ConfigurationError
 
-__all__ = ["Table", "load_toml"]
+__all__ = ["Table", "finite_number", "load_toml", "vector3"]
 
 _MISSING = object()
 
@@ -190,6 +190,37 @@ class Table:
         if maximum is not None and v > maximum:
             raise self.error(key, value, f"a number <= {maximum:g}{_unit(unit)}")
         return v
+
+
+def finite_number(field: str, value: Any, unit: str, *, positive: bool) -> float:
+    """A finite real number that is positive (or, with ``positive=False``, non-negative).
+
+    Raises:
+        ConfigurationError: Naming ``field``, the value and what was expected.
+    """
+    import numpy as np
+
+    ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
+    if ok:
+        v = float(value)
+        ok = math.isfinite(v) and (v > 0.0 if positive else v >= 0.0)
+    if not ok:
+        what = "a positive" if positive else "a non-negative"
+        raise ConfigurationError(field, value, f"{what} finite number [{unit}]")
+    return v
+
+
+def vector3(field: str, value: Any, unit: str) -> tuple[float, float, float]:
+    """Three finite floats, or a ConfigurationError naming ``field``."""
+    import numpy as np
+
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(field, value, f"3 finite numbers [{unit}]") from None
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ConfigurationError(field, value, f"3 finite numbers [{unit}]")
+    return float(arr[0]), float(arr[1]), float(arr[2])
 
 
 def _is_real(value: Any) -> bool:

@@ -31,6 +31,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..config import finite_number as _scalar
+from ..config import vector3 as _vec3
 from ..errors import ConfigurationError
 from ._kernels import admittance_step, phi, symmetric_eigen_floats
 
@@ -197,25 +199,6 @@ def symmetric_eigen(
     return (e[0], e[1], e[2]), ((e[3], e[4], e[5]), (e[6], e[7], e[8]), (e[9], e[10], e[11]))
 
 
-def _scalar(field: str, value, unit: str, *, positive: bool) -> float:
-    ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
-    if ok:
-        v = float(value)
-        ok = math.isfinite(v) and (v > 0.0 if positive else v >= 0.0)
-    if not ok:
-        what = "a positive" if positive else "a non-negative"
-        raise ConfigurationError(field, value, f"{what} finite number [{unit}]")
-    return v
-
-
-def _vec3(field: str, value, unit: str) -> tuple[float, float, float]:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigurationError(field, value, f"3 finite numbers [{unit}]") from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ConfigurationError(field, value, f"3 finite numbers [{unit}]")
-    return float(arr[0]), float(arr[1]), float(arr[2])
 
 
 def _damping_matrix(value) -> list[list[float]]:

@@ -27,12 +27,12 @@ motor's maximum torque. A torque that is not a number saturates to tau_min, the 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..config import finite_number as _scalar
 from ..errors import ConfigurationError
 
 __all__ = ["VelocityLoop", "saturate", "velocity_law"]
@@ -167,16 +167,6 @@ def saturate(torques: ArrayLike, min_torque: float, max_torque: float) -> NDArra
     out[np.isnan(tau)] = lo
     return out
 
-
-def _scalar(field: str, value, unit: str, *, positive: bool) -> float:
-    ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
-    if ok:
-        v = float(value)
-        ok = math.isfinite(v) and (v > 0.0 if positive else v >= 0.0)
-    if not ok:
-        what = "a positive" if positive else "a non-negative"
-        raise ConfigurationError(field, value, f"{what} finite number [{unit}]")
-    return v
 
 
 def _array(field: str, value, unit: str) -> NDArray[np.float64]:

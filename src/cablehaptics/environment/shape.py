@@ -16,13 +16,14 @@ the array methods check their input and return numpy arrays.
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..config import finite_number as _number
+from ..config import vector3 as _vector
 from ..errors import ConfigurationError
 from ._kernels import DAMPING, KIND, OTHER, ROW, STIFFNESS
 
@@ -174,26 +175,6 @@ class Shape(ABC):
         return hash((type(self).__name__, self._name))
 
 
-def _number(field: str, value: Any, unit: str, *, positive: bool) -> float:
-    ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
-    if ok:
-        v = float(value)
-        ok = math.isfinite(v) and (v > 0.0 if positive else v >= 0.0)
-    if not ok:
-        what = "a positive" if positive else "a non-negative"
-        raise ConfigurationError(field, value, f"{what} finite number [{unit}]")
-    return v
-
-
-def _vector(field: str, value: Any, unit: str) -> tuple[float, float, float]:
-    """Three finite floats, or a ConfigurationError naming ``field``."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigurationError(field, value, f"3 finite numbers [{unit}]") from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ConfigurationError(field, value, f"3 finite numbers [{unit}]")
-    return float(arr[0]), float(arr[1]), float(arr[2])
 
 
 def _point(position: ArrayLike) -> tuple[float, float, float]:
