@@ -317,11 +317,13 @@ def static_tensions(prm, units, u0, inv, i0, fsx, fsy, fsz, ax, ay, az, out, o0)
 
 
 @maybe_jit
-def inertial_feedforward(prm, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, o0):
+def inertial_feedforward(prm, inv, i0, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, o0):
     """Add the reel and platform inertial feed-forward tau_ff [N m] to ``out[o0:o0 + m]``.
 
     At the position p = (x, y, z) [m], for the model velocity going from v0 to v over dt (base
     frame [m/s]); the terms selected by ``prm``; see the controller's module docstring.
+    ``inv[i0:i0 + 6]`` is (J^T J)^-1 (upper triangle, row by row), which the control step takes
+    from forward kinematics rather than building it again.
     """
     m = int(prm[P_M])
     inv_dt = 1.0 / prm[P_DT]
@@ -333,33 +335,16 @@ def inertial_feedforward(prm, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, o0):
     platform = prm[P_PLATFORM] != 0.0
     sx = sy = sz = 0.0
     if platform:
-        # s = (J^T J)^-1 a by the adjugate, then tau_ff = -radius m J s
-        a11 = a12 = a13 = a22 = a23 = a33 = 0.0
-        for i in range(m):
-            b = P_ANCHORS + 3 * i
-            dx = x - prm[b]
-            dy = y - prm[b + 1]
-            dz = z - prm[b + 2]
-            rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-            ux = dx / rho
-            uy = dy / rho
-            uz = dz / rho
-            a11 += ux * ux
-            a12 += ux * uy
-            a13 += ux * uz
-            a22 += uy * uy
-            a23 += uy * uz
-            a33 += uz * uz
-        c11 = a22 * a33 - a23 * a23
-        c12 = a13 * a23 - a12 * a33
-        c13 = a12 * a23 - a13 * a22
-        c22 = a11 * a33 - a13 * a13
-        c23 = a12 * a13 - a11 * a23
-        c33 = a11 * a22 - a12 * a12
-        inv = 1.0 / (a11 * c11 + a12 * c12 + a13 * c13)
-        sx = (c11 * ax + c12 * ay + c13 * az) * inv
-        sy = (c12 * ax + c22 * ay + c23 * az) * inv
-        sz = (c13 * ax + c23 * ay + c33 * az) * inv
+        # s = (J^T J)^-1 a, then tau_ff = -radius m J s
+        c11 = inv[i0]
+        c12 = inv[i0 + 1]
+        c13 = inv[i0 + 2]
+        c22 = inv[i0 + 3]
+        c23 = inv[i0 + 4]
+        c33 = inv[i0 + 5]
+        sx = c11 * ax + c12 * ay + c13 * az
+        sy = c12 * ax + c22 * ay + c23 * az
+        sz = c13 * ax + c23 * ay + c33 * az
     for i in range(m):
         b = P_ANCHORS + 3 * i
         dx = x - prm[b]
@@ -434,7 +419,7 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
         for i in range(m):
             out[raw + i] = kp * (rates[i] - out[desired + i])
     if prm[P_REEL] != 0.0 or prm[P_PLATFORM] != 0.0:
-        inertial_feedforward(prm, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, raw)
+        inertial_feedforward(prm, state, S_INV, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, raw)
     # 6. saturation, eq. (23): min(max(tau, tau_min), tau_max), NaN -> tau_min
     lo = prm[P_TAU_MIN]
     hi = prm[P_TAU_MAX]

@@ -524,9 +524,13 @@ class AdmittanceController:
         vx, vy, vz = _vec3("velocity", velocity, "m/s")
         ax, ay, az = _vec3("acceleration", acceleration, "m/s^2")
         dt = self._dt
+        jac = self._mechanism.jacobian((x, y, z))
+        inv_mat = np.linalg.inv(jac.T @ jac)
+        inv = float_buffer(inv_mat[i, j] for i, j in _UPPER)
         out = float_buffer([0.0] * self._m)
         _inertial_feedforward(
-            self._prm, x, y, z, vx, vy, vz, vx - ax * dt, vy - ay * dt, vz - az * dt, out, 0
+            self._prm, inv, 0, x, y, z, vx, vy, vz, vx - ax * dt, vy - ay * dt, vz - az * dt,
+            out, 0,
         )
         return np.array(out, dtype=float)
 
