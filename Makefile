@@ -18,7 +18,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[test,rigid,dask,fast]"
+	$(BIN)/python -m pip install --quiet -e ".[test,rigid,dask,fast,hardware,viewer,mesh]"
 	touch $(STAMP)
 
 demo: $(STAMP)
