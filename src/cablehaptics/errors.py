@@ -15,6 +15,11 @@ __all__ = [
     "CalibrationError",
     "ConfigurationError",
     "DeviceError",
+    "DriverError",
+    "DriverIOError",
+    "DriverInitializationError",
+    "DriverNotAvailableError",
+    "DriverTimeoutError",
     "KinematicsError",
     "SafetyError",
 ]
@@ -87,6 +92,54 @@ class CalibrationError(CableHapticsError):
 
 class DeviceError(CableHapticsError):
     """A device (simulated or hardware) failed to read or to accept a command."""
+
+
+class DriverError(DeviceError):
+    """A hardware driver failed. The base of the phase-specific driver errors below.
+
+    Attributes:
+        device: Name of the device or driver, for example ``"netft"`` or ``"cia402 node 3"``.
+        address: Where it was reached, for example ``"127.0.0.1:49152"`` or ``"socketcand
+            127.0.0.1:29536 can0"``, or ``None``.
+        expected: What the driver expected and did not get, or ``None``.
+        code: A device error code (an EMCY code, a status word), or ``None``.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        device: str,
+        address: str | None = None,
+        expected: str | None = None,
+        code: int | None = None,
+    ) -> None:
+        self.device = device
+        self.address = address
+        self.expected = expected
+        self.code = code
+        where = f" at {address}" if address else ""
+        wanted = f": expected {expected}" if expected else ""
+        coded = f" (code 0x{code:04X})" if code is not None else ""
+        super().__init__(f"{device}{where}: {message}{wanted}{coded}")
+
+
+class DriverNotAvailableError(DriverError):
+    """A driver cannot be used here: its optional extra or library is missing, or the backend
+    name is unknown. The message says the command that fixes it."""
+
+
+class DriverInitializationError(DriverError):
+    """A driver was reachable but could not be configured or brought up (wrong mapping read
+    back, a drive that refuses a mode, no answer to the first request, a bus load too high)."""
+
+
+class DriverIOError(DriverError):
+    """A driver failed during operation: a malformed packet, a lost link, a drive fault."""
+
+
+class DriverTimeoutError(DriverError, TimeoutError):
+    """A driver waited longer than its configured time for an answer from the device."""
 
 
 class SafetyError(CableHapticsError):
