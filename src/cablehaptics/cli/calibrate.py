@@ -14,11 +14,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from typing import TYPE_CHECKING
 
-from ..calibration import Gauge, calibrate
-from ..calibration.data import read_measurements, read_visits
-from ..device import load_device, paper_device
 from ..errors import ConfigurationError
+
+if TYPE_CHECKING:  # imported in the functions, so that `cablehaptics --help` stays light
+    from ..calibration import Gauge
 
 __all__ = ["register"]
 
@@ -62,6 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _gauge(text: str) -> Gauge:
+    from ..calibration import Gauge
+
     try:
         o, a, pl = (int(v) - 1 for v in text.split(","))
     except ValueError:
@@ -71,6 +74,10 @@ def _gauge(text: str) -> Gauge:
 
 def run(args: argparse.Namespace) -> int:
     """Run the calibration; returns the exit code."""
+    from ..calibration import calibrate
+    from ..calibration.data import read_measurements, read_visits
+    from ..device import load_device, paper_device
+
     spec = load_device(args.device) if args.device else paper_device()
     m = spec.n_cables
     measurements = read_measurements(args.measurements, m)

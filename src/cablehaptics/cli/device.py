@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from ..device import DeviceSpec, load_device, paper_device
-from ..kinematics import ForceBall, WorkspaceSummary, workspace_summary
+if TYPE_CHECKING:  # imported in the functions, so that `cablehaptics --help` stays light
+    from ..device import DeviceSpec
+    from ..kinematics import WorkspaceSummary
 
 __all__ = ["register", "run"]
 
@@ -45,6 +44,9 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Load the device, summarise its workspace and print both."""
+    from ..device import load_device, paper_device
+    from ..kinematics import ForceBall, workspace_summary
+
     spec = load_device(args.config) if args.config else paper_device()
     force_set = ForceBall.holding(spec.platform.mass + spec.sensor.handle_mass, args.force)
     summary = workspace_summary(
@@ -92,4 +94,4 @@ def format_report(spec: DeviceSpec, summary: WorkspaceSummary, source: str) -> s
 
 
 def _vec(v: Any, digits: int = 4) -> str:
-    return "(" + ", ".join(f"{x:.{digits}f}" for x in np.asarray(v, dtype=float)) + ")"
+    return "(" + ", ".join(f"{float(x):.{digits}f}" for x in v) + ")"

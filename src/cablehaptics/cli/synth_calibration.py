@@ -19,10 +19,6 @@ import json
 import math
 from pathlib import Path
 
-from ..calibration import synthesize
-from ..calibration.data import write_readings
-from ..device import load_device, paper_device
-
 __all__ = ["register"]
 
 
@@ -51,6 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate and write the files; returns the exit code."""
+    from ..calibration import synthesize
+    from ..calibration.data import write_readings
+    from ..device import load_device, paper_device
+
     spec = load_device(args.device) if args.device else paper_device()
     data = synthesize(
         spec,

@@ -8,22 +8,13 @@ NAME --out DIR``), all of them and the report with
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import importlib
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import ConfigurationError
-from .bandwidth import run_bandwidth
-from .bounce import run_bounce
-from .calibration import run_calibration
 from .common import PLANTS
-from .edges import run_edges
-from .executor import DaskExecutor, Executor, ProcessExecutor, SerialExecutor, make_executor
-from .recording import Recording, record_closed_loop
-from .report import build_report
-from .stability import run_stability
-from .trajectory import run_trajectory
-from .velocity_command import VelocityCommandLoop
 
 __all__ = [
     "EXPERIMENTS",
@@ -39,15 +30,63 @@ __all__ = [
     "run_experiment",
 ]
 
-#: The experiments by name, in report order; each is ``run(out_dir, *, plant, quick, executor)``.
-EXPERIMENTS: dict[str, Callable[..., dict[str, Any]]] = {
-    "bandwidth": run_bandwidth,
-    "trajectory": run_trajectory,
-    "edges": run_edges,
-    "bounce": run_bounce,
-    "calibration": run_calibration,
-    "stability": run_stability,
+#: Public name -> the module of this package that defines it (imported on first use, so that the
+#: command line's start-up does not import every experiment, scipy and matplotlib).
+_LAZY = {
+    "DaskExecutor": "executor",
+    "Executor": "executor",
+    "ProcessExecutor": "executor",
+    "SerialExecutor": "executor",
+    "make_executor": "executor",
+    "Recording": "recording",
+    "record_closed_loop": "recording",
+    "build_report": "report",
+    "VelocityCommandLoop": "velocity_command",
 }
+
+
+class _Experiments(Mapping[str, Callable[..., dict[str, Any]]]):
+    """Experiment name -> its ``run`` function; a module is imported when its entry is read."""
+
+    def __init__(self, entries: dict[str, tuple[str, str]]) -> None:
+        self._entries = entries
+
+    def __getitem__(self, name: str) -> Callable[..., dict[str, Any]]:
+        module, function = self._entries[name]
+        return getattr(importlib.import_module(f".{module}", __name__), function)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+
+#: The experiments by name, in report order; each is ``run(out_dir, *, plant, quick, executor)``.
+EXPERIMENTS: Mapping[str, Callable[..., dict[str, Any]]] = _Experiments({
+    "bandwidth": ("bandwidth", "run_bandwidth"),
+    "trajectory": ("trajectory", "run_trajectory"),
+    "edges": ("edges", "run_edges"),
+    "bounce": ("bounce", "run_bounce"),
+    "calibration": ("calibration", "run_calibration"),
+    "stability": ("stability", "run_stability"),
+})
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+if TYPE_CHECKING:
+    from .executor import DaskExecutor, Executor, ProcessExecutor, SerialExecutor, make_executor
+    from .recording import Recording, record_closed_loop
+    from .report import build_report
+    from .velocity_command import VelocityCommandLoop
 
 
 def run_experiment(

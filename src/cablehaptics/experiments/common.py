@@ -6,12 +6,14 @@ for the experiments, ``cablehaptics run``, the demo and the benchmarks.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
+
+if TYPE_CHECKING:
+    from ..device.spec import DeviceSpec
 
 __all__ = ["PLANTS", "check_plant", "equal_aspect_3d", "figure", "spec_parameters"]
 

@@ -37,7 +37,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import linprog, lsq_linear, minimize
 
 from ..errors import ConfigurationError
 from .mechanism import Mechanism
@@ -215,6 +214,8 @@ def _qp(
     w: NDArray[np.float64], f: NDArray[np.float64], lo: float, hi: float
 ) -> TensionDistribution:
     m = w.shape[1]
+    from scipy.optimize import linprog, minimize  # imported here: it costs 0.2-0.4 s
+
     lp = linprog(
         np.zeros(m), A_eq=w, b_eq=f, bounds=[(lo, hi)] * m, method="highs"
     )
@@ -244,6 +245,8 @@ def _qp(
 def _infeasible(
     w: NDArray[np.float64], f: NDArray[np.float64], lo: float, hi: float
 ) -> TensionDistribution:
+    from scipy.optimize import lsq_linear
+
     ls = lsq_linear(w, f, bounds=(lo, hi), method="bvls", lsmr_tol="auto")
     t = np.clip(np.asarray(ls.x, dtype=float), lo, hi)
     # A borderline request that the exact test rejected by a hair comes back as met (the

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import ConvexHull
 
 from ..errors import ConfigurationError
 from .force_set import ForceBall, ForcePolytope, ForceSet
@@ -433,7 +432,7 @@ def workspace_summary(
     center = mechanism.center
     return WorkspaceSummary(
         center=center,
-        hull_volume=float(ConvexHull(mechanism.effective_anchors).volume),
+        hull_volume=_hull_volume(mechanism.effective_anchors),
         feasible_volume=wmap.volume,
         condition_number_min=float(cond.min()) if cond.size else math.nan,
         condition_number_max=float(cond.max()) if cond.size else math.nan,
@@ -455,6 +454,13 @@ def workspace_summary(
 
 
 # ---------------------------------------------------------------------- input checks
+def _hull_volume(points: NDArray[np.float64]) -> float:
+    """Volume of the convex hull of ``points`` (k, 3) [m^3] (qhull, imported on first use)."""
+    from scipy.spatial import ConvexHull
+
+    return float(ConvexHull(points).volume)
+
+
 def _positions(position: ArrayLike) -> NDArray[np.float64]:
     try:
         p = np.asarray(position, dtype=float)
