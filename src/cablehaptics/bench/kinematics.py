@@ -11,6 +11,15 @@ Keys (see :mod:`cablehaptics.bench.runner` for the targets):
 - ``fk_iterations_median``, ``fk_iterations_max``, ``fk_error_max_m``: Gauss-Newton iterations
   per call and the largest position error [m] against the true path, to show that speed was not
   bought with accuracy.
+- ``fk_public_us_median`` (and ``_p99``): one warm-started public
+  :meth:`Mechanism.forward_kinematics` call along the same path (lengths as a numpy array, the
+  previous answer as the guess), as a user calls it; ``fk_public_us_median_baseline``: the public
+  call as it was before the one-pose kernel (length checks in numpy, the floats kernel, the
+  residuals from the batched ``cable_lengths``), rebuilt here from the same pieces.
+- ``lengths_one_us_median``, ``jacobian_one_us_median`` (and ``_p99``): one public
+  :meth:`Mechanism.cable_lengths` / :meth:`Mechanism.jacobian` call at one pose; their
+  ``_baseline`` is the batched numpy path called with that one pose (shape (1, 3)), the path every
+  call took before.
 - ``lengths_1e6_s``: median time [s] of :meth:`Mechanism.cable_lengths` on 1e6 points.
 - ``lengths_1e6_s_baseline``: a naive Python loop over points and cables; it is timed on a subset
   and scaled linearly to 1e6 points, flagged by ``lengths_1e6_s_baseline_extrapolated``.
@@ -87,6 +96,37 @@ def _time_least_squares(mechanism: Mechanism, lengths: np.ndarray, start: np.nda
     return times
 
 
+def _time_calls(call: Any, arguments: list[tuple[Any, ...]]) -> list[int]:
+    """Each ``call(*args)`` timed on its own [ns]."""
+    clock = time.perf_counter_ns
+    times = []
+    for args in arguments:
+        t0 = clock()
+        call(*args)
+        times.append(clock() - t0)
+    return times
+
+
+def _previous_forward_kinematics(mechanism: Mechanism, lengths: np.ndarray,
+                                 guess: np.ndarray) -> np.ndarray:
+    """The public forward kinematics as it was before the one-pose kernel (the baseline)."""
+    rho = np.asarray(lengths, dtype=float)
+    if rho.shape != (mechanism.n_cables,) or not np.all(np.isfinite(rho)) or np.any(rho < 0):
+        raise ValueError("bad lengths")
+    g = np.asarray(guess, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise ValueError("bad guess")
+    x, y, z, _rms, _its, _ok = mechanism.fk_floats(rho.tolist(), float(g[0]), float(g[1]),
+                                                  float(g[2]))
+    p = np.array([x, y, z])
+    _residuals = mechanism.cable_lengths(p[None])[0] - rho  # what it computed and returned
+    return p
+
+
+def _percentile(times: list[int], q: float) -> float:
+    return float(np.percentile(np.asarray(times, dtype=float), q)) * 1e-3
+
+
 def _naive_lengths(mechanism: Mechanism, points: list[list[float]]) -> list[list[float]]:
     b = mechanism.effective_anchors.tolist()
     out = []
@@ -118,6 +158,26 @@ def run(quick: bool) -> dict[str, Any]:
     _time_least_squares(mech, lengths[1:20], path[0])  # warm-up
     ls_times = _time_least_squares(mech, lengths[1 : n_ls + 1], path[0])
 
+    # The one-pose public calls, as a user makes them, and the paths they replaced.
+    n_public = 2000 if quick else 20000
+    arrays = list(lengths[1 : n_public + 1])
+    guesses = list(path[:n_public])
+    fk_args = list(zip(arrays, guesses, strict=True))
+    fk = mech.forward_kinematics
+    previous = _previous_forward_kinematics
+    _time_calls(fk, fk_args[:500])  # warm-up
+    _time_calls(lambda rho, g: previous(mech, rho, g), fk_args[:500])
+    public_fk = _time_calls(fk, fk_args)
+    public_fk_baseline = _time_calls(lambda rho, g: previous(mech, rho, g), fk_args)
+    poses = [(p,) for p in path[1 : n_public + 1]]
+    batched_poses = [(p[None],) for p in path[1 : n_public + 1]]
+    one_pose = {}
+    for name, call in (("lengths", mech.cable_lengths), ("jacobian", mech.jacobian)):
+        _time_calls(call, poses[:500])
+        _time_calls(call, batched_poses[:500])
+        one_pose[name] = _time_calls(call, poses)
+        one_pose[name + "_baseline"] = _time_calls(call, batched_poses)
+
     # Batched cable lengths for 1e6 points versus a naive loop.
     n_points = 1_000_000
     box = mech.effective_anchors
@@ -145,6 +205,16 @@ def run(quick: bool) -> dict[str, Any]:
         "fk_iterations_max": int(max(iterations)),
         "fk_error_max_m": float(np.abs(answers - path[1:]).max()),
         "fk_calls": n_fk,
+        "fk_public_us_median": statistics.median(public_fk) * 1e-3,
+        "fk_public_us_p99": _percentile(public_fk, 99),
+        "fk_public_us_median_baseline": statistics.median(public_fk_baseline) * 1e-3,
+        "lengths_one_us_median": statistics.median(one_pose["lengths"]) * 1e-3,
+        "lengths_one_us_p99": _percentile(one_pose["lengths"], 99),
+        "lengths_one_us_median_baseline": statistics.median(one_pose["lengths_baseline"]) * 1e-3,
+        "jacobian_one_us_median": statistics.median(one_pose["jacobian"]) * 1e-3,
+        "jacobian_one_us_p99": _percentile(one_pose["jacobian"], 99),
+        "jacobian_one_us_median_baseline": statistics.median(one_pose["jacobian_baseline"])
+        * 1e-3,
         "lengths_1e6_s": statistics.median(batched),
         "lengths_1e6_s_baseline": statistics.median(naive),
         "lengths_1e6_s_baseline_extrapolated": n_naive < n_points,

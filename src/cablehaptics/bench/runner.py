@@ -57,6 +57,11 @@ class Target:
 #: Every target of the issues, by key.
 TARGETS: tuple[Target, ...] = (
     Target("fk_us_median", 10.0, True, "forward kinematics, warm-started, per call", "us"),
+    Target("fk_public_us_median", 3.0, True,
+           "forward_kinematics, one pose, public call, median", "us"),
+    Target("lengths_one_us_median", 2.0, True, "cable_lengths, one pose, public call, median",
+           "us"),
+    Target("jacobian_one_us_median", 2.0, True, "jacobian, one pose, public call, median", "us"),
     Target("lengths_1e6_s", 0.2, True, "cable lengths, 1e6 points batched", "s"),
     Target("control_step_us_median", 10.0, True, "whole control step, median", "us"),
     Target("control_step_us_p99", 20.0, True, "whole control step, p99", "us"),

@@ -21,9 +21,15 @@ __all__ = [
     "FK_FAILED",
     "FK_OK",
     "FK_SINGULAR",
+    "POSE_BAD_INPUT",
+    "POSE_OK",
+    "POSE_ON_ANCHOR",
     "QUADRATIC_EE",
     "QUADRATIC_STEP2",
     "gauss_newton_fk",
+    "pose_forward_kinematics",
+    "pose_jacobian",
+    "pose_lengths",
 ]
 
 #: Early-exit thresholds of the Gauss-Newton loop: squared step [m^2] and mean squared residual
@@ -173,3 +179,138 @@ def _store_inverse(work, w0, c11, c12, c13, c22, c23, c33):
     work[w0 + 3] = c22
     work[w0 + 4] = c23
     work[w0 + 5] = c33
+
+
+# ---------------------------------------------------------------------- one pose, public calls
+#: Status of the one-pose kernels: done.
+POSE_OK = 0
+#: Status: an input is not finite (or a length is negative).
+POSE_BAD_INPUT = 1
+#: Status: the position lies on an effective anchor (J undefined there).
+POSE_ON_ANCHOR = 2
+
+
+@maybe_jit
+def pose_lengths(anchors, m, p, out):
+    """Cable lengths rho_i = |p - b_i| at one pose, eq. (1), into ``out[0:m]`` [m].
+
+    Args:
+        anchors: Effective anchors b_i, flat (b_0x, b_0y, b_0z, b_1x, ...), base frame [m].
+        m: Number of cables.
+        p: Platform position P, base frame [m], 3 floats.
+        out: Float buffer of at least m entries.
+
+    A non-finite p gives non-finite lengths, as the batched path does.
+    """
+    x = p[0]
+    y = p[1]
+    z = p[2]
+    k = 0
+    for i in range(m):
+        dx = x - anchors[k]
+        dy = y - anchors[k + 1]
+        dz = z - anchors[k + 2]
+        k += 3
+        out[i] = math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@maybe_jit
+def pose_jacobian(anchors, m, p, out):
+    """The Jacobian of eq. (4) at one pose, rows u_i = (p - b_i) / rho_i, into the (m, 3) array
+    ``out`` (base frame, dimensionless).
+
+    Returns:
+        :data:`POSE_OK`, :data:`POSE_BAD_INPUT` if p is not finite, or :data:`POSE_ON_ANCHOR` if
+        p coincides with an effective anchor.
+    """
+    x = p[0]
+    y = p[1]
+    z = p[2]
+    if not math.isfinite(x + y + z):
+        return POSE_BAD_INPUT
+    k = 0
+    for i in range(m):
+        dx = x - anchors[k]
+        dy = y - anchors[k + 1]
+        dz = z - anchors[k + 2]
+        k += 3
+        rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if rho == 0.0:
+            return POSE_ON_ANCHOR
+        inv = 1.0 / rho
+        out[i, 0] = dx * inv
+        out[i, 1] = dy * inv
+        out[i, 2] = dz * inv
+    return POSE_OK
+
+
+@maybe_jit
+def pose_forward_kinematics(lengths, anchors, m, guess, cold, pinv, squares, tol,
+                            max_iterations, out):
+    """Forward kinematics of one pose, the public call's whole work in one kernel.
+
+    Checks the lengths (finite, non-negative), starts from ``guess`` or, if ``cold``, from the
+    exact linear solution of the differences of squared lengths
+    2 (b_i - b_0) . p = |b_i|^2 - |b_0|^2 - (rho_i^2 - rho_0^2), i = 1..m-1, solved with its
+    pseudo-inverse ``pinv`` (3 x (m - 1), row-major), then runs :func:`gauss_newton_fk` and
+    writes the answer p (base frame [m]) to ``out[0:3]`` and the per-cable residuals
+    rho_i(p) - lengths_i [m] at the answer to ``out[3:3 + m]``.
+
+    Args:
+        lengths: Cable lengths rho [m], m floats.
+        anchors: Effective anchors b_i, flat, base frame [m].
+        m: Number of cables.
+        guess: Starting position, base frame [m], 3 floats (ignored if ``cold``).
+        cold: Start from the linear solution instead of ``guess``.
+        pinv: Pseudo-inverse of the linear system's matrix, flat, 3 (m - 1) floats.
+        squares: |b_i|^2 [m^2], m floats.
+        tol: Convergence threshold on the Gauss-Newton step [m].
+        max_iterations: Iteration limit.
+        out: Float buffer of at least 3 + m entries.
+
+    Returns:
+        ``(status, rms, iterations)``: :data:`FK_OK`, :data:`FK_FAILED` or :data:`FK_SINGULAR`
+        from :func:`gauss_newton_fk`, or ``-1`` for a bad input (a length not finite or
+        negative, or a guess not finite); the RMS of the residuals at the answer [m] (infinite
+        on :data:`FK_SINGULAR`); the iterations taken.
+    """
+    for i in range(m):
+        r = lengths[i]
+        if not (math.isfinite(r) and r >= 0.0):
+            return -1, math.inf, 0
+    if cold:
+        r0 = lengths[0] * lengths[0]
+        x = 0.0
+        y = 0.0
+        z = 0.0
+        n = m - 1
+        for i in range(n):
+            rhs = squares[i + 1] - squares[0] - (lengths[i + 1] * lengths[i + 1] - r0)
+            x += pinv[i] * rhs
+            y += pinv[n + i] * rhs
+            z += pinv[2 * n + i] * rhs
+    else:
+        x = guess[0]
+        y = guess[1]
+        z = guess[2]
+        if not math.isfinite(x + y + z):
+            return -1, math.inf, 0
+    x, y, z, rms, iterations, status = gauss_newton_fk(
+        lengths, anchors, 0, m, x, y, z, tol, max_iterations, False, out, -1
+    )
+    out[0] = x
+    out[1] = y
+    out[2] = z
+    if status == FK_SINGULAR:
+        return status, rms, iterations
+    total = 0.0
+    k = 0
+    for i in range(m):
+        dx = x - anchors[k]
+        dy = y - anchors[k + 1]
+        dz = z - anchors[k + 2]
+        k += 3
+        e = math.sqrt(dx * dx + dy * dy + dz * dz) - lengths[i]
+        out[3 + i] = e
+        total += e * e
+    return status, math.sqrt(total / m), iterations

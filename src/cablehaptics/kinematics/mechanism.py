@@ -34,7 +34,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._jit import HAVE_NUMBA, float_buffer
 from ..errors import ConfigurationError, KinematicsError
-from ._kernels import FK_OK, FK_SINGULAR, gauss_newton_fk
+from ._kernels import (
+    FK_OK,
+    FK_SINGULAR,
+    POSE_ON_ANCHOR,
+    gauss_newton_fk,
+    pose_forward_kinematics,
+    pose_jacobian,
+    pose_lengths,
+)
 
 if HAVE_NUMBA:  # pragma: no branch - depends on the environment
     from numba.core.errors import TypingError as _NumbaTypingError
@@ -47,6 +55,11 @@ __all__ = ["ForwardKinematicsResult", "Mechanism"]
 _COPLANAR_RTOL = 1e-6
 #: Smallest distance [m] between two anchors (or two attachments) that counts as distinct.
 _DUPLICATE_TOL = 1e-6
+#: The dtype of the one-pose fast paths' inputs (anything else is converted and checked first).
+_F64 = np.dtype(np.float64)
+#: The (unused) guess passed to the kernel for a cold start, typed like a real one.
+_NO_GUESS = np.zeros(3)
+_NO_GUESS.setflags(write=False)
 
 
 @dataclass(frozen=True)
@@ -110,6 +123,11 @@ class Mechanism:
         self._b_flat = float_buffer(b.ravel())
         self._center = tuple(float(v) for v in a.mean(axis=0))
         self._linear = _LinearInitialiser(b)
+        # The one-pose public calls run whole in a kernel (no small-array numpy calls): the
+        # linear initialiser's pseudo-inverse and |b_i|^2 flat for it.
+        self._m = a.shape[0]
+        self._pinv_flat = float_buffer(self._linear.pinv.ravel())
+        self._squares = float_buffer(self._linear.squares)
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -150,7 +168,16 @@ class Mechanism:
         Returns:
             Cable lengths rho [m], shape (..., m).
         """
+        if type(position) is np.ndarray and position.shape == (3,) and position.dtype == _F64:
+            # One pose: one kernel call, no numpy temporaries.
+            out = np.empty(self._m)
+            pose_lengths(self._b_flat, self._m, position, out)
+            return out
         p = _positions(position)
+        if p.shape == (3,):
+            out = np.empty(self._m)
+            pose_lengths(self._b_flat, self._m, p, out)
+            return out
         # Coordinates as contiguous rows and one in-place pass per cable into a contiguous row of
         # an (m, N) buffer: no (N, m, 3) temporary and no strided access (~2x faster at 1e6
         # points than strided per-cable temporaries; bitwise the same result).
@@ -188,7 +215,20 @@ class Mechanism:
         Raises:
             KinematicsError: If p lies on an effective anchor, where J is undefined.
         """
-        v = self.cable_vectors(position)
+        if type(position) is np.ndarray and position.shape == (3,) and position.dtype == _F64:
+            p = position
+        else:
+            p = _positions(position)
+        if p.shape == (3,):
+            # One pose: one kernel call, no numpy temporaries.
+            out = np.empty((self._m, 3))
+            if pose_jacobian(self._b_flat, self._m, p, out) != POSE_ON_ANCHOR:
+                return out
+            raise KinematicsError(
+                "jacobian: platform position coincides with an effective anchor a_i - r_i; "
+                "the cable direction is undefined there"
+            )
+        v = self.cable_vectors(p)
         rho = np.sqrt(np.einsum("...ij,...ij->...i", v, v))
         if np.any(rho == 0.0):
             raise KinematicsError(
@@ -245,9 +285,7 @@ class Mechanism:
                 least-squares residual exceeds ``max_residual``; the message names the lengths and
                 the residual.
         """
-        return self.solve_forward_kinematics(
-            lengths, guess, tol=tol, max_iterations=max_iterations, max_residual=max_residual
-        ).position
+        return self._solve(lengths, guess, tol, max_iterations, max_residual)[0][:3]
 
     def solve_forward_kinematics(
         self,
@@ -259,20 +297,41 @@ class Mechanism:
         max_residual: float = 1e-2,
     ) -> ForwardKinematicsResult:
         """Like :meth:`forward_kinematics`, returning the residuals and iteration count too."""
-        rho = _lengths(lengths, self.n_cables)
-        if guess is None:
-            start = self._linear(rho)
-        else:
-            g = np.asarray(guess, dtype=float)
-            if g.shape != (3,) or not np.all(np.isfinite(g)):
-                raise KinematicsError(
-                    f"forward_kinematics: guess = {g.tolist()!r}: expected 3 finite numbers [m]"
-                )
-            start = (float(g[0]), float(g[1]), float(g[2]))
-        x, y, z, rms, iterations, converged = self.fk_floats(
-            rho.tolist(), start[0], start[1], start[2], tol, max_iterations
+        out, rms, iterations = self._solve(lengths, guess, tol, max_iterations, max_residual)
+        return ForwardKinematicsResult(
+            position=out[:3].copy(), residual=rms, residuals=out[3:], iterations=iterations
         )
-        if not converged:
+
+    def _solve(
+        self,
+        lengths: ArrayLike,
+        guess: ArrayLike | None,
+        tol: float,
+        max_iterations: int,
+        max_residual: float,
+    ) -> tuple[NDArray[np.float64], float, int]:
+        """One kernel call: ``(out, rms, iterations)`` with p in ``out[:3]`` and the residuals
+        in ``out[3:]``, or the documented :class:`KinematicsError`."""
+        m = self._m
+        if type(lengths) is np.ndarray and lengths.shape == (m,) and lengths.dtype == _F64:
+            rho = lengths
+        else:
+            rho = _lengths(lengths, m)
+        if guess is None:
+            start = _NO_GUESS
+        elif type(guess) is np.ndarray and guess.shape == (3,) and guess.dtype == _F64:
+            start = guess
+        else:
+            start = _guess(guess)
+        out = np.empty(3 + m)
+        status, rms, iterations = pose_forward_kinematics(
+            rho, self._b_flat, m, start, guess is None, self._pinv_flat, self._squares,
+            tol, max_iterations, out,
+        )
+        if status < 0:  # a bad input: the checks below say which, with the value
+            _lengths(rho, m)
+            _guess(guess)
+        if status != FK_OK:
             raise KinematicsError(
                 f"forward_kinematics did not converge in {max_iterations} iterations for "
                 f"lengths {rho.tolist()!r} [m]; RMS residual {rms:.3e} m",
@@ -286,13 +345,7 @@ class Mechanism:
                 lengths=rho,
                 residual=rms,
             )
-        p = np.array([x, y, z])
-        return ForwardKinematicsResult(
-            position=p,
-            residual=rms,
-            residuals=self.cable_lengths(p) - rho,
-            iterations=iterations,
-        )
+        return out, rms, iterations
 
     def fk_floats(
         self,
@@ -451,6 +504,16 @@ class _LinearInitialiser:
         self._sq = np.einsum("ij,ij->i", b, b)
         self._pinv = np.linalg.pinv(self._a)
 
+    @property
+    def pinv(self) -> NDArray[np.float64]:
+        """Pseudo-inverse of the system's matrix 2 (b_i - b_0), shape (3, m - 1) [1/m]."""
+        return self._pinv
+
+    @property
+    def squares(self) -> NDArray[np.float64]:
+        """|b_i|^2 [m^2], shape (m,)."""
+        return self._sq
+
     def __call__(self, rho: NDArray[np.float64]) -> tuple[float, float, float]:
         r2 = rho * rho
         rhs = self._sq[1:] - self._sq[0] - (r2[1:] - r2[0])
@@ -509,6 +572,15 @@ def _positions(position: ArrayLike) -> NDArray[np.float64]:
     if p.ndim == 0 or p.shape[-1] != 3:
         raise ConfigurationError("position", p.shape, "an array of shape (..., 3) [m]")
     return p
+
+
+def _guess(guess: ArrayLike) -> NDArray[np.float64]:
+    g = np.asarray(guess, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise KinematicsError(
+            f"forward_kinematics: guess = {g.tolist()!r}: expected 3 finite numbers [m]"
+        )
+    return g
 
 
 def _lengths(lengths: ArrayLike, m: int) -> NDArray[np.float64]:
