@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.sparse.linalg import LinearOperator, eigsh
-from scipy.stats import chi2
 
 from .problem import CalibrationProblem
 from .schur import ReducedNormalEquations
@@ -25,22 +22,21 @@ def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64
     the squared residual with n > 15. For small problems (``n m (4m + 3n - 6) <=``
     :data:`DENSE_CONDITION_LIMIT`) it is the ratio of the extreme singular values of the dense H.
     For larger ones it is sqrt(lambda_max / lambda_min) of H^T H, both eigenvalues estimated by
-    Lanczos (ARPACK ``eigsh``): lambda_max on H^T H applied through the sparse H, and
+    Lanczos (ARPACK ``eigsh``): lambda_max on H^T H applied through its blocks (V, W_j, U_j), and
     1 / lambda_min as the largest eigenvalue of (H^T H)^-1 applied through the pose-eliminated
     solver, so no n-sized factorisation is formed.
     """
     e, g, c = problem.terms(x)
     rows, cols = problem.n_poses * problem.n_cables, problem.n_parameters
-    h = problem.jacobian_from_terms(g, c)
     if rows * cols <= DENSE_CONDITION_LIMIT:
+        h = problem.jacobian_from_terms(g, c)
         s = np.linalg.svd(h.toarray(), compute_uv=False)
         return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    from scipy.sparse.linalg import LinearOperator, eigsh
+
     ne = ReducedNormalEquations(problem, e, g, c)
     G, n = ne.n_geometry, problem.n_poses
-    ht = sp.csr_matrix(h.T)
-
-    def normal(v: NDArray[np.float64]) -> NDArray[np.float64]:
-        return ht @ (h @ v)
+    normal = ne.matvec  # H^T H v through its blocks, without H
 
     def inverse(v: NDArray[np.float64]) -> NDArray[np.float64]:
         xg, xp = ne.solve(v[:G], v[G:].reshape(n, 3))
@@ -72,11 +68,16 @@ def outlier_poses(
     Returns:
         Indices of the outlier poses, ascending.
     """
+    # Chi-square quantiles from the regularised incomplete gamma function:
+    # F^-1(q) = 2 P^-1(k/2, q), isf(q) = 2 Q^-1(k/2, q) (scipy.special imports far faster
+    # than scipy.stats).
+    from scipy.special import gammainccinv, gammaincinv
+
     n, m = length_residuals.shape
     dof = max(m - 3, 1)
     s = np.einsum("nm,nm->n", length_residuals, length_residuals)
-    scale = float(np.median(s)) / chi2.median(dof)
+    scale = float(np.median(s)) / (2.0 * float(gammaincinv(0.5 * dof, 0.5)))
     if not scale > 0.0:
         return np.zeros(0, dtype=np.int64)
-    threshold = chi2.isf(probability / n, dof)
+    threshold = 2.0 * float(gammainccinv(0.5 * dof, probability / n))
     return np.flatnonzero(s / scale > threshold).astype(np.int64)

@@ -36,9 +36,10 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
 
+from .._jit import HAVE_NUMBA
 from ..errors import CalibrationError, ConfigurationError
+from ..kinematics._kernels import poses_forward_kinematics
 from .gauge import Gauge
 from .schur import apply_3x3, gram_3x3, inverse_3x3
 
@@ -181,6 +182,8 @@ def _refine(anchors, rho0, visits, r, gauge: Gauge, visit_point: str):
         return (predicted_visits(a, rho, r, visit_point) - visits).ravel()
 
     x0 = np.concatenate([anchors[mask], rho0])
+    from scipy.optimize import least_squares
+
     sol = least_squares(fun, x0, method="trf", x_scale=1.0, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     a, rho = unpack(sol.x)
     return a, np.array(rho)
@@ -213,9 +216,16 @@ def initial_positions(
     rho = np.asarray(lengths, dtype=float)
     a = 2.0 * (b[1:] - b[0])
     sq = np.einsum("ij,ij->i", b, b)
+    pinv = np.linalg.pinv(a)
+    if HAVE_NUMBA:  # one compiled pass over the poses: the kinematics' own Gauss-Newton kernel
+        out = np.empty((rho.shape[0], 3))
+        poses_forward_kinematics(np.ascontiguousarray(rho), np.ascontiguousarray(b.ravel()),
+                                 b.shape[0], np.ascontiguousarray(pinv.ravel()), sq, tol,
+                                 iterations, out)
+        return out
     r2 = rho * rho
     rhs = (sq[1:] - sq[0])[None, :] - (r2[:, 1:] - r2[:, :1])
-    p = rhs @ np.linalg.pinv(a).T
+    p = rhs @ pinv.T
     for _ in range(iterations):
         v = p[:, None, :] - b[None, :, :]
         dist = np.sqrt(np.einsum("nmk,nmk->nm", v, v))

@@ -21,14 +21,16 @@ H has at most 7 non-zeros per row. Writing v_ij = p_j - a_i + r_i, the non-zero 
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import CalibrationError, ConfigurationError
 from .gauge import Gauge
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["RESIDUALS", "CalibrationProblem", "minimum_poses"]
 
@@ -193,6 +195,8 @@ class CalibrationProblem:
 
     def jacobian_from_terms(self, g: NDArray[np.float64], c: NDArray[np.float64]) -> sp.csr_matrix:
         """H assembled from the per-row derivatives of :meth:`terms`."""
+        import scipy.sparse as sp  # imported here: only the TRF method and diagnostics need H
+
         full = np.concatenate([-g, c[..., None], g], axis=2)  # (n, m, 7): a_i, rho_i0, p_j
         data = full[:, self._entry_mask].ravel()
         return sp.csr_matrix(
@@ -202,6 +206,8 @@ class CalibrationProblem:
 
     def jacobian_sparsity(self) -> sp.csr_matrix:
         """The 0/1 sparsity pattern of H, for finite-difference Jacobians (``jac_sparsity``)."""
+        import scipy.sparse as sp
+
         ones = np.ones(self._indices.shape)
         return sp.csr_matrix(
             (ones, self._indices, self._indptr),

@@ -26,7 +26,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import cho_factor, cho_solve
 
+from .._jit import HAVE_NUMBA
 from ..errors import CalibrationError, ConfigurationError
+from . import _schur_kernels as kernels
 from .problem import CalibrationProblem
 
 __all__ = [
@@ -101,6 +103,28 @@ class ReducedNormalEquations:
         # rho_0) flattened over cables, in the order of the parameter vector.
         local = np.arange(4 * m).reshape(m, 4)
         sel = np.concatenate([local[:, :3][mask], local[:, 3]])
+        self.n_poses = n
+        self.n_geometry = len(sel)
+        self._factor: tuple | None = None
+        self._factor_damping: float | None = None
+        self._compiled = HAVE_NUMBA
+        if self._compiled:
+            # One pass over the poses in a kernel (no (n, m, G) temporaries).
+            slots = -np.ones((m, 4), dtype=np.int64)
+            slots.ravel()[sel] = np.arange(len(sel))
+            G = len(sel)
+            self.V = np.zeros((G, G))
+            self.W = np.zeros((G, n, 3))
+            self.U = np.empty((n, 3, 3))
+            self.b_geometry = np.zeros(G)
+            self.b_poses = np.empty((n, 3))
+            w = weights if weights is not None else e
+            kernels.normal_blocks(
+                np.ascontiguousarray(e), np.ascontiguousarray(g), np.ascontiguousarray(c),
+                np.ascontiguousarray(w), weights is not None, slots, self.V, self.W, self.U,
+                self.b_geometry, self.b_poses,
+            )
+            return
         jl = np.concatenate([-g, c[..., None]], axis=2)  # (n, m, 4): d e_ij / d(a_i, rho_i0)
         wjl = jl if weights is None else jl * weights[..., None]
         we = e if weights is None else e * weights
@@ -118,10 +142,6 @@ class ReducedNormalEquations:
         self.U = gram_3x3(wg, g)
         self.b_geometry = (jl * we[..., None]).sum(axis=0).reshape(4 * m)[sel]
         self.b_poses = np.stack([(g[..., k] * we).sum(axis=1) for k in range(3)], axis=1)
-        self.n_poses = n
-        self.n_geometry = len(sel)
-        self._factor: tuple | None = None
-        self._factor_damping: float | None = None
 
     @property
     def gradient_norm(self) -> float:
@@ -130,6 +150,9 @@ class ReducedNormalEquations:
 
     def _factorise(self, damping: float) -> None:
         if self._factor is not None and self._factor_damping == damping:
+            return
+        if self._compiled:
+            self._factorise_compiled(damping)
             return
         U = self.U
         V = self.V
@@ -167,6 +190,33 @@ class ReducedNormalEquations:
         self._factor = (u_inv, y_flat, chol, s)
         self._factor_damping = damping
 
+    def _factorise_compiled(self, damping: float) -> None:
+        V = self.V
+        floor = 0.0
+        if damping > 0.0:
+            du = np.diagonal(self.U, axis1=1, axis2=2)
+            floor = 1e-12 * max(float(du.max()), 1e-300)
+            dv = np.diag(V)
+            V = V + np.diag(damping * np.maximum(dv, 1e-12 * max(float(dv.max()), 1e-300)))
+        s = np.array(V)
+        u_inv = np.empty_like(self.U)
+        y = np.empty_like(self.W)
+        bad = kernels.schur_eliminate(self.U, self.W, damping, floor, u_inv, y, s)
+        if bad >= 0:
+            raise CalibrationError(
+                f"pose {bad} is not determined by its cable lengths (singular 3 x 3 block "
+                "of H^T H): is the platform on an anchor or are the cables coplanar there?"
+            )
+        try:
+            chol = cho_factor(s)
+        except np.linalg.LinAlgError as exc:
+            raise CalibrationError(
+                "the reduced geometry system is singular: the poses do not identify the "
+                "geometry (too few or too close together, or a wrong gauge)"
+            ) from exc
+        self._factor = (u_inv, y.reshape(self.n_geometry, -1), chol, s)
+        self._factor_damping = damping
+
     def solve(
         self,
         rhs_geometry: NDArray[np.float64],
@@ -186,9 +236,33 @@ class ReducedNormalEquations:
         self._factorise(damping)
         u_inv, y_flat, chol, _s = self._factor
         G = self.n_geometry
+        if self._compiled:
+            rp = np.ascontiguousarray(rhs_poses, dtype=float)
+            reduced = np.empty(G)
+            kernels.schur_reduce_rhs(y_flat.reshape(G, -1, 3), np.asarray(rhs_geometry, float),
+                                     rp, reduced)
+            xg = cho_solve(chol, reduced)
+            xp = np.empty_like(rp)
+            kernels.schur_back_substitute(u_inv, self.W, xg, rp, xp)
+            return xg, xp
         xg = cho_solve(chol, rhs_geometry - y_flat @ rhs_poses.ravel())
         wx = (xg @ self.W.reshape(G, -1)).reshape(-1, 3)  # W_j^T xg, (n, 3)
         return xg, apply_3x3(u_inv, rhs_poses - wx)
+
+    def matvec(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(H^T Q H) v for a stacked v = (geometry (G,), poses (3n,)), through the blocks."""
+        G = self.n_geometry
+        vg = np.ascontiguousarray(v[:G], dtype=float)
+        vp = np.ascontiguousarray(v[G:], dtype=float).reshape(-1, 3)
+        if self._compiled:
+            out = np.empty(G + vp.size)
+            out_p = out[G:].reshape(-1, 3)
+            kernels.normal_matvec(self.V, self.W, self.U, vg, vp, out[:G], out_p)
+            return out
+        wflat = self.W.reshape(G, -1)
+        out_g = self.V @ vg + wflat @ vp.ravel()
+        out_p = np.einsum("njk,nk->nj", self.U, vp) + (vg @ wflat).reshape(-1, 3)
+        return np.concatenate([out_g, out_p.ravel()])
 
     def geometry_covariance(self) -> NDArray[np.float64]:
         """S^-1, the geometry block of (H^T Q H)^-1 (the covariance for unit noise), (G, G)."""

@@ -25,7 +25,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import least_squares
 
 from ..errors import CalibrationError, ConfigurationError
 from .diagnostics import jacobian_condition_number, outlier_poses
@@ -203,6 +202,8 @@ def _solve_trf(problem, x0, loss, f_scale, tolerance, max_iterations, progress):
     def jac(x):
         h = problem.jacobian(x)
         return h.toarray() if dense else h
+
+    from scipy.optimize import least_squares
 
     try:
         sol = least_squares(

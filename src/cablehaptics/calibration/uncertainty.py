@@ -51,6 +51,11 @@ def geometry_covariance(
     ne = ReducedNormalEquations(problem, e, g, c, weights)
     G = ne.n_geometry
     s_inv = ne.geometry_covariance()
+    if weights is None and problem.residual == "length":
+        # Unit weights and the same variance on every residual: the sandwich
+        # A^-1 H^T (sigma^2 I) H A^-1 is sigma^2 A^-1 exactly, whose geometry block is S^-1.
+        pose_var = ne.pose_variances(s_inv) * noise_std**2
+        return noise_std**2 * s_inv, np.sqrt(np.maximum(pose_var, 0.0))
     # Columns of A^-1 for the geometry unit vectors: xg = S^-1 e_k, xp_j = -U_j^-1 W_j^T xg.
     u_inv, _det = inverse_3x3(ne.U)
     wt = ne.W.transpose(1, 2, 0)  # (n, 3, G): W_j^T

@@ -30,6 +30,7 @@ __all__ = [
     "pose_forward_kinematics",
     "pose_jacobian",
     "pose_lengths",
+    "poses_forward_kinematics",
 ]
 
 #: Early-exit thresholds of the Gauss-Newton loop: squared step [m^2] and mean squared residual
@@ -314,3 +315,31 @@ def pose_forward_kinematics(lengths, anchors, m, guess, cold, pinv, squares, tol
         out[3 + i] = e
         total += e * e
     return status, math.sqrt(total / m), iterations
+
+
+@maybe_jit
+def poses_forward_kinematics(lengths, anchors, m, pinv, squares, tol, max_iterations, out):
+    """Cold-started forward kinematics of many poses: row j of ``lengths`` (n, m) [m] gives
+    ``out[j]`` (n, 3), base frame [m], as :func:`pose_forward_kinematics` does for one pose.
+
+    A pose whose iteration fails keeps its last iterate (its residual shows it).
+    """
+    n = lengths.shape[0]
+    n1 = m - 1
+    for j in range(n):
+        row = lengths[j]
+        r0 = row[0] * row[0]
+        x = 0.0
+        y = 0.0
+        z = 0.0
+        for i in range(n1):
+            rhs = squares[i + 1] - squares[0] - (row[i + 1] * row[i + 1] - r0)
+            x += pinv[i] * rhs
+            y += pinv[n1 + i] * rhs
+            z += pinv[2 * n1 + i] * rhs
+        x, y, z, _rms, _iterations, _status = gauss_newton_fk(
+            row, anchors, 0, m, x, y, z, tol, max_iterations, False, out, -1
+        )
+        out[j, 0] = x
+        out[j, 1] = y
+        out[j, 2] = z
