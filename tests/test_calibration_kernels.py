@@ -157,3 +157,14 @@ def test_large_calibration_condition_number_matches_the_dense_svd_route(monkeypa
     monkeypatch.setattr(diagnostics, "DENSE_CONDITION_LIMIT", 0)
     lanczos = diagnostics.jacobian_condition_number(problem, x)
     assert lanczos == pytest.approx(dense, rel=1e-2)
+
+
+@pytest.mark.parametrize("residual", ["length", "squared"])
+def test_compiled_residual_terms_equal_numpy(monkeypatch, residual):
+    problem_module = importlib.import_module("cablehaptics.calibration.problem")
+    problem, x = _problem(5, 40, residual)
+    fast = problem.terms(x)
+    monkeypatch.setattr(problem_module, "HAVE_NUMBA", False)
+    slow = problem.terms(x)
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-15)

@@ -23,6 +23,7 @@ from .._jit import maybe_jit
 __all__ = [
     "normal_blocks",
     "normal_matvec",
+    "residual_terms",
     "schur_back_substitute",
     "schur_eliminate",
     "schur_reduce_rhs",
@@ -213,3 +214,40 @@ def normal_matvec(V, W, U, vg, vp, out_g, out_p):
         out_p[j, 0] = o0
         out_p[j, 1] = o1
         out_p[j, 2] = o2
+
+
+@maybe_jit
+def residual_terms(b, rho0, positions, measurements, squared, e, g, c):
+    """Residuals and per-row derivatives of eqs. (6)-(9), (14) into ``e`` (n, m), ``g`` (n, m, 3)
+    and ``c`` (n, m), from the effective anchors ``b`` (m, 3) = a_i - r_i [m], ``rho0`` (m,)
+    [m], ``positions`` (n, 3) [m] and ``measurements`` (n, m) [m].
+
+    ``squared`` False is the length residual |p_j - b_i| - (Delta rho_ij + rho_i0) with
+    g = unit vector (zero where p_j = b_i) and c = -1; True is the squared residual of eq. (9)
+    with g = 2 (p_j - b_i) and c = -2 (Delta rho_ij + rho_i0).
+    """
+    n, m = measurements.shape
+    for j in range(n):
+        px = positions[j, 0]
+        py = positions[j, 1]
+        pz = positions[j, 2]
+        for i in range(m):
+            vx = px - b[i, 0]
+            vy = py - b[i, 1]
+            vz = pz - b[i, 2]
+            measured = measurements[j, i] + rho0[i]
+            sq = vx * vx + vy * vy + vz * vz
+            if squared:
+                e[j, i] = sq - measured * measured
+                g[j, i, 0] = 2.0 * vx
+                g[j, i, 1] = 2.0 * vy
+                g[j, i, 2] = 2.0 * vz
+                c[j, i] = -2.0 * measured
+            else:
+                dist = sq**0.5
+                e[j, i] = dist - measured
+                inv = 1.0 / dist if dist > 0.0 else 0.0
+                g[j, i, 0] = vx * inv
+                g[j, i, 1] = vy * inv
+                g[j, i, 2] = vz * inv
+                c[j, i] = -1.0

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import HAVE_NUMBA
 from ..errors import CalibrationError, ConfigurationError
 from .gauge import Gauge
 
@@ -154,6 +155,16 @@ class CalibrationProblem:
         """
         anchors, rho0, positions = self.unpack(x)
         b = anchors - self.attachments
+        if HAVE_NUMBA:  # one compiled pass, no (n, m, 3) temporaries
+            from ._schur_kernels import residual_terms
+
+            n, m = self.measurements.shape
+            e = np.empty((n, m))
+            g = np.empty((n, m, 3))
+            c = np.empty((n, m))
+            residual_terms(b, np.ascontiguousarray(rho0), np.ascontiguousarray(positions),
+                           self.measurements, self.residual == "squared", e, g, c)
+            return e, g, c
         v = positions[:, None, :] - b[None, :, :]
         measured = self.measurements + rho0
         if self.residual == "length":

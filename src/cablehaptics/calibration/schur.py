@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import cho_factor, cho_solve
 
 from .._jit import HAVE_NUMBA
 from ..errors import CalibrationError, ConfigurationError
@@ -181,7 +180,7 @@ class ReducedNormalEquations:
         y_flat = y.reshape(G, -1)
         s = V - y_flat @ w.reshape(G, -1).T
         try:
-            chol = cho_factor(s)
+            chol = _cholesky(s)
         except np.linalg.LinAlgError as exc:
             raise CalibrationError(
                 "the reduced geometry system is singular: the poses do not identify the "
@@ -208,7 +207,7 @@ class ReducedNormalEquations:
                 "of H^T H): is the platform on an anchor or are the cables coplanar there?"
             )
         try:
-            chol = cho_factor(s)
+            chol = _cholesky(s)
         except np.linalg.LinAlgError as exc:
             raise CalibrationError(
                 "the reduced geometry system is singular: the poses do not identify the "
@@ -241,11 +240,11 @@ class ReducedNormalEquations:
             reduced = np.empty(G)
             kernels.schur_reduce_rhs(y_flat.reshape(G, -1, 3), np.asarray(rhs_geometry, float),
                                      rp, reduced)
-            xg = cho_solve(chol, reduced)
+            xg = _cholesky_solve(chol, reduced)
             xp = np.empty_like(rp)
             kernels.schur_back_substitute(u_inv, self.W, xg, rp, xp)
             return xg, xp
-        xg = cho_solve(chol, rhs_geometry - y_flat @ rhs_poses.ravel())
+        xg = _cholesky_solve(chol, rhs_geometry - y_flat @ rhs_poses.ravel())
         wx = (xg @ self.W.reshape(G, -1)).reshape(-1, 3)  # W_j^T xg, (n, 3)
         return xg, apply_3x3(u_inv, rhs_poses - wx)
 
@@ -267,7 +266,7 @@ class ReducedNormalEquations:
     def geometry_covariance(self) -> NDArray[np.float64]:
         """S^-1, the geometry block of (H^T Q H)^-1 (the covariance for unit noise), (G, G)."""
         self._factorise(0.0)
-        return cho_solve(self._factor[2], np.eye(self.n_geometry))
+        return _cholesky_solve(self._factor[2], np.eye(self.n_geometry))
 
     def pose_variances(self, geometry_covariance: NDArray[np.float64]) -> NDArray[np.float64]:
         """Diagonal of the pose blocks of (H^T Q H)^-1, shape (n, 3) (unit noise).
@@ -279,6 +278,17 @@ class ReducedNormalEquations:
         diag_u = np.diagonal(u_inv, axis1=1, axis2=2)
         sy = geometry_covariance @ y_flat  # (G, 3n)
         return diag_u + (y_flat * sy).sum(axis=0).reshape(-1, 3)
+
+
+def _cholesky(s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Lower Cholesky factor L of the small SPD matrix s (numpy's LAPACK ``potrf``); raises
+    ``LinAlgError`` if s is not positive definite."""
+    return np.linalg.cholesky(s)
+
+
+def _cholesky_solve(factor: NDArray[np.float64], rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """x with L L^T x = rhs, by two triangular solves (G is at most a few hundred)."""
+    return np.linalg.solve(factor.T, np.linalg.solve(factor, rhs))
 
 
 def gram_3x3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
