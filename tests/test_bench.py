@@ -10,6 +10,11 @@ from cablehaptics.cli.main import main
 
 KEYS = [
     "fk_us_median",
+    "fk_public_us_median",
+    "lengths_one_us_median",
+    "jacobian_one_us_median",
+    "help_s",
+    "device_s",
     "lengths_1e6_s",
     "control_step_us_median",
     "control_step_us_p99",
@@ -20,6 +25,10 @@ KEYS = [
 ]
 BASELINED = [
     "fk_us_median",
+    "fk_public_us_median",
+    "lengths_one_us_median",
+    "jacobian_one_us_median",
+    "help_s",
     "lengths_1e6_s",
     "control_step_us_median",
     "control_step_us_p99",

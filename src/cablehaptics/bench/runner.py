@@ -25,7 +25,7 @@ from typing import Any
 __all__ = ["TARGETS", "BenchReport", "Target", "machine_info", "run_benchmarks"]
 
 #: Topic modules, in the order they run.
-TOPICS: tuple[str, ...] = ("kinematics", "control", "runtime", "calibration")
+TOPICS: tuple[str, ...] = ("kinematics", "control", "runtime", "calibration", "startup")
 
 
 @dataclass(frozen=True)
@@ -69,9 +69,15 @@ TARGETS: tuple[Target, ...] = (
     Target("sim_rigid_realtime_factor", 20.0, False, "closed loop, rigid plant", "x real time"),
     Target("loop_lateness_us_p99", 50.0, True, "real-time loop at 1 kHz, p99 lateness", "us"),
     Target("loop_overrun_fraction", 1e-4, True, "real-time loop, overruns per period", ""),
-    Target("calibration_s.30", 0.05, True, "calibration, n = 30 poses", "s"),
-    Target("calibration_s.100000", 5.0, True, "calibration, n = 100,000 poses", "s"),
+    Target("calibration_s.30", 0.005, True, "calibration, n = 30 poses, in-process", "s"),
+    Target("calibration_s.100000", 5.0, True, "calibration, n = 100,000 poses, in-process", "s"),
     Target("calibration_peak_mb_100000", 2048.0, True, "calibration memory, n = 100,000", "MB"),
+    Target("calibrate_command_s.100000", 1.0, True,
+           "`cablehaptics calibrate`, n = 100,000, whole command", "s"),
+    Target("calibrate_command_peak_mb.100000", 1024.0, True,
+           "`cablehaptics calibrate`, n = 100,000, peak memory", "MB"),
+    Target("help_s", 0.3, True, "`cablehaptics --help`, whole command", "s"),
+    Target("device_s", 0.3, True, "`cablehaptics device`, whole command", "s"),
 )
 
 
