@@ -9,8 +9,8 @@ import pytest
 
 import cablehaptics as ch
 from cablehaptics.simulation import LumpedPlant
-from cablehaptics.simulation.rigid import rotation_matrix
-from cablehaptics.simulation.rigidbody import RigidBodyPlant
+from cablehaptics.simulation.plants.mujoco import rotation_matrix
+from cablehaptics.simulation.plants.rigid_body import RigidBodyPlant
 
 PLANTS = pytest.mark.parametrize("kind", ["lumped", "rigidbody"])
 

@@ -12,7 +12,7 @@ from cablehaptics.simulation import SimulatedDevice
 
 pytest.importorskip("mujoco")
 
-from cablehaptics.simulation.rigid import RigidPlant, rotation_matrix
+from cablehaptics.simulation.plants.mujoco import RigidPlant, rotation_matrix
 
 BACKENDS = pytest.mark.parametrize("backend", ["numba", "mujoco"])
 

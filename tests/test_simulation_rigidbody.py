@@ -10,8 +10,8 @@ import pytest
 import cablehaptics as ch
 from cablehaptics.errors import ConfigurationError
 from cablehaptics.simulation import HandModel, SimulatedDevice
-from cablehaptics.simulation.rigid import RigidPlant, rotation_matrix
-from cablehaptics.simulation.rigidbody import RigidBodyPlant, frame_inertia
+from cablehaptics.simulation.plants.mujoco import RigidPlant, rotation_matrix
+from cablehaptics.simulation.plants.rigid_body import RigidBodyPlant, frame_inertia
 
 
 @pytest.fixture(scope="module")

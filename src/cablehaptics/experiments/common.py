@@ -12,11 +12,12 @@ import numpy as np
 
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
+from ..simulation.plants import PLANTS as _PLANT_TABLE
 
 __all__ = ["PLANTS", "check_plant", "equal_aspect_3d", "figure", "spec_parameters"]
 
-#: The simulated plants an experiment can run on.
-PLANTS = ("lumped", "rigid")
+#: The simulated plants an experiment can run on (the names of :data:`..simulation.PLANTS`).
+PLANTS = tuple(_PLANT_TABLE)
 
 
 def check_plant(plant: str) -> str:

@@ -21,7 +21,8 @@ hold   2     tau_min on every cable at once: cables stay taut, the handle render
 stop   3     ramp linearly from the last torques to zero over ``ramp_time``, then end the loop
 ====== ===== ==================================================================================
 
-Faults (see :data:`FAULTS`), each logged as an event with the behaviour it triggered:
+Faults (:data:`cablehaptics.faults.FAULTS`, the one vocabulary), each logged as an event with
+the behaviour it triggered:
 
 ===================== ============================================================ ==========
 event                 detected when                                                behaviour
@@ -56,7 +57,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from operator import sub as _sub
 from typing import Any
 
@@ -65,6 +65,7 @@ from numpy.typing import ArrayLike
 
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
+from ..faults import FAULTS, Fault
 
 __all__ = ["FAULTS", "MODE_NAMES", "Fault", "SafetySupervisor"]
 
@@ -75,41 +76,6 @@ STOP = 3
 #: Supervisor mode names by value (the ``supervisor_mode`` log column).
 MODE_NAMES = {NORMAL: "normal", RAMP: "ramp", HOLD: "hold", STOP: "stop"}
 _ACTION_MODE = {"log": NORMAL, "ramp": RAMP, "hold": HOLD, "stop": STOP}
-
-
-@dataclass(frozen=True)
-class Fault:
-    """One kind of fault and its defined behaviour.
-
-    Attributes:
-        name: Event name, for example ``"encoder_jump"``.
-        action: ``"hold"``, ``"ramp"``, ``"stop"`` or ``"log"`` (logged, command unchanged).
-        description: What detects it.
-    """
-
-    name: str
-    action: str
-    description: str
-
-
-#: Every fault the supervisor detects, by event name.
-FAULTS: dict[str, Fault] = {
-    f.name: f
-    for f in (
-        Fault("sensor_nan", "hold", "a force, length or rate reading is not finite"),
-        Fault("sensor_stale", "hold", "the force reading did not change for stale_steps steps"),
-        Fault("sensor_saturated", "hold", "a force component reached the sensor's range"),
-        Fault("encoder_jump", "stop", "a cable length jumped faster than max_cable_speed"),
-        Fault("workspace_exit", "ramp", "the platform left the workspace (hull minus margin)"),
-        Fault("cable_slack", "stop", "FK residual above slack_residual, or a reel runs away"),
-        Fault("torque_saturation", "log", "a torque demand exceeded tau_max"),
-        Fault("torque_saturation_sustained", "ramp", "torque saturated for saturation_timeout"),
-        Fault("loop_overrun", "log", "a real-time period ended after its deadline"),
-        Fault("loop_overrun_sustained", "stop", "overrun_limit consecutive overruns"),
-        Fault("controller_error", "stop", "the controller raised or gave non-finite torques"),
-        Fault("operator_stop", "stop", "Ctrl-C (SIGINT) or request_stop()"),
-    )
-}
 
 
 class SafetySupervisor:

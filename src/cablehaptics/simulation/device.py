@@ -6,22 +6,16 @@ over the period (``substeps`` physics steps), then latches the encoders and samp
 sensor, so every ``read_*`` within a period returns the same sample.
 
 Fault injection (for the safety supervisor's tests): :meth:`SimulatedDevice.schedule_fault`
-with the contract's names. A fault takes effect at the first period boundary at or after its
-``at_time``: reads made when ``time() >= at_time`` see it.
-
-==================  ============================================================================
-``sensor_nan``      the force reads (nan, nan, nan)
-``sensor_stale``    the force reading freezes at its last value before ``at_time``
-``sensor_saturated`` each axis reads +-range (the sign of the true reading)
-``encoder_jump``    cable ``cable``'s encoder jumps by ``size`` [m] (rounded to whole counts)
-``cable_slack``     cable ``cable`` is cut: detached from the platform, it never pulls again
-==================  ============================================================================
+with the names of :mod:`cablehaptics.faults` (the supervisor's event names; the injectable ones
+are :data:`FAULTS`, each with its ``injection`` and ``parameters`` there). A fault takes effect
+at the first period boundary at or after its ``at_time``: reads made when ``time() >= at_time``
+see it.
 
 Sensor faults accept ``duration`` [s] (default: until the end of the run); cables are numbered
 from 0, like ``read_cable_lengths()``.
 
 Speed: with the numba plants (lumped, and rigid with the numba backend) a period is one kernel
-call (:mod:`._period`): the torque clipping, the physics, the encoder counting, the sensor's
+call (:mod:`.kernels.period`): the torque clipping, the physics, the encoder counting, the sensor's
 noise and saturation and the ground truth for the log all run in numba, and the Python side
 packs the commands with one ``struct.pack_into`` and reads the report with one ``unpack_from``
 (waypoint hands are evaluated in the kernel too). ``command_torques``
@@ -43,33 +37,28 @@ import numpy as np
 from ..device.interface import Device
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError, DeviceError
-from ._period import IoLayout, readout
+from ..faults import CABLE_SLACK, ENCODER_JUMP, INJECTABLE_FAULTS, SENSOR_NAN, SENSOR_STALE
+from ..faults import FAULTS as FAULT_TABLE
+from ..faults import SENSOR_FAULTS as _SENSOR_FAULTS
 from .encoder import Encoders
 from .encoder import buffer_size as encoder_buffer_size
 from .hand import HandModel, load_hand_script, waypoint_table
-from .lumped import LumpedPlant
-from .plant import KernelPlant, Plant, diagnostics_layout
+from .kernels.period import IoLayout, readout
+from .plants import PLANTS, RIGID_BACKENDS, RIGID_ONLY_OPTIONS, PlantOptions, plant_class
+from .plants.base import KernelPlant, Plant, diagnostics_layout
 from .reel import clip_torque
-from .rigidbody import RigidBodyPlant
 from .sensor import ForceSensor
 
-__all__ = ["FAULTS", "PLANTS", "RIGID_BACKENDS", "Fault", "SimulatedDevice"]
+__all__ = ["FAULTS", "PLANTS", "RIGID_BACKENDS", "Fault", "ScheduledFault", "SimulatedDevice"]
 
-#: The fault names of the contract.
-FAULTS = ("sensor_nan", "sensor_stale", "sensor_saturated", "encoder_jump", "cable_slack")
-#: The plant models.
-PLANTS = ("lumped", "rigid")
-#: The rigid plant's backends: the numba kernel (the default; plain Python without numba) and
-#: MuJoCo (the ``rigid`` extra), its independent reference.
-RIGID_BACKENDS = ("numba", "mujoco")
-
-_SENSOR_FAULTS = ("sensor_nan", "sensor_stale", "sensor_saturated")
+#: The fault names a simulated device can inject (:data:`cablehaptics.faults.INJECTABLE_FAULTS`).
+FAULTS = INJECTABLE_FAULTS
 _NAN3 = (math.nan, math.nan, math.nan)
 
 
 @dataclass
-class Fault:
-    """One scheduled fault.
+class ScheduledFault:
+    """One fault scheduled on a simulated device (its kinds: :mod:`cablehaptics.faults`).
 
     Attributes:
         name: One of :data:`FAULTS`.
@@ -115,8 +104,10 @@ class SimulatedDevice(Device):
         friction: Whether the reels' viscous and Coulomb friction act.
         cable_damping: Whether the cables' axial damping acts.
         start_velocity: Platform velocity at t = 0, base frame [m/s].
-        **plant_options: Passed to the plant (for the rigid plant: ``platform_inertia``,
-            ``start_rotation``).
+        options: A :class:`~.plants.PlantOptions` with all of these at once; the keyword
+            arguments given beside it override its fields (``hand`` is always taken from the
+            ``hand`` argument, bound to the start pose).
+        **plant_options: The rigid plant's ``platform_inertia`` and ``start_rotation``.
 
     Raises:
         ConfigurationError: On an unknown plant, a bad option, or a start pose the cables cannot
@@ -142,6 +133,7 @@ class SimulatedDevice(Device):
         friction: bool = True,
         cable_damping: bool = True,
         start_velocity: Sequence[float] = (0.0, 0.0, 0.0),
+        options: PlantOptions | None = None,
         **plant_options: Any,
     ) -> None:
         if plant not in PLANTS:
@@ -153,35 +145,41 @@ class SimulatedDevice(Device):
         if start_position is None:
             start_position = spec.home_position()
         p0 = [float(v) for v in np.asarray(start_position, dtype=float).ravel()]
+        if hand is None and options is not None:
+            hand = options.hand
         if isinstance(hand, str | Path):
             hand = load_hand_script(hand)
         if hand is not None and not isinstance(hand, HandModel):
             raise ConfigurationError("hand", hand, "a HandModel, a hand script path, or None")
         bound = hand.bound(p0) if hand is not None else None
-        common = dict(
-            hand=bound,
-            control_dt=control_dt,
-            substeps=substeps,
-            gravity=gravity,
-            start_velocity=start_velocity,
-            initial_tension=initial_tension,
-            friction=friction,
-            cable_damping=cable_damping,
-        )
-        self._plant: Plant
-        if plant == "lumped":
-            if plant_options:
-                name = sorted(plant_options)[0]
+        for name in plant_options:
+            if name not in RIGID_ONLY_OPTIONS or not PLANTS[plant].rigid:
                 raise ConfigurationError(
-                    name, plant_options[name], "no such option for the lumped plant"
+                    name, plant_options[name], f"no such option for the {plant} plant"
                 )
-            self._plant = LumpedPlant(spec, p0, **common)
-        elif rigid_backend == "numba":
-            self._plant = RigidBodyPlant(spec, p0, **common, **plant_options)
+        given = {
+            "control_dt": control_dt, "substeps": substeps, "gravity": gravity,
+            "start_velocity": start_velocity, "initial_tension": initial_tension,
+            "friction": friction, "cable_damping": cable_damping, **plant_options,
+        }
+        if options is not None:  # only the keywords that differ from the defaults override it
+            defaults = PlantOptions()
+            given = {k: v for k, v in given.items() if k in plant_options
+                     or not _same(v, getattr(defaults, k))}
+            opts = replace(options, hand=bound, **given)
         else:
-            from .rigid import RigidPlant
-
-            self._plant = RigidPlant(spec, p0, **common, **plant_options)
+            opts = PlantOptions(hand=bound, **given)
+        if not PLANTS[plant].rigid:
+            for name in RIGID_ONLY_OPTIONS:
+                if getattr(opts, name) is not None:
+                    raise ConfigurationError(
+                        name, getattr(opts, name), "no such option for the lumped plant"
+                    )
+        self.options = opts
+        self._plant: Plant = plant_class(plant, rigid_backend if PLANTS[plant].rigid else None)(
+            spec, p0, opts
+        )
+        control_dt = opts.control_dt
         self.plant_name = plant
         self.rigid_backend = rigid_backend if plant == "rigid" else None
         self.hand = bound
@@ -220,9 +218,9 @@ class SimulatedDevice(Device):
         )
         self._max_torque = spec.actuator.max_torque
         self._commanded: tuple[float, ...] = tuple(float(t) for t in plant_obj.initial_torques)
-        self._faults: list[Fault] = []
-        self._pending: list[Fault] = []
-        self._sensor_faults: list[Fault] = []
+        self._faults: list[ScheduledFault] = []
+        self._pending: list[ScheduledFault] = []
+        self._sensor_faults: list[ScheduledFault] = []
         self._closed = False
         # report slices: lengths, velocities, force reading, plant diagnostics, sensor state
         self._f = lay.force
@@ -266,9 +264,9 @@ class SimulatedDevice(Device):
             now = self._plant.time
             for fault in self._sensor_faults:
                 if fault.at_time <= now + _EPS and now < fault.end_time - _EPS:
-                    if fault.name == "sensor_nan":
+                    if fault.name == SENSOR_NAN:
                         return _NAN3
-                    if fault.name == "sensor_stale":
+                    if fault.name == SENSOR_STALE:
                         return fault.held  # type: ignore[return-value]
                     lim = self._sensor.spec.range
                     return tuple(math.copysign(lim, v) for v in reading)  # type: ignore[return-value]
@@ -368,7 +366,7 @@ class SimulatedDevice(Device):
         self._closed = True
 
     # ------------------------------------------------------------------ faults
-    def schedule_fault(self, name: str, at_time: float, **params: Any) -> Fault:
+    def schedule_fault(self, name: str, at_time: float, **params: Any) -> ScheduledFault:
         """Schedule a fault (see the module docstring for names and parameters).
 
         Args:
@@ -382,25 +380,22 @@ class SimulatedDevice(Device):
         """
         if name not in FAULTS:
             raise ConfigurationError("fault", name, f"one of {list(FAULTS)}")
+        allowed = set(FAULT_TABLE[name].parameters)
         if not isinstance(at_time, int | float) or not math.isfinite(at_time) or at_time < 0:
             raise ConfigurationError("at_time", at_time, "a time >= 0 [s]")
-        allowed = {
-            "encoder_jump": {"cable", "size"},
-            "cable_slack": {"cable"},
-        }.get(name, {"duration"})
         for key in params:
             if key not in allowed:
                 raise ConfigurationError(
                     f"{name}.{key}", params[key], f"one of the parameters {sorted(allowed)}"
                 )
-        if name in ("encoder_jump", "cable_slack"):
+        if name in (ENCODER_JUMP, CABLE_SLACK):
             cable = params.get("cable")
             m = self.n_cables
             if isinstance(cable, bool) or not isinstance(cable, int) or not 0 <= cable < m:
                 raise ConfigurationError(
                     f"{name}.cable", cable, f"a cable index 0..{m - 1} (0-based)"
                 )
-        if name == "encoder_jump":
+        if name == ENCODER_JUMP:
             size = params.get("size")
             if isinstance(size, bool) or not isinstance(size, int | float) or not (
                 math.isfinite(size) and size != 0.0
@@ -413,7 +408,7 @@ class SimulatedDevice(Device):
             or not duration > 0
         ):
             raise ConfigurationError(f"{name}.duration", duration, "a positive duration [s]")
-        fault = Fault(name, float(at_time), dict(params))
+        fault = ScheduledFault(name, float(at_time), dict(params))
         self._faults.append(fault)
         self._pending.append(fault)
         if name in _SENSOR_FAULTS:
@@ -426,7 +421,7 @@ class SimulatedDevice(Device):
         return fault
 
     @property
-    def faults(self) -> list[Fault]:
+    def faults(self) -> list[ScheduledFault]:
         """Every scheduled fault, applied or pending."""
         return list(self._faults)
 
@@ -437,15 +432,15 @@ class SimulatedDevice(Device):
         still has the cable)."""
         left = []
         for fault in self._pending:
-            if fault.at_time > now + _EPS or (fault.name == "cable_slack" and not cuts):
+            if fault.at_time > now + _EPS or (fault.name == CABLE_SLACK and not cuts):
                 left.append(fault)
                 continue
             fault.applied = True
-            if fault.name == "sensor_stale":
+            if fault.name == SENSOR_STALE:
                 fault.held = self._rep[self._f : self._d0]
-            elif fault.name == "encoder_jump":
+            elif fault.name == ENCODER_JUMP:
                 self._encoders.jump(fault.params["cable"], fault.params["size"])
-            elif fault.name == "cable_slack":
+            elif fault.name == CABLE_SLACK:
                 self._plant.cut_cable(fault.params["cable"])
         self._pending = left
 
@@ -492,6 +487,20 @@ def _dict_builder(plant_layout: Sequence[tuple[str, int]], start: int) -> Any:
     namespace: dict[str, Any] = {}
     exec(compile(src, "<cablehaptics.simulation.device.diagnostics>", "exec"), namespace)
     return namespace["build"]
+
+
+#: The older name of :class:`ScheduledFault`.
+Fault = ScheduledFault
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Whether an option value equals a default (arrays compared by value)."""
+    if a is None or b is None:
+        return a is b
+    try:
+        return bool(np.array_equal(np.asarray(a, dtype=float), np.asarray(b, dtype=float)))
+    except (TypeError, ValueError):
+        return False
 
 
 #: Time tolerance for "at or after at_time" [s].

@@ -35,17 +35,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..device.spec import DeviceSpec
-from ..errors import ConfigurationError
-from ..kinematics.mechanism import Mechanism
-from .hand import HandModel
-from .plant import GRAVITY, Plant, start_tensions
-from .rigidbody import check_inertia, check_rotation
-from .sensor import lowpass_coefficient
+from ...device.spec import DeviceSpec
+from ...errors import ConfigurationError
+from ...kinematics.mechanism import Mechanism
+from ..sensor import lowpass_coefficient
+from .base import GRAVITY, Plant, start_tensions
+from .options import PlantOptions, plant_options
+from .rigid_body import check_inertia, check_rotation
 
 __all__ = ["RigidPlant", "rotation_matrix"]
 
@@ -106,18 +107,14 @@ class RigidPlant(Plant):
         self,
         spec: DeviceSpec,
         start_position: Sequence[float],
-        *,
-        hand: HandModel | None = None,
-        control_dt: float = 1e-3,
-        substeps: int = 10,
-        gravity: bool = True,
-        start_velocity: Sequence[float] = (0.0, 0.0, 0.0),
-        initial_tension: float | None = None,
-        friction: bool = True,
-        cable_damping: bool = True,
-        platform_inertia: ArrayLike | None = None,
-        start_rotation: ArrayLike | None = None,
+        options: PlantOptions | None = None,
+        **keywords: Any,
     ) -> None:
+        o = plant_options(options, keywords)
+        hand, control_dt, substeps, gravity = o.hand, o.control_dt, o.substeps, o.gravity
+        start_velocity, initial_tension = o.start_velocity, o.initial_tension
+        friction = o.friction  # the cables are undamped here (see the module docstring)
+        platform_inertia, start_rotation = o.platform_inertia, o.start_rotation
         mujoco = _import_mujoco()
         super().__init__(spec, start_position, hand, control_dt, substeps, gravity)
         self._mj = mujoco

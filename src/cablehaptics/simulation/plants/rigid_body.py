@@ -26,9 +26,9 @@ the translational and angular velocities first (omega in the platform frame, wit
 gyroscopic term), then the position with the new velocity and the orientation by the exact
 exponential map of the new angular velocity, q <- q (cos(|omega| dt / 2),
 sin(|omega| dt / 2) omega / |omega|), renormalised every step, so R stays orthonormal to rounding.
-The reels and the sensor are the lumped kernel's own code (:mod:`._substep`).
+The reels and the sensor are the lumped kernel's own code (:mod:`..kernels.substep`).
 
-MuJoCo (:mod:`.rigid`, ``rigid_backend="mujoco"``) simulates the same model independently and is
+MuJoCo (:mod:`.mujoco`, ``rigid_backend="mujoco"``) simulates the same model independently and is
 the reference of the tests; it leaves out the cable damping and the t^2 / (2 EA) drum term and
 holds the hand's force over a control period.
 """
@@ -37,16 +37,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..device.spec import DeviceSpec
-from ..errors import ConfigurationError
-from ..kinematics.mechanism import Mechanism
-from ._jit import maybe_jit
-from ._period import begin_period, end_period, unpack_buffer
-from ._substep import (
+from ...device.spec import DeviceSpec
+from ...errors import ConfigurationError
+from ...kinematics.mechanism import Mechanism
+from .._jit import maybe_jit
+from ..kernels.period import begin_period, end_period, unpack_buffer
+from ..kernels.substep import (
     cable_pull,
     drum_drive,
     hand_spring_force,
@@ -56,9 +57,9 @@ from ._substep import (
     reels_step,
     store_translation,
 )
-from .hand import HandModel
+from .base import KernelPlant, checked_velocity
 from .lumped import kernel_params
-from .plant import KernelPlant, checked_velocity
+from .options import PlantOptions, plant_options
 
 __all__ = ["RigidBodyPlant", "frame_inertia", "rigid_period", "rigid_run", "rigid_substeps"]
 
@@ -264,9 +265,9 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
 
 @maybe_jit
 def rigid_period(state, cables, params, inputs, outputs, io, m, nsub):
-    """One control period of the simulated device on the rigid-body plant (see :mod:`._period`):
-    as :func:`~.lumped.lumped_period`, and the ground truth adds R (9, row-major), the tilt
-    [rad] and omega (3, platform frame) [rad/s]."""
+    """One control period of the simulated device on the rigid-body plant (see
+    :mod:`..kernels.period`): as :func:`~.lumped.lumped_period`, and the ground truth adds R (9,
+    row-major), the tilt [rad] and omega (3, platform frame) [rad/s]."""
     if nsub > 0:
         begin_period(io, inputs, m)
         rigid_substeps(state, cables, params, inputs, outputs, m, nsub)
@@ -399,18 +400,14 @@ class RigidBodyPlant(KernelPlant):
         self,
         spec: DeviceSpec,
         start_position: Sequence[float],
-        *,
-        hand: HandModel | None = None,
-        control_dt: float = 1e-3,
-        substeps: int = 10,
-        gravity: bool = True,
-        start_velocity: Sequence[float] = (0.0, 0.0, 0.0),
-        initial_tension: float | None = None,
-        friction: bool = True,
-        cable_damping: bool = True,
-        platform_inertia: ArrayLike | None = None,
-        start_rotation: ArrayLike | None = None,
+        options: PlantOptions | None = None,
+        **keywords: Any,
     ) -> None:
+        o = plant_options(options, keywords)
+        hand, control_dt, substeps, gravity = o.hand, o.control_dt, o.substeps, o.gravity
+        start_velocity, initial_tension = o.start_velocity, o.initial_tension
+        friction, cable_damping = o.friction, o.cable_damping
+        platform_inertia, start_rotation = o.platform_inertia, o.start_rotation
         super().__init__(spec, start_position, hand, control_dt, substeps, gravity)
         m = self.n_cables
         mech = spec.mechanism

@@ -1,19 +1,20 @@
 """Physics pieces shared by the plants' sub-step kernels (numba-compatible, jitted or not).
 
-The lumped kernel (:func:`~cablehaptics.simulation.lumped.lumped_substeps`) and the rigid-body
-kernel (:func:`~cablehaptics.simulation.rigidbody.rigid_substeps`) differ only in the platform's
-kinematics and equations of motion; the cable tension, the reels with their friction and motor
-work, the hand's force and the sensor's low-pass are these functions, which numba inlines into
-both kernels. See :mod:`.cable`, :mod:`.reel`, :mod:`.hand` and :mod:`.sensor` for the models.
+The lumped kernel (:func:`~cablehaptics.simulation.plants.lumped.lumped_substeps`) and the
+rigid-body kernel (:func:`~cablehaptics.simulation.plants.rigid_body.rigid_substeps`) differ only
+in the platform's kinematics and equations of motion; the cable tension, the reels with their
+friction and motor work, the hand's force and the sensor's low-pass are these functions, which
+numba inlines into both kernels. See :mod:`..cable`, :mod:`..reel`, :mod:`..hand` and
+:mod:`..sensor` for the models.
 """
 
 from __future__ import annotations
 
 import math
 
-from ._jit import maybe_jit
-from .cable import cable_damping_coefficient, cable_elastic_tension
-from .reel import reel_velocity_step
+from .._jit import maybe_jit
+from ..cable import cable_damping_coefficient, cable_elastic_tension
+from ..reel import reel_velocity_step
 
 __all__ = [
     "cable_pull",
@@ -28,7 +29,7 @@ __all__ = [
     "store_translation",
 ]
 
-# the scalar parameters both kernels read (the layout of :func:`.lumped.kernel_params`)
+# the scalar parameters both kernels read (the layout of :func:`..plants.lumped.kernel_params`)
 _DT, _RADIUS, _INERTIA, _VISCOUS, _COULOMB, _EA, _ZETA, _MEFF, _MTOT, _FGZ = range(10)
 _MHANDLE, _ALPHA, _HMODE, _HK, _HB, _HMASS = 10, 11, 12, 13, 16, 19
 

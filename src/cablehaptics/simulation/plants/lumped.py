@@ -34,11 +34,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
-from ..device.spec import DeviceSpec
-from ._jit import maybe_jit
-from ._period import begin_period, end_period, unpack_buffer
-from ._substep import (
+from ...device.spec import DeviceSpec
+from ...errors import ConfigurationError
+from .._jit import maybe_jit
+from ..hand import HandModel
+from ..kernels.period import begin_period, end_period, unpack_buffer
+from ..kernels.substep import (
     _ALPHA,
     _COULOMB,
     _DT,
@@ -64,9 +67,9 @@ from ._substep import (
     reels_step,
     store_translation,
 )
-from .hand import HandModel
-from .plant import KernelPlant, checked_velocity
-from .sensor import lowpass_coefficient
+from ..sensor import lowpass_coefficient
+from .base import KernelPlant, checked_velocity
+from .options import RIGID_ONLY_OPTIONS, PlantOptions, plant_options
 
 __all__ = ["LumpedPlant", "lumped_period", "lumped_run", "lumped_substeps"]
 
@@ -161,7 +164,7 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
 
 @maybe_jit
 def lumped_period(state, cables, params, inputs, outputs, io, m, nsub):
-    """One control period of the simulated device on the lumped plant (see :mod:`._period`):
+    """One control period of the simulated device on the lumped plant (see :mod:`..kernels.period`):
     torques and hand target from ``io``, ``nsub`` physics steps (0: only the read-out), then the
     encoders, the force sensor and the ground truth into ``io``'s report."""
     if nsub > 0:
@@ -239,16 +242,18 @@ class LumpedPlant(KernelPlant):
         self,
         spec: DeviceSpec,
         start_position: Sequence[float],
-        *,
-        hand: HandModel | None = None,
-        control_dt: float = 1e-3,
-        substeps: int = 10,
-        gravity: bool = True,
-        start_velocity: Sequence[float] = (0.0, 0.0, 0.0),
-        initial_tension: float | None = None,
-        friction: bool = True,
-        cable_damping: bool = True,
+        options: PlantOptions | None = None,
+        **keywords: Any,
     ) -> None:
+        o = plant_options(options, keywords)
+        hand, control_dt, substeps, gravity = o.hand, o.control_dt, o.substeps, o.gravity
+        start_velocity, initial_tension = o.start_velocity, o.initial_tension
+        friction, cable_damping = o.friction, o.cable_damping
+        for name in RIGID_ONLY_OPTIONS:
+            if getattr(o, name) is not None:
+                raise ConfigurationError(
+                    name, getattr(o, name), "no such option for the lumped plant"
+                )
         super().__init__(spec, start_position, hand, control_dt, substeps, gravity)
         m = self.n_cables
         mech = spec.mechanism

@@ -31,12 +31,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import maybe_jit
-from .encoder import encoders_sample
-from .encoder import readings_offset as encoder_readings_offset
-from .hand import waypoint_target
-from .sensor import buffer_size as sensor_buffer_size
-from .sensor import sensor_read
+from .._jit import maybe_jit
+from ..encoder import encoders_sample
+from ..encoder import readings_offset as encoder_readings_offset
+from ..hand import waypoint_target
+from ..sensor import buffer_size as sensor_buffer_size
+from ..sensor import sensor_read
 
 __all__ = ["IoLayout", "begin_period", "end_period", "readout", "unpack_buffer"]
 
@@ -123,7 +123,7 @@ def readout(io, paid, p0, sx, sy, sz, m):
 def end_period(io, state, outputs, inputs, m, th):
     """End a period of a kernel plant (state p, p_dot, p_ddot, sensor low-pass first; reel rates
     at ``th + m``; outputs as the lumped kernel's): the read-out, then the plant's common
-    diagnostics in :class:`~.plant.Plant` order. Returns the offset for the plant's own."""
+    diagnostics in :class:`~..plants.base.Plant` order. Returns the offset for the plant's own."""
     readout(io, outputs, 2 * m + 3, state[9], state[10], state[11], m)
     d = int(io[_R]) + 2 * m + 3
     for k in range(9):
@@ -145,7 +145,7 @@ def end_period(io, state, outputs, inputs, m, th):
 
 @maybe_jit
 def unpack_buffer(buf):
-    """A kernel plant's packed buffer (:meth:`~.plant.KernelPlant._pack_arrays`) as its views
+    """A kernel plant's packed buffer (:meth:`~..plants.base.KernelPlant._pack_arrays`) as its views
     (state, cables, params, inputs, outputs) and the integers m and the sub-step count."""
     return (
         buf[int(buf[0]) : int(buf[1])], buf[int(buf[1]) : int(buf[2])],

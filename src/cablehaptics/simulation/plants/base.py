@@ -10,12 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from ..device.spec import DeviceSpec
-from ..errors import ConfigurationError, DeviceError
-from ..kinematics.mechanism import Mechanism
-from ._jit import HAVE_NUMBA
-from .cable import cable_elastic_energy
-from .hand import HandModel
+from ...device.spec import DeviceSpec
+from ...errors import ConfigurationError, DeviceError
+from ...kinematics.mechanism import Mechanism
+from .._jit import HAVE_NUMBA
+from ..cable import cable_elastic_energy
+from ..hand import HandModel
 
 __all__ = [
     "GRAVITY",
@@ -141,7 +141,7 @@ class KernelPlant(Plant):
 
     A subclass keeps its state in ``self._state``, its torque and hand inputs in ``self._inputs``
     (the torques first) and the kernel's outputs in ``self._outputs`` (numpy arrays with numba,
-    lists without), sets ``_period_kernel`` (its ``*_period`` kernel, see :mod:`._period`),
+    lists without), sets ``_period_kernel`` (its ``*_period`` kernel, see :mod:`..kernels.period`),
     ``_substep_kernel`` (its ``*_substeps`` kernel) and the layout constants ``_TH_AT``,
     ``_CABLE_STRIDE``, ``_FREE_AT`` and ``_ACTIVE_AT``, and calls :meth:`_read_state` after any
     change to its arrays. The state, truth, diagnostics and energy read-outs common to both
@@ -329,7 +329,7 @@ class KernelPlant(Plant):
     def run_period(self, io: np.ndarray) -> None:
         """Advance one control period as the simulated device does, in one kernel call: the
         torques and the hand's target come from, and the read-out and ground truth go to, the
-        device's period array ``io`` (:mod:`._period`)."""
+        device's period array ``io`` (:mod:`..kernels.period`)."""
         buf = self._buffer
         if buf is not None:
             self._packed_kernel(buf, io)
