@@ -37,6 +37,7 @@ from ..encoder import readings_offset as encoder_readings_offset
 from ..hand import waypoint_target
 from ..sensor import buffer_size as sensor_buffer_size
 from ..sensor import sensor_read
+from .layout import STATE_P, STATE_SENSOR, out_hand_force, out_lengths, out_paid, out_tensions
 
 __all__ = ["IoLayout", "begin_period", "end_period", "readout", "unpack_buffer"]
 
@@ -121,22 +122,26 @@ def readout(io, paid, p0, sx, sy, sz, m):
 
 @maybe_jit
 def end_period(io, state, outputs, inputs, m, th):
-    """End a period of a kernel plant (state p, p_dot, p_ddot, sensor low-pass first; reel rates
-    at ``th + m``; outputs as the lumped kernel's): the read-out, then the plant's common
-    diagnostics in :class:`~..plants.base.Plant` order. Returns the offset for the plant's own."""
-    readout(io, outputs, 2 * m + 3, state[9], state[10], state[11], m)
+    """End a period of a kernel plant (the shared layout of :mod:`.layout`; reel rates at
+    ``th + m``): the read-out, then the plant's common diagnostics in
+    :class:`~..plants.base.Plant` order. Returns the offset for the plant's own."""
+    readout(io, outputs, out_paid(m), state[STATE_SENSOR], state[STATE_SENSOR + 1],
+            state[STATE_SENSOR + 2], m)
     d = int(io[_R]) + 2 * m + 3
-    for k in range(9):
-        io[d + k] = state[k]
+    for k in range(9):  # p, p_dot, p_ddot
+        io[d + k] = state[STATE_P + k]
     d += 9
+    lengths = out_lengths(m)
+    tensions = out_tensions(m)
     for i in range(m):
-        io[d + i] = outputs[3 * m + 3 + i]
-        io[d + m + i] = outputs[i]
+        io[d + i] = outputs[lengths + i]
+        io[d + m + i] = outputs[tensions + i]
         io[d + 2 * m + i] = inputs[i]
     d += 3 * m
-    io[d] = outputs[m]
-    io[d + 1] = outputs[m + 1]
-    io[d + 2] = outputs[m + 2]
+    h = out_hand_force(m)
+    io[d] = outputs[h]
+    io[d + 1] = outputs[h + 1]
+    io[d + 2] = outputs[h + 2]
     d += 3
     for i in range(m):
         io[d + i] = state[th + m + i]

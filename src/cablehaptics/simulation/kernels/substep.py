@@ -15,6 +15,7 @@ import math
 from .._jit import maybe_jit
 from ..cable import cable_damping_coefficient, cable_elastic_tension
 from ..reel import reel_velocity_step
+from .layout import STATE_A, STATE_P, STATE_SENSOR, STATE_V, STATE_WORK, out_hand_force
 
 __all__ = [
     "cable_pull",
@@ -93,8 +94,9 @@ def load_translation(state):
     """p (3) [m], p_dot (3) [m/s], the sensor's low-pass (3) [N] and the motor work [J] from
     ``state`` (the layout both kernels share; p_ddot, at 6..8, is only written)."""
     return (
-        state[0], state[1], state[2], state[3], state[4], state[5],
-        state[9], state[10], state[11], state[12],
+        state[STATE_P], state[STATE_P + 1], state[STATE_P + 2],
+        state[STATE_V], state[STATE_V + 1], state[STATE_V + 2],
+        state[STATE_SENSOR], state[STATE_SENSOR + 1], state[STATE_SENSOR + 2], state[STATE_WORK],
     )
 
 
@@ -103,22 +105,23 @@ def store_translation(state, outputs, m, px, py, pz, vx, vy, vz, ax, ay, az, sx,
                       hfx, hfy, hfz):
     """Write p, p_dot, p_ddot, the sensor's low-pass and the motor work to ``state[0:13]`` and
     the hand's force to ``outputs[m:m + 3]`` (the layout both kernels share)."""
-    state[0] = px
-    state[1] = py
-    state[2] = pz
-    state[3] = vx
-    state[4] = vy
-    state[5] = vz
-    state[6] = ax
-    state[7] = ay
-    state[8] = az
-    state[9] = sx
-    state[10] = sy
-    state[11] = sz
-    state[12] = work
-    outputs[m] = hfx
-    outputs[m + 1] = hfy
-    outputs[m + 2] = hfz
+    state[STATE_P] = px
+    state[STATE_P + 1] = py
+    state[STATE_P + 2] = pz
+    state[STATE_V] = vx
+    state[STATE_V + 1] = vy
+    state[STATE_V + 2] = vz
+    state[STATE_A] = ax
+    state[STATE_A + 1] = ay
+    state[STATE_A + 2] = az
+    state[STATE_SENSOR] = sx
+    state[STATE_SENSOR + 1] = sy
+    state[STATE_SENSOR + 2] = sz
+    state[STATE_WORK] = work
+    h = out_hand_force(m)
+    outputs[h] = hfx
+    outputs[h + 1] = hfy
+    outputs[h + 2] = hfz
 
 
 @maybe_jit

@@ -16,6 +16,18 @@ from ...kinematics.mechanism import Mechanism
 from .._jit import HAVE_NUMBA
 from ..cable import cable_elastic_energy
 from ..hand import HandModel
+from ..kernels.layout import (
+    STATE_A,
+    STATE_P,
+    STATE_SENSOR,
+    STATE_V,
+    STATE_WORK,
+    out_hand_force,
+    out_lengths,
+    out_own,
+    out_paid,
+    out_scratch,
+)
 
 __all__ = [
     "GRAVITY",
@@ -356,7 +368,8 @@ class KernelPlant(Plant):
         m = self._m
         th = self._TH_AT
         return (
-            s[0:9] + o[3 * m + 3 : 4 * m + 3] + o[:m] + self._applied + o[m : m + 3]
+            s[STATE_P : STATE_P + 9] + o[out_lengths(m) : out_own(m)] + o[: out_hand_force(m)]
+            + self._applied + o[out_hand_force(m) : out_scratch(m)]
             + s[th + m : th + 2 * m]
         )
 
@@ -384,30 +397,30 @@ class KernelPlant(Plant):
     def position(self) -> tuple[float, float, float]:
         """Platform point P, base frame [m]."""
         s = self._s
-        return (s[0], s[1], s[2])
+        return (s[STATE_P], s[STATE_P + 1], s[STATE_P + 2])
 
     @property
     def velocity(self) -> tuple[float, float, float]:
         """Velocity of P, base frame [m/s]."""
         s = self._s
-        return (s[3], s[4], s[5])
+        return (s[STATE_V], s[STATE_V + 1], s[STATE_V + 2])
 
     @property
     def acceleration(self) -> tuple[float, float, float]:
         """Acceleration of P over the last physics step, base frame [m/s^2]."""
         s = self._s
-        return (s[6], s[7], s[8])
+        return (s[STATE_A], s[STATE_A + 1], s[STATE_A + 2])
 
     @property
     def sensor_state(self) -> tuple[float, float, float]:
         """The sensor's low-passed true force f_hand - m_h a, base frame [N]."""
         s = self._s
-        return (s[9], s[10], s[11])
+        return (s[STATE_SENSOR], s[STATE_SENSOR + 1], s[STATE_SENSOR + 2])
 
     @property
     def motor_work(self) -> float:
         """Work done by the motors on the reels since t = 0 [J]."""
-        return self._s[12]
+        return self._s[STATE_WORK]
 
     @property
     def reel_angles(self) -> list[float]:
@@ -423,7 +436,7 @@ class KernelPlant(Plant):
     def paid_out(self) -> list[float]:
         """Cable paid out by each drum since t = 0, radius * theta_i [m]."""
         m = self._m
-        return self._o[2 * m + 3 : 3 * m + 3]
+        return self._o[out_paid(m) : out_lengths(m)]
 
     # ------------------------------------------------------------------ faults and truth
     def cut_cable(self, cable: int) -> None:
@@ -445,12 +458,13 @@ class KernelPlant(Plant):
         """The hand's force on the handle at the last physics step, base frame [N]."""
         o = self._o
         m = self._m
-        return (o[m], o[m + 1], o[m + 2])
+        h = out_hand_force(m)
+        return (o[h], o[h + 1], o[h + 2])
 
     def cable_lengths(self) -> list[float]:
         """True geometric cable lengths |p + R r_i - a_i| [m] (R = 1 on the lumped plant)."""
         m = self._m
-        return self._o[3 * m + 3 : 4 * m + 3]
+        return self._o[out_lengths(m) : out_own(m)]
 
     def free_lengths(self) -> list[float]:
         """Unstretched span lengths L_i = L_i0 + radius theta_i [m]."""

@@ -40,6 +40,7 @@ from ...device.spec import DeviceSpec
 from ...errors import ConfigurationError
 from .._jit import maybe_jit
 from ..hand import HandModel
+from ..kernels.layout import STATE_P, STATE_TRANSLATION, STATE_V, out_lengths, out_paid
 from ..kernels.period import begin_period, end_period, unpack_buffer
 from ..kernels.substep import (
     _ALPHA,
@@ -73,8 +74,8 @@ from .options import RIGID_ONLY_OPTIONS, PlantOptions, plant_options
 
 __all__ = ["LumpedPlant", "lumped_period", "lumped_run", "lumped_substeps"]
 
-# state layout
-_P, _V, _A, _S, _W, _TH = 0, 3, 6, 9, 12, 13
+# state layout: the shared head (:mod:`..kernels.layout`), then theta (m), theta_dot (m)
+_P, _V, _TH = STATE_P, STATE_V, STATE_TRANSLATION
 # params layout: that of :func:`._substep.kernel_scalars`
 _NPARAMS = 20
 # cables layout: 5 numbers per cable
@@ -153,13 +154,15 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
     store_translation(
         state, outputs, m, px, py, pz, vx, vy, vz, ax, ay, az, sx, sy, sz, work, hfx, hfy, hfz
     )
+    paid = out_paid(m)
+    lengths = out_lengths(m)
     for i in range(m):
-        outputs[2 * m + 3 + i] = radius * state[th0 + i]
+        outputs[paid + i] = radius * state[th0 + i]
         base = i * _CB
         dx = px - cables[base]
         dy = py - cables[base + 1]
         dz = pz - cables[base + 2]
-        outputs[3 * m + 3 + i] = math.sqrt(dx * dx + dy * dy + dz * dz)
+        outputs[lengths + i] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @maybe_jit

@@ -46,6 +46,7 @@ from ...device.spec import DeviceSpec
 from ...errors import ConfigurationError
 from ...kinematics.mechanism import Mechanism
 from .._jit import maybe_jit
+from ..kernels.layout import STATE_P, STATE_TRANSLATION, STATE_V, out_lengths, out_own, out_paid
 from ..kernels.period import begin_period, end_period, unpack_buffer
 from ..kernels.substep import (
     cable_pull,
@@ -64,7 +65,9 @@ from .options import PlantOptions, plant_options
 __all__ = ["RigidBodyPlant", "frame_inertia", "rigid_period", "rigid_run", "rigid_substeps"]
 
 # state layout: p, p_dot, p_ddot, sensor low-pass, motor work, quaternion, omega (platform frame)
-_P, _V, _A, _S, _W, _Q, _OM, _TH = 0, 3, 6, 9, 12, 13, 17, 20
+# (the shared head of :mod:`..kernels.layout`, then q at _Q, omega at _OM, theta, theta_dot)
+_P, _V = STATE_P, STATE_V
+_Q, _OM, _TH = STATE_TRANSLATION, STATE_TRANSLATION + 4, STATE_TRANSLATION + 7
 # params layout: the lumped kernel's 20, then the inertia I and its inverse (row-major)
 _I, _IINV = 20, 29
 _NPARAMS = 38
@@ -241,8 +244,10 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
     state[_OM + 1] = wy
     state[_OM + 2] = wz
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_of(qw, qx, qy, qz)
+    paid = out_paid(m)
+    lengths = out_lengths(m)
     for i in range(m):
-        outputs[2 * m + 3 + i] = radius * state[th0 + i]
+        outputs[paid + i] = radius * state[th0 + i]
         base = i * _CB
         rx = cables[base + 3]
         ry = cables[base + 4]
@@ -250,8 +255,8 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
         dx = px + r00 * rx + r01 * ry + r02 * rz - cables[base]
         dy = py + r10 * rx + r11 * ry + r12 * rz - cables[base + 1]
         dz = pz + r20 * rx + r21 * ry + r22 * rz - cables[base + 2]
-        outputs[3 * m + 3 + i] = math.sqrt(dx * dx + dy * dy + dz * dz)
-    o = 4 * m + 3
+        outputs[lengths + i] = math.sqrt(dx * dx + dy * dy + dz * dz)
+    o = out_own(m)
     outputs[o] = r00
     outputs[o + 1] = r01
     outputs[o + 2] = r02
@@ -272,7 +277,7 @@ def rigid_period(state, cables, params, inputs, outputs, io, m, nsub):
         begin_period(io, inputs, m)
         rigid_substeps(state, cables, params, inputs, outputs, m, nsub)
     d = end_period(io, state, outputs, inputs, m, _TH)
-    o = 4 * m + 3
+    o = out_own(m)
     for k in range(9):
         io[d + k] = outputs[o + k]
     io[d + 9] = 2.0 * math.acos(min(1.0, abs(state[_Q])))
@@ -501,7 +506,7 @@ class RigidBodyPlant(KernelPlant):
         o = self._o
         m = self._m
         return (
-            super()._diagnostics_list() + o[4 * m + 3 : 4 * m + 12] + [self.tilt]
+            super()._diagnostics_list() + o[out_own(m) : out_own(m) + 9] + [self.tilt]
             + self._s[_OM : _OM + 3]
         )
 
