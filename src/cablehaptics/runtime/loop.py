@@ -37,17 +37,12 @@ controller was not stepped.
 from __future__ import annotations
 
 import array
-import ctypes
-import ctypes.util
 import gc
 import math
-import os
-import signal
 import struct
-import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -55,8 +50,12 @@ import numpy as np
 
 from ..device.interface import Device
 from ..errors import CableHapticsError, ConfigurationError, DeviceError
+from .interrupt import SigintStop
 from .log import LogWriter, RunLog
+from .pacing import Pacer, RealtimeOptions, enter_realtime
+from .recording import loop_metadata, open_writer
 from .safety import MODE_NAMES, SafetySupervisor
+from .timing import TimingStats, timing_stats
 
 __all__ = ["RunResult", "TimingStats", "log_columns", "run_loop"]
 
@@ -89,49 +88,6 @@ _CABLE_FIELDS = (
     ("torque_controller", "N m"),
     ("torque_command", "N m"),
 )
-
-
-@dataclass(frozen=True)
-class TimingStats:
-    """Timing of one run of the loop.
-
-    Attributes:
-        realtime: Whether the loop paced itself to the wall clock.
-        rate: Control rate [Hz].
-        n_steps: Periods run.
-        device_time: Device time covered, n_steps / rate [s].
-        wall_time: Wall time of the loop [s].
-        realtime_factor: device_time / wall_time (how many times faster than real time).
-        compute_us_median, compute_us_p99, compute_us_max: Work per period before logging [us].
-        lateness_us_median, lateness_us_p99, lateness_us_max: Wake-up minus absolute deadline
-            [us]; NaN in simulation.
-        period_error_us_p99: p99 of |actual period - nominal period| [us]; NaN in simulation.
-        overruns: Periods whose work ended after their deadline (real time only).
-        overrun_fraction: overruns / n_steps.
-        sched_fifo: Whether SCHED_FIFO was obtained (real time only).
-        mlockall: Whether mlockall succeeded (real time only).
-    """
-
-    realtime: bool
-    rate: float
-    n_steps: int
-    device_time: float
-    wall_time: float
-    realtime_factor: float
-    compute_us_median: float
-    compute_us_p99: float
-    compute_us_max: float
-    lateness_us_median: float
-    lateness_us_p99: float
-    lateness_us_max: float
-    period_error_us_p99: float
-    overruns: int
-    overrun_fraction: float
-    sched_fifo: bool
-    mlockall: bool
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass
@@ -368,10 +324,8 @@ def run_loop(
     """
     duration = _positive_finite("duration", duration)
     rate = _positive_finite("rate", rate)
-    if not (isinstance(spin_time, int | float) and 0 <= spin_time < 1.0 / rate):
-        raise ConfigurationError("spin_time", spin_time, f"a time in [0, {1.0 / rate:g}) [s]")
-    if priority is not None and not (isinstance(priority, int) and 1 <= priority <= 99):
-        raise ConfigurationError("priority", priority, "an integer in 1..99, or None")
+    rt_options = RealtimeOptions(spin_time, priority)
+    rt_options.check(1.0 / rate)
     n_steps = round(duration * rate)
     if n_steps < 1:
         raise ConfigurationError("duration", duration, f"at least one period (1 / rate = "
@@ -379,7 +333,6 @@ def run_loop(
     dt = 1.0 / rate
     m = device.n_cables
     clock = clock or time.perf_counter
-    sleep = sleep or time.sleep
 
     columns, units, layout = log_columns(m, device.diagnostics())
     diag = _flat_diagnostics(device)
@@ -389,35 +342,17 @@ def run_loop(
             f"diagnostics_values() gave {len(diag())} values: expected {n_diag}, the "
             f"diagnostics layout {layout}"
         )
-    meta = {"rate": rate, "dt": dt, "duration": duration, "realtime": bool(realtime),
-            "n_cables": m, "simulated": bool(getattr(device, "simulated", False))}
-    meta.update(metadata or {})
-    if isinstance(log, LogWriter):
-        writer = log
-        if writer.columns != columns:
-            raise ConfigurationError(
-                "log.columns", writer.columns[:6], f"the loop's columns {columns[:6]}..."
-            )
-    else:
-        writer = LogWriter(log, columns, units=units, metadata=meta)
+    meta = loop_metadata(rate, duration, realtime, m, getattr(device, "simulated", False),
+                         metadata)
+    writer = open_writer(log, columns, units, meta)
     # One record is one struct.pack call with every value unpacked in place, written inline
     # below (a function call per record costs more); the diagnostics come as one flat tuple
-    # (about 1.8 us for 86 columns on the 2-core test machine, against 3.0 us unpacking the
-    # diagnostics dict key by key).
+    # (cheaper than unpacking the diagnostics dict key by key).
     pack = writer.pack
     push = writer.push
+    pace = Pacer(rt_options.spin_time, clock, sleep).wait
 
-    stop_flag = [False]
-    old_handler = None
-    if handle_sigint and threading.current_thread() is threading.main_thread():
-
-        def _on_sigint(signum: int, frame: Any) -> None:
-            if stop_flag[0]:  # a second Ctrl-C: give up at once (the log is still flushed)
-                raise KeyboardInterrupt
-            stop_flag[0] = True
-
-        old_handler = signal.signal(signal.SIGINT, _on_sigint)
-
+    sigint = SigintStop(handle_sigint)
     if supervisor is not None:
         supervisor.event_sink = writer.event
     events_local: list[dict[str, Any]] = []
@@ -446,8 +381,9 @@ def run_loop(
     nan = math.nan
     k = 0
     try:
+        sigint.__enter__()
         if realtime:
-            fifo, mlock, restore = _enter_realtime(priority)
+            fifo, mlock, restore = enter_realtime(rt_options.priority)
         # No collector pauses during the run (the loop makes no reference cycles); in
         # simulation too, where a collection of the whole heap costs many periods.
         gc.disable()
@@ -456,12 +392,7 @@ def run_loop(
         last_flush = t_start
         for k in range(n_steps):
             if realtime:
-                remaining = deadline - clock()
-                if remaining > spin_time:
-                    sleep(remaining - spin_time)
-                now = clock()
-                while now < deadline:
-                    now = clock()
+                now = pace(deadline)
                 late = now - deadline
             else:
                 now = clock()
@@ -480,7 +411,7 @@ def run_loop(
                         out = step_fn(lengths, velocities, force)
                     except CableHapticsError as exc:
                         supervisor.controller_failed(t, exc)
-                if stop_flag[0] and supervisor.mode != 3:
+                if sigint.requested and supervisor.mode != 3:
                     supervisor.request_stop(t, "operator_stop")
                 torques = command(t, out)
                 if out is None:
@@ -528,7 +459,7 @@ def run_loop(
                 if supervisor.finished:
                     stopped_by = supervisor.stop_reason
                     break
-            elif stop_flag[0]:
+            elif sigint.requested:
                 stopped_by = "operator_stop"
                 ev = {"t": t, "step": k, "name": "operator_stop", "action": "stop",
                       "detail": {"reason": "SIGINT without a supervisor"}}
@@ -544,14 +475,13 @@ def run_loop(
             gc.enable()
         if realtime and restore is not None:
             restore()
-        if old_handler is not None:
-            signal.signal(signal.SIGINT, old_handler)
+        sigint.__exit__(None, None, None)
         if supervisor is not None:
             supervisor.event_sink = None
         writer.flush()
     steps_run = k + 1
-    timing = _timing_stats(realtime, rate, steps_run, t_end - t_start, computes[:steps_run],
-                           latenesses[:steps_run], wakes[:steps_run], overruns, fifo, mlock)
+    timing = timing_stats(realtime, rate, steps_run, t_end - t_start, computes[:steps_run],
+                          latenesses[:steps_run], wakes[:steps_run], overruns, fifo, mlock)
     writer.close(timing.to_dict())
     if progress is not None:
         progress(min(steps_run * dt, duration), duration)
@@ -566,89 +496,6 @@ def run_loop(
         supervisor_mode=MODE_NAMES[supervisor.mode] if supervisor is not None else "normal",
         _log=runlog,
     )
-
-
-def _timing_stats(
-    realtime: bool,
-    rate: float,
-    n_steps: int,
-    wall: float,
-    computes: Sequence[float],
-    latenesses: Sequence[float],
-    wakes: Sequence[float],
-    overruns: int,
-    fifo: bool,
-    mlock: bool,
-) -> TimingStats:
-    c = np.asarray(computes, dtype=float) * 1e6
-    nan = math.nan
-
-    def q(a: np.ndarray, p: float) -> float:
-        return float(np.percentile(a, p)) if a.size else nan
-
-    if realtime and len(latenesses):
-        lat = np.asarray(latenesses, dtype=float) * 1e6
-        periods = np.diff(np.asarray(wakes, dtype=float)) * 1e6
-        perr = np.abs(periods - 1e6 / rate)
-        lat_med, lat_p99, lat_max = q(lat, 50), q(lat, 99), float(lat.max())
-        perr_p99 = q(perr, 99)
-    else:
-        lat_med = lat_p99 = lat_max = perr_p99 = nan
-    device_time = n_steps / rate
-    return TimingStats(
-        realtime=bool(realtime),
-        rate=rate,
-        n_steps=n_steps,
-        device_time=device_time,
-        wall_time=wall,
-        realtime_factor=device_time / wall if wall > 0 else math.inf,
-        compute_us_median=q(c, 50),
-        compute_us_p99=q(c, 99),
-        compute_us_max=float(c.max()) if c.size else nan,
-        lateness_us_median=lat_med,
-        lateness_us_p99=lat_p99,
-        lateness_us_max=lat_max,
-        period_error_us_p99=perr_p99,
-        overruns=overruns,
-        overrun_fraction=overruns / n_steps if n_steps else 0.0,
-        sched_fifo=fifo,
-        mlockall=mlock,
-    )
-
-
-def _enter_realtime(priority: int | None) -> tuple[bool, bool, Callable[[], None]]:
-    """Try SCHED_FIFO and mlockall; returns (fifo_ok, mlock_ok, restore)."""
-    fifo = False
-    old_policy = old_param = None
-    if priority is not None and hasattr(os, "sched_setscheduler"):
-        try:
-            old_policy = os.sched_getscheduler(0)
-            old_param = os.sched_getparam(0)
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            fifo = True
-        except (OSError, AttributeError):
-            fifo = False
-    mlock = False
-    libc = None
-    try:
-        name = ctypes.util.find_library("c")
-        libc = ctypes.CDLL(name, use_errno=True) if name else None
-        if libc is not None:
-            mcl_current, mcl_future = 1, 2
-            mlock = libc.mlockall(mcl_current | mcl_future) == 0
-    except (OSError, AttributeError):
-        mlock = False
-
-    def restore() -> None:
-        if fifo and old_policy is not None and old_param is not None:
-            try:
-                os.sched_setscheduler(0, old_policy, old_param)
-            except OSError:
-                pass
-        if mlock and libc is not None:
-            libc.munlockall()
-
-    return fifo, mlock, restore
 
 
 def _positive_finite(name: str, value: Any) -> float:

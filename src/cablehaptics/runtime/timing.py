@@ -1,0 +1,106 @@
+"""The timing statistics of one run of a loop: :class:`TimingStats`."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["TimingStats", "timing_stats"]
+
+
+@dataclass(frozen=True)
+class TimingStats:
+    """Timing of one run of the loop.
+
+    Attributes:
+        realtime: Whether the loop paced itself to the wall clock.
+        rate: Control rate [Hz].
+        n_steps: Periods run.
+        device_time: Device time covered, n_steps / rate [s].
+        wall_time: Wall time of the loop [s].
+        realtime_factor: device_time / wall_time (how many times faster than real time).
+        compute_us_median, compute_us_p99, compute_us_max: Work per period before logging [us].
+        lateness_us_median, lateness_us_p99, lateness_us_max: Wake-up minus absolute deadline
+            [us]; NaN in simulation.
+        period_error_us_p99: p99 of |actual period - nominal period| [us]; NaN in simulation.
+        overruns: Periods whose work ended after their deadline (real time only).
+        overrun_fraction: overruns / n_steps.
+        sched_fifo: Whether SCHED_FIFO was obtained (real time only).
+        mlockall: Whether mlockall succeeded (real time only).
+    """
+
+    realtime: bool
+    rate: float
+    n_steps: int
+    device_time: float
+    wall_time: float
+    realtime_factor: float
+    compute_us_median: float
+    compute_us_p99: float
+    compute_us_max: float
+    lateness_us_median: float
+    lateness_us_p99: float
+    lateness_us_max: float
+    period_error_us_p99: float
+    overruns: int
+    overrun_fraction: float
+    sched_fifo: bool
+    mlockall: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def timing_stats(
+    realtime: bool,
+    rate: float,
+    n_steps: int,
+    wall: float,
+    computes: Sequence[float],
+    latenesses: Sequence[float],
+    wakes: Sequence[float],
+    overruns: int,
+    fifo: bool,
+    mlock: bool,
+) -> TimingStats:
+    """The statistics of a run of ``n_steps`` periods at ``rate`` [Hz] over ``wall`` [s]: the
+    per-period work ``computes`` [s] and, in real time, the latenesses [s] and wake-up times
+    [s] of each period."""
+    c = np.asarray(computes, dtype=float) * 1e6
+    nan = math.nan
+
+    def q(a: np.ndarray, p: float) -> float:
+        return float(np.percentile(a, p)) if a.size else nan
+
+    if realtime and len(latenesses):
+        lat = np.asarray(latenesses, dtype=float) * 1e6
+        periods = np.diff(np.asarray(wakes, dtype=float)) * 1e6
+        perr = np.abs(periods - 1e6 / rate)
+        lat_med, lat_p99, lat_max = q(lat, 50), q(lat, 99), float(lat.max())
+        perr_p99 = q(perr, 99)
+    else:
+        lat_med = lat_p99 = lat_max = perr_p99 = nan
+    device_time = n_steps / rate
+    return TimingStats(
+        realtime=bool(realtime),
+        rate=rate,
+        n_steps=n_steps,
+        device_time=device_time,
+        wall_time=wall,
+        realtime_factor=device_time / wall if wall > 0 else math.inf,
+        compute_us_median=q(c, 50),
+        compute_us_p99=q(c, 99),
+        compute_us_max=float(c.max()) if c.size else nan,
+        lateness_us_median=lat_med,
+        lateness_us_p99=lat_p99,
+        lateness_us_max=lat_max,
+        period_error_us_p99=perr_p99,
+        overruns=overruns,
+        overrun_fraction=overruns / n_steps if n_steps else 0.0,
+        sched_fifo=fifo,
+        mlockall=mlock,
+    )
