@@ -66,6 +66,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -467,6 +468,19 @@ class AdmittanceController:
             int(v[15]),
             tuple(v[tensions]),
         )
+
+    def kernel_buffers(self) -> tuple[Any, Any, Any, Any] | None:
+        """The buffers ``(prm, scene, state, out)`` of the control step's kernel
+        (:func:`._kernels.control_step`), for a caller that runs this very step inside its own
+        compiled loop (the fused simulation, :mod:`cablehaptics.simulation.fused`), with the
+        model velocity in and out through :attr:`model` (``velocity_floats`` / ``reset``).
+
+        ``None`` when the step is not one kernel call: without numba, with a scene that has
+        shapes of its own, or before the first step (a cold start solves in Python).
+        """
+        if not HAVE_NUMBA or self._others or not self._started or self._coerce:
+            return None
+        return self._prm, self._scene_data, self._state, self._out
 
     def _step_with_other_shapes(self, rho, rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out):
         """The step in two kernels, with the scene's contact (shapes of its own) in between."""

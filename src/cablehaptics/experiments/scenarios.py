@@ -432,6 +432,8 @@ def format_summary(summary: dict[str, Any]) -> str:
     if summary.get("stopped_by"):
         lines.append(f"stopped by: {summary['stopped_by']}")
     lines.append(f"supervisor: {summary.get('supervisor_mode', 'normal')}")
+    if summary.get("simulation_path"):
+        lines.append(summary["simulation_path"])
     return "\n".join(lines)
 
 

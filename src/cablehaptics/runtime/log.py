@@ -164,6 +164,18 @@ class LogWriter:
             )
         self._pending.append(self._struct.pack(*values))
 
+    def push_records(self, records: Any) -> None:
+        """Append many records at once: a float array of shape (n, ``len(columns)``)."""
+        n = len(records)
+        if n == 0:
+            return
+        if records.shape[1] != len(self.columns):
+            raise ConfigurationError(
+                "log.record", f"{records.shape[1]} values", f"{len(self.columns)} values"
+            )
+        self._pending.append(np.ascontiguousarray(records, dtype="<f8").tobytes())
+        self.n_records += n - 1  # flush counts the block as one entry
+
     def maybe_flush(self, now: float | None = None) -> bool:
         """Flush if ``flush_interval`` has passed since the last flush; returns whether it did.
 

@@ -50,6 +50,7 @@ import numpy as np
 
 from ..device.interface import Device
 from ..errors import CableHapticsError, ConfigurationError, DeviceError
+from .fused_loop import run_hybrid
 from .interrupt import SigintStop
 from .log import LogWriter, RunLog
 from .pacing import Pacer, RealtimeOptions, enter_realtime
@@ -102,6 +103,10 @@ class RunResult:
         n_steps: Periods run.
         log_path: The log directory, or ``None`` for an in-memory log.
         supervisor_mode: The supervisor's mode name at the end (``"normal"`` without one).
+        fused_periods: Periods run by the fused simulation path (0: none).
+        path: ``"fused"`` if the fused path ran periods, else ``"per-period"``.
+        path_note: Why the fused path did not run, when it did not.
+        simulated: Whether the device said it is simulated.
     """
 
     timing: TimingStats
@@ -111,6 +116,19 @@ class RunResult:
     log_path: Path | None = None
     supervisor_mode: str = "normal"
     _log: RunLog | None = field(default=None, repr=False)
+    fused_periods: int = 0
+    path: str = "per-period"
+    path_note: str = ""
+    simulated: bool = False
+
+    @property
+    def path_description(self) -> str:
+        """One line on the path the periods took (the commands print it)."""
+        if self.path == "fused":
+            return (f"simulation path: fused ({self.fused_periods} of {self.n_steps} periods "
+                    "in compiled chunks, the rest period by period)")
+        note = f" ({self.path_note})" if self.path_note else ""
+        return f"simulation path: per-period{note}"
 
     @property
     def log(self) -> RunLog:
@@ -147,6 +165,8 @@ class RunResult:
             "stopped_by": self.stopped_by,
             "supervisor_mode": self.supervisor_mode,
         }
+        if self.simulated:
+            out["simulation_path"] = self.path_description
         if self.timing.realtime:
             out.update(
                 lateness_us_p99=self.timing.lateness_us_p99,
@@ -290,6 +310,7 @@ def run_loop(
     handle_sigint: bool = True,
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
+    fused: bool | None = None,
 ) -> RunResult:
     """Run the closed loop for ``duration`` seconds at ``rate``.
 
@@ -313,12 +334,18 @@ def run_loop(
             supervisor ramps the torques down, the log is flushed and the result returned.
         clock: Wall clock [s] (default ``time.perf_counter``); injectable for tests.
         sleep: Sleep function [s] (default ``time.sleep``); injectable for tests.
+        fused: The fused simulation path (:mod:`cablehaptics.fused`): ``None`` (the default)
+            uses it when it can (a simulated run, not real time, of a simulated device on a
+            numba plant and an ``AdmittanceController``), ``False`` never, ``True`` requires
+            it. The records are the same floats either way (the timing columns aside); the
+            result says which ran (``RunResult.fused_periods``, ``RunResult.path``).
 
     Returns:
         The :class:`RunResult`; the log is closed (flushed, with its ``timing.json``).
 
     Raises:
-        ConfigurationError: If duration, rate or spin_time is invalid.
+        ConfigurationError: If duration, rate or spin_time is invalid, or ``fused=True`` and
+            the fused path cannot run.
         DeviceError: If the device's diagnostics change shape during the run.
         CableHapticsError: From the controller, if it raises without a supervisor.
     """
@@ -342,6 +369,14 @@ def run_loop(
             f"diagnostics_values() gave {len(diag())} values: expected {n_diag}, the "
             f"diagnostics layout {layout}"
         )
+    runner: Any = None
+    why_not = "real time" if realtime else "turned off"
+    if fused is not False and not realtime:
+        from ..fused import fused_runner
+
+        runner, why_not = fused_runner(device, controller, supervisor, len(columns))
+    if fused and runner is None:
+        raise ConfigurationError("fused", fused, f"a run the fused path can take ({why_not})")
     meta = loop_metadata(rate, duration, realtime, m, getattr(device, "simulated", False),
                          metadata)
     writer = open_writer(log, columns, units, meta)
@@ -390,7 +425,12 @@ def run_loop(
         t_start = clock()
         deadline = t_start
         last_flush = t_start
-        for k in range(n_steps):
+        if runner is not None:
+            k, stopped_by = run_hybrid(
+                runner, device, controller, supervisor, writer, n_steps, dt, duration, clock,
+                diag, computes, nan_output, layout, sigint, progress, events_local, t_start,
+            )
+        for k in range(n_steps if runner is None else 0):
             if realtime:
                 now = pace(deadline)
                 late = now - deadline
@@ -495,6 +535,10 @@ def run_loop(
         log_path=writer.path,
         supervisor_mode=MODE_NAMES[supervisor.mode] if supervisor is not None else "normal",
         _log=runlog,
+        fused_periods=runner.periods if runner is not None else 0,
+        path=("fused" if runner is not None and runner.periods else "per-period"),
+        path_note="" if runner is not None else why_not,
+        simulated=bool(getattr(device, "simulated", False)),
     )
 
 

@@ -427,6 +427,52 @@ class SafetySupervisor:
         self._t = t
         self._onset(reason if reason in FAULTS else "operator_stop", {"reason": reason})
 
+    # ------------------------------------------------------------------ fast path in bulk
+    @property
+    def fast_path_ready(self) -> bool:
+        """Whether the next step's checks may take the fast path of :meth:`check_inputs` and
+        :meth:`command` (normal mode, nothing active or counting, a previous step seen)."""
+        return (
+            self.mode == NORMAL and not self._active and not self._slack_count
+            and not self._saturated and self._last_lengths is not None and not self.finished
+        )
+
+    def fast_path_parameters(self) -> dict[str, Any]:
+        """The constants of the fast-path tests, for a compiled loop that applies them itself
+        (the fused simulation): ``force_limit`` [N], ``jump`` [m], ``max_cable_speed`` [m/s],
+        ``slack_residual`` [m], ``tau_min``, ``tau_max`` [N m], ``stale`` (whether the force
+        must differ from the last), ``facets`` (rows a, b, c, d: inside iff
+        a x + b y + c z + d <= 0, evaluated in that order), ``box`` (lower and upper corners
+        [m], or ``None``), ``last_lengths`` [m] and ``last_force`` [N] (``None`` if unset)."""
+        return {
+            "force_limit": self.force_limit, "jump": self.jump,
+            "max_cable_speed": self.max_cable_speed, "slack_residual": self.slack_residual,
+            "tau_min": self.tau_min, "tau_max": self.tau_max,
+            "stale": self.stale_steps is not None, "facets": [tuple(f) for f in self._facets],
+            "box": self._box, "last_lengths": self._last_lengths, "last_force": self._last_force,
+        }
+
+    def record_fast_steps(
+        self,
+        n: int,
+        t: float,
+        lengths: Sequence[float],
+        force: tuple[float, float, float],
+        torques: tuple[float, ...],
+    ) -> None:
+        """Account for ``n`` steps that another loop checked with exactly the fast-path tests
+        and that all passed, the last at time ``t`` [s] with these readings and torques: the
+        state is what ``n`` calls of :meth:`check_inputs` and :meth:`command` would leave."""
+        if n <= 0:
+            return
+        self._t = t
+        self._step += n
+        self._last_lengths = lengths
+        if self.stale_steps is not None:
+            self._same_force = 0
+            self._last_force = force
+        self._last_torques = torques
+
     # ------------------------------------------------------------------ internals
     def _onset(self, name: str, detail: dict[str, Any]) -> None:
         if name in self._active:

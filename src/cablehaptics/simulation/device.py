@@ -47,7 +47,7 @@ from .kernels.period import IoLayout, readout
 from .plants import PLANTS, RIGID_BACKENDS, RIGID_ONLY_OPTIONS, PlantOptions, plant_class
 from .plants.base import KernelPlant, Plant, diagnostics_layout
 from .reel import clip_torque
-from .sensor import ForceSensor
+from .sensor import NOISE_BLOCK, ForceSensor
 
 __all__ = ["FAULTS", "PLANTS", "RIGID_BACKENDS", "Fault", "ScheduledFault", "SimulatedDevice"]
 
@@ -365,6 +365,82 @@ class SimulatedDevice(Device):
         """Stop the simulation; further ``advance`` calls raise."""
         self._closed = True
 
+    # ------------------------------------------------------------------ the fused path
+    def fused_arrays(self) -> tuple[int, np.ndarray, np.ndarray, int] | None:
+        """What a compiled loop needs to run this device's periods itself
+        (:mod:`cablehaptics.fused`): ``(kind, buffer, io, m)`` with kind 0 for the lumped and 1
+        for the rigid body's period kernel, or ``None`` if a period is not one kernel call
+        (no numba, the MuJoCo plant, a hand whose script is evaluated in Python)."""
+        plant = self._plant
+        if not self._kernel or self._hand_at is not None or self._closed:
+            return None
+        buf = getattr(plant, "_buffer", None)
+        if buf is None:
+            return None
+        kind = 0 if self.plant_name == "lumped" else 1
+        return kind, buf, self._io, self._m
+
+    @property
+    def steps(self) -> int:
+        """Control periods run so far (the device time is ``steps * control_dt``)."""
+        return self._plant._steps
+
+    def fusable_periods(self, limit: int) -> int:
+        """How many of the next periods (at most ``limit``) no scheduled fault touches: none
+        is applied in them and no sensor fault is active in their readings."""
+        n = limit
+        steps = self._plant._steps
+        dt = self.control_dt
+        for fault in self._pending:  # applied in the period whose end reaches at_time
+            j = _first_period(steps, dt, fault.at_time, end=True)
+            n = min(n, j)
+        for fault in self._sensor_faults:  # read from the period whose start reaches at_time
+            j = _first_period(steps, dt, fault.at_time, end=False)
+            if (steps + j) * dt < fault.end_time - _EPS:  # not over by then
+                n = min(n, j)
+        return max(n, 0)
+
+    def noise_blocks(self, periods: int) -> tuple[np.ndarray, Any, int]:
+        """The sensor noise blocks the next ``periods`` periods use, drawn now in one call (the
+        same numbers the period-by-period draws give), the generator's state before (for
+        :meth:`after_fused` to give back the blocks that were not used) and the readings left
+        in the current block."""
+        sensor = self._sensor
+        need = max(0, -(-(periods - sensor.remaining) // NOISE_BLOCK))
+        state = sensor._rng.bit_generator.state
+        noise = sensor._rng.standard_normal(size=(need, 3 * NOISE_BLOCK))
+        return noise, state, sensor.remaining
+
+    def after_fused(
+        self,
+        n: int,
+        commanded: Sequence[float],
+        remaining: int,
+        drawn: int,
+        used: int,
+        rng_state: Any,
+    ) -> None:
+        """Bring the Python side up to date after a compiled loop ran ``n`` periods on the
+        arrays of :meth:`fused_arrays`: the plant's step count and time, the last commanded
+        torques, the report, and the sensor's noise (``used`` of ``drawn`` blocks consumed;
+        the generator is rewound to just after the used ones)."""
+        sensor = self._sensor
+        if used < drawn:
+            sensor._rng.bit_generator.state = rng_state
+            if used:
+                sensor._rng.standard_normal(size=(used, 3 * NOISE_BLOCK))
+        sensor.remaining = remaining
+        if n <= 0:
+            return
+        plant = self._plant
+        plant._steps += n
+        plant.time = plant._steps * self.control_dt
+        plant._stale = True  # type: ignore[attr-defined]
+        plant._values = None  # type: ignore[attr-defined]
+        self._commanded = tuple(commanded)
+        self._values = None
+        self._rep = self._unpack_report(self._io, self._report_at)
+
     # ------------------------------------------------------------------ faults
     def schedule_fault(self, name: str, at_time: float, **params: Any) -> ScheduledFault:
         """Schedule a fault (see the module docstring for names and parameters).
@@ -487,6 +563,16 @@ def _dict_builder(plant_layout: Sequence[tuple[str, int]], start: int) -> Any:
     namespace: dict[str, Any] = {}
     exec(compile(src, "<cablehaptics.simulation.device.diagnostics>", "exec"), namespace)
     return namespace["build"]
+
+
+def _first_period(steps: int, dt: float, at_time: float, *, end: bool) -> int:
+    """The first period j >= 0 after ``steps`` whose end (``end``) or start time reaches
+    ``at_time`` within the tolerance, as the device tests it."""
+    shift = 1 if end else 0
+    j = max(0, int((at_time - _EPS) / dt) - steps - shift - 2)
+    while (steps + j + shift) * dt + _EPS < at_time:
+        j += 1
+    return j
 
 
 #: The older name of :class:`ScheduledFault`.

@@ -33,12 +33,21 @@ import numpy as np
 from ..device.spec import SensorSpec
 from ._jit import maybe_jit
 
-__all__ = ["NOISE_BLOCK", "ForceSensor", "lowpass_coefficient", "sensor_read"]
+__all__ = [
+    "NOISE_BLOCK",
+    "SENSOR_NEXT",
+    "SENSOR_NOISE",
+    "ForceSensor",
+    "lowpass_coefficient",
+    "sensor_read",
+]
 
 #: Readings per block of noise drawn at once.
 NOISE_BLOCK = 64
 
 _STD, _RANGE, _BIAS, _NEXT, _NOISE = 0, 1, 2, 5, 6
+#: Offsets in a sensor buffer of the index of the next noise sample, and of the noise block.
+SENSOR_NEXT, SENSOR_NOISE = _NEXT, _NOISE
 
 
 def buffer_size() -> int:

@@ -39,9 +39,26 @@ from ..sensor import buffer_size as sensor_buffer_size
 from ..sensor import sensor_read
 from .layout import STATE_P, STATE_SENSOR, out_hand_force, out_lengths, out_paid, out_tensions
 
-__all__ = ["IoLayout", "begin_period", "end_period", "readout", "unpack_buffer"]
+__all__ = [
+    "IO_COMMAND",
+    "IO_DIAGNOSTICS",
+    "IO_ENCODERS",
+    "IO_END_TIME",
+    "IO_LIMIT",
+    "IO_REPORT",
+    "IO_SENSOR",
+    "IO_WAYPOINTS",
+    "IoLayout",
+    "begin_period",
+    "end_period",
+    "readout",
+    "unpack_buffer",
+]
 
 _LIMIT, _E, _S, _R, _D, _W, _TEND, _CMD = 0, 1, 2, 3, 4, 5, 6, 7
+#: Header offsets of ``io`` (the table above), by name.
+IO_LIMIT, IO_ENCODERS, IO_SENSOR, IO_REPORT = _LIMIT, _E, _S, _R
+IO_DIAGNOSTICS, IO_WAYPOINTS, IO_END_TIME, IO_COMMAND = _D, _W, _TEND, _CMD
 
 
 class IoLayout:

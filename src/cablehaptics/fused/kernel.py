@@ -1,0 +1,260 @@
+"""Many closed-loop periods in one kernel call: the fused simulation path's kernel.
+
+:func:`closed_loop_periods` runs, per control period, exactly what the period-by-period loop
+(:func:`cablehaptics.runtime.run_loop`) does with a simulated device, an
+:class:`~cablehaptics.control.AdmittanceController` and a
+:class:`~cablehaptics.runtime.SafetySupervisor` whose every check takes its fast path:
+
+1. the readings (encoder lengths and rates, force) from the device's report in ``io``;
+2. the supervisor's input fast-path test (``SafetySupervisor.check_inputs``);
+3. the controller's step: the control step's own kernel :func:`~cablehaptics.control._kernels.
+   control_step` on the controller's own buffers (so whatever the control step computes is
+   fused as it is);
+4. the supervisor's command fast-path test (``SafetySupervisor.command``);
+5. the log record (the loop's columns, timing columns left to the caller);
+6. the device's period: the commanded torques and end time into ``io``, the sensor's next noise
+   block when one is used up, and the plant's own period kernel (``lumped_run`` or
+   ``rigid_run``: clipping, sub-steps, hand, encoders, sensor, ground truth).
+
+It stops *before* a period whose supervisor test fails or whose control step fails, leaving
+that period untouched (the controller's position state is restored after a failed command test)
+so that the caller runs it period by period with the reference code; it reports how far it got.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import maybe_jit
+from ..control._kernels import (
+    O_CABLES,
+    O_CONTACT,
+    O_COUNT,
+    O_DEPTH,
+    O_FORCE,
+    O_ITER,
+    O_POS,
+    O_RMS,
+    O_VEL,
+    OK,
+    P_GRAVITY,
+    S_PX,
+    S_X,
+    control_step,
+)
+from ..simulation.kernels.period import (
+    IO_COMMAND,
+    IO_DIAGNOSTICS,
+    IO_END_TIME,
+    IO_REPORT,
+    IO_SENSOR,
+)
+from ..simulation.plants.lumped import lumped_run
+from ..simulation.plants.rigid_body import rigid_run
+from ..simulation.sensor import NOISE_BLOCK, SENSOR_NEXT, SENSOR_NOISE
+
+__all__ = [
+    "DONE",
+    "STOPPED_COMMAND",
+    "STOPPED_CONTROLLER",
+    "STOPPED_INPUTS",
+    "SUP_SIZE",
+    "closed_loop_periods",
+    "record_width",
+]
+
+#: How a call ended: all periods run, or stopped before a period (inputs test, control step,
+#: command test).
+DONE, STOPPED_INPUTS, STOPPED_CONTROLLER, STOPPED_COMMAND = 0, 1, 2, 3
+
+# the supervisor's constants in ``sup``
+SUP_ON, SUP_STALE, SUP_FLIM, SUP_JUMP, SUP_VMAX, SUP_RES, SUP_TMIN, SUP_TMAX, SUP_BOX = range(9)
+SUP_SIZE = 9
+
+# columns of a record (the loop's log columns, m cables, D plant diagnostics)
+C_T, C_WALL, C_LATE, C_COMP, C_POS, C_VEL, C_FS, C_FG, C_FC, C_FT = 0, 1, 2, 3, 4, 7, 10, 13, 16, 19
+C_CONTACT, C_DEPTH, C_RES, C_ITER, C_CABLES = 22, 23, 24, 25, 26
+
+
+@maybe_jit
+def record_width(m, n_plant):
+    """Columns of a record for m cables and ``n_plant`` plant diagnostics."""
+    return C_CABLES + 6 * m + 1 + n_plant + m + 3
+
+
+@maybe_jit
+def closed_loop_periods(
+    kind, buf, io, m, n_max, steps0, control_dt, remaining, noise,
+    prm, scene, cstate, cout, vel,
+    sup, facets, box, last_l, last_f, commanded, rec,
+):
+    """Run up to ``n_max`` closed-loop periods (module docstring).
+
+    Args:
+        kind: 0 the lumped plant's period kernel, 1 the rigid body's.
+        buf, io: The plant's packed buffer and the device's period array.
+        m: Number of cables.
+        n_max: Most periods to run.
+        steps0: Periods the plant has run so far (its time is steps * control_dt).
+        control_dt: Control period [s].
+        remaining: Readings left in the sensor's current noise block.
+        noise: Pre-drawn noise blocks, one per row (3 NOISE_BLOCK floats), used in order.
+        prm, scene, cstate, cout: The controller's kernel buffers (``kernel_buffers()``).
+        vel: The model velocity, base frame [m/s] (3), updated.
+        sup: The supervisor's constants at the ``SUP_*`` offsets (``SUP_ON`` 0: unsupervised).
+        facets: Rows (a, b, c, d) of the shrunk workspace hull.
+        box: The optional box's lower and upper corners (6), read if ``sup[SUP_BOX]``.
+        last_l, last_f: The supervisor's last lengths (m) [m] and force (3) [N], updated.
+        commanded: The torques commanded in the last period (m) [N m], updated.
+        rec: Records out, one row per period (``record_width`` columns).
+
+    Returns:
+        ``(periods run, noise readings left, noise blocks used, how it ended)``.
+    """
+    r0 = int(io[IO_REPORT])
+    s0 = int(io[IO_SENSOR])
+    n_plant = int(io[IO_DIAGNOSTICS])
+    f0 = r0 + 2 * m
+    d0 = f0 + 3
+    supervised = sup[SUP_ON] != 0.0
+    stale = sup[SUP_STALE] != 0.0
+    flim = sup[SUP_FLIM]
+    jump = sup[SUP_JUMP]
+    vmax = sup[SUP_VMAX]
+    res_max = sup[SUP_RES]
+    tmin = sup[SUP_TMIN]
+    tmax = sup[SUP_TMAX]
+    has_box = sup[SUP_BOX] != 0.0
+    n_facets = facets.shape[0]
+    inf = math.inf
+    desired = O_CABLES
+    raw = O_CABLES + m
+    tau = O_CABLES + 2 * m
+    lengths = np.empty(m)
+    rates = np.empty(m)
+    blocks = 0
+    c_len = C_CABLES
+    c_rate = c_len + m
+    c_des = c_rate + m
+    c_raw = c_des + m
+    c_tau = c_raw + m
+    c_sent = c_tau + m
+    c_mode = c_sent + m
+    c_diag = c_mode + 1
+    for k in range(n_max):
+        steps = steps0 + k
+        for i in range(m):
+            lengths[i] = io[r0 + i]
+            rates[i] = io[r0 + m + i]
+        fx = io[f0]
+        fy = io[f0 + 1]
+        fz = io[f0 + 2]
+        if not abs(fx) + abs(fy) + abs(fz) < inf:  # the controller refuses it: reference path
+            return k, remaining, blocks, STOPPED_INPUTS
+        # 2. the supervisor's inputs fast path (SafetySupervisor.check_inputs)
+        if supervised:
+            ok = -flim < fx < flim and -flim < fy < flim and -flim < fz < flim
+            if ok and stale:
+                ok = fx != last_f[0] or fy != last_f[1] or fz != last_f[2]
+            for i in range(m):
+                if not (-jump <= lengths[i] - last_l[i] <= jump and -vmax <= rates[i] < inf):
+                    ok = False
+            if not ok:
+                return k, remaining, blocks, STOPPED_INPUTS
+        # 3. the control step
+        x0 = cstate[S_X]
+        y0 = cstate[S_X + 1]
+        z0 = cstate[S_X + 2]
+        px0 = cstate[S_PX]
+        py0 = cstate[S_PX + 1]
+        pz0 = cstate[S_PX + 2]
+        status = control_step(
+            lengths, rates, fx, fy, fz, vel[0], vel[1], vel[2], prm, scene, cstate, cout
+        )
+        if status != OK:
+            return k, remaining, blocks, STOPPED_CONTROLLER
+        # 4. the supervisor's command fast path (SafetySupervisor.command)
+        if supervised:
+            ok = cout[O_RMS] <= res_max
+            for i in range(m):
+                if not (cout[raw + i] <= tmax and tmin <= cout[tau + i] <= tmax):
+                    ok = False
+            x = cout[O_POS]
+            y = cout[O_POS + 1]
+            z = cout[O_POS + 2]
+            for j in range(n_facets):
+                if not (facets[j, 0] * x + facets[j, 1] * y + facets[j, 2] * z + facets[j, 3]
+                        <= 0.0):
+                    ok = False
+            if has_box and not (box[0] <= x <= box[3] and box[1] <= y <= box[4]
+                                and box[2] <= z <= box[5]):
+                ok = False
+            if not ok:
+                cstate[S_X] = x0
+                cstate[S_X + 1] = y0
+                cstate[S_X + 2] = z0
+                cstate[S_PX] = px0
+                cstate[S_PX + 1] = py0
+                cstate[S_PX + 2] = pz0
+                return k, remaining, blocks, STOPPED_COMMAND
+            for i in range(m):
+                last_l[i] = lengths[i]
+            if stale:
+                last_f[0] = fx
+                last_f[1] = fy
+                last_f[2] = fz
+        # 5. the record (timing columns are the caller's)
+        row = rec[k]
+        row[C_T] = steps * control_dt
+        for j in range(3):
+            row[C_POS + j] = cout[O_POS + j]
+            row[C_VEL + j] = cout[O_VEL + j]
+            row[C_FG + j] = prm[P_GRAVITY + j]
+            row[C_FC + j] = cout[O_CONTACT + j]
+            row[C_FT + j] = cout[O_FORCE + j]
+        row[C_FS] = fx
+        row[C_FS + 1] = fy
+        row[C_FS + 2] = fz
+        row[C_CONTACT] = 1.0 if cout[O_COUNT] > 0.0 else 0.0
+        row[C_DEPTH] = cout[O_DEPTH]
+        row[C_RES] = cout[O_RMS]
+        row[C_ITER] = float(int(cout[O_ITER]))
+        for i in range(m):
+            t_i = cout[tau + i]
+            row[c_len + i] = lengths[i]
+            row[c_rate + i] = rates[i]
+            row[c_des + i] = cout[desired + i]
+            row[c_raw + i] = cout[raw + i]
+            row[c_tau + i] = t_i
+            row[c_sent + i] = t_i
+            commanded[i] = t_i
+            io[IO_COMMAND + i] = t_i
+        row[c_mode] = 0.0
+        # the device's diagnostics before the period: the plant's, the commanded torques, then
+        # the sensor's true force
+        for j in range(n_plant):
+            row[c_diag + j] = io[d0 + j]
+        for i in range(m):
+            row[c_diag + n_plant + i] = commanded[i]
+        for j in range(3):
+            row[c_diag + n_plant + m + j] = io[d0 + n_plant + j]
+        # 6. the device's period
+        io[IO_END_TIME] = (steps + 1) * control_dt
+        if remaining == 0:
+            z0s = s0 + SENSOR_NOISE
+            for j in range(3 * NOISE_BLOCK):
+                io[z0s + j] = noise[blocks, j]
+            io[s0 + SENSOR_NEXT] = 0.0
+            remaining = NOISE_BLOCK
+            blocks += 1
+        remaining -= 1
+        if kind == 0:
+            lumped_run(buf, io)
+        else:
+            rigid_run(buf, io)
+        vel[0] = cout[O_VEL]
+        vel[1] = cout[O_VEL + 1]
+        vel[2] = cout[O_VEL + 2]
+    return n_max, remaining, blocks, DONE

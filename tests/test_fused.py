@@ -1,0 +1,113 @@
+"""The fused simulation path against the period-by-period loop (the reference): same floats."""
+
+import numpy as np
+import pytest
+
+from cablehaptics.errors import ConfigurationError, KinematicsError
+from cablehaptics.experiments.scenarios import build_session
+from cablehaptics.runtime import load_log, run_loop
+from cablehaptics.simulation import HAVE_NUMBA
+
+pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="the fused path needs numba")
+
+_TIMING = ("wall_time", "compute_time", "lateness")
+
+
+def _run(plant, fused, *, fault=None, supervised=True, duration=0.4, log=None, **session):
+    s = build_session("box_sphere", plant=plant, **session)
+    if fault is not None:
+        s.device.schedule_fault(fault[0], fault[1], **fault[2])
+    res = run_loop(s.device, s.controller, duration=duration,
+                   supervisor=s.supervisor if supervised else None, fused=fused, log=log)
+    return res, s
+
+
+def _table(res):
+    log = res.log
+    return np.column_stack([log[c] for c in log.columns if c not in _TIMING])
+
+
+def _assert_same(a, b):
+    ta, tb = _table(a), _table(b)
+    assert ta.shape == tb.shape
+    np.testing.assert_array_equal(ta, tb)  # bit-identical, NaN where NaN
+    assert a.n_steps == b.n_steps and a.stopped_by == b.stopped_by
+    assert a.supervisor_mode == b.supervisor_mode
+    strip = [{k: v for k, v in e.items()} for e in a.events]
+    assert strip == b.events  # the same events, steps, times and details
+
+
+@pytest.mark.parametrize("plant", ["lumped", "rigid"])
+@pytest.mark.parametrize(
+    "fault",
+    [
+        None,
+        ("sensor_stale", 0.2, {}),
+        ("sensor_nan", 0.15, {"duration": 0.05}),
+        ("sensor_saturated", 0.1, {}),
+        ("encoder_jump", 0.2, {"cable": 1, "size": 0.01}),
+        ("cable_slack", 0.2, {"cable": 2}),
+    ],
+)
+def test_fused_run_equals_the_period_by_period_run(plant, fault):
+    ref, _ = _run(plant, False, fault=fault)
+    fused, _ = _run(plant, None, fault=fault)
+    assert ref.path == "per-period" and ref.fused_periods == 0
+    assert fused.path == "fused" and fused.fused_periods > 0
+    _assert_same(ref, fused)
+    if fault is not None:
+        assert fused.events[0]["name"] == fault[0]
+        # the period a fault is applied in, and every period from the first event on, run by
+        # the reference code (the supervisor latches); a cut cable is found by the physics
+        assert fused.fused_periods < fused.events[0]["step"]
+
+
+def test_unsupervised_and_on_disk_logs_are_identical_too(tmp_path):
+    _run("lumped", False, supervised=False, log=tmp_path / "ref")
+    fused, _ = _run("lumped", True, supervised=False, log=tmp_path / "fused")
+    assert fused.fused_periods == fused.n_steps  # nothing stops an unsupervised run
+    a, b = load_log(tmp_path / "ref"), load_log(tmp_path / "fused")
+    assert len(a) == len(b) == 400
+    for c in a.columns:
+        if c not in _TIMING:
+            np.testing.assert_array_equal(a[c], b[c])
+    assert np.all(np.diff(b["wall_time"]) >= 0) and np.all(b["compute_time"] > 0)
+    assert np.all(np.isnan(b["lateness"]))
+
+
+@pytest.mark.parametrize(
+    "fault", [("encoder_jump", 0.2, {"cable": 1, "size": 0.01}),
+              ("encoder_jump", 0.05, {"cable": 3, "size": -0.002})]
+)
+def test_the_fused_path_gives_way_to_a_fault_and_resumes(fault):
+    # unsupervised, nothing latches: only the period the fault is applied in runs by the
+    # reference code (and the first, which starts every run)
+    ref, _ = _run("lumped", False, fault=fault, supervised=False)
+    fused, _ = _run("lumped", None, fault=fault, supervised=False)
+    _assert_same(ref, fused)
+    assert fused.fused_periods == fused.n_steps - 1
+
+
+def test_a_failing_control_step_fails_the_same_way(tmp_path):
+    # unsupervised, a cut cable lets the platform fall until forward kinematics fails: the
+    # fused path hands the failing period to the reference code, which raises as it does alone
+    for name, fused in (("ref", False), ("fused", None)):
+        with pytest.raises(KinematicsError):
+            _run("lumped", fused, fault=("cable_slack", 0.05, {"cable": 0}), supervised=False,
+                 duration=2.0, log=tmp_path / name)
+    a, b = load_log(tmp_path / "ref"), load_log(tmp_path / "fused")
+    assert len(a) == len(b) > 50
+    for c in a.columns:
+        if c not in _TIMING:
+            np.testing.assert_array_equal(a[c], b[c])
+
+
+def test_fused_true_refuses_what_it_cannot_run():
+    s = build_session("box_sphere", plant="rigid", device_options={"rigid_backend": "mujoco"})
+    with pytest.raises(ConfigurationError, match="fused"):
+        run_loop(s.device, s.controller, duration=0.01, fused=True)
+    res = run_loop(s.device, s.controller, duration=0.01)  # auto: per period, and says why
+    assert res.path == "per-period" and "kernel call" in res.path_note
+    s = build_session("box_sphere")
+    with pytest.raises(ConfigurationError, match="fused"):
+        run_loop(s.device, s.controller, duration=0.01, fused=True, realtime=True)
