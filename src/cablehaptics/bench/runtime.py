@@ -2,8 +2,9 @@
 
 Keys (``run(quick)``):
 
-- ``sim_lumped_realtime_factor``: device time / wall time of the whole closed loop (simulated
-  lumped device, admittance controller, supervisor, in-memory log) on the box-and-sphere scene with
+- ``sim_lumped_realtime_factor``: device time / wall time of the whole closed loop on the
+  per-period ``Device`` path (``run_loop(..., fused=False)``: simulated lumped device,
+  admittance controller, supervisor, in-memory log) on the box-and-sphere scene with
   the exploring hand, after start-up; ``sim_rigid_realtime_factor`` the same on the rigid plant
   (NaN, with ``sim_rigid_error``, if that plant is unavailable).
 - ``loop_lateness_us_p99`` and ``loop_overrun_fraction``: the real-time loop at 1 kHz for 10 s
@@ -32,13 +33,16 @@ def _session(plant: str = "lumped") -> Any:
 
 
 def _sim_factor(plant: str, duration: float) -> float:
-    from ..experiments.scenarios import run_session
+    """The per-period ``Device`` path (``fused=False``; the fused one is :mod:`.simulation`'s)."""
+    from ..runtime import run_loop
 
     session = _session(plant)
     # start-up: the first period (JIT warm-up, caches) is excluded by a short run first
-    run_session(session, None, duration=0.05)
+    run_loop(session.device, session.controller, duration=0.05, supervisor=session.supervisor,
+             fused=False)
     session = _session(plant)
-    res = run_session(session, None, duration=duration)
+    res = run_loop(session.device, session.controller, duration=duration,
+                   supervisor=session.supervisor, fused=False)
     return res.timing.realtime_factor
 
 

@@ -47,7 +47,7 @@ from .common import check_plant, figure
 from .metrics import limit_cycle_amplitude, port_energy
 from .scenarios import build_session
 
-__all__ = ["StabilityRun", "classify_run", "run_stability", "stability_grid"]
+__all__ = ["StabilityRun", "batches", "classify_run", "run_stability", "stability_grid"]
 
 #: Wall offset below the start pose [m], hand target depth inside the wall [m].
 _WALL_GAP = 0.02
@@ -160,16 +160,19 @@ def classify_run(
     return result
 
 
-def _strike(task: dict[str, Any]) -> dict[str, Any]:
-    """One wall strike; a module-level function so that executors can ship it to workers."""
+def _strike(task: dict[str, Any], spec: Any = None) -> dict[str, Any]:
+    """One wall strike; a module-level function so that executors can ship it to workers.
+    ``spec``: the paper's device, when the caller has it already (a batch)."""
     from ..environment import Plane, Scene
     from ..simulation import HandModel
 
     plant, k, cw, m = task["plant"], task["stiffness"], task["damping"], task["mass"]
     duration, window = task["duration"], task["window"]
-    from ..device.spec import paper_device
+    if spec is None:
+        from ..device.spec import paper_device
 
-    start = paper_device().home_position()
+        spec = paper_device()
+    start = spec.home_position()
     wall_z = float(start[2]) - _WALL_GAP
     wall = Plane((0.0, 0.0, wall_z), (0.0, 0.0, 1.0), stiffness=k, damping=cw, name="wall")
     scene = Scene([wall], mass=m, damping=task["model_damping"], name="wall")
@@ -186,14 +189,16 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
         "max_penetration": math.nan, "final_penetration": math.nan,
     }
     try:
-        rig = build_session(scene, plant=plant, hand=hand, start_position=start, seed=task["seed"])
+        rig = build_session(scene, device=spec, plant=plant, hand=hand, start_position=start,
+                            seed=task["seed"])
         from .recording import record_closed_loop
 
-        def stop(t: float, out) -> bool:
-            z = out.position[2]
-            return out.penetration > 2 * _DIVERGED_DEPTH or abs(z - wall_z) > 0.3
+        def stop(t: np.ndarray, position: np.ndarray, penetration: np.ndarray) -> np.ndarray:
+            far = np.abs(position[:, 2] - wall_z) > 0.3
+            return (penetration > 2 * _DIVERGED_DEPTH) | far  # type: ignore[no-any-return]
 
-        rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt, stop=stop)
+        rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt,
+                                 stop_rows=stop)
     except (CableHapticsError, FloatingPointError, OverflowError, ValueError):
         return diverged
     if len(rec) < round(duration / rec.dt) or not np.all(np.isfinite(rec.true_position)):
@@ -209,6 +214,26 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
         contact_index=contact, allowance=0.5 * m * float(v_c @ v_c),
     )
     return asdict(StabilityRun(**base, **verdict))
+
+
+def _strike_batch(tasks: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Many wall strikes in one worker (one executor task): the device spec is built once and
+    every strike runs on the fused simulation path."""
+    from ..device.spec import paper_device
+
+    spec = paper_device()
+    return [_strike(task, spec) for task in tasks]
+
+
+def batches(tasks: list[Any], workers: int, per_worker: int = 4) -> list[list[Any]]:
+    """``tasks`` split into about ``per_worker`` batches per worker (at least one task each),
+    in order: few enough that a worker's start-up and the executor's traffic are shared by
+    many runs, enough that the workers stay busy to the end."""
+    if not tasks:
+        return []
+    count = max(1, min(len(tasks), workers * per_worker))
+    size = -(-len(tasks) // count)
+    return [tasks[i : i + size] for i in range(0, len(tasks), size)]
 
 
 def run_stability(
@@ -258,7 +283,8 @@ def run_stability(
     ]
     ex = executor if executor is not None else ProcessExecutor()
     try:
-        runs = ex.map(_strike, tasks)
+        workers = getattr(ex, "workers", None) or 8
+        runs = [r for batch in ex.map(_strike_batch, batches(tasks, workers)) for r in batch]
     finally:
         if executor is None:
             ex.close()

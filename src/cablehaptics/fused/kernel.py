@@ -151,7 +151,11 @@ def closed_loop_periods(
         fx = io[f0]
         fy = io[f0 + 1]
         fz = io[f0 + 2]
-        if not abs(fx) + abs(fy) + abs(fz) < inf:  # the controller refuses it: reference path
+        # readings the controller refuses or the loops stop on go to the reference path
+        total = abs(fx) + abs(fy) + abs(fz)
+        for i in range(m):
+            total += abs(lengths[i]) + abs(rates[i])
+        if not total < inf:
             return k, remaining, blocks, STOPPED_INPUTS
         # 2. the supervisor's inputs fast path (SafetySupervisor.check_inputs)
         if supervised:
