@@ -111,3 +111,48 @@ def test_fused_true_refuses_what_it_cannot_run():
     s = build_session("box_sphere")
     with pytest.raises(ConfigurationError, match="fused"):
         run_loop(s.device, s.controller, duration=0.01, fused=True, realtime=True)
+
+
+def _recordings(task_kwargs, fused):
+    from cablehaptics.environment import Plane, Scene
+    from cablehaptics.experiments.recording import record_closed_loop
+    from cablehaptics.simulation import HandModel
+
+    k, cw = task_kwargs
+    start = build_session("box_sphere").start_position
+    wall_z = float(start[2]) - 0.02
+    scene = Scene([Plane((0.0, 0.0, wall_z), (0.0, 0.0, 1.0), stiffness=k, damping=cw)],
+                  mass=0.5, damping=4.0)
+    hand = HandModel.following([(0.0, (0.0, 0.0, 0.0)), (0.1, (0.0, 0.0, 0.0)),
+                                (0.4, (0.0, 0.0, -0.05))], relative=True)
+    s = build_session(scene, hand=hand)
+
+    def stop_rows(t, position, penetration):
+        return penetration > 0.004  # stops the stiff, undamped strike on its way in
+
+    return record_closed_loop(s.device, s.controller, 0.6, dt=s.dt, stop_rows=stop_rows,
+                              fused=fused, extra=("reel_rates", "no_such_signal"))
+
+
+@pytest.mark.parametrize("wall", [(2.0e4, 20.0), (5.0e5, 0.0)])
+def test_recordings_are_identical_on_both_paths(wall):
+    ref = _recordings(wall, False)
+    fused = _recordings(wall, None)
+    for name in ("time", "position", "true_position", "model_velocity", "sensor_force",
+                 "contact_force", "in_contact", "penetration", "torques", "tensions",
+                 "hand_force"):
+        np.testing.assert_array_equal(getattr(ref, name), getattr(fused, name), err_msg=name)
+    assert ref.extra.keys() == fused.extra.keys()
+    for name in ref.extra:
+        np.testing.assert_array_equal(ref.extra[name], fused.extra[name], err_msg=name)
+    assert len(ref) == len(fused) > 100
+
+
+def test_batches_keep_order_and_cover_every_task():
+    from cablehaptics.experiments.stability import batches
+
+    tasks = list(range(103))
+    parts = batches(tasks, 2)
+    assert [t for part in parts for t in part] == tasks
+    assert len(parts) <= 8 and all(parts)
+    assert batches([], 2) == [] and batches([1], 4) == [[1]]

@@ -75,3 +75,34 @@ def test_sigint_stop_sets_the_flag_then_raises_and_restores_the_handler():
     assert signal.getsignal(signal.SIGINT) is before
     with SigintStop(enabled=False) as off:
         assert signal.getsignal(signal.SIGINT) is before and not off.requested
+
+
+def test_a_stall_longer_than_a_period_skips_the_missed_slots():
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    import cablehaptics as ch
+    from cablehaptics.runtime import run_loop
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _runtime_fakes import FakeClock, FakeController, FakeDevice
+
+    spec = ch.paper_device()
+    clock = FakeClock(tick=1e-6)
+    # 0.3 ms of work a period, but 3.5 ms at step 10: it ends 2.5 ms after its deadline, so the
+    # next two slots pass with no period started in them
+    dev = FakeDevice(spec, clock=clock, work=lambda k: 3.5e-3 if k == 10 else 0.3e-3)
+    res = run_loop(dev, FakeController(spec), duration=0.04, realtime=True, clock=clock,
+                   sleep=clock.sleep, priority=None)
+    t = res.timing
+    assert t.overruns == 1 and t.skipped_periods == 2
+    late = res.log["lateness"]
+    wall = res.log["wall_time"]
+    # the period after the stall takes the latest slot that has passed, late by the rest...
+    assert late[11] == pytest.approx(0.5e-3, abs=2e-5)
+    # ... and the loop is back on the grid, slots of dt from the start, none back to back
+    assert np.all(np.abs(late[12:]) < 2e-5)
+    assert np.all(np.diff(wall[12:]) == pytest.approx(1e-3, abs=2e-5))
+    assert wall[12] - wall[1] == pytest.approx((12 - 1 + 2) * 1e-3, abs=3e-5)

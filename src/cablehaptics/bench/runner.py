@@ -62,7 +62,7 @@ TARGETS: tuple[Target, ...] = (
     Target("control_step_us_p99", 20.0, True, "whole control step, p99", "us"),
     Target("sim_lumped_realtime_factor", 100.0, False, "closed loop, lumped plant", "x real time"),
     Target("sim_rigid_realtime_factor", 20.0, False, "closed loop, rigid plant", "x real time"),
-    Target("loop_lateness_us_p99", 50.0, True, "real-time loop at 1 kHz, p99 lateness", "us"),
+    Target("loop_lateness_us_p99", 20.0, True, "real-time loop at 1 kHz, p99 lateness", "us"),
     Target("loop_overrun_fraction", 1e-4, True, "real-time loop, overruns per period", ""),
     Target("calibration_s.30", 0.05, True, "calibration, n = 30 poses", "s"),
     Target("calibration_s.100000", 5.0, True, "calibration, n = 100,000 poses", "s"),
@@ -71,6 +71,7 @@ TARGETS: tuple[Target, ...] = (
            "x real time"),
     Target("sim_fused_rigid_realtime_factor", 200.0, False, "fused closed loop, rigid plant",
            "x real time"),
+    Target("stability_map_10000_s", 60.0, True, "Z-width map, 10,000 cells, 2 workers", "s"),
 )
 
 

@@ -13,6 +13,10 @@ Keys (``run(quick)``):
   ``loop_overrun_fraction_baseline``: the same loop and deadlines paced by plain ``time.sleep``
   (no spin, no SCHED_FIFO); ``loop_drift_ms_relative_sleep``: how far naive
   ``time.sleep(dt - elapsed)`` pacing drifts from the schedule in 10 s.
+- ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (lateness
+  p99 and max, overruns, skipped slots, compute median and p99), reported beside the 1 kHz run;
+  ``loop_skipped_periods``: schedule slots the 1 kHz loop skipped after stalls longer than a
+  period (it resumes on the next slot rather than running missed periods back to back).
 - ``loop_overhead_us_median`` (and ``_supervised``): the loop's own cost per period, with a device
   and controller that do nothing (log packing, the supervisor's checks, bookkeeping).
 """
@@ -26,10 +30,10 @@ from typing import Any
 __all__ = ["run"]
 
 
-def _session(plant: str = "lumped") -> Any:
+def _session(plant: str = "lumped", rate: float = 1000.0) -> Any:
     from ..experiments.scenarios import build_session
 
-    return build_session("box_sphere", plant=plant)
+    return build_session("box_sphere", plant=plant, dt=1.0 / rate)
 
 
 def _sim_factor(plant: str, duration: float) -> float:
@@ -176,6 +180,22 @@ def run(quick: bool) -> dict[str, Any]:
     results["loop_compute_us_max"] = t.compute_us_max
     results["loop_sched_fifo"] = t.sched_fifo
     results["loop_mlockall"] = t.mlockall
+    results["loop_skipped_periods"] = t.skipped_periods
+    results["loop_duration_s"] = rt_duration
+    # The same closed loop at 4 kHz, reported beside it (no target)
+    session = _session(rate=4000.0)
+    watcher = SafetySupervisor(session.spec, dt=session.dt, overrun_limit=10**9)
+    fast = run_loop(session.device, session.controller, duration=rt_duration / 2, rate=4000.0,
+                    realtime=True, supervisor=watcher)
+    t4 = fast.timing
+    results["loop_4khz_lateness_us_p99"] = t4.lateness_us_p99
+    results["loop_4khz_lateness_us_max"] = t4.lateness_us_max
+    results["loop_4khz_overrun_fraction"] = t4.overrun_fraction
+    results["loop_4khz_overruns"] = t4.overruns
+    results["loop_4khz_skipped_periods"] = t4.skipped_periods
+    results["loop_4khz_compute_us_median"] = t4.compute_us_median
+    results["loop_4khz_compute_us_p99"] = t4.compute_us_p99
+    results["loop_4khz_steps"] = fast.n_steps
     # Baseline: the same loop and absolute deadlines, paced by plain time.sleep (no spin, no
     # SCHED_FIFO).
     session = _session()

@@ -10,7 +10,14 @@ timed after a warm-up run, the two paths in the same run:
   per-period ``Device`` path); ``sim_fused_lumped_speedup`` their ratio;
   ``sim_fused_lumped_identical`` whether the two logs are the same floats (timing columns
   aside);
-- ``sim_fused_rigid_*``: the same on the rigid-body plant (numba backend).
+- ``sim_fused_rigid_*``: the same on the rigid-body plant (numba backend);
+- ``stability_map_10000_s``: wall time of a 10,000-cell Z-width map (``run_stability`` with a
+  100 x 50 x 2 grid of 1.5 s wall strikes, a local process pool of 2 workers, figure and
+  metrics written); with ``quick`` a 20 x 10 x 2 grid (400 cells) is run and its time scaled
+  by 25 (``stability_map_cells`` says how many ran, ``stability_map_extrapolated`` whether it
+  was scaled); ``stability_map_cpu_ms_per_cell`` the CPU time of one cell in a batch, and
+  ``stability_map_10000_s_baseline`` the same map estimated from the per-period path's cells
+  (CPU per cell x 10,000 / 2 workers), measured on a few cells in this process.
 """
 
 from __future__ import annotations
@@ -47,6 +54,42 @@ def _same(a: Any, b: Any) -> bool:
     )
 
 
+def _stability_map(quick: bool) -> dict[str, Any]:
+    import tempfile
+
+    from ..experiments.executor import ProcessExecutor
+    from ..experiments.stability import _strike_batch, run_stability
+
+    n_k, n_c = (20, 10) if quick else (100, 50)
+    grid = {"stiffness": np.geomspace(5.0e3, 5.0e5, n_k).tolist(),
+            "damping": np.linspace(0.0, 200.0, n_c).tolist(), "mass": [0.5, 2.0]}
+    cells = n_k * n_c * 2
+    with tempfile.TemporaryDirectory() as tmp, ProcessExecutor(2) as ex:
+        t0 = time.perf_counter()
+        metrics = run_stability(tmp, grid=grid, executor=ex)
+        wall = time.perf_counter() - t0
+    # CPU per cell on both paths, a few cells in this process
+    tasks = [{"plant": "lumped", "stiffness": k, "damping": c, "mass": 0.5, "duration": 1.5,
+              "window": 0.25, "seed": 0, "model_damping": 4.0, "energy_tolerance": 0.01,
+              "oscillation_tolerance": 2.0e-5} for k in (1.0e4, 1.0e5) for c in (20.0, 100.0)]
+    cpu = {}
+    for fused in (None, False):
+        batch = [{**t, "fused": fused} for t in tasks]
+        _strike_batch(batch[:1])
+        c0 = time.process_time()
+        _strike_batch(batch)
+        cpu[fused] = (time.process_time() - c0) / len(batch)
+    return {
+        "stability_map_10000_s": wall * 10000 / cells,
+        "stability_map_10000_s_baseline": cpu[False] * 10000 / 2,
+        "stability_map_cells": cells,
+        "stability_map_extrapolated": cells != 10000,
+        "stability_map_cpu_ms_per_cell": 1e3 * cpu[None],
+        "stability_map_cpu_ms_per_cell_per_period_path": 1e3 * cpu[False],
+        "stability_map_stable_cells": sum(1 for r in metrics["runs"] if r["stable"]),
+    }
+
+
 def run(quick: bool) -> dict[str, Any]:
     """Run the simulation benchmarks (see the module docstring for the keys)."""
     results: dict[str, Any] = {}
@@ -59,4 +102,5 @@ def run(quick: bool) -> dict[str, Any]:
         results[f"sim_fused_{plant}_speedup"] = fused_factor / base_factor
         results[f"sim_fused_{plant}_periods"] = fused.fused_periods
         results[f"sim_fused_{plant}_identical"] = _same(fused, base)
+    results.update(_stability_map(quick))
     return results

@@ -198,7 +198,7 @@ def _strike(task: dict[str, Any], spec: Any = None) -> dict[str, Any]:
             return (penetration > 2 * _DIVERGED_DEPTH) | far  # type: ignore[no-any-return]
 
         rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt,
-                                 stop_rows=stop)
+                                 stop_rows=stop, fused=task.get("fused"))
     except (CableHapticsError, FloatingPointError, OverflowError, ValueError):
         return diverged
     if len(rec) < round(duration / rec.dt) or not np.all(np.isfinite(rec.true_position)):

@@ -13,7 +13,9 @@ One period k of :func:`run_loop` is::
 In simulation (``realtime=False``) the loop steps as fast as it can and is deterministic: nothing
 in it depends on the wall clock except the timing columns. In real time it paces to the wall
 clock with absolute deadlines (no drift): it sleeps until ``spin_time`` before the deadline, then
-spins on ``time.perf_counter``. It tries ``SCHED_FIFO`` and ``mlockall`` where the process is
+spins on ``time.perf_counter``. After a stall longer than a period it resumes on the schedule's
+next slot (the missed slots are counted in ``TimingStats.skipped_periods``) rather than running
+the missed periods back to back. It tries ``SCHED_FIFO`` and ``mlockall`` where the process is
 permitted (and records whether they worked), and pauses the garbage collector during the run.
 
 The log's standard columns (m cables), in record order:
@@ -305,7 +307,7 @@ def run_loop(
     log: LogWriter | str | Path | None = None,
     progress: Callable[[float, float], None] | None = None,
     metadata: Mapping[str, Any] | None = None,
-    spin_time: float = 200e-6,
+    spin_time: float | None = None,
     priority: int | None = 50,
     handle_sigint: bool = True,
     clock: Callable[[], float] | None = None,
@@ -328,7 +330,8 @@ def run_loop(
         progress: Called as ``progress(t, duration)`` about ten times a second of wall time,
             and once at the end.
         metadata: Extra JSON-serialisable description stored in a new log's header.
-        spin_time: Real time only: how long before each deadline to stop sleeping and spin [s].
+        spin_time: Real time only: how long before each deadline to stop sleeping and spin [s];
+            ``None``: 200 us, at most a fifth of the period (:func:`.pacing.default_spin_time`).
         priority: Real time only: SCHED_FIFO priority to try (1-99), or ``None`` not to try.
         handle_sigint: Turn Ctrl-C (SIGINT) into an operator stop (main thread only): the
             supervisor ramps the torques down, the log is flushed and the result returned.
@@ -385,7 +388,7 @@ def run_loop(
     # (cheaper than unpacking the diagnostics dict key by key).
     pack = writer.pack
     push = writer.push
-    pace = Pacer(rt_options.spin_time, clock, sleep).wait
+    pace = Pacer(rt_options.spin_for(dt), clock, sleep).wait
 
     sigint = SigintStop(handle_sigint)
     if supervisor is not None:
@@ -398,6 +401,7 @@ def run_loop(
     latenesses = array.array("d", bytes(8 * n_steps) if realtime else b"")
     wakes = array.array("d", bytes(8 * n_steps) if realtime else b"")
     overruns = 0
+    skipped = 0
     stopped_by: str | None = None
     fifo = mlock = False
     restore: Callable[[], None] | None = None
@@ -487,6 +491,13 @@ def run_loop(
                     overruns += 1
                     if supervisor is not None:
                         supervisor.on_overrun(t, end - deadline)
+                    if end > deadline + dt:
+                        # more than a whole period behind (a stall): resume on the schedule's
+                        # next slot instead of running the missed periods back to back, which
+                        # would render them at the wrong rate; the slots are counted
+                        missed = int((end - deadline) / dt)
+                        deadline += missed * dt
+                        skipped += missed
                 elif supervisor is not None:
                     supervisor.on_period_ok()
             if k & 31 == 31:
@@ -521,7 +532,8 @@ def run_loop(
         writer.flush()
     steps_run = k + 1
     timing = timing_stats(realtime, rate, steps_run, t_end - t_start, computes[:steps_run],
-                          latenesses[:steps_run], wakes[:steps_run], overruns, fifo, mlock)
+                          latenesses[:steps_run], wakes[:steps_run], overruns, fifo, mlock,
+                          skipped)
     writer.close(timing.to_dict())
     if progress is not None:
         progress(min(steps_run * dt, duration), duration)

@@ -31,6 +31,8 @@ class TimingStats:
         overrun_fraction: overruns / n_steps.
         sched_fifo: Whether SCHED_FIFO was obtained (real time only).
         mlockall: Whether mlockall succeeded (real time only).
+        skipped_periods: Schedule slots skipped after stalls longer than a period (real time
+            only): the loop resumed on the next slot instead of running them back to back.
     """
 
     realtime: bool
@@ -50,6 +52,7 @@ class TimingStats:
     overrun_fraction: float
     sched_fifo: bool
     mlockall: bool
+    skipped_periods: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -66,6 +69,7 @@ def timing_stats(
     overruns: int,
     fifo: bool,
     mlock: bool,
+    skipped: int = 0,
 ) -> TimingStats:
     """The statistics of a run of ``n_steps`` periods at ``rate`` [Hz] over ``wall`` [s]: the
     per-period work ``computes`` [s] and, in real time, the latenesses [s] and wake-up times
@@ -103,4 +107,5 @@ def timing_stats(
         overrun_fraction=overruns / n_steps if n_steps else 0.0,
         sched_fifo=fifo,
         mlockall=mlock,
+        skipped_periods=skipped,
     )
