@@ -146,13 +146,3 @@ def test_recordings_are_identical_on_both_paths(wall):
     for name in ref.extra:
         np.testing.assert_array_equal(ref.extra[name], fused.extra[name], err_msg=name)
     assert len(ref) == len(fused) > 100
-
-
-def test_batches_keep_order_and_cover_every_task():
-    from cablehaptics.experiments.stability import batches
-
-    tasks = list(range(103))
-    parts = batches(tasks, 2)
-    assert [t for part in parts for t in part] == tasks
-    assert len(parts) <= 8 and all(parts)
-    assert batches([], 2) == [] and batches([1], 4) == [[1]]

@@ -114,7 +114,7 @@ def run_bandwidth(
              for h, ff in combos for f in freqs]
     ex = executor if executor is not None else ProcessExecutor()
     try:
-        runs = ex.map(_tone, tasks)
+        runs = ex.map_batched(_tone, tasks)
     finally:
         if executor is None:
             ex.close()

@@ -10,7 +10,9 @@ to an :class:`Executor`. Three executors share this interface:
   (``tcp://host:8786``, or the address of a ``LocalCluster``), so that a lab can spread a large
   sweep over many machines. Dask is an optional extra (``pip install cablehaptics[dask]``).
 
-Results always come back in task order, whatever order the workers finish in.
+Results always come back in task order, whatever order the workers finish in. A sweep of many
+short runs goes through :meth:`Executor.map_batched`, which ships them in batches (many runs per
+worker process per round trip).
 """
 
 from __future__ import annotations
@@ -23,7 +25,14 @@ from typing import Any, TypeVar
 
 from ..errors import ConfigurationError, DeviceError
 
-__all__ = ["DaskExecutor", "Executor", "ProcessExecutor", "SerialExecutor", "make_executor"]
+__all__ = [
+    "DaskExecutor",
+    "Executor",
+    "ProcessExecutor",
+    "SerialExecutor",
+    "batches",
+    "make_executor",
+]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -43,6 +52,17 @@ class Executor(ABC):
             function: A module-level (picklable) function of one task.
             tasks: Picklable task descriptions.
         """
+
+    def map_batched(
+        self, function: Callable[[T], R], tasks: Iterable[T], *, per_worker: int = 4
+    ) -> list[R]:
+        """:meth:`map` with the tasks grouped into about ``per_worker`` batches per worker,
+        each batch one task of the executor (one round trip, one unpickling of the function):
+        many independent runs per process, in task order. For sweeps of many short runs."""
+        items = list(tasks)
+        groups = batches(items, max(1, int(getattr(self, "workers", 0) or 8)), per_worker)
+        done = self.map(_apply_batch, [(function, group) for group in groups])
+        return [r for group in done for r in group]
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release workers or connections (no-op by default)."""
@@ -141,6 +161,23 @@ class DaskExecutor(Executor):
     def close(self) -> None:
         if self._owns_client:
             self.client.close()
+
+
+def batches(tasks: list[T], workers: int, per_worker: int = 4) -> list[list[T]]:
+    """``tasks`` split, in order, into about ``per_worker`` batches per worker (none empty):
+    few enough that a worker's start-up and the executor's traffic are shared by many runs,
+    enough that the workers stay busy to the end."""
+    if not tasks:
+        return []
+    count = max(1, min(len(tasks), workers * per_worker))
+    size = -(-len(tasks) // count)
+    return [tasks[i : i + size] for i in range(0, len(tasks), size)]
+
+
+def _apply_batch(job: tuple[Callable[[Any], Any], list[Any]]) -> list[Any]:
+    """Apply a function to a batch of tasks in one worker (module level: picklable)."""
+    function, group = job
+    return [function(task) for task in group]
 
 
 def make_executor(dask: str | None = None, workers: int | None = None) -> Executor:

@@ -47,7 +47,7 @@ from .common import check_plant, figure
 from .metrics import limit_cycle_amplitude, port_energy
 from .scenarios import build_session
 
-__all__ = ["StabilityRun", "batches", "classify_run", "run_stability", "stability_grid"]
+__all__ = ["StabilityRun", "classify_run", "run_stability", "stability_grid"]
 
 #: Wall offset below the start pose [m], hand target depth inside the wall [m].
 _WALL_GAP = 0.02
@@ -169,9 +169,7 @@ def _strike(task: dict[str, Any], spec: Any = None) -> dict[str, Any]:
     plant, k, cw, m = task["plant"], task["stiffness"], task["damping"], task["mass"]
     duration, window = task["duration"], task["window"]
     if spec is None:
-        from ..device.spec import paper_device
-
-        spec = paper_device()
+        spec = _paper_spec()
     start = spec.home_position()
     wall_z = float(start[2]) - _WALL_GAP
     wall = Plane((0.0, 0.0, wall_z), (0.0, 0.0, 1.0), stiffness=k, damping=cw, name="wall")
@@ -217,23 +215,21 @@ def _strike(task: dict[str, Any], spec: Any = None) -> dict[str, Any]:
 
 
 def _strike_batch(tasks: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Many wall strikes in one worker (one executor task): the device spec is built once and
-    every strike runs on the fused simulation path."""
-    from ..device.spec import paper_device
-
-    spec = paper_device()
-    return [_strike(task, spec) for task in tasks]
+    """Many wall strikes in one worker (benchmarks)."""
+    return [_strike(task) for task in tasks]
 
 
-def batches(tasks: list[Any], workers: int, per_worker: int = 4) -> list[list[Any]]:
-    """``tasks`` split into about ``per_worker`` batches per worker (at least one task each),
-    in order: few enough that a worker's start-up and the executor's traffic are shared by
-    many runs, enough that the workers stay busy to the end."""
-    if not tasks:
-        return []
-    count = max(1, min(len(tasks), workers * per_worker))
-    size = -(-len(tasks) // count)
-    return [tasks[i : i + size] for i in range(0, len(tasks), size)]
+_SPEC: list[Any] = []
+
+
+def _paper_spec() -> Any:
+    """The paper's device, parsed once per process (every strike of a sweep uses it; the
+    sessions only derive new specs from it, never change it)."""
+    if not _SPEC:
+        from ..device.spec import paper_device
+
+        _SPEC.append(paper_device())
+    return _SPEC[0]
 
 
 def run_stability(
@@ -283,8 +279,7 @@ def run_stability(
     ]
     ex = executor if executor is not None else ProcessExecutor()
     try:
-        workers = getattr(ex, "workers", None) or 8
-        runs = [r for batch in ex.map(_strike_batch, batches(tasks, workers)) for r in batch]
+        runs = ex.map_batched(_strike, tasks)
     finally:
         if executor is None:
             ex.close()
