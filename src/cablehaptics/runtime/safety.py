@@ -524,8 +524,7 @@ def _fast_path_functions(
     demand U is <= tau_max, every torque T is in [tau_min, tau_max] and p is inside every
     shrunk facet (and the box). A NaN fails every compare, so NaN and inf readings, like a
     reading of the wrong size, make them False and send the step to the full checks. Generated
-    code: about 0.6 us and 0.5 us for four cables, against 2.4 us and 2.1 us for the full checks
-    (measured on the 2-core test machine).
+    code, a few times cheaper than the full checks (``cablehaptics bench``'s loop overhead).
     """
     idx = range(m)
     ls = ", ".join(f"l{i}" for i in idx)
@@ -574,8 +573,8 @@ def _outside_function(
 ) -> Callable[[float, float, float], bool]:
     """Compile ``outside(x, y, z)``: the facet (and box) tests unrolled with literal constants.
 
-    Generated code, so that the per-step workspace test is one expression (about 0.3 us for a
-    tetrahedron, against 1.2 us for a loop over the facets).
+    Generated code, so that the per-step workspace test is one expression (cheaper than a loop
+    over the facets).
     """
     terms = [f"{a!r} * x + {b!r} * y + {c!r} * z + {d!r} > 0.0" for a, b, c, d in facets]
     if box is not None:

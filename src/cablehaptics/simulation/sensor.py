@@ -15,9 +15,9 @@ acceleration). Its static weight is taken as tared away. The reading is, in orde
 Steps 2-4 are :func:`sensor_read`, a numba-compatible kernel on a flat float array (layout below),
 so the simulated device runs it inside the plant's period kernel. The standard normals come from
 ``numpy.random.default_rng(seed)`` in blocks of :data:`NOISE_BLOCK` readings (3 floats each),
-drawn in place into the array: a refill costs a few microseconds, about as much as 0.1 us per
-reading, so no control period pays for a large block. The stream is the generator's, whatever the
-block size: reading k uses normals 3k, 3k + 1, 3k + 2.
+drawn in place into the array, so no control period pays for a large block. The stream is the
+generator's, whatever the block size: reading k uses normals 3k, 3k + 1, 3k + 2 (the fused
+simulation path draws many blocks in one call and gets the same numbers).
 
 Buffer layout from offset s (``buffer_size()`` = 6 + 3 NOISE_BLOCK floats): ``s``: noise_std [N],
 ``s+1``: range [N], ``s+2..s+4``: bias (x, y, z) [N], ``s+5``: index of the next reading in the

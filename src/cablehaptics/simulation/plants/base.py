@@ -243,7 +243,7 @@ class KernelPlant(Plant):
         are views of one buffer, which starts with 8 floats: the offsets of the five arrays and
         of the buffer's end, m and the sub-step count, so the device's period is one call of
         ``_packed_kernel(buffer, io)`` (two array arguments instead of six and two integers:
-        numba's dispatch costs about 0.15 us per argument). Without numba they are the lists."""
+        numba's dispatch costs grow with every argument). Without numba they are the lists."""
         arrays = (state, cables, params, inputs, outputs)
         if not HAVE_NUMBA:
             self._state, self._cables, self._params, self._inputs, self._outputs = arrays
