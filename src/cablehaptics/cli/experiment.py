@@ -35,5 +35,8 @@ def _run(args: argparse.Namespace) -> int:
     rows = metrics.get("summary", [])
     for row in rows:
         print(f"{row['quantity']}: {json.dumps(row['value'])} {row.get('unit', '')}")
+    from ..fused import EXPERIMENT_PATH
+
+    print(EXPERIMENT_PATH)
     print(f"wrote {args.out}/metrics.json")
     return 0

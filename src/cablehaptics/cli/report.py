@@ -27,5 +27,8 @@ def _run(args: argparse.Namespace) -> int:
     with make_executor(args.dask) as executor:
         path = build_report(args.out, plant=args.plant, quick=args.quick, executor=executor,
                             rerun=args.rerun, progress=print)
+    from ..fused import EXPERIMENT_PATH
+
+    print(EXPERIMENT_PATH)
     print(f"wrote {path}")
     return 0

@@ -10,6 +10,16 @@ records are the same floats as the period-by-period loop's (the timing columns a
 ``docs/fused.md``.
 """
 
+from .._jit import HAVE_NUMBA
 from .runner import FusedRunner, fused_runner
 
-__all__ = ["FusedRunner", "fused_runner"]
+__all__ = ["EXPERIMENT_PATH", "FusedRunner", "fused_runner"]
+
+#: The one line the experiment commands print about the path their closed loops take.
+EXPERIMENT_PATH = (
+    "simulation path: fused (compiled chunks of periods) for every closed-loop recording on a "
+    "numba plant; per period for velocity-command runs (bandwidth) and scenes with shapes the "
+    "kernels do not know"
+    if HAVE_NUMBA
+    else "simulation path: per-period (numba is not installed)"
+)
