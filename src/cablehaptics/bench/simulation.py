@@ -14,10 +14,12 @@ timed after a warm-up run, the two paths in the same run:
 - ``stability_map_10000_s``: wall time of a 10,000-cell Z-width map (``run_stability`` with a
   100 x 50 x 2 grid of 1.5 s wall strikes, a local process pool of 2 workers, figure and
   metrics written); with ``quick`` a 20 x 10 x 2 grid (400 cells) is run and its time scaled
-  by 25 (``stability_map_cells`` says how many ran, ``stability_map_extrapolated`` whether it
-  was scaled); ``stability_map_cpu_ms_per_cell`` the CPU time of one cell in a batch, and
-  ``stability_map_10000_s_baseline`` the same map estimated from the per-period path's cells
-  (CPU per cell x 10,000 / 2 workers), measured on a few cells in this process.
+  to 10,000 cells (``stability_map_cells`` says how many ran, ``stability_map_extrapolated``
+  whether it was scaled); ``_baseline`` the same machinery on the per-period path
+  (``fused=False``), on a smaller grid (``stability_map_cells_baseline``) scaled the same way;
+  ``stability_map_cpu_ms_per_cell`` (and ``_per_period_path``) the CPU time of one cell, and
+  ``stability_map_10000_cpu_s_per_worker`` the map's CPU time per worker it implies (what the
+  wall time would be on two otherwise idle cores, pool start-up aside).
 """
 
 from __future__ import annotations
@@ -54,21 +56,29 @@ def _same(a: Any, b: Any) -> bool:
     )
 
 
-def _stability_map(quick: bool) -> dict[str, Any]:
+def _map_seconds(n_k: int, n_c: int, fused: bool | None) -> tuple[float, int, int]:
+    """Wall time [s] of a Z-width map of n_k x n_c x 2 cells on 2 workers, the cell count and
+    how many were stable."""
     import tempfile
 
     from ..experiments.executor import ProcessExecutor
-    from ..experiments.stability import _strike_batch, run_stability
+    from ..experiments.stability import run_stability
 
-    n_k, n_c = (20, 10) if quick else (100, 50)
     grid = {"stiffness": np.geomspace(5.0e3, 5.0e5, n_k).tolist(),
             "damping": np.linspace(0.0, 200.0, n_c).tolist(), "mass": [0.5, 2.0]}
-    cells = n_k * n_c * 2
     with tempfile.TemporaryDirectory() as tmp, ProcessExecutor(2) as ex:
         t0 = time.perf_counter()
-        metrics = run_stability(tmp, grid=grid, executor=ex)
+        metrics = run_stability(tmp, grid=grid, executor=ex, fused=fused)
         wall = time.perf_counter() - t0
-    # CPU per cell on both paths, a few cells in this process
+    return wall, n_k * n_c * 2, sum(1 for r in metrics["runs"] if r["stable"])
+
+
+def _stability_map(quick: bool) -> dict[str, Any]:
+    from ..experiments.stability import _strike_batch
+
+    wall, cells, stable = _map_seconds(*((20, 10) if quick else (100, 50)), None)
+    base_wall, base_cells, _ = _map_seconds(*((5, 4) if quick else (10, 10)), False)
+    # CPU per cell on both paths, a few cells in this process (robust to a loaded machine)
     tasks = [{"plant": "lumped", "stiffness": k, "damping": c, "mass": 0.5, "duration": 1.5,
               "window": 0.25, "seed": 0, "model_damping": 4.0, "energy_tolerance": 0.01,
               "oscillation_tolerance": 2.0e-5} for k in (1.0e4, 1.0e5) for c in (20.0, 100.0)]
@@ -81,12 +91,14 @@ def _stability_map(quick: bool) -> dict[str, Any]:
         cpu[fused] = (time.process_time() - c0) / len(batch)
     return {
         "stability_map_10000_s": wall * 10000 / cells,
-        "stability_map_10000_s_baseline": cpu[False] * 10000 / 2,
+        "stability_map_10000_s_baseline": base_wall * 10000 / base_cells,
         "stability_map_cells": cells,
+        "stability_map_cells_baseline": base_cells,
         "stability_map_extrapolated": cells != 10000,
+        "stability_map_10000_cpu_s_per_worker": cpu[None] * 10000 / 2,
         "stability_map_cpu_ms_per_cell": 1e3 * cpu[None],
         "stability_map_cpu_ms_per_cell_per_period_path": 1e3 * cpu[False],
-        "stability_map_stable_cells": sum(1 for r in metrics["runs"] if r["stable"]),
+        "stability_map_stable_cells": stable,
     }
 
 

@@ -242,6 +242,7 @@ def run_stability(
     energy_tolerance: float = 0.01,
     oscillation_tolerance: float = 2.0e-5,
     model_damping: float = 4.0,
+    fused: bool | None = None,
 ) -> dict[str, Any]:
     """Sweep the Z-width map, classify every run, draw the map; write ``metrics.json``.
 
@@ -255,6 +256,8 @@ def run_stability(
         energy_tolerance: Passivity observer tolerance [J].
         oscillation_tolerance: Limit-cycle RMS threshold [m] (about 2.6 encoder counts).
         model_damping: Free-space damping c of the admittance model [N s/m].
+        fused: The runs' simulation path (``record_closed_loop``'s ``fused``): ``None`` the
+            fused path (the default), ``False`` period by period (the reference, benchmarks).
 
     Returns:
         The metrics: ``runs`` (every cell), ``max_stable_stiffness`` per mass and damping
@@ -274,6 +277,7 @@ def run_stability(
             "plant": plant, "stiffness": float(k), "damping": float(c), "mass": float(m),
             "duration": duration, "window": window, "seed": 0, "model_damping": model_damping,
             "energy_tolerance": energy_tolerance, "oscillation_tolerance": oscillation_tolerance,
+            "fused": fused,
         }
         for m in g["mass"] for c in g["damping"] for k in g["stiffness"]
     ]
