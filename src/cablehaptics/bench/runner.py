@@ -25,7 +25,9 @@ from typing import Any
 __all__ = ["TARGETS", "BenchReport", "Target", "machine_info", "run_benchmarks"]
 
 #: Topic modules, in the order they run.
-TOPICS: tuple[str, ...] = ("kinematics", "control", "runtime", "calibration", "startup")
+TOPICS: tuple[str, ...] = (
+    "kinematics", "control", "runtime", "calibration", "simulation", "startup",
+)
 
 
 @dataclass(frozen=True)
@@ -67,11 +69,16 @@ TARGETS: tuple[Target, ...] = (
     Target("control_step_us_p99", 20.0, True, "whole control step, p99", "us"),
     Target("sim_lumped_realtime_factor", 100.0, False, "closed loop, lumped plant", "x real time"),
     Target("sim_rigid_realtime_factor", 20.0, False, "closed loop, rigid plant", "x real time"),
-    Target("loop_lateness_us_p99", 50.0, True, "real-time loop at 1 kHz, p99 lateness", "us"),
+    Target("loop_lateness_us_p99", 20.0, True, "real-time loop at 1 kHz, p99 lateness", "us"),
     Target("loop_overrun_fraction", 1e-4, True, "real-time loop, overruns per period", ""),
     Target("calibration_s.30", 0.005, True, "calibration, n = 30 poses, in-process", "s"),
     Target("calibration_s.100000", 5.0, True, "calibration, n = 100,000 poses, in-process", "s"),
     Target("calibration_peak_mb_100000", 2048.0, True, "calibration memory, n = 100,000", "MB"),
+    Target("sim_fused_lumped_realtime_factor", 500.0, False, "fused closed loop, lumped plant",
+           "x real time"),
+    Target("sim_fused_rigid_realtime_factor", 200.0, False, "fused closed loop, rigid plant",
+           "x real time"),
+    Target("stability_map_10000_s", 60.0, True, "Z-width map, 10,000 cells, 2 workers", "s"),
     Target("calibrate_command_s.100000", 1.0, True,
            "`cablehaptics calibrate`, n = 100,000, whole command", "s"),
     Target("calibrate_command_peak_mb.100000", 1024.0, True,

@@ -2,8 +2,9 @@
 
 Keys (``run(quick)``):
 
-- ``sim_lumped_realtime_factor``: device time / wall time of the whole closed loop (simulated
-  lumped device, admittance controller, supervisor, in-memory log) on the box-and-sphere scene with
+- ``sim_lumped_realtime_factor``: device time / wall time of the whole closed loop on the
+  per-period ``Device`` path (``run_loop(..., fused=False)``: simulated lumped device,
+  admittance controller, supervisor, in-memory log) on the box-and-sphere scene with
   the exploring hand, after start-up; ``sim_rigid_realtime_factor`` the same on the rigid plant
   (NaN, with ``sim_rigid_error``, if that plant is unavailable).
 - ``loop_lateness_us_p99`` and ``loop_overrun_fraction``: the real-time loop at 1 kHz for 10 s
@@ -12,6 +13,10 @@ Keys (``run(quick)``):
   ``loop_overrun_fraction_baseline``: the same loop and deadlines paced by plain ``time.sleep``
   (no spin, no SCHED_FIFO); ``loop_drift_ms_relative_sleep``: how far naive
   ``time.sleep(dt - elapsed)`` pacing drifts from the schedule in 10 s.
+- ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (lateness
+  p99 and max, overruns, skipped slots, compute median and p99), reported beside the 1 kHz run;
+  ``loop_skipped_periods``: schedule slots the 1 kHz loop skipped after stalls longer than a
+  period (it resumes on the next slot rather than running missed periods back to back).
 - ``loop_overhead_us_median`` (and ``_supervised``): the loop's own cost per period, with a device
   and controller that do nothing (log packing, the supervisor's checks, bookkeeping).
 """
@@ -25,20 +30,23 @@ from typing import Any
 __all__ = ["run"]
 
 
-def _session(plant: str = "lumped") -> Any:
+def _session(plant: str = "lumped", rate: float = 1000.0) -> Any:
     from ..experiments.scenarios import build_session
 
-    return build_session("box_sphere", plant=plant)
+    return build_session("box_sphere", plant=plant, dt=1.0 / rate)
 
 
 def _sim_factor(plant: str, duration: float) -> float:
-    from ..experiments.scenarios import run_session
+    """The per-period ``Device`` path (``fused=False``; the fused one is :mod:`.simulation`'s)."""
+    from ..runtime import run_loop
 
     session = _session(plant)
     # start-up: the first period (JIT warm-up, caches) is excluded by a short run first
-    run_session(session, None, duration=0.05)
+    run_loop(session.device, session.controller, duration=0.05, supervisor=session.supervisor,
+             fused=False)
     session = _session(plant)
-    res = run_session(session, None, duration=duration)
+    res = run_loop(session.device, session.controller, duration=duration,
+                   supervisor=session.supervisor, fused=False)
     return res.timing.realtime_factor
 
 
@@ -172,6 +180,22 @@ def run(quick: bool) -> dict[str, Any]:
     results["loop_compute_us_max"] = t.compute_us_max
     results["loop_sched_fifo"] = t.sched_fifo
     results["loop_mlockall"] = t.mlockall
+    results["loop_skipped_periods"] = t.skipped_periods
+    results["loop_duration_s"] = rt_duration
+    # The same closed loop at 4 kHz, reported beside it (no target)
+    session = _session(rate=4000.0)
+    watcher = SafetySupervisor(session.spec, dt=session.dt, overrun_limit=10**9)
+    fast = run_loop(session.device, session.controller, duration=rt_duration / 2, rate=4000.0,
+                    realtime=True, supervisor=watcher)
+    t4 = fast.timing
+    results["loop_4khz_lateness_us_p99"] = t4.lateness_us_p99
+    results["loop_4khz_lateness_us_max"] = t4.lateness_us_max
+    results["loop_4khz_overrun_fraction"] = t4.overrun_fraction
+    results["loop_4khz_overruns"] = t4.overruns
+    results["loop_4khz_skipped_periods"] = t4.skipped_periods
+    results["loop_4khz_compute_us_median"] = t4.compute_us_median
+    results["loop_4khz_compute_us_p99"] = t4.compute_us_p99
+    results["loop_4khz_steps"] = fast.n_steps
     # Baseline: the same loop and absolute deadlines, paced by plain time.sleep (no spin, no
     # SCHED_FIFO).
     session = _session()

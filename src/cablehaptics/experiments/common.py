@@ -11,14 +11,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConfigurationError
+from ..simulation.plants import PLANTS as _PLANT_TABLE
 
 if TYPE_CHECKING:
     from ..device.spec import DeviceSpec
 
 __all__ = ["PLANTS", "check_plant", "equal_aspect_3d", "figure", "spec_parameters"]
 
-#: The simulated plants an experiment can run on.
-PLANTS = ("lumped", "rigid")
+#: The simulated plants an experiment can run on (the names of :data:`..simulation.PLANTS`).
+PLANTS = tuple(_PLANT_TABLE)
 
 
 def check_plant(plant: str) -> str:

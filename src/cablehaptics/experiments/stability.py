@@ -160,16 +160,17 @@ def classify_run(
     return result
 
 
-def _strike(task: dict[str, Any]) -> dict[str, Any]:
-    """One wall strike; a module-level function so that executors can ship it to workers."""
+def _strike(task: dict[str, Any], spec: Any = None) -> dict[str, Any]:
+    """One wall strike; a module-level function so that executors can ship it to workers.
+    ``spec``: the paper's device, when the caller has it already (a batch)."""
     from ..environment import Plane, Scene
     from ..simulation import HandModel
 
     plant, k, cw, m = task["plant"], task["stiffness"], task["damping"], task["mass"]
     duration, window = task["duration"], task["window"]
-    from ..device.spec import paper_device
-
-    start = paper_device().home_position()
+    if spec is None:
+        spec = _paper_spec()
+    start = spec.home_position()
     wall_z = float(start[2]) - _WALL_GAP
     wall = Plane((0.0, 0.0, wall_z), (0.0, 0.0, 1.0), stiffness=k, damping=cw, name="wall")
     scene = Scene([wall], mass=m, damping=task["model_damping"], name="wall")
@@ -186,14 +187,16 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
         "max_penetration": math.nan, "final_penetration": math.nan,
     }
     try:
-        rig = build_session(scene, plant=plant, hand=hand, start_position=start, seed=task["seed"])
+        rig = build_session(scene, device=spec, plant=plant, hand=hand, start_position=start,
+                            seed=task["seed"])
         from .recording import record_closed_loop
 
-        def stop(t: float, out) -> bool:
-            z = out.position[2]
-            return out.penetration > 2 * _DIVERGED_DEPTH or abs(z - wall_z) > 0.3
+        def stop(t: np.ndarray, position: np.ndarray, penetration: np.ndarray) -> np.ndarray:
+            far = np.abs(position[:, 2] - wall_z) > 0.3
+            return (penetration > 2 * _DIVERGED_DEPTH) | far  # type: ignore[no-any-return]
 
-        rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt, stop=stop)
+        rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt,
+                                 stop_rows=stop, fused=task.get("fused"))
     except (CableHapticsError, FloatingPointError, OverflowError, ValueError):
         return diverged
     if len(rec) < round(duration / rec.dt) or not np.all(np.isfinite(rec.true_position)):
@@ -211,6 +214,24 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
     return asdict(StabilityRun(**base, **verdict))
 
 
+def _strike_batch(tasks: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Many wall strikes in one worker (benchmarks)."""
+    return [_strike(task) for task in tasks]
+
+
+_SPEC: list[Any] = []
+
+
+def _paper_spec() -> Any:
+    """The paper's device, parsed once per process (every strike of a sweep uses it; the
+    sessions only derive new specs from it, never change it)."""
+    if not _SPEC:
+        from ..device.spec import paper_device
+
+        _SPEC.append(paper_device())
+    return _SPEC[0]
+
+
 def run_stability(
     out_dir: str | Path,
     *,
@@ -221,6 +242,7 @@ def run_stability(
     energy_tolerance: float = 0.01,
     oscillation_tolerance: float = 2.0e-5,
     model_damping: float = 4.0,
+    fused: bool | None = None,
 ) -> dict[str, Any]:
     """Sweep the Z-width map, classify every run, draw the map; write ``metrics.json``.
 
@@ -234,6 +256,8 @@ def run_stability(
         energy_tolerance: Passivity observer tolerance [J].
         oscillation_tolerance: Limit-cycle RMS threshold [m] (about 2.6 encoder counts).
         model_damping: Free-space damping c of the admittance model [N s/m].
+        fused: The runs' simulation path (``record_closed_loop``'s ``fused``): ``None`` the
+            fused path (the default), ``False`` period by period (the reference, benchmarks).
 
     Returns:
         The metrics: ``runs`` (every cell), ``max_stable_stiffness`` per mass and damping
@@ -253,12 +277,13 @@ def run_stability(
             "plant": plant, "stiffness": float(k), "damping": float(c), "mass": float(m),
             "duration": duration, "window": window, "seed": 0, "model_damping": model_damping,
             "energy_tolerance": energy_tolerance, "oscillation_tolerance": oscillation_tolerance,
+            "fused": fused,
         }
         for m in g["mass"] for c in g["damping"] for k in g["stiffness"]
     ]
     ex = executor if executor is not None else ProcessExecutor()
     try:
-        runs = ex.map(_strike, tasks)
+        runs = ex.map_batched(_strike, tasks)
     finally:
         if executor is None:
             ex.close()

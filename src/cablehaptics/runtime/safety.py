@@ -21,7 +21,8 @@ hold   2     tau_min on every cable at once: cables stay taut, the handle render
 stop   3     ramp linearly from the last torques to zero over ``ramp_time``, then end the loop
 ====== ===== ==================================================================================
 
-Faults (see :data:`FAULTS`), each logged as an event with the behaviour it triggered:
+Faults (:data:`cablehaptics.faults.FAULTS`, the one vocabulary), each logged as an event with
+the behaviour it triggered:
 
 ===================== ============================================================ ==========
 event                 detected when                                                behaviour
@@ -56,7 +57,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from operator import sub as _sub
 from typing import Any
 
@@ -65,6 +65,7 @@ from numpy.typing import ArrayLike
 
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
+from ..faults import FAULTS, Fault
 
 __all__ = ["FAULTS", "MODE_NAMES", "Fault", "SafetySupervisor"]
 
@@ -75,41 +76,6 @@ STOP = 3
 #: Supervisor mode names by value (the ``supervisor_mode`` log column).
 MODE_NAMES = {NORMAL: "normal", RAMP: "ramp", HOLD: "hold", STOP: "stop"}
 _ACTION_MODE = {"log": NORMAL, "ramp": RAMP, "hold": HOLD, "stop": STOP}
-
-
-@dataclass(frozen=True)
-class Fault:
-    """One kind of fault and its defined behaviour.
-
-    Attributes:
-        name: Event name, for example ``"encoder_jump"``.
-        action: ``"hold"``, ``"ramp"``, ``"stop"`` or ``"log"`` (logged, command unchanged).
-        description: What detects it.
-    """
-
-    name: str
-    action: str
-    description: str
-
-
-#: Every fault the supervisor detects, by event name.
-FAULTS: dict[str, Fault] = {
-    f.name: f
-    for f in (
-        Fault("sensor_nan", "hold", "a force, length or rate reading is not finite"),
-        Fault("sensor_stale", "hold", "the force reading did not change for stale_steps steps"),
-        Fault("sensor_saturated", "hold", "a force component reached the sensor's range"),
-        Fault("encoder_jump", "stop", "a cable length jumped faster than max_cable_speed"),
-        Fault("workspace_exit", "ramp", "the platform left the workspace (hull minus margin)"),
-        Fault("cable_slack", "stop", "FK residual above slack_residual, or a reel runs away"),
-        Fault("torque_saturation", "log", "a torque demand exceeded tau_max"),
-        Fault("torque_saturation_sustained", "ramp", "torque saturated for saturation_timeout"),
-        Fault("loop_overrun", "log", "a real-time period ended after its deadline"),
-        Fault("loop_overrun_sustained", "stop", "overrun_limit consecutive overruns"),
-        Fault("controller_error", "stop", "the controller raised or gave non-finite torques"),
-        Fault("operator_stop", "stop", "Ctrl-C (SIGINT) or request_stop()"),
-    )
-}
 
 
 class SafetySupervisor:
@@ -461,6 +427,52 @@ class SafetySupervisor:
         self._t = t
         self._onset(reason if reason in FAULTS else "operator_stop", {"reason": reason})
 
+    # ------------------------------------------------------------------ fast path in bulk
+    @property
+    def fast_path_ready(self) -> bool:
+        """Whether the next step's checks may take the fast path of :meth:`check_inputs` and
+        :meth:`command` (normal mode, nothing active or counting, a previous step seen)."""
+        return (
+            self.mode == NORMAL and not self._active and not self._slack_count
+            and not self._saturated and self._last_lengths is not None and not self.finished
+        )
+
+    def fast_path_parameters(self) -> dict[str, Any]:
+        """The constants of the fast-path tests, for a compiled loop that applies them itself
+        (the fused simulation): ``force_limit`` [N], ``jump`` [m], ``max_cable_speed`` [m/s],
+        ``slack_residual`` [m], ``tau_min``, ``tau_max`` [N m], ``stale`` (whether the force
+        must differ from the last), ``facets`` (rows a, b, c, d: inside iff
+        a x + b y + c z + d <= 0, evaluated in that order), ``box`` (lower and upper corners
+        [m], or ``None``), ``last_lengths`` [m] and ``last_force`` [N] (``None`` if unset)."""
+        return {
+            "force_limit": self.force_limit, "jump": self.jump,
+            "max_cable_speed": self.max_cable_speed, "slack_residual": self.slack_residual,
+            "tau_min": self.tau_min, "tau_max": self.tau_max,
+            "stale": self.stale_steps is not None, "facets": [tuple(f) for f in self._facets],
+            "box": self._box, "last_lengths": self._last_lengths, "last_force": self._last_force,
+        }
+
+    def record_fast_steps(
+        self,
+        n: int,
+        t: float,
+        lengths: Sequence[float],
+        force: tuple[float, float, float],
+        torques: tuple[float, ...],
+    ) -> None:
+        """Account for ``n`` steps that another loop checked with exactly the fast-path tests
+        and that all passed, the last at time ``t`` [s] with these readings and torques: the
+        state is what ``n`` calls of :meth:`check_inputs` and :meth:`command` would leave."""
+        if n <= 0:
+            return
+        self._t = t
+        self._step += n
+        self._last_lengths = lengths
+        if self.stale_steps is not None:
+            self._same_force = 0
+            self._last_force = force
+        self._last_torques = torques
+
     # ------------------------------------------------------------------ internals
     def _onset(self, name: str, detail: dict[str, Any]) -> None:
         if name in self._active:
@@ -512,8 +524,7 @@ def _fast_path_functions(
     demand U is <= tau_max, every torque T is in [tau_min, tau_max] and p is inside every
     shrunk facet (and the box). A NaN fails every compare, so NaN and inf readings, like a
     reading of the wrong size, make them False and send the step to the full checks. Generated
-    code: about 0.6 us and 0.5 us for four cables, against 2.4 us and 2.1 us for the full checks
-    (measured on the 2-core test machine).
+    code, a few times cheaper than the full checks (``cablehaptics bench``'s loop overhead).
     """
     idx = range(m)
     ls = ", ".join(f"l{i}" for i in idx)
@@ -562,8 +573,8 @@ def _outside_function(
 ) -> Callable[[float, float, float], bool]:
     """Compile ``outside(x, y, z)``: the facet (and box) tests unrolled with literal constants.
 
-    Generated code, so that the per-step workspace test is one expression (about 0.3 us for a
-    tetrahedron, against 1.2 us for a loop over the facets).
+    Generated code, so that the per-step workspace test is one expression (cheaper than a loop
+    over the facets).
     """
     terms = [f"{a!r} * x + {b!r} * y + {c!r} * z + {d!r} > 0.0" for a, b, c, d in facets]
     if box is not None:

@@ -15,9 +15,9 @@ acceleration). Its static weight is taken as tared away. The reading is, in orde
 Steps 2-4 are :func:`sensor_read`, a numba-compatible kernel on a flat float array (layout below),
 so the simulated device runs it inside the plant's period kernel. The standard normals come from
 ``numpy.random.default_rng(seed)`` in blocks of :data:`NOISE_BLOCK` readings (3 floats each),
-drawn in place into the array: a refill costs a few microseconds, about as much as 0.1 us per
-reading, so no control period pays for a large block. The stream is the generator's, whatever the
-block size: reading k uses normals 3k, 3k + 1, 3k + 2.
+drawn in place into the array, so no control period pays for a large block. The stream is the
+generator's, whatever the block size: reading k uses normals 3k, 3k + 1, 3k + 2 (the fused
+simulation path draws many blocks in one call and gets the same numbers).
 
 Buffer layout from offset s (``buffer_size()`` = 6 + 3 NOISE_BLOCK floats): ``s``: noise_std [N],
 ``s+1``: range [N], ``s+2..s+4``: bias (x, y, z) [N], ``s+5``: index of the next reading in the
@@ -33,12 +33,21 @@ import numpy as np
 from ..device.spec import SensorSpec
 from ._jit import maybe_jit
 
-__all__ = ["NOISE_BLOCK", "ForceSensor", "lowpass_coefficient", "sensor_read"]
+__all__ = [
+    "NOISE_BLOCK",
+    "SENSOR_NEXT",
+    "SENSOR_NOISE",
+    "ForceSensor",
+    "lowpass_coefficient",
+    "sensor_read",
+]
 
 #: Readings per block of noise drawn at once.
 NOISE_BLOCK = 64
 
 _STD, _RANGE, _BIAS, _NEXT, _NOISE = 0, 1, 2, 5, 6
+#: Offsets in a sensor buffer of the index of the next noise sample, and of the noise block.
+SENSOR_NEXT, SENSOR_NOISE = _NEXT, _NOISE
 
 
 def buffer_size() -> int:

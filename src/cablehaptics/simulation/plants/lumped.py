@@ -34,11 +34,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
-from ..device.spec import DeviceSpec
-from ._jit import maybe_jit
-from ._period import begin_period, end_period, unpack_buffer
-from ._substep import (
+from ...device.spec import DeviceSpec
+from ...errors import ConfigurationError
+from .._jit import maybe_jit
+from ..hand import HandModel
+from ..kernels.layout import STATE_P, STATE_TRANSLATION, STATE_V, out_lengths, out_paid
+from ..kernels.period import begin_period, end_period, unpack_buffer
+from ..kernels.substep import (
     _ALPHA,
     _COULOMB,
     _DT,
@@ -64,14 +68,14 @@ from ._substep import (
     reels_step,
     store_translation,
 )
-from .hand import HandModel
-from .plant import KernelPlant, checked_velocity
-from .sensor import lowpass_coefficient
+from ..sensor import lowpass_coefficient
+from .base import KernelPlant, checked_velocity
+from .options import RIGID_ONLY_OPTIONS, PlantOptions, plant_options
 
 __all__ = ["LumpedPlant", "lumped_period", "lumped_run", "lumped_substeps"]
 
-# state layout
-_P, _V, _A, _S, _W, _TH = 0, 3, 6, 9, 12, 13
+# state layout: the shared head (:mod:`..kernels.layout`), then theta (m), theta_dot (m)
+_P, _V, _TH = STATE_P, STATE_V, STATE_TRANSLATION
 # params layout: that of :func:`._substep.kernel_scalars`
 _NPARAMS = 20
 # cables layout: 5 numbers per cable
@@ -150,18 +154,20 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
     store_translation(
         state, outputs, m, px, py, pz, vx, vy, vz, ax, ay, az, sx, sy, sz, work, hfx, hfy, hfz
     )
+    paid = out_paid(m)
+    lengths = out_lengths(m)
     for i in range(m):
-        outputs[2 * m + 3 + i] = radius * state[th0 + i]
+        outputs[paid + i] = radius * state[th0 + i]
         base = i * _CB
         dx = px - cables[base]
         dy = py - cables[base + 1]
         dz = pz - cables[base + 2]
-        outputs[3 * m + 3 + i] = math.sqrt(dx * dx + dy * dy + dz * dz)
+        outputs[lengths + i] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @maybe_jit
 def lumped_period(state, cables, params, inputs, outputs, io, m, nsub):
-    """One control period of the simulated device on the lumped plant (see :mod:`._period`):
+    """One control period of the simulated device on the lumped plant (see :mod:`..kernels.period`):
     torques and hand target from ``io``, ``nsub`` physics steps (0: only the read-out), then the
     encoders, the force sensor and the ground truth into ``io``'s report."""
     if nsub > 0:
@@ -239,16 +245,18 @@ class LumpedPlant(KernelPlant):
         self,
         spec: DeviceSpec,
         start_position: Sequence[float],
-        *,
-        hand: HandModel | None = None,
-        control_dt: float = 1e-3,
-        substeps: int = 10,
-        gravity: bool = True,
-        start_velocity: Sequence[float] = (0.0, 0.0, 0.0),
-        initial_tension: float | None = None,
-        friction: bool = True,
-        cable_damping: bool = True,
+        options: PlantOptions | None = None,
+        **keywords: Any,
     ) -> None:
+        o = plant_options(options, keywords)
+        hand, control_dt, substeps, gravity = o.hand, o.control_dt, o.substeps, o.gravity
+        start_velocity, initial_tension = o.start_velocity, o.initial_tension
+        friction, cable_damping = o.friction, o.cable_damping
+        for name in RIGID_ONLY_OPTIONS:
+            if getattr(o, name) is not None:
+                raise ConfigurationError(
+                    name, getattr(o, name), "no such option for the lumped plant"
+                )
         super().__init__(spec, start_position, hand, control_dt, substeps, gravity)
         m = self.n_cables
         mech = spec.mechanism
