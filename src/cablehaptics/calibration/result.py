@@ -56,7 +56,13 @@ class CalibrationResult:
         cost: Final cost 0.5 sum rho(u^2).
         nfev: Residual evaluations.
         n_poses: Number of calibration poses n.
-        fixed_components: The gauge's prescribed components as (anchor, axis) pairs.
+        fixed_components: The gauge's prescribed components as (anchor, axis) pairs; empty for a
+            result aligned to reference anchors.
+        alignment: ``None`` for a result in the gauge's frame; for a result moved into the frame
+            of reference anchors (a device file's), the
+            :class:`~cablehaptics.calibration.alignment.RigidAlignment` that did it. Such a result
+            has ``geometry_covariance`` of shape (4m, 4m) over all anchor components (row-major)
+            then rho_i0, and nonzero std on every anchor component.
     """
 
     anchors: NDArray[np.float64]
@@ -83,6 +89,7 @@ class CalibrationResult:
     nfev: int
     n_poses: int
     fixed_components: tuple[tuple[int, int], ...] = field(default=())
+    alignment: Any = None
 
     @property
     def n_cables(self) -> int:
@@ -121,7 +128,10 @@ class CalibrationResult:
             "loss": self.loss,
             "outlier_poses": self.outlier_poses.tolist(),
             "fixed_components": [list(c) for c in self.fixed_components],
+            "frame": "gauge" if self.alignment is None else "reference anchors",
         }
+        if self.alignment is not None:
+            out["alignment"] = self.alignment.to_dict()
         if include_poses:
             out["positions"] = self.positions.tolist()
             out["position_std"] = self.position_std.tolist()

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
 from ..errors import CalibrationError, ConfigurationError
+from .alignment import align_result, mirror_consistent_start
 from .diagnostics import jacobian_condition_number, outlier_poses
 from .gauge import Gauge
 from .initial_estimate import initial_estimate, initial_positions
@@ -69,6 +70,7 @@ def calibrate(
     outlier_probability: float = 0.01,
     progress: Callable[[int, float], None] | None = None,
     raise_on_failure: bool = True,
+    frame_anchors: ArrayLike | None = None,
 ) -> CalibrationResult:
     """Identify the anchors a_i and the initial lengths rho_i0 from encoder readings alone.
 
@@ -99,9 +101,13 @@ def calibrate(
         progress: Called as ``progress(iteration, cost)`` during the solve.
         raise_on_failure: Raise :class:`CalibrationError` when the solver does not converge
             (otherwise return the result with ``converged=False``).
+        frame_anchors: Reference anchors [m], shape (m, 3), that define the frame of the result
+            (for example the device file's): the problem is solved in ``gauge`` and the result is
+            then moved by the rigid motion that best aligns its anchors to these
+            (:func:`~cablehaptics.calibration.alignment.align_result`). ``None``: the gauge's frame.
 
     Returns:
-        The :class:`CalibrationResult`, in the gauge's frame.
+        The :class:`CalibrationResult`, in the gauge's frame or that of ``frame_anchors``.
 
     Raises:
         CalibrationError: Too few poses for eq. (7), no starting geometry, or no convergence.
@@ -152,6 +158,8 @@ def calibrate(
     elif visits is not None:
         start = initial_estimate(visits, r, gauge=gauge, visit_point=visit_point)
         a0, rho0 = start.anchors, start.initial_lengths
+        if frame_anchors is not None:  # the mirror image on the reference's side
+            a0 = mirror_consistent_start(a0, r, _reference(frame_anchors, m))
     else:
         raise CalibrationError(
             "calibrate needs a starting geometry: the anchor visits (step 1) or a nominal "
@@ -183,10 +191,20 @@ def calibrate(
             status=status,
             cost=float(cost),
         )
-    return _result(
+    result = _result(
         problem, x, cost, status, message, nfev, converged, chosen, loss, f_scale, noise_std,
         condition_number, outlier_probability,
     )
+    if frame_anchors is not None:
+        result = align_result(result, _reference(frame_anchors, m), r)
+    return result
+
+
+def _reference(frame_anchors: ArrayLike, m: int) -> np.ndarray:
+    ref = np.array(frame_anchors, dtype=float)
+    if ref.shape != (m, 3) or not np.all(np.isfinite(ref)):
+        raise ConfigurationError("frame_anchors", ref.shape, f"shape ({m}, 3), finite [m]")
+    return ref
 
 
 def _solve_trf(problem, x0, loss, f_scale, tolerance, max_iterations, progress):
