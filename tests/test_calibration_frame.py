@@ -146,3 +146,63 @@ def test_align_result_rejects_wrong_reference_shape():
     with pytest.raises(ConfigurationError, match="frame_anchors"):
         ch.calibrate(data.measurements, data.attachments, visits=data.visits,
                      frame_anchors=np.zeros((3, 3)))
+
+
+def _write_counts(path, readings, spec, *, time=True, names=None, crlf=False, bom=False):
+    """Readings [m] as a logger writes them: integer counts, a time column, own names."""
+    per_count = spec.reel.length_per_count
+    counts = np.rint(readings / per_count * np.asarray(spec.encoder_signs)).astype(np.int64)
+    names = names or [f"d_rho_{i + 1}" for i in range(spec.n_cables)]
+    lines = [",".join((["time_s"] if time else []) + names)]
+    for j, row in enumerate(counts):
+        lines.append(",".join(([f"{0.01 * j:.2f}"] if time else []) + [str(c) for c in row]))
+    text = ("\r\n" if crlf else "\n").join(lines) + "\n"
+    path.write_bytes((b"\xef\xbb\xbf" if bom else b"") + text.encode())
+
+
+def test_cli_eight_cable_counts_csv_with_time_column_lands_in_the_device_frame(tmp_path):
+    """The issue's acceptance case: default options, counts with a time column."""
+    import json
+
+    from cablehaptics.cli.main import main
+
+    truth = cube_device()
+    signs = (1, -1, 1, 1, -1, 1, 1, -1)
+    spec = ch.DeviceSpec(mechanism=truth.mechanism, initial_lengths=truth.initial_lengths,
+                         name="box-8", encoder_signs=signs)
+    spec.to_toml(tmp_path / "box8.toml")
+    data = ch.synthesize(spec, 40, seed=5, noise_std=1e-4, max_tilt=0.0)
+    _write_counts(tmp_path / "m.csv", data.measurements, spec, crlf=True, bom=True)
+    _write_counts(tmp_path / "v.csv", data.visits, spec)
+    out = tmp_path / "result.json"
+    code = main(["calibrate", str(tmp_path / "m.csv"), "--visits", str(tmp_path / "v.csv"),
+                 "--device", str(tmp_path / "box8.toml"), "--units", "counts",
+                 "--out", str(out), "--write-device", str(tmp_path / "cal.toml"), "--quiet"])
+    assert code == 0
+    result = json.loads(out.read_text())
+    anchors, std = np.array(result["anchors"]), np.array(result["anchor_std"])
+    assert result["frame"] == "reference anchors"
+    assert np.all(np.abs(anchors - data.anchors) < 4.0 * std)
+    assert result["alignment"]["rms_misfit"] < 5e-3
+    cal = ch.load_device(tmp_path / "cal.toml")
+    assert cal.encoder_signs == signs
+    np.testing.assert_allclose(cal.mechanism.anchors, anchors)
+
+
+def test_cli_counts_read_as_metres_is_an_error_with_the_hint(tmp_path, capsys):
+    from cablehaptics.cli.main import main
+
+    spec = cube_device()
+    spec.to_toml(tmp_path / "box8.toml")
+    data = ch.synthesize(spec, 40, seed=5, noise_std=1e-4, max_tilt=0.0)
+    # Counts of a fine encoder, small enough to pass the +-1000 m cell limit as "metres".
+    fine = ch.DeviceSpec(mechanism=spec.mechanism, initial_lengths=spec.initial_lengths,
+                         reel=ch.ReelSpec(radius=0.005, encoder_counts_per_turn=64))
+    _write_counts(tmp_path / "m.csv", data.measurements, fine, time=False)
+    _write_counts(tmp_path / "v.csv", data.visits, fine, time=False)
+    out = tmp_path / "result.json"
+    code = main(["calibrate", str(tmp_path / "m.csv"), "--visits", str(tmp_path / "v.csv"),
+                 "--device", str(tmp_path / "box8.toml"), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and not out.exists()
+    assert len(err.strip().splitlines()) == 1 and "are these counts?" in err

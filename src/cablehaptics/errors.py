@@ -21,6 +21,7 @@ __all__ = [
     "DriverNotAvailableError",
     "DriverTimeoutError",
     "KinematicsError",
+    "OutputError",
     "SafetyError",
 ]
 
@@ -152,6 +153,25 @@ class SafetyError(CableHapticsError):
     def __init__(self, message: str, *, event: str) -> None:
         self.event = event
         super().__init__(message)
+
+
+class OutputError(CableHapticsError, OSError):
+    """An output file or directory could not be written (disk full, no permission, in use).
+
+    Attributes:
+        path: The file or directory.
+        reason: Why, in words ("no space left on the device").
+        errno_code: The operating system's error number, or ``None``.
+    """
+
+    def __init__(self, path: str, reason: str, *, errno_code: int | None = None) -> None:
+        self.path = path
+        self.reason = reason
+        self.errno_code = errno_code
+        super().__init__(f"{path}: cannot write: {reason}")
+
+    def __str__(self) -> str:
+        return f"{self.path}: cannot write: {self.reason}"
 
 
 def _abbreviate(value: Any, limit: int = 120) -> str:

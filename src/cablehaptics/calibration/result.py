@@ -142,7 +142,9 @@ class CalibrationResult:
         """The result as JSON text; also written to ``path`` if given."""
         text = json.dumps(self.to_dict(include_poses=include_poses), indent=2)
         if path is not None:
-            Path(path).write_text(text + "\n")
+            from ..files import atomic_write_text
+
+            atomic_write_text(path, text + "\n")
         return text
 
 

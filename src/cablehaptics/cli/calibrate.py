@@ -3,10 +3,15 @@
 Usage::
 
     cablehaptics calibrate MEASUREMENTS.csv [--visits VISITS.csv] [--device device.toml]
+                           [--columns NAME,...] [--time-column NAME] [--units m|counts|rad]
                            [--out result.json] [--write-device calibrated.toml]
 
-Without ``--visits`` the device file's geometry is the starting guess. Nothing is written unless
-the calibration succeeds.
+Without ``--visits`` the device file's geometry is the starting guess. With ``--device`` the
+result is in the device file's frame (solved in a gauge, then moved by the rigid motion that best
+aligns it to the file's anchors, reported with its size); without it, in the paper's gauge. The
+CSV formats accepted are those of :mod:`cablehaptics.calibration.data`. Nothing is written unless
+the calibration succeeds and its residual is one that encoder noise can explain; the outputs are
+written atomically.
 """
 
 from __future__ import annotations
@@ -16,9 +21,11 @@ import sys
 import time
 
 from ..calibration import Gauge, calibrate
-from ..calibration.data import read_measurements, read_visits
+from ..calibration.data import MAX_ROWS, UNITS, read_measurements, read_visits
+from ..calibration.plausibility import MAX_ANCHOR_STD, MAX_RMS_RESIDUAL, check_plausible
 from ..device import load_device, paper_device
 from ..errors import ConfigurationError
+from ..files import atomic_write_text
 
 __all__ = ["register"]
 
@@ -34,12 +41,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "result as JSON."
         ),
     )
-    p.add_argument("measurements", help="MEASUREMENTS.csv: header d_rho_1..d_rho_m, one row "
-                   "per pose, metres")
+    p.add_argument("measurements", help="MEASUREMENTS.csv: header d_rho_1..d_rho_m (or see "
+                   "--columns), one row per pose")
     p.add_argument("--visits", help="VISITS.csv: m rows, row i read at anchor i (step 1); "
                    "without it the device's geometry is the starting guess")
     p.add_argument("--device", help="device TOML (attachments r_i, nominal geometry); default: "
                    "the paper's device")
+    p.add_argument("--columns", metavar="NAME,...",
+                   help="the m cable columns in cable order, by header name (or 1-based "
+                   "position in a header-less file); other columns are ignored")
+    p.add_argument("--time-column", metavar="NAME",
+                   help="the time column, ignored (default: recognised by name: t, time, ...)")
+    p.add_argument("--units", choices=UNITS, default="m",
+                   help="m: length changes; counts: encoder counts; rad: reel angles (both "
+                   "converted with the device file's reel; default: %(default)s)")
+    p.add_argument("--max-rows", type=int, default=MAX_ROWS,
+                   help="refuse files with more data rows (default: %(default)s)")
+    p.add_argument("--frame", choices=("device", "gauge"), default=None,
+                   help="device: the device file's frame (default with --device); gauge: the "
+                   "frame of --gauge (default without --device: the paper's)")
+    p.add_argument("--max-residual", type=float, default=MAX_RMS_RESIDUAL,
+                   help="largest plausible RMS length residual [m] (default: %(default)s)")
+    p.add_argument("--max-std", type=float, default=MAX_ANCHOR_STD,
+                   help="largest plausible anchor std [m] (default: %(default)s)")
     p.add_argument("--out", default="calibration.json", help="result JSON (default: %(default)s)")
     p.add_argument("--write-device", metavar="TOML",
                    help="also write the calibrated device as a device TOML")
@@ -51,8 +75,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--loss", choices=("linear", "soft_l1", "huber", "cauchy"), default="linear")
     p.add_argument("--f-scale", type=float, default=None,
                    help="robust-loss soft margin [m] (length residual) or [m^2] (squared)")
-    p.add_argument("--gauge", default="2,1,4", metavar="O,A,P",
-                   help="1-based anchors at the origin, on +y, and in x=0 (default: %(default)s, "
+    p.add_argument("--gauge", default=None, metavar="O,A,P",
+                   help="1-based anchors at the origin, on +y, and in x=0 (default: 2,1,4, "
                    "the paper's frame)")
     p.add_argument("--visit-point", choices=("attachment", "handle"), default="attachment",
                    help="platform point held at each anchor during the visits")
@@ -61,7 +85,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _gauge(text: str) -> Gauge:
+def _gauge(text: str | None) -> Gauge:
+    if text is None:
+        return Gauge()
     try:
         o, a, pl = (int(v) - 1 for v in text.split(","))
     except ValueError:
@@ -73,8 +99,17 @@ def run(args: argparse.Namespace) -> int:
     """Run the calibration; returns the exit code."""
     spec = load_device(args.device) if args.device else paper_device()
     m = spec.n_cables
-    measurements = read_measurements(args.measurements, m)
-    visits = read_visits(args.visits, m) if args.visits else None
+    frame = args.frame or ("device" if args.device and args.gauge is None else "gauge")
+    gauge = _gauge(args.gauge)
+    options = {
+        "columns": None if args.columns is None else args.columns.split(","),
+        "time_column": args.time_column,
+        "units": args.units,
+        "device": spec,
+        "max_rows": args.max_rows,
+    }
+    measurements = read_measurements(args.measurements, m, **options)
+    visits = read_visits(args.visits, m, **options) if args.visits else None
     nominal = {}
     if visits is None:
         if spec.initial_lengths is None:
@@ -94,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
         measurements,
         spec.mechanism.attachments,
         visits=visits,
-        gauge=_gauge(args.gauge),
+        gauge=gauge,
+        frame_anchors=spec.mechanism.anchors if frame == "device" else None,
         visit_point=args.visit_point,
         residual=args.residual,
         method=args.method,
@@ -105,12 +141,21 @@ def run(args: argparse.Namespace) -> int:
     )
     if show and time.perf_counter() - start > 0.5:
         print(file=sys.stderr)
-    calibrated = result.device(spec) if args.write_device else None
-    result.to_json(args.out, include_poses=args.poses)
-    if calibrated is not None:
-        calibrated.to_toml(args.write_device)
+    check_plausible(result, units=args.units, max_rms_residual=args.max_residual,
+                    max_anchor_std=args.max_std)
+    text = result.to_json(include_poses=args.poses) + "\n"
+    toml_text = result.device(spec).to_toml_text() if args.write_device else None
+    atomic_write_text(args.out, text)
+    if toml_text is not None:
+        atomic_write_text(args.write_device, toml_text)
+    where = "the paper's gauge" if args.gauge is None else f"gauge {args.gauge}"
+    if result.alignment is not None:
+        a = result.alignment
+        where = (f"the device file's frame (moved {a.angle * 57.29577951308232:.3g} deg and "
+                 f"{float((a.translation ** 2).sum()) ** 0.5:.3g} m from the solver's gauge; "
+                 f"anchors {a.rms_misfit:.3g} m RMS from the file's)")
     print(
-        f"calibrated {m} cables from {result.n_poses} poses: RMS residual "
+        f"calibrated {m} cables from {result.n_poses} poses in {where}: RMS residual "
         f"{result.rms_residual:.3e}, condition number {result.condition_number:.3g}, "
         f"largest anchor std {result.anchor_std.max():.3e} m, "
         f"{len(result.outlier_poses)} outlier poses -> {args.out}"

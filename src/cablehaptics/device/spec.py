@@ -169,6 +169,9 @@ class DeviceSpec:
             ``None`` if unknown (before calibration).
         platform, reel, actuator, cable, sensor: The component parameters.
         name: A label for reports.
+        encoder_signs: One sign per cable, +1 if its encoder reading (counts or reel angle)
+            grows as the cable pays out, -1 if it shrinks; ``None`` means all +1 (the
+            convention of the module docstring). TOML: ``reel.encoder_signs``.
     """
 
     mechanism: Mechanism
@@ -179,8 +182,19 @@ class DeviceSpec:
     cable: CableSpec = field(default_factory=CableSpec)
     sensor: SensorSpec = field(default_factory=SensorSpec)
     name: str = "device"
+    encoder_signs: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.encoder_signs is None:
+            object.__setattr__(self, "encoder_signs", (1,) * self.n_cables)
+        signs = tuple(self.encoder_signs)
+        if len(signs) != self.n_cables or any(
+            isinstance(v, bool) or v not in (1, -1) for v in signs
+        ):
+            raise ConfigurationError(
+                "reel.encoder_signs", list(signs), f"{self.n_cables} signs, each 1 or -1"
+            )
+        object.__setattr__(self, "encoder_signs", tuple(int(v) for v in signs))
         if self.initial_lengths is not None:
             rho = np.asarray(self.initial_lengths, dtype=float)
             if rho.shape != (self.n_cables,) or not np.all(np.isfinite(rho)) or np.any(rho <= 0):
@@ -262,9 +276,21 @@ class DeviceSpec:
                 f"geometry.{exc.field}", exc.value, exc.expected, source=source
             ) from None
         parts: dict[str, Any] = {}
+        signs = None
         for key, kind, fields in _SECTIONS:
             t = root.table(key)
             values = {}
+            if key == "reel" and t.has("encoder_signs"):
+                raw_signs = t.raw("encoder_signs")
+                if (
+                    not isinstance(raw_signs, list)
+                    or len(raw_signs) != len(anchors)
+                    or any(isinstance(v, bool) or v not in (1, -1) for v in raw_signs)
+                ):
+                    raise t.error(
+                        "encoder_signs", raw_signs, f"{len(anchors)} signs, each 1 or -1"
+                    )
+                signs = tuple(int(v) for v in raw_signs)
             for fname, unit in fields:
                 if not t.has(fname):
                     continue
@@ -283,7 +309,8 @@ class DeviceSpec:
                 ) from None
         root.finish()
         try:
-            return cls(mechanism=mech, initial_lengths=lengths, name=name, **parts)
+            return cls(mechanism=mech, initial_lengths=lengths, name=name, encoder_signs=signs,
+                       **parts)
         except ConfigurationError as exc:
             raise ConfigurationError(exc.field, exc.value, exc.expected, source=source) from None
 
@@ -301,13 +328,21 @@ class DeviceSpec:
             out[key] = {
                 f: (list(getattr(part, f)) if f == "bias" else getattr(part, f)) for f, _ in fields
             }
+        if any(v != 1 for v in self.encoder_signs):
+            out["reel"]["encoder_signs"] = list(self.encoder_signs)
         return out
 
-    def to_toml(self, path: str | Path) -> None:
-        """Write the spec as a device TOML file, loadable by :func:`load_device`."""
+    def to_toml_text(self) -> str:
+        """The spec as device TOML text, loadable by :func:`load_device`."""
         import tomli_w
 
-        Path(path).write_text(tomli_w.dumps(self.to_dict()))
+        return tomli_w.dumps(self.to_dict())
+
+    def to_toml(self, path: str | Path) -> None:
+        """Write the spec as a device TOML file (atomically), loadable by :func:`load_device`."""
+        from ..files import atomic_write_text
+
+        atomic_write_text(path, self.to_toml_text())
 
 
 _SECTIONS = (
