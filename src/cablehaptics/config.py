@@ -16,9 +16,11 @@ from typing import Any
 
 from .errors import ConfigurationError
 
-__all__ = ["Table", "finite_number", "load_toml", "vector3"]
+__all__ = ["MAX_TOML_BYTES", "Table", "finite_number", "in_range", "load_toml", "vector3"]
 
 _MISSING = object()
+#: Largest TOML configuration file read [bytes].
+MAX_TOML_BYTES = 16 << 20
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
@@ -31,13 +33,35 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     p = Path(path)
     try:
         with p.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise ConfigurationError("file", str(p), "an existing TOML file") from exc
+            raw = fh.read(MAX_TOML_BYTES + 1)
+    except FileNotFoundError:
+        raise ConfigurationError("file", str(p), "an existing TOML file") from None
     except OSError as exc:
-        raise ConfigurationError("file", str(p), f"a readable TOML file ({exc.strerror})") from exc
+        raise ConfigurationError(
+            "file", str(p), f"a readable TOML file ({exc.strerror or exc})"
+        ) from None
+    if len(raw) > MAX_TOML_BYTES:
+        raise ConfigurationError(
+            "file", str(p), f"a TOML file of at most {MAX_TOML_BYTES} bytes", source=str(p)
+        )
+    if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte-order mark, as some editors write
+        raw = raw[3:]
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ConfigurationError(
+            f"line {line}", raw[exc.start : exc.start + 4],
+            "UTF-8 text (TOML files are UTF-8; save the file as UTF-8)", source=str(p),
+        ) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigurationError("file", str(p), f"valid TOML ({exc})", source=str(p)) from exc
+        raise ConfigurationError("file", str(p), f"valid TOML ({exc})", source=str(p)) from None
+    except RecursionError:
+        raise ConfigurationError(
+            "file", str(p), "valid TOML (nesting too deep)", source=str(p)
+        ) from None
 
 
 class Table:
@@ -129,8 +153,16 @@ class Table:
             raise self.error(key, value, f"an integer >= {minimum}")
         return value
 
-    def vector(self, key: str, default: Any = _MISSING, *, length: int = 3, unit: str = ""):
-        """A list of ``length`` finite numbers, as a tuple of floats."""
+    def vector(
+        self,
+        key: str,
+        default: Any = _MISSING,
+        *,
+        length: int = 3,
+        unit: str = "",
+        limit: float | None = None,
+    ):
+        """A list of ``length`` finite numbers (each within +-``limit``), as a tuple of floats."""
         value = self.raw(key, default)
         if value is default and default is not _MISSING:
             return value
@@ -140,16 +172,32 @@ class Table:
         for item in value:
             if not _is_real(item) or not math.isfinite(item):
                 raise self.error(key, value, f"{length} finite numbers{_unit(unit)}")
+            if limit is not None and abs(item) > limit:
+                raise self.error(
+                    key, value, f"{length} numbers within +-{limit:g}{_unit(unit)} (the "
+                    "plausible range)"
+                )
         return tuple(float(v) for v in value)
 
-    def matrix(self, key: str, default: Any = _MISSING, *, columns: int = 3, unit: str = ""):
-        """A list of rows of ``columns`` finite numbers, as a list of float tuples."""
+    def matrix(
+        self,
+        key: str,
+        default: Any = _MISSING,
+        *,
+        columns: int = 3,
+        unit: str = "",
+        limit: float | None = None,
+        max_rows: int | None = None,
+    ):
+        """A list of rows of ``columns`` finite numbers (within +-``limit``), as float tuples."""
         value = self.raw(key, default)
         if value is default and default is not _MISSING:
             return value
         what = f"a list of [{', '.join(['x', 'y', 'z'][:columns]) if columns <= 3 else '...'}] rows"
         if not isinstance(value, list) or not value:
             raise self.error(key, value, what + _unit(unit))
+        if max_rows is not None and len(value) > max_rows:
+            raise self.error(key, f"<{len(value)} rows>", f"at most {max_rows} rows")
         rows = []
         for i, row in enumerate(value):
             if not isinstance(row, list) or len(row) != columns:
@@ -163,8 +211,19 @@ class Table:
                         f"{self.name(key)}[{i}]", row, f"{columns} finite numbers{_unit(unit)}",
                         source=self.source,
                     )
+                if limit is not None and abs(item) > limit:
+                    raise ConfigurationError(
+                        f"{self.name(key)}[{i}]", row,
+                        f"{columns} numbers within +-{limit:g}{_unit(unit)} (the plausible "
+                        "range)",
+                        source=self.source,
+                    )
             rows.append(tuple(float(v) for v in row))
         return rows
+
+    def expect(self, *keys: str) -> None:
+        """Declare optional fields of this table, so a misspelling's message lists them."""
+        self._used.update(keys)
 
     def finish(self) -> None:
         """Reject keys that no reader asked for (misspelt or unsupported fields)."""
@@ -215,12 +274,41 @@ def vector3(field: str, value: Any, unit: str) -> tuple[float, float, float]:
     import numpy as np
 
     try:
+        if np.iscomplexobj(value):
+            raise TypeError
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ConfigurationError(field, value, f"3 finite numbers [{unit}]") from None
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ConfigurationError(field, value, f"3 finite numbers [{unit}]")
     return float(arr[0]), float(arr[1]), float(arr[2])
+
+
+def in_range(
+    field: str, value: Any, low: float, high: float, unit: str = "", *,
+    low_inclusive: bool = True, source: str | None = None,
+) -> float:
+    """A finite real number in the plausible range [low, high] (or (low, high]).
+
+    Raises:
+        ConfigurationError: Naming ``field``, the value and the range.
+    """
+    ok = _is_real(value) or _is_numpy_real(value)
+    v = float(value) if ok else math.nan
+    if not (ok and math.isfinite(v) and (v >= low if low_inclusive else v > low) and v <= high):
+        sign = "positive " if low > 0 or not low_inclusive else "non-negative " if low == 0 else ""
+        raise ConfigurationError(
+            field, value,
+            f"a {sign}number between {low:g} and {high:g}{_unit(unit)} (the plausible range)",
+            source=source,
+        )
+    return v
+
+
+def _is_numpy_real(value: Any) -> bool:
+    import numpy as np
+
+    return isinstance(value, np.floating | np.integer) and not isinstance(value, np.bool_)
 
 
 def _is_real(value: Any) -> bool:

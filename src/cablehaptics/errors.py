@@ -177,5 +177,5 @@ class OutputError(CableHapticsError, OSError):
 def _abbreviate(value: Any, limit: int = 120) -> str:
     if isinstance(value, str):
         return repr(value)  # names and paths are shown whole
-    text = repr(value)
+    text = " ".join(repr(value).split())  # one line, even for a numpy array
     return text if len(text) <= limit else text[: limit - 3] + "..."

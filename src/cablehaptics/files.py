@@ -19,7 +19,16 @@ from typing import IO, Any
 
 from .errors import OutputError
 
-__all__ = ["atomic_save", "atomic_write", "atomic_write_bytes", "atomic_write_text", "output_error"]
+__all__ = [
+    "OUTPUT_KINDS",
+    "atomic_save",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "claim_output_dir",
+    "output_error",
+    "output_kind",
+]
 
 
 def output_error(path: str | Path, exc: OSError) -> OutputError:
@@ -89,6 +98,63 @@ def atomic_save(path: str | Path, save: Callable[[IO], None], mode: str = "wb") 
     """Call ``save(fh)`` on a temporary file that then replaces ``path`` (e.g. a figure)."""
     with atomic_write(path, mode) as fh:
         save(fh)
+
+
+#: The kinds of output directory, and the file that marks each.
+OUTPUT_KINDS: dict[str, str] = {
+    "run": "header.json",
+    "experiment": "metrics.json",
+    "report": "report.html",
+}
+
+
+def output_kind(path: str | Path) -> str | None:
+    """What a directory holds: ``"empty"``, one of :data:`OUTPUT_KINDS`, ``"other"``, or ``None``
+    if it does not exist."""
+    p = Path(path)
+    if not p.is_dir():
+        return None
+    names = {q.name for q in p.iterdir()}
+    if not names:
+        return "empty"
+    for kind, marker in OUTPUT_KINDS.items():
+        if marker in names:
+            return kind
+    if names <= {"figures"}:
+        return "empty"
+    return "other"
+
+
+def claim_output_dir(path: str | Path, kind: str, *, force: bool = False) -> Path:
+    """Check that ``path`` may receive output of ``kind`` before anything is written there.
+
+    A new or empty directory, or one holding output of the same kind, is accepted (a run
+    directory holding a log is then refused by the log writer itself, which creates its files
+    exclusively). A directory holding another kind of output, or other files, is refused unless
+    ``force``. Nothing is created.
+
+    Raises:
+        ConfigurationError: If ``path`` is an existing file, or a directory of another kind
+            without ``force``.
+    """
+    from .errors import ConfigurationError
+
+    if kind not in OUTPUT_KINDS:
+        raise ValueError(f"unknown output kind {kind!r}")
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigurationError(
+            "--out", str(p), f"a directory for the {kind} output (it names an existing file)"
+        )
+    found = output_kind(p)
+    if found in (None, "empty", kind) or force:
+        return p
+    what = "other files" if found == "other" else f"the output of a {found}"
+    raise ConfigurationError(
+        "--out", str(p),
+        f"a new or empty directory, or one of a previous {kind} (it holds {what}; choose "
+        "another --out, or pass --force to write there anyway)",
+    )
 
 
 def _fsync_dir(directory: Path) -> None:

@@ -16,13 +16,25 @@ import numpy as np
 from ..errors import CalibrationError, ConfigurationError
 from .result import CalibrationResult
 
-__all__ = ["MAX_ANCHOR_STD", "MAX_RMS_RESIDUAL", "check_plausible"]
+__all__ = ["MAX_ANCHOR_STD", "MAX_RMS_RESIDUAL", "check_limits", "check_plausible"]
 
 #: Default largest RMS length residual a calibration may have [m]: ten times the millimetre
 #: that platform tilt and stretch cause on a haptic-size device.
 MAX_RMS_RESIDUAL = 0.01
 #: Default largest anchor standard deviation [m].
 MAX_ANCHOR_STD = 0.1
+
+
+def check_limits(max_rms_residual: float, max_anchor_std: float) -> None:
+    """Raise unless both limits of :func:`check_plausible` are positive finite numbers [m].
+
+    Raises:
+        ConfigurationError: Naming the limit.
+    """
+    for name, value in (("max_rms_residual", max_rms_residual),
+                        ("max_anchor_std", max_anchor_std)):
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise ConfigurationError(name, value, "a positive finite number [m]")
 
 
 def check_plausible(
@@ -45,10 +57,7 @@ def check_plausible(
         CalibrationError: If the RMS length residual or an anchor std exceeds its limit; the
             message says which, by how much, and what to check.
     """
-    for name, value in (("max_rms_residual", max_rms_residual),
-                        ("max_anchor_std", max_anchor_std)):
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-            raise ConfigurationError(name, value, "a positive finite number [m]")
+    check_limits(max_rms_residual, max_anchor_std)
     hint = (
         "are these counts? (read counts with --units counts, reel angles with --units rad)"
         if units == "m"

@@ -113,6 +113,11 @@ def calibrate(
         CalibrationError: Too few poses for eq. (7), no starting geometry, or no convergence.
         ConfigurationError: Malformed arguments.
     """
+    for name, value in (("attachments", attachments), ("measurements", measurements),
+                        ("visits", visits), ("anchors", anchors),
+                        ("initial_lengths", initial_lengths)):
+        if value is not None and np.iscomplexobj(value):
+            raise ConfigurationError(name, "complex values", "real numbers [m]")
     r = np.array(attachments, dtype=float)
     if r.ndim != 2 or r.shape[1] != 3 or r.shape[0] < 4:
         raise ConfigurationError("attachments", r.shape, "shape (m, 3) with m >= 4 [m]")
@@ -136,8 +141,8 @@ def calibrate(
         raise ConfigurationError("loss", loss, f"one of {list(LOSSES)}")
     if f_scale is None:
         f_scale = _DEFAULT_F_SCALE[residual]
-    elif not f_scale > 0.0:
-        raise ConfigurationError("f_scale", f_scale, "a positive number")
+    elif not 0.0 < f_scale < np.inf:
+        raise ConfigurationError("f_scale", f_scale, "a positive finite number")
     if noise_std is not None and not (noise_std > 0.0 and np.isfinite(noise_std)):
         raise ConfigurationError("noise_std", noise_std, "a positive finite number [m]")
     gauge = gauge if gauge is not None else Gauge()

@@ -22,7 +22,12 @@ import time
 
 from ..calibration import Gauge, calibrate
 from ..calibration.data import MAX_ROWS, UNITS, read_measurements, read_visits
-from ..calibration.plausibility import MAX_ANCHOR_STD, MAX_RMS_RESIDUAL, check_plausible
+from ..calibration.plausibility import (
+    MAX_ANCHOR_STD,
+    MAX_RMS_RESIDUAL,
+    check_limits,
+    check_plausible,
+)
 from ..device import load_device, paper_device
 from ..errors import ConfigurationError
 from ..files import atomic_write_text
@@ -97,6 +102,7 @@ def _gauge(text: str | None) -> Gauge:
 
 def run(args: argparse.Namespace) -> int:
     """Run the calibration; returns the exit code."""
+    check_limits(args.max_residual, args.max_std)
     spec = load_device(args.device) if args.device else paper_device()
     m = spec.n_cables
     frame = args.frame or ("device" if args.device and args.gauge is None else "gauge")

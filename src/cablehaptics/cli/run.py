@@ -34,17 +34,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("runs/run"),
                    help="log directory, must not hold a log yet (default: runs/run)")
+    p.add_argument("--force", action="store_true",
+                   help="log into a directory that holds other files (never over a log)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..config import in_range
     from ..experiments.scenarios import build_session, format_summary, run_session
+    from ..files import claim_output_dir
     from ..runtime import ProgressBar
 
+    in_range("--rate", args.rate, 50.0, 20000.0, "Hz")  # a control loop that can work
+    if args.duration is not None:
+        in_range("--duration", args.duration, 0.0, 86400.0, "s", low_inclusive=False)
     hand = None if args.hand == "none" else args.hand
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
                             dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed)
+    claim_output_dir(args.out, "run", force=args.force)
     bar = None if args.quiet else ProgressBar(sys.stderr)
     try:
         result = run_session(session, args.out, duration=args.duration, realtime=args.realtime,

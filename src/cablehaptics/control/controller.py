@@ -389,13 +389,33 @@ class AdmittanceController:
             In both cases the controller's state is unchanged.
         """
         m = self._m
-        if len(lengths) != m or len(cable_velocities) != m:
+        try:
+            if isinstance(lengths, str | bytes) or isinstance(cable_velocities, str | bytes):
+                raise TypeError
+            n_rho, n_rate = len(lengths), len(cable_velocities)
+            if isinstance(sensor_force, str | bytes) or len(sensor_force) != 3:
+                raise TypeError
+            fsx, fsy, fsz = sensor_force
+            force_ok = abs(fsx) + abs(fsy) + abs(fsz) < _INF
+            rates_ok = n_rate == m and abs(sum(cable_velocities)) < _INF
+        except TypeError:
+            raise DeviceError(
+                f"controller step: expected {m} cable lengths [m], {m} cable velocities [m/s] "
+                f"and 3 force components [N] as sequences of numbers, got "
+                f"{type(lengths).__name__}, {type(cable_velocities).__name__} and "
+                f"{type(sensor_force).__name__}"
+            ) from None
+        if n_rho != m or n_rate != m:
             raise DeviceError(
                 f"controller step: expected {m} cable lengths and velocities, got "
-                f"{len(lengths)} and {len(cable_velocities)}"
+                f"{n_rho} and {n_rate}"
             )
-        fsx, fsy, fsz = sensor_force
-        if not abs(fsx) + abs(fsy) + abs(fsz) < _INF:
+        if not rates_ok:
+            raise DeviceError(
+                f"controller step: cable velocities {tuple(cable_velocities)!r} [m/s] are not "
+                "all finite"
+            )
+        if not force_ok:
             raise DeviceError(
                 f"controller step: sensor force {tuple(sensor_force)!r} [N] is not finite"
             )

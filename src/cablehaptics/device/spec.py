@@ -23,11 +23,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..config import Table, load_toml
+from ..config import Table, in_range, load_toml
 from ..errors import ConfigurationError
 from ..kinematics.mechanism import Mechanism
 
 __all__ = [
+    "MAX_CABLES",
+    "RANGES",
     "ActuatorSpec",
     "CableSpec",
     "DeviceSpec",
@@ -50,7 +52,7 @@ class PlatformSpec:
     mass: float = 0.25
 
     def __post_init__(self) -> None:
-        _positive("platform.mass", self.mass, "kg")
+        _check("platform.mass", self.mass)
 
 
 @dataclass(frozen=True)
@@ -72,17 +74,19 @@ class ReelSpec:
     encoder_counts_per_turn: int = 16384
 
     def __post_init__(self) -> None:
-        _positive("reel.radius", self.radius, "m")
-        _positive("reel.rotor_inertia", self.rotor_inertia, "kg m^2")
-        _non_negative("reel.viscous_friction", self.viscous_friction, "N m s/rad")
-        _non_negative("reel.coulomb_friction", self.coulomb_friction, "N m")
+        _check("reel.radius", self.radius)
+        _check("reel.rotor_inertia", self.rotor_inertia)
+        _check("reel.viscous_friction", self.viscous_friction)
+        _check("reel.coulomb_friction", self.coulomb_friction)
+        low, high, _ = RANGES["reel.encoder_counts_per_turn"]
         if (
             isinstance(self.encoder_counts_per_turn, bool)
             or not isinstance(self.encoder_counts_per_turn, int)
-            or self.encoder_counts_per_turn < 1
+            or not low <= self.encoder_counts_per_turn <= high
         ):
             raise ConfigurationError(
-                "reel.encoder_counts_per_turn", self.encoder_counts_per_turn, "an integer >= 1"
+                "reel.encoder_counts_per_turn", self.encoder_counts_per_turn,
+                f"an integer between {low:g} and {high:g} (2^32; the plausible range)",
             )
 
     @property
@@ -104,8 +108,8 @@ class ActuatorSpec:
     min_tension: float = 5.0
 
     def __post_init__(self) -> None:
-        _positive("actuator.max_torque", self.max_torque, "N m")
-        _non_negative("actuator.min_tension", self.min_tension, "N")
+        _check("actuator.max_torque", self.max_torque)
+        _check("actuator.min_tension", self.min_tension)
 
 
 @dataclass(frozen=True)
@@ -124,9 +128,9 @@ class CableSpec:
     damping_ratio: float = 0.05
 
     def __post_init__(self) -> None:
-        _positive("cable.max_stretch", self.max_stretch, "")
-        _non_negative("cable.linear_density", self.linear_density, "kg/m")
-        _non_negative("cable.damping_ratio", self.damping_ratio, "")
+        _check("cable.max_stretch", self.max_stretch)
+        _check("cable.linear_density", self.linear_density)
+        _check("cable.damping_ratio", self.damping_ratio)
 
 
 @dataclass(frozen=True)
@@ -149,13 +153,18 @@ class SensorSpec:
     handle_mass: float = 0.05
 
     def __post_init__(self) -> None:
-        _positive("sensor.range", self.range, "N")
-        _non_negative("sensor.noise_std", self.noise_std, "N")
-        _positive("sensor.bandwidth", self.bandwidth, "Hz")
-        _non_negative("sensor.handle_mass", self.handle_mass, "kg")
+        _check("sensor.range", self.range)
+        _check("sensor.noise_std", self.noise_std)
+        _check("sensor.bandwidth", self.bandwidth)
+        _check("sensor.handle_mass", self.handle_mass)
         b = tuple(self.bias)
-        if len(b) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in b):
-            raise ConfigurationError("sensor.bias", self.bias, "3 finite numbers [N]")
+        if len(b) != 3 or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            and abs(v) <= self.range for v in b
+        ):
+            raise ConfigurationError(
+                "sensor.bias", self.bias, f"3 finite numbers within +-range = {self.range:g} [N]"
+            )
         object.__setattr__(self, "bias", tuple(float(v) for v in b))
 
 
@@ -263,11 +272,14 @@ class DeviceSpec:
         root = Table(data, "", source)
         name = root.string("name", "device")
         geo = root.table("geometry", required=True)
-        anchors = geo.matrix("anchors", unit="m")
-        attachments = geo.matrix("attachments", unit="m")
+        anchors = geo.matrix("anchors", unit="m", limit=MAX_ANCHOR_COORDINATE,
+                             max_rows=MAX_CABLES)
+        attachments = geo.matrix("attachments", unit="m", limit=MAX_ATTACHMENT_COORDINATE,
+                                 max_rows=MAX_CABLES)
         lengths = geo.raw("initial_lengths", None)
         if lengths is not None:
-            lengths = geo.vector("initial_lengths", length=len(anchors), unit="m")
+            lengths = geo.vector("initial_lengths", length=len(anchors), unit="m",
+                                 limit=2.0 * math.sqrt(3.0) * MAX_ANCHOR_COORDINATE)
         geo.finish()
         try:
             mech = Mechanism(anchors, attachments)
@@ -279,6 +291,7 @@ class DeviceSpec:
         signs = None
         for key, kind, fields in _SECTIONS:
             t = root.table(key)
+            t.expect(*(f for f, _ in fields), *(("encoder_signs",) if key == "reel" else ()))
             values = {}
             if key == "reel" and t.has("encoder_signs"):
                 raw_signs = t.raw("encoder_signs")
@@ -307,12 +320,43 @@ class DeviceSpec:
                 raise ConfigurationError(
                     exc.field, exc.value, exc.expected, source=source
                 ) from None
+        root.expect("name", "geometry", *(key for key, _, _ in _SECTIONS))
         root.finish()
         try:
-            return cls(mechanism=mech, initial_lengths=lengths, name=name, encoder_signs=signs,
+            spec = cls(mechanism=mech, initial_lengths=lengths, name=name, encoder_signs=signs,
                        **parts)
         except ConfigurationError as exc:
             raise ConfigurationError(exc.field, exc.value, exc.expected, source=source) from None
+        spec.check_initial_lengths(source=source)
+        return spec
+
+    def check_initial_lengths(self, *, source: str | None = None, tolerance: float = 2e-3) -> None:
+        """Raise if no platform position has the initial lengths (within ``tolerance`` [m] RMS).
+
+        The initial lengths rho_i0 must be the lengths of one pose, the one at which the encoders
+        were initialised; lengths measured by hand or copied from another device usually are not.
+
+        Raises:
+            ConfigurationError: Naming ``geometry.initial_lengths``, the forward-kinematics
+                residual and where correct values come from.
+        """
+        if self.initial_lengths is None:
+            return
+        from ..errors import KinematicsError
+
+        try:
+            self.mechanism.forward_kinematics(self.initial_lengths, max_residual=tolerance)
+            return
+        except KinematicsError as exc:
+            residual = exc.residual
+        shown = "" if residual is None else f" (the best fit misses them by {residual:.3g} m RMS)"
+        raise ConfigurationError(
+            "geometry.initial_lengths",
+            self.initial_lengths.tolist(),
+            f"the cable lengths of one platform position for these anchors and attachments"
+            f"{shown}; get them from calibration: cablehaptics calibrate ... --write-device",
+            source=source,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as plain data, the inverse of :meth:`from_dict`."""
@@ -396,17 +440,37 @@ def paper_device() -> DeviceSpec:
     return DeviceSpec.from_dict(tomllib.loads(text), source="paper_device.toml")
 
 
-def _positive(name: str, value: Any, unit: str) -> None:
-    if not isinstance(value, int | float) or isinstance(value, bool) or not value > 0:
-        raise ConfigurationError(name, value, f"a positive number{f' [{unit}]' if unit else ''}")
-    if not math.isfinite(value):
-        raise ConfigurationError(name, value, "a finite number")
+#: Largest |coordinate| of an anchor [m] (cable robots span up to hundreds of metres).
+MAX_ANCHOR_COORDINATE = 1000.0
+#: Largest |coordinate| of an attachment point on the platform [m].
+MAX_ATTACHMENT_COORDINATE = 10.0
+#: Most cables a device may have (memory of the workspace and calibration grows with m^2 .. m^3).
+MAX_CABLES = 64
+
+#: Plausible range of every scalar device field: (lowest, highest, unit). Values outside are
+#: refused as typos or wrong units (a reel of 1e-300 m, a sensor of 1e300 Hz).
+RANGES: dict[str, tuple[float, float, str]] = {
+    "platform.mass": (1e-4, 100.0, "kg"),
+    "reel.radius": (1e-3, 1.0, "m"),
+    "reel.rotor_inertia": (1e-10, 10.0, "kg m^2"),
+    "reel.viscous_friction": (0.0, 10.0, "N m s/rad"),
+    "reel.coulomb_friction": (0.0, 100.0, "N m"),
+    "reel.encoder_counts_per_turn": (1, 2**32, ""),
+    "actuator.max_torque": (1e-4, 1000.0, "N m"),
+    "actuator.min_tension": (0.0, 10000.0, "N"),
+    "cable.max_stretch": (1e-7, 0.2, ""),
+    "cable.linear_density": (0.0, 1.0, "kg/m"),
+    "cable.damping_ratio": (0.0, 10.0, ""),
+    "sensor.range": (1e-3, 1e5, "N"),
+    "sensor.noise_std": (0.0, 100.0, "N"),
+    "sensor.bandwidth": (0.1, 1e5, "Hz"),
+    "sensor.handle_mass": (0.0, 10.0, "kg"),
+}
+#: Fields whose range excludes its lower end (a zero would divide).
+_OPEN_LOW = {"platform.mass", "reel.radius", "reel.rotor_inertia", "actuator.max_torque",
+             "cable.max_stretch", "sensor.range", "sensor.bandwidth"}
 
 
-def _non_negative(name: str, value: Any, unit: str) -> None:
-    if not isinstance(value, int | float) or isinstance(value, bool) or not value >= 0:
-        raise ConfigurationError(
-            name, value, f"a non-negative number{f' [{unit}]' if unit else ''}"
-        )
-    if not math.isfinite(value):
-        raise ConfigurationError(name, value, "a finite number")
+def _check(name: str, value: Any) -> None:
+    low, high, unit = RANGES[name]
+    in_range(name, value, low, high, unit, low_inclusive=name not in _OPEN_LOW)

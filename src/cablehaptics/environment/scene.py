@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._jit import float_buffer
-from ..config import Table, load_toml
+from ..config import Table, in_range, load_toml
 from ..errors import ConfigurationError
 from ._kernels import scene_contact
 from .box import Box
@@ -115,6 +115,7 @@ class Scene:
         self._objects = objs
         self._gravity = _vector("gravity_force", gravity_force, "N")
         self._mass = _number("mass", mass, "kg", positive=True)
+        in_range("mass", mass, *_PLAUSIBLE["mass"])
         self._damping = _number("damping", damping, "N s/m", positive=False)
         if not isinstance(name, str):
             raise ConfigurationError("name", name, "a string")
@@ -298,8 +299,9 @@ class Scene:
         name = root.string("name", "scene")
         description = root.string("description", "")
         mass = root.number("mass", unit="kg", minimum=0.0, exclusive_minimum=True)
-        damping = root.number("damping", unit="N s/m", minimum=0.0)
-        gravity = root.vector("gravity_force", (0.0, 0.0, 0.0), unit="N")
+        in_range(root.name("mass"), mass, *_PLAUSIBLE["mass"], source=source)
+        damping = root.number("damping", unit="N s/m", minimum=0.0, maximum=1e5)
+        gravity = root.vector("gravity_force", (0.0, 0.0, 0.0), unit="N", limit=1e4)
         objects = [_read_object(t) for t in root.tables("objects")]
         root.finish()
         try:
@@ -347,16 +349,19 @@ def _read_object(t: Table) -> Shape:
     kind = t.string("type", choices=_KINDS)
     common = {
         "name": t.string("name", kind),
-        "stiffness": t.number("stiffness", unit="N/m", minimum=0.0, exclusive_minimum=True),
-        "damping": t.number("damping", unit="N s/m", minimum=0.0),
+        "stiffness": t.number("stiffness", unit="N/m", minimum=0.0, exclusive_minimum=True,
+                              maximum=_PLAUSIBLE["stiffness"][1]),
+        "damping": t.number("damping", unit="N s/m", minimum=0.0, maximum=1e5),
     }
     if kind == "plane":
-        obj: Any = (Plane, {"point": t.vector("point", unit="m"), "normal": t.vector("normal")})
+        obj: Any = (Plane, {"point": t.vector("point", unit="m", limit=1e3),
+                            "normal": t.vector("normal", limit=1e3)})
     elif kind == "sphere":
-        radius = t.number("radius", unit="m", minimum=0.0, exclusive_minimum=True)
-        obj = (Sphere, {"center": t.vector("center", unit="m"), "radius": radius})
+        radius = t.number("radius", unit="m", minimum=0.0, exclusive_minimum=True, maximum=1e3)
+        obj = (Sphere, {"center": t.vector("center", unit="m", limit=1e3), "radius": radius})
     else:
-        args = {"center": t.vector("center", unit="m"), "size": t.vector("size", unit="m")}
+        args = {"center": t.vector("center", unit="m", limit=1e3),
+                "size": t.vector("size", unit="m", limit=1e3)}
         if t.has("edge_exponent"):
             args["edge_exponent"] = t.number(
                 "edge_exponent", minimum=0.0, exclusive_minimum=True
@@ -394,3 +399,8 @@ def _add_contacts(total: tuple, others: tuple, x: float, y: float, z: float) -> 
         depth = max(depth, -g)
         count += 1
     return fx, fy, fz, sxx, sxy, sxz, syy, syz, szz, depth, count
+
+
+#: Plausible ranges (low, high, unit) of scene values a haptic loop can render: a virtual mass
+#: below a gram or a wall stiffer than 1e7 N/m is a typo or a wrong unit.
+_PLAUSIBLE = {"mass": (1e-3, 1e3, "kg"), "stiffness": (0.0, 1e7, "N/m")}

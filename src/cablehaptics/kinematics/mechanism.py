@@ -459,6 +459,8 @@ class _LinearInitialiser:
 
 
 def _points(field: str, value: ArrayLike) -> NDArray[np.float64]:
+    if np.iscomplexobj(value):
+        raise ConfigurationError(field, value, "an m x 3 array of real numbers [m], not complex")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:

@@ -65,6 +65,9 @@ HEADER_FILE = "header.json"
 SIGNALS_FILE = "signals.f64"
 EVENTS_FILE = "events.jsonl"
 TIMING_FILE = "timing.json"
+#: A placeholder deleted on a full disk to make room for the final event and timing.
+RESERVE_FILE = ".reserve"
+RESERVE_BYTES = 64 * 1024
 
 
 class LogWriter:
@@ -123,25 +126,129 @@ class LogWriter:
         self._events_fh = None
         self._last_flush = time.perf_counter()
         self.n_records = 0
+        self._bytes_written = 0
+        self._reserve: Path | None = None
+        #: Why writing stopped (``"no space left on the device"``), or ``None``.
+        self.write_error: str | None = None
         self.closed = False
         if self.path is not None:
             self._open()
 
     # ------------------------------------------------------------------ setup
     def _open(self) -> None:
+        """Create the log exclusively: ``signals.f64`` with O_EXCL decides which run owns it."""
         if self.path is None:
             return
-        self.path.mkdir(parents=True, exist_ok=True)
-        if (self.path / HEADER_FILE).exists() or (self.path / SIGNALS_FILE).exists():
+        from ..files import output_error
+
+        p = self.path
+        if p.exists() and not p.is_dir():
             raise ConfigurationError(
-                "log.path", str(self.path), "a new or empty directory (it already holds a log)"
+                "--out", str(p), "a directory for the log (it names an existing file)"
             )
-        tmp = self.path / (HEADER_FILE + ".tmp")
-        tmp.write_text(json.dumps(self.header(), indent=1, default=_json_default))
-        os.replace(tmp, self.path / HEADER_FILE)
-        flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_BINARY", 0)
-        self._fd = os.open(self.path / SIGNALS_FILE, flags, 0o644)
-        self._events_fh = open(self.path / EVENTS_FILE, "a", encoding="utf-8")
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise output_error(p, exc) from None
+        taken = ConfigurationError(
+            "--out", str(p),
+            "a new or empty directory (it already holds a log, or another run is writing into "
+            "it; choose another --out)",
+        )
+        if (p / HEADER_FILE).exists():
+            raise taken
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND | getattr(os, "O_BINARY", 0)
+        try:
+            self._fd = os.open(p / SIGNALS_FILE, flags, 0o644)
+        except FileExistsError:
+            raise taken from None
+        except OSError as exc:
+            raise output_error(p / SIGNALS_FILE, exc) from None
+        created = [p / SIGNALS_FILE]
+        try:
+            tmp = p / f"{HEADER_FILE}.{os.getpid()}.tmp"
+            created.append(tmp)
+            tmp.write_text(json.dumps(self.header(), indent=1, default=_json_default))
+            os.link(tmp, p / HEADER_FILE)  # exclusive: fails if another run made one
+            tmp.unlink()
+            created = [p / SIGNALS_FILE, p / HEADER_FILE]
+            self._events_fh = open(p / EVENTS_FILE, "a", encoding="utf-8")
+            created.append(p / EVENTS_FILE)
+            # Room for the last words: freed on a full disk to record why the run stopped.
+            reserve = p / RESERVE_FILE
+            with open(reserve, "wb") as fh:
+                fh.write(b"\0" * RESERVE_BYTES)
+            self._reserve = reserve
+        except BaseException as exc:
+            self._abandon(created)
+            if isinstance(exc, FileExistsError):
+                raise taken from None
+            if isinstance(exc, OSError):
+                raise output_error(p, exc) from None
+            raise
+
+    def _abandon(self, created: list[Path]) -> None:
+        """Undo a failed :meth:`_open`: close and remove what it created."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+        if self._events_fh is not None:
+            try:
+                self._events_fh.close()
+            except OSError:
+                pass
+            self._events_fh = None
+        for path in created:
+            try:
+                path.unlink()
+            except OSError:
+                pass
+
+    def _write_failed(self, exc: OSError, lost: int) -> None:
+        """A write failed (disk full): keep whole records, say why in the events, then raise.
+
+        The signals file is truncated to its last whole record, the reserve file is deleted to
+        make room, and a ``log_write_failed`` event records the reason and the records lost;
+        the log stays loadable with every record written before the failure.
+
+        Raises:
+            OutputError: Always, naming the file and the reason.
+        """
+        from ..files import output_error
+
+        err = output_error(self.path / SIGNALS_FILE if self.path else "log", exc)
+        self.write_error = err.reason
+        self._release_reserve()
+        size = self._struct.size
+        if self._fd is not None:
+            try:
+                os.ftruncate(self._fd, (self._bytes_written // size) * size)
+            except OSError:
+                pass
+        whole = self._bytes_written // size
+        rec = {
+            "t": None, "step": whole, "name": "log_write_failed", "action": "stop",
+            "detail": {"reason": err.reason, "file": SIGNALS_FILE, "records_kept": whole,
+                       "records_lost": lost + (self.n_records - whole)},
+        }
+        self._events.append(rec)
+        if self._events_fh is not None:
+            try:
+                self._events_fh.write(json.dumps(rec, default=_json_default) + "\n")
+                self._events_fh.flush()
+            except OSError:
+                pass
+        self.n_records = whole
+        raise err
+
+    def _release_reserve(self) -> None:
+        reserve = getattr(self, "_reserve", None)
+        if reserve is not None:
+            self._reserve = None
+            try:
+                reserve.unlink()
+            except OSError:
+                pass
 
     def header(self) -> dict[str, Any]:
         """The header as a dict (what ``header.json`` holds)."""
@@ -188,25 +295,36 @@ class LogWriter:
         if self._memory is not None:
             self._memory.append(data)
             return
+        if self.write_error is not None:  # the disk filled up before: records are dropped
+            self.n_records -= len(data) // self._struct.size
+            return
         if self._fd is None:
             raise ConfigurationError("log", str(self.path), "an open log (it was closed)")
         view = memoryview(data)
-        while view:
-            written = os.write(self._fd, view)
-            view = view[written:]
-        if self.fsync:
-            os.fsync(self._fd)
+        try:
+            while view:
+                written = os.write(self._fd, view)
+                self._bytes_written += written
+                view = view[written:]
+            if self.fsync:
+                os.fsync(self._fd)
+        except OSError as exc:
+            self._write_failed(exc, 0)
 
     # ------------------------------------------------------------------ events
     def event(self, record: Mapping[str, Any]) -> None:
         """Record one event (a JSON-serialisable mapping), written and flushed at once."""
         rec = dict(record)
         self._events.append(rec)
-        if self._events_fh is not None:
-            self._events_fh.write(json.dumps(rec, default=_json_default) + "\n")
-            self._events_fh.flush()
-            if self.fsync:
-                os.fsync(self._events_fh.fileno())
+        if self._events_fh is not None and self.write_error is None:
+            try:
+                self._events_fh.write(json.dumps(rec, default=_json_default) + "\n")
+                self._events_fh.flush()
+                if self.fsync:
+                    os.fsync(self._events_fh.fileno())
+            except OSError as exc:
+                self._events.pop()
+                self._write_failed(exc, 0)
 
     @property
     def events(self) -> list[dict[str, Any]]:
@@ -218,18 +336,25 @@ class LogWriter:
         """Flush, write ``timing.json`` (if given) and close the files. Idempotent."""
         if self.closed:
             return
-        self.flush()
-        self.closed = True
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-        if self._events_fh is not None:
-            self._events_fh.close()
-            self._events_fh = None
+        try:
+            self.flush()
+        finally:
+            self.closed = True
+            self._release_reserve()
+            if self._fd is not None:
+                os.close(self._fd)
+                self._fd = None
+            if self._events_fh is not None:
+                try:
+                    self._events_fh.close()
+                except OSError:
+                    pass
+                self._events_fh = None
         if timing is not None and self.path is not None:
-            tmp = self.path / (TIMING_FILE + ".tmp")
-            tmp.write_text(json.dumps(dict(timing), indent=1, default=_json_default))
-            os.replace(tmp, self.path / TIMING_FILE)
+            from ..files import atomic_write_text
+
+            atomic_write_text(self.path / TIMING_FILE,
+                              json.dumps(dict(timing), indent=1, default=_json_default))
         self._timing = dict(timing) if timing is not None else None
 
     def to_runlog(self) -> RunLog:
@@ -452,10 +577,17 @@ def export_csv(
                 "columns", name, f"one of the log's columns: {', '.join(run.columns)}"
             )
         idx.append(run.columns.index(name))
+    from ..files import atomic_write, output_error
+
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.is_dir():
+        raise ConfigurationError("--csv", str(out), "a file path (it names a directory)")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(out.parent, exc) from None
     block = run.data[:, idx]
-    with out.open("w", newline="") as fh:
+    with atomic_write(out, "w", newline="") as fh:
         csv.writer(fh).writerow(names)
         # %.17g round-trips every float64 exactly; NaN is written as "nan".
         np.savetxt(fh, block, fmt="%.17g", delimiter=",")

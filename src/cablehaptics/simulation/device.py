@@ -304,7 +304,7 @@ class SimulatedDevice(Device):
         """
         if self._closed:
             raise DeviceError("advance: the simulated device is closed")
-        if abs(dt - self.control_dt) > self._dt_tolerance:
+        if not (isinstance(dt, int | float) and abs(dt - self.control_dt) <= self._dt_tolerance):
             raise DeviceError(
                 f"advance: dt = {dt!r} s: expected the control period {self.control_dt!r} s"
             )

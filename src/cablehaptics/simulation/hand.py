@@ -451,6 +451,12 @@ def _script(target: Any, interpolation: str) -> Script:
     return WaypointScript(times, values, interpolation)
 
 
+#: Largest |waypoint time| of a hand script [s] (a day).
+MAX_SCRIPT_TIME = 86400.0
+#: Largest |force| component of a force script [N]: beyond what a hand can push.
+MAX_HAND_FORCE = 2000.0
+
+
 def load_hand_script(path: str | Path) -> HandModel:
     """Read a hand script TOML file (format in the module docstring).
 
@@ -468,7 +474,7 @@ def load_hand_script(path: str | Path) -> HandModel:
     )
     stiffness = _number_or_vector(root, "stiffness", DEFAULT_HAND_STIFFNESS, "N/m")
     damping = _number_or_vector(root, "damping", DEFAULT_HAND_DAMPING, "N s/m")
-    mass = root.number("mass", DEFAULT_HAND_MASS, unit="kg", minimum=0.0)
+    mass = root.number("mass", DEFAULT_HAND_MASS, unit="kg", minimum=0.0, maximum=100.0)
     key = "position" if mode == "position" else "force"
     unit = "m" if mode == "position" else "N"
     tables = root.tables("waypoints")
@@ -477,11 +483,11 @@ def load_hand_script(path: str | Path) -> HandModel:
     times: list[float] = []
     values: list[Vector] = []
     for i, wp in enumerate(tables):
-        t = wp.number("t", unit="s")
+        t = wp.number("t", unit="s", minimum=-MAX_SCRIPT_TIME, maximum=MAX_SCRIPT_TIME)
         if times and not t > times[-1]:
             raise wp.error("t", t, f"a time > {times[-1]:g} s (waypoint times strictly increase)")
         times.append(t)
-        values.append(wp.vector(key, unit=unit))
+        values.append(wp.vector(key, unit=unit, limit=MAX_HAND_FORCE if key == "force" else 1e3))
         wp.finish()
         del i
     root.finish()
@@ -494,6 +500,7 @@ def load_hand_script(path: str | Path) -> HandModel:
 
 def _number_or_vector(root: Table, key: str, default: float, unit: str) -> Any:
     value = root.raw(key, default)
+    top = 1e5 if unit == "N/m" else 1e4  # plausible arm stiffness [N/m] and damping [N s/m]
     if isinstance(value, list):
-        return root.vector(key, length=3, unit=unit)
-    return root.number(key, default, unit=unit, minimum=0.0)
+        return root.vector(key, length=3, unit=unit, limit=top)
+    return root.number(key, default, unit=unit, minimum=0.0, maximum=top)
