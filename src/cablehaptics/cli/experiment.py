@@ -28,8 +28,9 @@ def register(subparsers) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from ..experiments import make_executor, run_experiment
+    from ..experiments.executor import interruptible
 
-    with make_executor(args.dask, args.workers) as executor:
+    with interruptible(), make_executor(args.dask, args.workers) as executor:
         metrics = run_experiment(args.name, args.out, plant=args.plant, quick=args.quick,
                                  executor=executor)
     rows = metrics.get("summary", [])

@@ -23,8 +23,9 @@ def register(subparsers) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from ..experiments import build_report, make_executor
+    from ..experiments.executor import interruptible
 
-    with make_executor(args.dask) as executor:
+    with interruptible(), make_executor(args.dask) as executor:
         path = build_report(args.out, plant=args.plant, quick=args.quick, executor=executor,
                             rerun=args.rerun, progress=print)
     print(f"wrote {path}")

@@ -16,14 +16,25 @@ Results always come back in task order, whatever order the workers finish in.
 from __future__ import annotations
 
 import os
+import sys
+import threading
+import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from typing import Any, TypeVar
 
 from ..errors import ConfigurationError, DeviceError
 
-__all__ = ["DaskExecutor", "Executor", "ProcessExecutor", "SerialExecutor", "make_executor"]
+__all__ = [
+    "DaskExecutor",
+    "Executor",
+    "ProcessExecutor",
+    "SerialExecutor",
+    "interruptible",
+    "make_executor",
+]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -84,8 +95,18 @@ class ProcessExecutor(Executor):
             return []
         if self.workers == 1 or len(items) == 1:
             return [function(task) for task in items]
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(items))) as pool:
+        pool = ProcessPoolExecutor(
+            max_workers=min(self.workers, len(items)),
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
+        )
+        try:
             return list(pool.map(function, items))
+        except BaseException:
+            _stop_pool(pool)  # Ctrl-C or a failed task: do not wait for the remaining tasks
+            raise
+        finally:
+            pool.shutdown(wait=True)
 
 
 class DaskExecutor(Executor):
@@ -141,6 +162,99 @@ class DaskExecutor(Executor):
     def close(self) -> None:
         if self._owns_client:
             self.client.close()
+
+
+# ---------------------------------------------------------------- interrupts and orphans
+def _worker_init(parent_pid: int) -> None:
+    """Initializer of every pool worker: ignore Ctrl-C, and die with the parent.
+
+    Ctrl-C in a terminal signals the whole process group; the parent alone handles it (it stops
+    the pool, :func:`_stop_pool`), so the workers ignore SIGINT instead of printing tracebacks.
+    A worker must not outlive its parent, even one killed by SIGKILL (which runs no clean-up):
+    on Linux the kernel sends it SIGKILL when the parent dies (``PR_SET_PDEATHSIG``), and on
+    every platform a daemon thread polls the parent's pid and exits the worker once it changes.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no libc prctl
+            pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
+                     name="cablehaptics-parent-watchdog").start()
+
+
+_PR_SET_PDEATHSIG = 1
+#: How often a worker's watchdog checks that its parent is alive [s].
+_WATCHDOG_PERIOD = 0.5
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while True:
+        time.sleep(_WATCHDOG_PERIOD)
+        if os.getppid() != parent_pid:
+            os._exit(1)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel the pending tasks and end the pool's workers now (terminate, then kill)."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in processes:
+        proc.join(2.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(1.0)
+
+
+@contextmanager
+def interruptible() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM raise :class:`KeyboardInterrupt` in the main thread.
+
+    For long commands (``experiment``, ``report``): the interrupt reaches whatever is waiting,
+    the pool of :class:`ProcessExecutor` is stopped on the way out, and the command line exits
+    with 130. A run loop inside sees this handler and leaves Ctrl-C alone (it turns Ctrl-C into
+    an operator stop only when nobody else handles it). Outside the main thread this does nothing.
+    """
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    import _thread
+
+    def _raise(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous_hook = sys.unraisablehook
+
+    def _unraisable(info: Any) -> None:
+        # An interrupt that lands in a C callback (numba's compiler, for one) cannot propagate
+        # there and would be printed and lost: deliver it again to the main thread instead.
+        if isinstance(info.exc_value, KeyboardInterrupt):
+            _thread.interrupt_main()
+            return
+        previous_hook(info)
+
+    old = {sig: signal.signal(sig, _raise) for sig in (signal.SIGINT, signal.SIGTERM)}
+    sys.unraisablehook = _unraisable
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous_hook
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def make_executor(dask: str | None = None, workers: int | None = None) -> Executor:

@@ -409,7 +409,8 @@ def run_loop(
 
     stop_flag = [False]
     old_handler = None
-    if handle_sigint and threading.current_thread() is threading.main_thread():
+    if (handle_sigint and threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
 
         def _on_sigint(signum: int, frame: Any) -> None:
             if stop_flag[0]:  # a second Ctrl-C: give up at once (the log is still flushed)
