@@ -110,18 +110,30 @@ OUTPUT_KINDS: dict[str, str] = {
 
 def output_kind(path: str | Path) -> str | None:
     """What a directory holds: ``"empty"``, one of :data:`OUTPUT_KINDS`, ``"other"``, or ``None``
-    if it does not exist."""
+    if it does not exist.
+
+    A run log has ``header.json`` (or ``signals.f64``); a report has ``report.html`` or only
+    sub-directories of experiment results; an experiment has ``metrics.json`` or only figures
+    and JSON (one interrupted before its metrics). Anything else is ``"other"``.
+    """
     p = Path(path)
     if not p.is_dir():
         return None
-    names = {q.name for q in p.iterdir()}
+    entries = list(p.iterdir())
+    names = {q.name for q in entries}
     if not names:
         return "empty"
-    for kind, marker in OUTPUT_KINDS.items():
-        if marker in names:
-            return kind
-    if names <= {"figures"}:
-        return "empty"
+    if names & {"header.json", "signals.f64"}:
+        return "run"
+    if "report.html" in names:
+        return "report"
+    if "metrics.json" in names:
+        return "experiment"
+    if all(q.is_dir() and output_kind(q) in ("experiment", "empty") for q in entries):
+        return "report"
+    if all(q.suffix in (".png", ".json", ".html", ".svg") or q.name == "figures"
+           for q in entries):
+        return "experiment"
     return "other"
 
 
@@ -149,7 +161,8 @@ def claim_output_dir(path: str | Path, kind: str, *, force: bool = False) -> Pat
     found = output_kind(p)
     if found in (None, "empty", kind) or force:
         return p
-    what = "other files" if found == "other" else f"the output of a {found}"
+    article = "an" if found == "experiment" else "a"
+    what = "other files" if found == "other" else f"the output of {article} {found}"
     raise ConfigurationError(
         "--out", str(p),
         f"a new or empty directory, or one of a previous {kind} (it holds {what}; choose "

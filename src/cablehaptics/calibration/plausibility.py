@@ -21,8 +21,10 @@ __all__ = ["MAX_ANCHOR_STD", "MAX_RMS_RESIDUAL", "check_limits", "check_plausibl
 #: Default largest RMS length residual a calibration may have [m]: ten times the millimetre
 #: that platform tilt and stretch cause on a haptic-size device.
 MAX_RMS_RESIDUAL = 0.01
-#: Default largest anchor standard deviation [m].
-MAX_ANCHOR_STD = 0.1
+#: Default largest anchor standard deviation [m]: a metre is half the size of a haptic device,
+#: a geometry the poses do not determine at all (a sparse calibration of the paper's device with
+#: 30 poses and 15 degrees of tilt reaches 0.1 m; counts read as metres, kilometres).
+MAX_ANCHOR_STD = 1.0
 
 
 def check_limits(max_rms_residual: float, max_anchor_std: float) -> None:

@@ -23,13 +23,17 @@ def register(subparsers) -> None:
     parser.add_argument("--workers", type=int, default=None,
                         help="local worker processes (default: every core)")
     parser.add_argument("--out", required=True, help="output directory")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a directory that holds another kind of output")
     parser.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from ..experiments import make_executor, run_experiment
     from ..experiments.executor import interruptible
+    from ..files import claim_output_dir
 
+    claim_output_dir(args.out, "experiment", force=args.force)
     with interruptible(), make_executor(args.dask, args.workers) as executor:
         metrics = run_experiment(args.name, args.out, plant=args.plant, quick=args.quick,
                                  executor=executor)

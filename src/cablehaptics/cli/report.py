@@ -18,13 +18,17 @@ def register(subparsers) -> None:
     parser.add_argument("--dask", metavar="ADDRESS", default=None,
                         help="run sweeps on this Dask scheduler (default: local processes)")
     parser.add_argument("--rerun", action="store_true", help="ignore results already in DIR")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a directory that holds another kind of output")
     parser.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from ..experiments import build_report, make_executor
     from ..experiments.executor import interruptible
+    from ..files import claim_output_dir
 
+    claim_output_dir(args.out, "report", force=args.force)
     with interruptible(), make_executor(args.dask) as executor:
         path = build_report(args.out, plant=args.plant, quick=args.quick, executor=executor,
                             rerun=args.rerun, progress=print)
