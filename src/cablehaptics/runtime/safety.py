@@ -48,8 +48,12 @@ event                 detected when                                             
 
 Faults latch: once a behaviour other than normal is active the supervisor never returns to normal
 by itself (call :meth:`SafetySupervisor.reset` after the cause is cleared); a later fault can only
-escalate (ramp < hold < stop). Each kind of event is logged at each onset, at most
-``max_events_per_kind`` times a run.
+escalate (ramp < hold < stop). The one exception is a **sensor dropout**: a hold caused by
+``sensor_nan`` alone (a burst of NaN readings, a lost packet) ends, with a ``sensor_recovered``
+event, once every reading has been finite for ``dropout_recovery`` seconds (0.1 s by default;
+``None`` latches it like the others), provided no other fault except logged ones occurred since the
+hold began. The torques then return to the controller's at once. Each kind of event is logged at
+each onset, at most ``max_events_per_kind`` times a run.
 """
 
 from __future__ import annotations
@@ -67,6 +71,10 @@ from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 
 __all__ = ["FAULTS", "MODE_NAMES", "Fault", "SafetySupervisor"]
+
+#: Marker in the active set while a dropout hold waits for good readings (keeps the fast paths,
+#: which skip the checks when nothing is active, off meanwhile).
+_RECOVERING = "(recovering from a sensor dropout)"
 
 NORMAL = 0
 RAMP = 1
@@ -168,6 +176,7 @@ class SafetySupervisor:
         overrun_limit: int = 10,
         ramp_time: float = 0.2,
         max_events_per_kind: int = 100,
+        dropout_recovery: float | None = 0.1,
     ) -> None:
         _check_positive("dt", dt)
         _check_non_negative("workspace_margin", workspace_margin)
@@ -194,6 +203,12 @@ class SafetySupervisor:
         _check_count("overrun_limit", overrun_limit)
         _check_positive("ramp_time", ramp_time)
         _check_count("max_events_per_kind", max_events_per_kind)
+        if dropout_recovery is not None:
+            _check_positive("dropout_recovery", dropout_recovery)
+        #: Steps of good readings that end a hold caused by a sensor dropout, or ``None``.
+        self.recovery_steps = (
+            None if dropout_recovery is None else max(1, round(dropout_recovery / dt))
+        )
 
         self.spec = spec
         self.n_cables = spec.n_cables
@@ -245,6 +260,8 @@ class SafetySupervisor:
         self._saturated = 0
         self._overruns = 0
         self._active: set[str] = set()
+        self._since_hold: set[str] = set()  # non-logged faults since the mode was last normal
+        self._good_steps = 0
         self._t = 0.0
         self._step = 0
 
@@ -323,6 +340,8 @@ class SafetySupervisor:
             return False
         if ok and active:
             active.discard("sensor_nan")
+            if _RECOVERING in active:
+                self._recover_step()
         last = self._last_lengths
         self._last_lengths = lengths
         if last is not None:
@@ -462,10 +481,33 @@ class SafetySupervisor:
         self._onset(reason if reason in FAULTS else "operator_stop", {"reason": reason})
 
     # ------------------------------------------------------------------ internals
+    def _recover_step(self) -> None:
+        """One more step of good readings after a dropout; back to normal after enough."""
+        if self.mode != HOLD or self._since_hold != {"sensor_nan"}:
+            self._active.discard(_RECOVERING)  # another fault: the hold latches
+            return
+        self._good_steps += 1
+        if self._good_steps >= (self.recovery_steps or 0):
+            self._active.discard(_RECOVERING)
+            self.mode = NORMAL
+            self._since_hold = set()
+            event = {"t": self._t, "step": self._step - 1, "name": "sensor_recovered",
+                     "action": "normal", "escalated": False, "mode": MODE_NAMES[NORMAL],
+                     "detail": {"good_seconds": self._good_steps * self.dt}}
+            self.events.append(event)
+            if self.event_sink is not None:
+                self.event_sink(event)
+
     def _onset(self, name: str, detail: dict[str, Any]) -> None:
+        if name == "sensor_nan" and self.recovery_steps is not None:
+            self._good_steps = 0  # a new bad reading restarts the recovery time
+            if self.mode <= HOLD:
+                self._active.add(_RECOVERING)
         if name in self._active:
             return
         self._active.add(name)
+        if FAULTS[name].action != "log":
+            self._since_hold.add(name)  # every fault that changed the mode since normal
         count = self.counts.get(name, 0) + 1
         self.counts[name] = count
         action = FAULTS[name].action
