@@ -139,6 +139,19 @@ CASES = [
      ["device", "--config", "d.toml"], "actuator.min_tension"),
     ("typo in reel", {"d.toml": toml(edit(device_dict, ["reel", "raduis"], 0.02))},
      ["device", "--config", "d.toml"], "reel.raduis"),
+    ("typo in sensor lists the section's fields",
+     {"d.toml": toml(edit(device_dict, ["sensor", "bandwith"], 500.0))},
+     ["device", "--config", "d.toml"],
+     "sensor.bandwith = 500.0: expected no such field here; known fields are ['bandwidth', "
+     "'bias', 'handle_mass', 'noise_std', 'range']"),
+    ("typo in geometry lists the section's fields",
+     {"d.toml": toml(edit(device_dict, ["geometry", "initial_length"], [1.0] * 4))},
+     ["device", "--config", "d.toml"],
+     "known fields are ['anchors', 'attachments', 'initial_lengths']"),
+    ("no initial lengths to run", {"d.toml": toml(drop(device_dict, ["geometry",
+                                                                     "initial_lengths"]))},
+     [*RUN, "--device", "d.toml"], "geometry.initial_lengths = None: expected the initial cable "
+     "lengths"),
     ("unknown section", {"d.toml": toml(edit(device_dict, ["motor"], {"kv": 1.0}))},
      ["device", "--config", "d.toml"], "motor"),
     ("no geometry", {"d.toml": toml(drop(device_dict, ["geometry"]))},
@@ -379,3 +392,23 @@ def test_plausible_ranges_are_stated(tmp_path):
     with pytest.raises(ConfigurationError, match=r"reel.radius.*between \S+ and \S+ \[m\]") as info:
         ch.load_device(tmp_path / "d.toml")
     assert math.isfinite(float(str(info.value).split("between ")[1].split(" and")[0]))
+
+
+def test_scene_outside_the_workspace_warns(tmp_path, capsys):
+    from cablehaptics.device.scene_fit import scene_fit_warnings
+
+    spec = ch.paper_device()
+    far = edit(scene_dict, ["objects", 1, "center"], [30.0, 30.0, 30.0])
+    scene = ch.Scene.from_dict(far)
+    warnings = scene_fit_warnings(scene, spec)
+    assert len(warnings) == 1 and "'sphere' lies outside the workspace" in warnings[0]
+    for name in ("free", "box_sphere", "floor", "corner"):  # the paper's scenes fit its device
+        assert scene_fit_warnings(ch.builtin_scene(name), spec) == []
+    everywhere = ch.Scene([ch.Sphere(center=spec.home_position(), radius=50.0, stiffness=1e3,
+                                     damping=0.0)])
+    assert "contains the whole workspace" in scene_fit_warnings(everywhere, spec)[0]
+    (tmp_path / "s.toml").write_bytes(toml(far))
+    code = main(["run", "--duration", "0.01", "--quiet", "--hand", "none", "--scene",
+                 str(tmp_path / "s.toml"), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 0 and "warning: scene object 'sphere' lies outside" in err

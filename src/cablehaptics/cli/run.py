@@ -52,6 +52,10 @@ def _run(args: argparse.Namespace) -> int:
     hand = None if args.hand == "none" else args.hand
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
                             dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed)
+    from ..device.scene_fit import scene_fit_warnings
+
+    for text in scene_fit_warnings(session.scene, session.spec):
+        print(f"cablehaptics run: warning: {text}", file=sys.stderr)
     claim_output_dir(args.out, "run", force=args.force)
     bar = None if args.quiet else ProgressBar(sys.stderr)
     try:

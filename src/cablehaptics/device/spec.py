@@ -250,7 +250,11 @@ class DeviceSpec:
         """
         if self.initial_lengths is None:
             raise ConfigurationError(
-                "geometry.initial_lengths", None, "initial lengths to locate the home pose"
+                "geometry.initial_lengths", None,
+                "the initial cable lengths rho_i0 [m] in the device file, needed to run: they "
+                "locate the pose where the encoders were initialised; get them from calibration "
+                "(cablehaptics calibrate MEASUREMENTS.csv --visits VISITS.csv --device FILE "
+                "--write-device calibrated.toml) and run with --device calibrated.toml",
             )
         return self.mechanism.forward_kinematics(self.initial_lengths)
 
