@@ -22,6 +22,9 @@ def register(subparsers) -> None:
                         help="run sweeps on this Dask scheduler (default: local processes)")
     parser.add_argument("--workers", type=int, default=None,
                         help="local worker processes (default: every core)")
+    parser.add_argument("--device", default=None,
+                        help="device TOML file to run on (default: the paper's device); it "
+                        "needs initial_lengths (from calibrate --write-device)")
     parser.add_argument("--out", required=True, help="output directory")
     parser.add_argument("--force", action="store_true",
                         help="write into a directory that holds another kind of output")
@@ -29,12 +32,16 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..device import load_device
     from ..experiments import make_executor, run_experiment
     from ..experiments.executor import interruptible
+    from ..experiments.target import targeting
     from ..files import claim_output_dir
 
+    spec = load_device(args.device) if args.device else None
     claim_output_dir(args.out, "experiment", force=args.force)
-    with interruptible(), make_executor(args.dask, args.workers) as executor:
+    with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None),
+          make_executor(args.dask, args.workers) as executor):
         metrics = run_experiment(args.name, args.out, plant=args.plant, quick=args.quick,
                                  executor=executor)
     rows = metrics.get("summary", [])

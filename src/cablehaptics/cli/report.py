@@ -13,6 +13,9 @@ def register(subparsers) -> None:
         "write the self-contained DIR/report.html.",
     )
     parser.add_argument("--out", required=True, help="report directory")
+    parser.add_argument("--device", default=None,
+                        help="device TOML file to run on (default: the paper's device); it "
+                        "needs initial_lengths (from calibrate --write-device)")
     parser.add_argument("--quick", action="store_true", help="short runs and small grids")
     parser.add_argument("--plant", choices=["lumped", "rigid"], default="lumped")
     parser.add_argument("--dask", metavar="ADDRESS", default=None,
@@ -24,12 +27,16 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..device import load_device
     from ..experiments import build_report, make_executor
     from ..experiments.executor import interruptible
+    from ..experiments.target import targeting
     from ..files import claim_output_dir
 
+    spec = load_device(args.device) if args.device else None
     claim_output_dir(args.out, "report", force=args.force)
-    with interruptible(), make_executor(args.dask) as executor:
+    with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None),
+          make_executor(args.dask) as executor):
         path = build_report(args.out, plant=args.plant, quick=args.quick, executor=executor,
                             rerun=args.rerun, progress=print)
     print(f"wrote {path}")

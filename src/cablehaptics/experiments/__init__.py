@@ -74,4 +74,15 @@ def run_experiment(
         raise ConfigurationError("experiment", name, f"one of {list(EXPERIMENTS)}")
     if plant not in PLANTS:
         raise ConfigurationError("plant", plant, f"one of {list(PLANTS)}")
-    return EXPERIMENTS[name](Path(out_dir), plant=plant, quick=quick, executor=executor)
+    metrics = EXPERIMENTS[name](Path(out_dir), plant=plant, quick=quick, executor=executor)
+    from .target import describe
+
+    if isinstance(metrics, dict) and "device" not in metrics:  # which device it ran on
+        import json
+
+        from ..files import atomic_write_text
+
+        metrics["device"] = describe()
+        if (Path(out_dir) / "metrics.json").exists():
+            atomic_write_text(Path(out_dir) / "metrics.json", json.dumps(metrics, indent=2))
+    return metrics

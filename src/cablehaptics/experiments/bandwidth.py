@@ -230,6 +230,6 @@ def run_bandwidth(
 
 
 def _spec():
-    from ..device.spec import paper_device
+    from .target import experiment_device
 
-    return paper_device()
+    return experiment_device()

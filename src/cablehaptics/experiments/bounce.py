@@ -131,11 +131,11 @@ def ideal_bounce(
 
 def _drop(params: dict[str, float], plant: str, feedforward: str, duration: float):
     """One drop through the closed loop; returns the recording and the floor height [m]."""
-    from ..device.spec import paper_device
     from ..environment import Plane, Scene
+    from .target import experiment_device
 
     m, g = params["mass"], params["gravity"]
-    start = paper_device().home_position()
+    start = experiment_device().home_position()
     floor_z = float(start[2]) - params["drop_height"]
     floor = Plane((0.0, 0.0, floor_z), (0.0, 0.0, 1.0), stiffness=params["stiffness"],
                   damping=params["damping"], name="floor")

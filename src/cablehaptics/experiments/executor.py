@@ -98,7 +98,7 @@ class ProcessExecutor(Executor):
         pool = ProcessPoolExecutor(
             max_workers=min(self.workers, len(items)),
             initializer=_worker_init,
-            initargs=(os.getpid(),),
+            initargs=(os.getpid(), _target_state()),
         )
         try:
             return list(pool.map(function, items))
@@ -165,7 +165,13 @@ class DaskExecutor(Executor):
 
 
 # ---------------------------------------------------------------- interrupts and orphans
-def _worker_init(parent_pid: int) -> None:
+def _target_state() -> Any:
+    from .target import state
+
+    return state()
+
+
+def _worker_init(parent_pid: int, target: Any = None) -> None:
     """Initializer of every pool worker: ignore Ctrl-C, and die with the parent.
 
     Ctrl-C in a terminal signals the whole process group; the parent alone handles it (it stops
@@ -189,6 +195,10 @@ def _worker_init(parent_pid: int) -> None:
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
                      name="cablehaptics-parent-watchdog").start()
+    if target is not None:  # the device the experiments run on (fork or spawn alike)
+        from .target import restore
+
+        restore(target)
 
 
 _PR_SET_PDEATHSIG = 1

@@ -77,6 +77,7 @@ def build_report(
         Path of the HTML file.
     """
     from . import EXPERIMENTS, run_experiment
+    from .target import describe, paper_description
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -93,6 +94,7 @@ def build_report(
             previous is not None
             and previous.get("quick") == quick
             and previous.get("plant", plant) == plant
+            and previous.get("device", paper_description()) == describe()
         ):
             results[name] = previous
             if progress:
@@ -133,6 +135,12 @@ def render_html(
         "gives the figures, its key numbers beside the paper's claims, and the parameters. "
         "The numbers come from each experiment's <code>metrics.json</code>.</p>",
     ]
+    from .target import describe
+
+    dev = next((r["device"] for r in results.values() if isinstance(r.get("device"), dict)),
+               describe())
+    parts.append(f"<p>Device: <b>{html.escape(str(dev['name']))}</b>, {dev['n_cables']} cables "
+                 f"({html.escape(str(dev['source']))}).</p>")
     if elapsed_s is not None:
         parts.append(f'<p class="note">Report built in {elapsed_s:.1f} s (experiments run or '
                      "reused).</p>")

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..device.spec import DeviceSpec, load_device, paper_device
+from ..device.spec import DeviceSpec, load_device
 from ..environment import Box, Plane, Scene, Sphere, builtin_scene, load_scene
 from ..errors import ConfigurationError
 from ..runtime import RunResult, SafetySupervisor, run_loop
@@ -269,7 +269,9 @@ def build_session(
 
     the_scene = resolve_scene(scene)
     if device is None:
-        base = paper_device()
+        from .target import experiment_device
+
+        base = experiment_device()  # the paper's, unless an experiment targets another
     elif isinstance(device, DeviceSpec):
         base = device
     else:

@@ -167,9 +167,9 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
 
     plant, k, cw, m = task["plant"], task["stiffness"], task["damping"], task["mass"]
     duration, window = task["duration"], task["window"]
-    from ..device.spec import paper_device
+    from .target import experiment_device
 
-    start = paper_device().home_position()
+    start = experiment_device().home_position()
     wall_z = float(start[2]) - _WALL_GAP
     wall = Plane((0.0, 0.0, wall_z), (0.0, 0.0, 1.0), stiffness=k, damping=cw, name="wall")
     scene = Scene([wall], mass=m, damping=task["model_damping"], name="wall")
