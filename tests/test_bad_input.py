@@ -412,3 +412,39 @@ def test_scene_outside_the_workspace_warns(tmp_path, capsys):
                  str(tmp_path / "s.toml"), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 0 and "warning: scene object 'sphere' lies outside" in err
+
+
+def test_docs_list_every_device_field_with_its_default_and_range():
+    """docs/device-file.md against the code: every field, its default and its range."""
+    import re
+
+    from cablehaptics.device.spec import _SECTIONS, RANGES
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "device-file.md").read_text()
+    rows = {}
+    section = None
+    for line in doc.splitlines():
+        head = re.match(r"### `\[(\w+)\]`", line)
+        if head:
+            section = head.group(1)
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if section and len(cells) >= 4 and cells[0].startswith("`"):
+            rows[f"{section}.{cells[0].strip('`')}"] = cells
+    for key, kind, fields in _SECTIONS:
+        default = kind()
+        for name, _unit in fields:
+            full = f"{key}.{name}"
+            assert full in rows, f"{full} is not documented"
+            cells = rows[full]
+            value = getattr(default, name)
+            if isinstance(value, tuple):
+                assert cells[2].replace(" ", "") == "`[0,0,0]`"
+                continue
+            assert float(cells[2]) == pytest.approx(float(value)), full
+            low, high, _ = RANGES[full]
+            if name == "encoder_counts_per_turn":
+                assert cells[3] == "integer 1 .. 2^32" and high == 2**32
+                continue
+            lo_doc, hi_doc = (float(v) for v in cells[3].split(",")[0].split(".."))
+            assert (lo_doc, hi_doc) == (pytest.approx(low), pytest.approx(high)), full
+    assert "geometry.initial_lengths" in rows and "reel.encoder_signs" in rows

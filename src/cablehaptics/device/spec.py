@@ -451,8 +451,9 @@ MAX_ATTACHMENT_COORDINATE = 10.0
 #: Most cables a device may have (memory of the workspace and calibration grows with m^2 .. m^3).
 MAX_CABLES = 64
 
-#: Plausible range of every scalar device field: (lowest, highest, unit). Values outside are
-#: refused as typos or wrong units (a reel of 1e-300 m, a sensor of 1e300 Hz).
+#: Plausible range of every scalar device field: (lowest, highest, unit), both included. Values
+#: outside are refused as typos or wrong units (a reel of 1e-300 m, a sensor of 1e300 Hz); the
+#: table of docs/device-file.md is this one.
 RANGES: dict[str, tuple[float, float, str]] = {
     "platform.mass": (1e-4, 100.0, "kg"),
     "reel.radius": (1e-3, 1.0, "m"),
@@ -470,11 +471,6 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "sensor.bandwidth": (0.1, 1e5, "Hz"),
     "sensor.handle_mass": (0.0, 10.0, "kg"),
 }
-#: Fields whose range excludes its lower end (a zero would divide).
-_OPEN_LOW = {"platform.mass", "reel.radius", "reel.rotor_inertia", "actuator.max_torque",
-             "cable.max_stretch", "sensor.range", "sensor.bandwidth"}
-
-
 def _check(name: str, value: Any) -> None:
     low, high, unit = RANGES[name]
-    in_range(name, value, low, high, unit, low_inclusive=name not in _OPEN_LOW)
+    in_range(name, value, low, high, unit)
