@@ -13,18 +13,30 @@ def register(subparsers) -> None:
         "write the self-contained DIR/report.html.",
     )
     parser.add_argument("--out", required=True, help="report directory")
+    parser.add_argument("--device", default=None,
+                        help="device TOML file to run on (default: the paper's device); it "
+                        "needs initial_lengths (from calibrate --write-device)")
     parser.add_argument("--quick", action="store_true", help="short runs and small grids")
     parser.add_argument("--plant", choices=["lumped", "rigid"], default="lumped")
     parser.add_argument("--dask", metavar="ADDRESS", default=None,
                         help="run sweeps on this Dask scheduler (default: local processes)")
     parser.add_argument("--rerun", action="store_true", help="ignore results already in DIR")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a directory that holds another kind of output")
     parser.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..device import load_device
     from ..experiments import build_report, make_executor
+    from ..experiments.executor import interruptible
+    from ..experiments.target import targeting
+    from ..files import claim_output_dir
 
-    with make_executor(args.dask) as executor:
+    spec = load_device(args.device) if args.device else None
+    claim_output_dir(args.out, "report", force=args.force)
+    with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None),
+          make_executor(args.dask) as executor):
         path = build_report(args.out, plant=args.plant, quick=args.quick, executor=executor,
                             rerun=args.rerun, progress=print)
     from ..fused import EXPERIMENT_PATH

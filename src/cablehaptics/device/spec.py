@@ -23,11 +23,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..config import Table, load_toml
+from ..config import Table, in_range, load_toml
 from ..errors import ConfigurationError
 from ..kinematics.mechanism import Mechanism
 
 __all__ = [
+    "MAX_CABLES",
+    "RANGES",
     "ActuatorSpec",
     "CableSpec",
     "DeviceSpec",
@@ -50,7 +52,7 @@ class PlatformSpec:
     mass: float = 0.25
 
     def __post_init__(self) -> None:
-        _positive("platform.mass", self.mass, "kg")
+        _check("platform.mass", self.mass)
 
 
 @dataclass(frozen=True)
@@ -72,17 +74,19 @@ class ReelSpec:
     encoder_counts_per_turn: int = 16384
 
     def __post_init__(self) -> None:
-        _positive("reel.radius", self.radius, "m")
-        _positive("reel.rotor_inertia", self.rotor_inertia, "kg m^2")
-        _non_negative("reel.viscous_friction", self.viscous_friction, "N m s/rad")
-        _non_negative("reel.coulomb_friction", self.coulomb_friction, "N m")
+        _check("reel.radius", self.radius)
+        _check("reel.rotor_inertia", self.rotor_inertia)
+        _check("reel.viscous_friction", self.viscous_friction)
+        _check("reel.coulomb_friction", self.coulomb_friction)
+        low, high, _ = RANGES["reel.encoder_counts_per_turn"]
         if (
             isinstance(self.encoder_counts_per_turn, bool)
             or not isinstance(self.encoder_counts_per_turn, int)
-            or self.encoder_counts_per_turn < 1
+            or not low <= self.encoder_counts_per_turn <= high
         ):
             raise ConfigurationError(
-                "reel.encoder_counts_per_turn", self.encoder_counts_per_turn, "an integer >= 1"
+                "reel.encoder_counts_per_turn", self.encoder_counts_per_turn,
+                f"an integer between {low:g} and {high:g} (2^32; the plausible range)",
             )
 
     @property
@@ -104,8 +108,8 @@ class ActuatorSpec:
     min_tension: float = 5.0
 
     def __post_init__(self) -> None:
-        _positive("actuator.max_torque", self.max_torque, "N m")
-        _non_negative("actuator.min_tension", self.min_tension, "N")
+        _check("actuator.max_torque", self.max_torque)
+        _check("actuator.min_tension", self.min_tension)
 
 
 @dataclass(frozen=True)
@@ -124,9 +128,9 @@ class CableSpec:
     damping_ratio: float = 0.05
 
     def __post_init__(self) -> None:
-        _positive("cable.max_stretch", self.max_stretch, "")
-        _non_negative("cable.linear_density", self.linear_density, "kg/m")
-        _non_negative("cable.damping_ratio", self.damping_ratio, "")
+        _check("cable.max_stretch", self.max_stretch)
+        _check("cable.linear_density", self.linear_density)
+        _check("cable.damping_ratio", self.damping_ratio)
 
 
 @dataclass(frozen=True)
@@ -149,13 +153,18 @@ class SensorSpec:
     handle_mass: float = 0.05
 
     def __post_init__(self) -> None:
-        _positive("sensor.range", self.range, "N")
-        _non_negative("sensor.noise_std", self.noise_std, "N")
-        _positive("sensor.bandwidth", self.bandwidth, "Hz")
-        _non_negative("sensor.handle_mass", self.handle_mass, "kg")
+        _check("sensor.range", self.range)
+        _check("sensor.noise_std", self.noise_std)
+        _check("sensor.bandwidth", self.bandwidth)
+        _check("sensor.handle_mass", self.handle_mass)
         b = tuple(self.bias)
-        if len(b) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in b):
-            raise ConfigurationError("sensor.bias", self.bias, "3 finite numbers [N]")
+        if len(b) != 3 or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            and abs(v) <= self.range for v in b
+        ):
+            raise ConfigurationError(
+                "sensor.bias", self.bias, f"3 finite numbers within +-range = {self.range:g} [N]"
+            )
         object.__setattr__(self, "bias", tuple(float(v) for v in b))
 
 
@@ -169,6 +178,9 @@ class DeviceSpec:
             ``None`` if unknown (before calibration).
         platform, reel, actuator, cable, sensor: The component parameters.
         name: A label for reports.
+        encoder_signs: One sign per cable, +1 if its encoder reading (counts or reel angle)
+            grows as the cable pays out, -1 if it shrinks; ``None`` means all +1 (the
+            convention of the module docstring). TOML: ``reel.encoder_signs``.
     """
 
     mechanism: Mechanism
@@ -179,8 +191,19 @@ class DeviceSpec:
     cable: CableSpec = field(default_factory=CableSpec)
     sensor: SensorSpec = field(default_factory=SensorSpec)
     name: str = "device"
+    encoder_signs: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.encoder_signs is None:
+            object.__setattr__(self, "encoder_signs", (1,) * self.n_cables)
+        signs = tuple(self.encoder_signs)
+        if len(signs) != self.n_cables or any(
+            isinstance(v, bool) or v not in (1, -1) for v in signs
+        ):
+            raise ConfigurationError(
+                "reel.encoder_signs", list(signs), f"{self.n_cables} signs, each 1 or -1"
+            )
+        object.__setattr__(self, "encoder_signs", tuple(int(v) for v in signs))
         if self.initial_lengths is not None:
             rho = np.asarray(self.initial_lengths, dtype=float)
             if rho.shape != (self.n_cables,) or not np.all(np.isfinite(rho)) or np.any(rho <= 0):
@@ -227,7 +250,11 @@ class DeviceSpec:
         """
         if self.initial_lengths is None:
             raise ConfigurationError(
-                "geometry.initial_lengths", None, "initial lengths to locate the home pose"
+                "geometry.initial_lengths", None,
+                "the initial cable lengths rho_i0 [m] in the device file, needed to run: they "
+                "locate the pose where the encoders were initialised; get them from calibration "
+                "(cablehaptics calibrate MEASUREMENTS.csv --visits VISITS.csv --device FILE "
+                "--write-device calibrated.toml) and run with --device calibrated.toml",
             )
         return self.mechanism.forward_kinematics(self.initial_lengths)
 
@@ -249,11 +276,14 @@ class DeviceSpec:
         root = Table(data, "", source)
         name = root.string("name", "device")
         geo = root.table("geometry", required=True)
-        anchors = geo.matrix("anchors", unit="m")
-        attachments = geo.matrix("attachments", unit="m")
+        anchors = geo.matrix("anchors", unit="m", limit=MAX_ANCHOR_COORDINATE,
+                             max_rows=MAX_CABLES)
+        attachments = geo.matrix("attachments", unit="m", limit=MAX_ATTACHMENT_COORDINATE,
+                                 max_rows=MAX_CABLES)
         lengths = geo.raw("initial_lengths", None)
         if lengths is not None:
-            lengths = geo.vector("initial_lengths", length=len(anchors), unit="m")
+            lengths = geo.vector("initial_lengths", length=len(anchors), unit="m",
+                                 limit=2.0 * math.sqrt(3.0) * MAX_ANCHOR_COORDINATE)
         geo.finish()
         try:
             mech = Mechanism(anchors, attachments)
@@ -262,9 +292,22 @@ class DeviceSpec:
                 f"geometry.{exc.field}", exc.value, exc.expected, source=source
             ) from None
         parts: dict[str, Any] = {}
+        signs = None
         for key, kind, fields in _SECTIONS:
             t = root.table(key)
+            t.expect(*(f for f, _ in fields), *(("encoder_signs",) if key == "reel" else ()))
             values = {}
+            if key == "reel" and t.has("encoder_signs"):
+                raw_signs = t.raw("encoder_signs")
+                if (
+                    not isinstance(raw_signs, list)
+                    or len(raw_signs) != len(anchors)
+                    or any(isinstance(v, bool) or v not in (1, -1) for v in raw_signs)
+                ):
+                    raise t.error(
+                        "encoder_signs", raw_signs, f"{len(anchors)} signs, each 1 or -1"
+                    )
+                signs = tuple(int(v) for v in raw_signs)
             for fname, unit in fields:
                 if not t.has(fname):
                     continue
@@ -281,11 +324,43 @@ class DeviceSpec:
                 raise ConfigurationError(
                     exc.field, exc.value, exc.expected, source=source
                 ) from None
+        root.expect("name", "geometry", *(key for key, _, _ in _SECTIONS))
         root.finish()
         try:
-            return cls(mechanism=mech, initial_lengths=lengths, name=name, **parts)
+            spec = cls(mechanism=mech, initial_lengths=lengths, name=name, encoder_signs=signs,
+                       **parts)
         except ConfigurationError as exc:
             raise ConfigurationError(exc.field, exc.value, exc.expected, source=source) from None
+        spec.check_initial_lengths(source=source)
+        return spec
+
+    def check_initial_lengths(self, *, source: str | None = None, tolerance: float = 2e-3) -> None:
+        """Raise if no platform position has the initial lengths (within ``tolerance`` [m] RMS).
+
+        The initial lengths rho_i0 must be the lengths of one pose, the one at which the encoders
+        were initialised; lengths measured by hand or copied from another device usually are not.
+
+        Raises:
+            ConfigurationError: Naming ``geometry.initial_lengths``, the forward-kinematics
+                residual and where correct values come from.
+        """
+        if self.initial_lengths is None:
+            return
+        from ..errors import KinematicsError
+
+        try:
+            self.mechanism.forward_kinematics(self.initial_lengths, max_residual=tolerance)
+            return
+        except KinematicsError as exc:
+            residual = exc.residual
+        shown = "" if residual is None else f" (the best fit misses them by {residual:.3g} m RMS)"
+        raise ConfigurationError(
+            "geometry.initial_lengths",
+            self.initial_lengths.tolist(),
+            f"the cable lengths of one platform position for these anchors and attachments"
+            f"{shown}; get them from calibration: cablehaptics calibrate ... --write-device",
+            source=source,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as plain data, the inverse of :meth:`from_dict`."""
@@ -301,13 +376,21 @@ class DeviceSpec:
             out[key] = {
                 f: (list(getattr(part, f)) if f == "bias" else getattr(part, f)) for f, _ in fields
             }
+        if any(v != 1 for v in self.encoder_signs):
+            out["reel"]["encoder_signs"] = list(self.encoder_signs)
         return out
 
-    def to_toml(self, path: str | Path) -> None:
-        """Write the spec as a device TOML file, loadable by :func:`load_device`."""
+    def to_toml_text(self) -> str:
+        """The spec as device TOML text, loadable by :func:`load_device`."""
         import tomli_w
 
-        Path(path).write_text(tomli_w.dumps(self.to_dict()))
+        return tomli_w.dumps(self.to_dict())
+
+    def to_toml(self, path: str | Path) -> None:
+        """Write the spec as a device TOML file (atomically), loadable by :func:`load_device`."""
+        from ..files import atomic_write_text
+
+        atomic_write_text(path, self.to_toml_text())
 
 
 _SECTIONS = (
@@ -361,17 +444,33 @@ def paper_device() -> DeviceSpec:
     return DeviceSpec.from_dict(tomllib.loads(text), source="paper_device.toml")
 
 
-def _positive(name: str, value: Any, unit: str) -> None:
-    if not isinstance(value, int | float) or isinstance(value, bool) or not value > 0:
-        raise ConfigurationError(name, value, f"a positive number{f' [{unit}]' if unit else ''}")
-    if not math.isfinite(value):
-        raise ConfigurationError(name, value, "a finite number")
+#: Largest |coordinate| of an anchor [m] (cable robots span up to hundreds of metres).
+MAX_ANCHOR_COORDINATE = 1000.0
+#: Largest |coordinate| of an attachment point on the platform [m].
+MAX_ATTACHMENT_COORDINATE = 10.0
+#: Most cables a device may have (memory of the workspace and calibration grows with m^2 .. m^3).
+MAX_CABLES = 64
 
-
-def _non_negative(name: str, value: Any, unit: str) -> None:
-    if not isinstance(value, int | float) or isinstance(value, bool) or not value >= 0:
-        raise ConfigurationError(
-            name, value, f"a non-negative number{f' [{unit}]' if unit else ''}"
-        )
-    if not math.isfinite(value):
-        raise ConfigurationError(name, value, "a finite number")
+#: Plausible range of every scalar device field: (lowest, highest, unit), both included. Values
+#: outside are refused as typos or wrong units (a reel of 1e-300 m, a sensor of 1e300 Hz); the
+#: table of docs/device-file.md is this one.
+RANGES: dict[str, tuple[float, float, str]] = {
+    "platform.mass": (1e-4, 100.0, "kg"),
+    "reel.radius": (1e-3, 1.0, "m"),
+    "reel.rotor_inertia": (1e-10, 10.0, "kg m^2"),
+    "reel.viscous_friction": (0.0, 10.0, "N m s/rad"),
+    "reel.coulomb_friction": (0.0, 100.0, "N m"),
+    "reel.encoder_counts_per_turn": (1, 2**32, ""),
+    "actuator.max_torque": (1e-4, 1000.0, "N m"),
+    "actuator.min_tension": (0.0, 10000.0, "N"),
+    "cable.max_stretch": (1e-7, 0.2, ""),
+    "cable.linear_density": (0.0, 1.0, "kg/m"),
+    "cable.damping_ratio": (0.0, 10.0, ""),
+    "sensor.range": (1e-3, 1e5, "N"),
+    "sensor.noise_std": (0.0, 100.0, "N"),
+    "sensor.bandwidth": (0.1, 1e5, "Hz"),
+    "sensor.handle_mass": (0.0, 10.0, "kg"),
+}
+def _check(name: str, value: Any) -> None:
+    low, high, unit = RANGES[name]
+    in_range(name, value, low, high, unit)

@@ -169,7 +169,9 @@ def _strike(task: dict[str, Any], spec: Any = None) -> dict[str, Any]:
     plant, k, cw, m = task["plant"], task["stiffness"], task["damping"], task["mass"]
     duration, window = task["duration"], task["window"]
     if spec is None:
-        spec = _paper_spec()
+        from .target import experiment_device
+
+        spec = experiment_device()
     start = spec.home_position()
     wall_z = float(start[2]) - _WALL_GAP
     wall = Plane((0.0, 0.0, wall_z), (0.0, 0.0, 1.0), stiffness=k, damping=cw, name="wall")
@@ -217,19 +219,6 @@ def _strike(task: dict[str, Any], spec: Any = None) -> dict[str, Any]:
 def _strike_batch(tasks: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Many wall strikes in one worker (benchmarks)."""
     return [_strike(task) for task in tasks]
-
-
-_SPEC: list[Any] = []
-
-
-def _paper_spec() -> Any:
-    """The paper's device, parsed once per process (every strike of a sweep uses it; the
-    sessions only derive new specs from it, never change it)."""
-    if not _SPEC:
-        from ..device.spec import paper_device
-
-        _SPEC.append(paper_device())
-    return _SPEC[0]
 
 
 def run_stability(

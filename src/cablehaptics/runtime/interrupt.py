@@ -14,14 +14,20 @@ class SigintStop:
     """A context manager that, while active, turns the first SIGINT into ``requested = True``
     (the loop stops cleanly) and a second one into ``KeyboardInterrupt`` (give up at once).
 
-    Only the main thread can take signals; elsewhere, or with ``enabled=False``, it does nothing
-    and ``requested`` stays false. The previous handler is restored on exit.
+    Only the main thread can take signals; elsewhere, with ``enabled=False``, or when someone
+    else already handles SIGINT (a handler other than Python's default, such as the one of
+    ``experiments.executor.interruptible`` around a long command, which must see Ctrl-C), it does
+    nothing and ``requested`` stays false. The previous handler is restored on exit.
     """
 
     __slots__ = ("_old", "enabled", "requested")
 
     def __init__(self, enabled: bool = True) -> None:
-        self.enabled = bool(enabled) and threading.current_thread() is threading.main_thread()
+        self.enabled = (
+            bool(enabled)
+            and threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        )
         self.requested = False
         self._old: Any = None
 
