@@ -20,6 +20,7 @@ from .device import (
     load_device,
     paper_device,
 )
+from .device.backends import open_device
 from .environment import Box, Plane, Scene, Shape, Sphere, builtin_scene, load_scene
 from .errors import (
     CableHapticsError,
@@ -108,6 +109,7 @@ __all__ = [
     "load_log",
     "load_scene",
     "minimum_poses",
+    "open_device",
     "paper_device",
     "renderable_force_radius",
     "run_loop",

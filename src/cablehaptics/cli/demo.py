@@ -23,6 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="run length [s] (default: the whole exploration, about 12 s)")
     p.add_argument("--plant", choices=["lumped", "rigid"], default="lumped",
                    help="simulated plant (default: lumped)")
+    p.add_argument("--hardware", type=Path, default=None, metavar="FILE",
+                   help="hardware TOML file: run the demo on that device (see docs/hardware.md)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
@@ -35,7 +37,8 @@ def _run(args: argparse.Namespace) -> int:
     bar = None if args.quiet else ProgressBar(sys.stderr)
     try:
         summary = run_demo(args.out, duration=args.duration, plant=args.plant,
-                           figures=not args.no_figures, progress=bar)
+                           figures=not args.no_figures, progress=bar,
+                           hardware=args.hardware)
     finally:
         if bar is not None:
             bar.close()

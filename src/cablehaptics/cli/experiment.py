@@ -17,6 +17,9 @@ def register(subparsers) -> None:
     )
     parser.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
     parser.add_argument("--plant", choices=["lumped", "rigid"], default="lumped")
+    parser.add_argument("--hardware", default=None, metavar="FILE",
+                        help="hardware TOML file; the experiments need the simulated device's "
+                             "ground truth, so only backend = 'simulated' (its plant) is accepted")
     parser.add_argument("--quick", action="store_true", help="short runs and small grids")
     parser.add_argument("--dask", metavar="ADDRESS", default=None,
                         help="run sweeps on this Dask scheduler (default: local processes)")
@@ -27,10 +30,13 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..device.backends import simulated_plant
+
+    plant = simulated_plant(args.hardware, args.plant)
     from ..experiments import make_executor, run_experiment
 
     with make_executor(args.dask, args.workers) as executor:
-        metrics = run_experiment(args.name, args.out, plant=args.plant, quick=args.quick,
+        metrics = run_experiment(args.name, args.out, plant=plant, quick=args.quick,
                                  executor=executor)
     rows = metrics.get("summary", [])
     for row in rows:

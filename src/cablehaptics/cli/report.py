@@ -15,6 +15,9 @@ def register(subparsers) -> None:
     parser.add_argument("--out", required=True, help="report directory")
     parser.add_argument("--quick", action="store_true", help="short runs and small grids")
     parser.add_argument("--plant", choices=["lumped", "rigid"], default="lumped")
+    parser.add_argument("--hardware", default=None, metavar="FILE",
+                        help="hardware TOML file; the experiments need the simulated device's "
+                             "ground truth, so only backend = 'simulated' (its plant) is accepted")
     parser.add_argument("--dask", metavar="ADDRESS", default=None,
                         help="run sweeps on this Dask scheduler (default: local processes)")
     parser.add_argument("--rerun", action="store_true", help="ignore results already in DIR")
@@ -22,10 +25,13 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..device.backends import simulated_plant
+
+    plant = simulated_plant(args.hardware, args.plant)
     from ..experiments import build_report, make_executor
 
     with make_executor(args.dask) as executor:
-        path = build_report(args.out, plant=args.plant, quick=args.quick, executor=executor,
+        path = build_report(args.out, plant=plant, quick=args.quick, executor=executor,
                             rerun=args.rerun, progress=print)
     print(f"wrote {path}")
     return 0

@@ -34,6 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("runs/run"),
                    help="log directory, must not hold a log yet (default: runs/run)")
+    p.add_argument("--hardware", type=Path, default=None, metavar="FILE",
+                   help="hardware TOML file ([hardware] section): run on that device backend "
+                        "instead of the simulated device (see docs/hardware.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 
@@ -44,7 +47,8 @@ def _run(args: argparse.Namespace) -> int:
 
     hand = None if args.hand == "none" else args.hand
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
-                            dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed)
+                            dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed,
+                            hardware=args.hardware)
     bar = None if args.quiet else ProgressBar(sys.stderr)
     try:
         result = run_session(session, args.out, duration=args.duration, realtime=args.realtime,

@@ -34,31 +34,63 @@ class Device(ABC):
     @property
     @abstractmethod
     def n_cables(self) -> int:
-        """Number of cables m."""
+        """Number of cables m. Raises nothing."""
 
     @abstractmethod
     def read_cable_lengths(self) -> list[float]:
-        """Encoder cable lengths rho_i [m], m floats."""
+        """Encoder cable lengths rho_i [m], m floats: this period's sample (every read within a
+        period returns the same values).
+
+        Raises:
+            DeviceError: The device is closed or was never activated (a hardware device; a
+                simulated device keeps returning its last sample). A drive fault is not raised
+                here: a hardware device reports it as NaN lengths and in :meth:`fault`, so that
+                the safety supervisor takes its defined safe action.
+        """
 
     @abstractmethod
     def read_cable_velocities(self) -> list[float]:
-        """Cable length rates rho_dot_i [m/s], as the drives estimate them, m floats."""
+        """Cable length rates rho_dot_i [m/s], as the drives estimate them, m floats.
+
+        Raises:
+            DeviceError: As :meth:`read_cable_lengths`.
+        """
 
     @abstractmethod
     def read_force(self) -> tuple[float, float, float]:
-        """Force applied by the user on the handle, base frame [N], as the sensor reads it."""
+        """Force applied by the user on the handle, base frame [N], as the sensor reads it.
+
+        Raises:
+            DeviceError: As :meth:`read_cable_lengths`. A sensor fault (status word, stale
+                stream, saturation) is reported as NaN force and in :meth:`fault`, not raised.
+        """
 
     @abstractmethod
     def command_torques(self, torques: Sequence[float]) -> None:
-        """Command winding torques tau_i [N m] (positive pulls), held until the next command."""
+        """Command winding torques tau_i [N m] (positive pulls), held until the next command.
+
+        Raises:
+            DeviceError: Not m torques, a non-finite torque, or the device is closed.
+        """
 
     @abstractmethod
     def advance(self, dt: float) -> None:
-        """Let the device move on by one control period dt [s]."""
+        """Let the device move on by one control period dt [s].
+
+        A simulated device integrates over dt; a hardware device exchanges the period's
+        commands and feedback with the drives and the sensor (its time passes by itself).
+
+        Raises:
+            DeviceError: dt is not the device's control period, or the device is closed.
+            DriverTimeoutError: A hardware device's drives did not answer within their timeout.
+            DriverIOError: A hardware device's bus or socket failed.
+        """
 
     @abstractmethod
     def time(self) -> float:
-        """Device clock [s]: simulated time, or seconds since the device was opened."""
+        """Device clock [s]: simulated time, or seconds since the device was activated (a
+        hardware device counts control periods, so the log's time is the period count times
+        dt). Raises nothing."""
 
     def diagnostics(self) -> dict[str, object]:
         """Extra signals for the log, by name (floats or tuples of floats); empty by default.
@@ -81,10 +113,24 @@ class Device(ABC):
                 out.extend(value)  # type: ignore[call-overload]
         return tuple(out)
 
+    def fault(self) -> str | None:
+        """The device's latched fault, as a text naming the part and the fault (a drive's EMCY
+        code, a sensor's status word, a stale stream), or ``None``; the safety supervisor
+        checks it. A simulated device has none (its faults show in the readings). Raises
+        nothing."""
+        return None
+
     def close(self) -> None:  # noqa: B027 - optional hook, a no-op by default
-        """Release the hardware; commands zero torque first on hardware drivers."""
+        """Release the hardware: command zero torque, disable the drives, disconnect.
+        Idempotent: a second call does nothing.
+
+        Raises:
+            Nothing on hardware errors (they are logged in :meth:`fault` and swallowed, so that
+            a failing device still gets its zero-torque command and the rest is released).
+        """
 
     def __enter__(self) -> Device:
+        """The device itself; ``with`` closes it on leaving."""
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -242,6 +242,7 @@ def build_session(
     supervisor_options: dict[str, Any] | None = None,
     controller_options: dict[str, Any] | None = None,
     device_options: dict[str, Any] | None = None,
+    hardware: Any = None,
 ) -> Session:
     """Wire a simulated device, a controller, a supervisor and a hand on a scene.
 
@@ -260,9 +261,14 @@ def build_session(
         supervisor_options: Extra keyword arguments of :class:`SafetySupervisor`.
         controller_options: Extra keyword arguments of ``AdmittanceController``.
         device_options: Extra keyword arguments of ``SimulatedDevice``.
+        hardware: A hardware configuration (a TOML file with a ``[hardware]`` section, a dict,
+            or ``None``): the device is then :func:`~cablehaptics.device.backends.open_device`'s
+            (any backend; ``plant``, ``hand`` and ``seed`` only matter to a simulated one).
 
     Raises:
-        ConfigurationError: On a bad scene, device file, hand script or plant name.
+        ConfigurationError: On a bad scene, device file, hand script, plant name or hardware
+            file.
+        DriverError: The hardware backend is not available or did not come up.
     """
     from ..control import AdmittanceController
     from ..simulation import HandModel, SimulatedDevice, load_hand_script
@@ -297,15 +303,24 @@ def build_session(
     else:
         raise ConfigurationError("hand", hand, "'explore', a HandModel, a hand TOML file, or None")
     check_plant(plant)
-    dev = SimulatedDevice(
-        base,
-        plant=plant,
-        hand=hand_model,
-        start_position=start,
-        control_dt=dt,
-        seed=seed,
-        **(device_options or {}),
-    )
+    if hardware is not None:
+        from ..device.backends import open_device
+
+        dev = open_device(hardware, spec=base, dt=dt, plant=plant, hand=hand_model, seed=seed,
+                          start_position=start, device_options=device_options)
+        if not getattr(dev, "simulated", False):
+            hand_model = None  # a real (or emulated) hand holds the handle
+            start = np.asarray(dev.spec.home_position(), dtype=float)
+    else:
+        dev = SimulatedDevice(
+            base,
+            plant=plant,
+            hand=hand_model,
+            start_position=start,
+            control_dt=dt,
+            seed=seed,
+            **(device_options or {}),
+        )
     # The encoders are initialised at the start pose: the device's spec has initial_lengths =
     # the true cable lengths there, and the controller must use the same.
     spec = dev.spec
@@ -343,17 +358,27 @@ def run_session(
         "start_position": session.start_position.tolist(),
     }
     meta.update(metadata or {})
-    return run_loop(
-        session.device,
-        session.controller,
-        duration=duration,
-        rate=1.0 / session.dt,
-        realtime=realtime,
-        supervisor=session.supervisor,
-        log=out,
-        progress=progress,
-        metadata=meta,
-    )
+    device = session.device
+    if not getattr(device, "simulated", False):
+        meta["plant"] = "hardware"
+        meta["hardware"] = getattr(device, "describe", dict)()
+        if session.supervisor.device_fault is None:
+            session.supervisor.device_fault = device.fault
+    try:
+        return run_loop(
+            device,
+            session.controller,
+            duration=duration,
+            rate=1.0 / session.dt,
+            realtime=realtime or bool(getattr(device, "requires_realtime", False)),
+            supervisor=session.supervisor,
+            log=out,
+            progress=progress,
+            metadata=meta,
+        )
+    finally:
+        if not getattr(device, "simulated", False):
+            device.close()  # hardware: ramp to the least tension, disable, disconnect
 
 
 def run_demo(
@@ -363,6 +388,7 @@ def run_demo(
     plant: str = "lumped",
     figures: bool = True,
     progress: Callable[[float, float], None] | None = None,
+    hardware: Any = None,
 ) -> dict[str, Any]:
     """The main job: the paper's box-and-sphere scene explored by a scripted hand.
 
@@ -375,18 +401,19 @@ def run_demo(
         plant: ``"lumped"`` or ``"rigid"``.
         figures: Whether to draw the figures.
         progress: Called as ``progress(t, duration)``.
+        hardware: A hardware configuration for :func:`build_session`, or ``None``.
 
     Returns:
         The summary (also in ``summary.json``), with the paths written under ``"files"``.
     """
     import shutil
 
+    session = build_session("box_sphere", plant=plant, hardware=hardware)
     root = Path(out)
     log_dir = root / "log"
     if log_dir.exists():
         shutil.rmtree(log_dir)
     root.mkdir(parents=True, exist_ok=True)
-    session = build_session("box_sphere", plant=plant)
     result = run_session(session, log_dir, duration=duration, progress=progress,
                          metadata={"job": "demo"})
     summary = result.summary()

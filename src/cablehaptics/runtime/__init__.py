@@ -4,6 +4,7 @@ It talks to a device only through :class:`~cablehaptics.device.Device`, so it ca
 simulated device from hardware, and it depends on nothing else but the controller's step.
 """
 
+from .controller import Controller, ControlResult
 from .log import LOG_FORMAT, LOG_VERSION, LogWriter, RunLog, export_csv, load_log
 from .loop import RunResult, TimingStats, log_columns, run_loop
 from .progress import ProgressBar
@@ -14,6 +15,8 @@ __all__ = [
     "LOG_FORMAT",
     "LOG_VERSION",
     "MODE_NAMES",
+    "ControlResult",
+    "Controller",
     "Fault",
     "LogWriter",
     "ProgressBar",

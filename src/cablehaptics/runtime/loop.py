@@ -55,6 +55,7 @@ import numpy as np
 
 from ..device.interface import Device
 from ..errors import CableHapticsError, ConfigurationError, DeviceError
+from .controller import Controller
 from .log import LogWriter, RunLog
 from .safety import MODE_NAMES, SafetySupervisor
 
@@ -320,7 +321,7 @@ def _flat_diagnostics(device: Any) -> Callable[[], tuple[float, ...]]:
 
 def run_loop(
     device: Device,
-    controller: Any,
+    controller: Controller,
     *,
     duration: float,
     rate: float = 1000.0,

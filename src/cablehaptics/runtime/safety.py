@@ -43,6 +43,10 @@ event                 detected when                                             
 ``loop_overrun``      a real-time period's work ended after its deadline (logged);   log, stop
                       ``overrun_limit`` consecutive overruns stop the loop
 ``controller_error``  the controller raised, or returned a non-finite torque         stop
+``sensor_fault``      a reading is not finite and the device's ``fault()`` names     hold
+                      its force sensor (status word, stale stream, saturation)
+``drive_fault``       a reading is not finite and the device's ``fault()`` names     stop
+                      a drive (EMCY, lost feedback, bus error)
 ``operator_stop``     Ctrl-C (SIGINT) or :meth:`request_stop`                        stop
 ===================== ============================================================ ==========
 
@@ -107,6 +111,9 @@ FAULTS: dict[str, Fault] = {
         Fault("loop_overrun", "log", "a real-time period ended after its deadline"),
         Fault("loop_overrun_sustained", "stop", "overrun_limit consecutive overruns"),
         Fault("controller_error", "stop", "the controller raised or gave non-finite torques"),
+        Fault("sensor_fault", "hold", "the device reports a force sensor fault (status word, "
+              "stale stream, saturation)"),
+        Fault("drive_fault", "stop", "the device reports a drive fault (EMCY, lost feedback)"),
         Fault("operator_stop", "stop", "Ctrl-C (SIGINT) or request_stop()"),
     )
 }
@@ -222,6 +229,9 @@ class SafetySupervisor:
             self.n_cables, self._facets, self._box
         )
         self.event_sink: Callable[[dict[str, Any]], None] | None = None
+        #: The device's ``fault()`` (a hardware device's latched sensor or drive fault text),
+        #: asked whenever a reading is not finite; ``None``: not asked.
+        self.device_fault: Callable[[], str | None] | None = None
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -310,7 +320,8 @@ class SafetySupervisor:
             if math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz):
                 self._onset("sensor_saturated", {"force": [fx, fy, fz], "limit": lim})
             else:
-                self._onset("sensor_nan", {"force": [fx, fy, fz]})
+                if not self._device_fault():
+                    self._onset("sensor_nan", {"force": [fx, fy, fz]})
                 ok = False
         else:
             if active:
@@ -319,7 +330,9 @@ class SafetySupervisor:
                 self._check_stale(force)
         s = sum(lengths) + sum(velocities)
         if not (s - s == 0.0):  # NaN or inf in some length or rate
-            self._onset("sensor_nan", {"lengths": list(lengths), "velocities": list(velocities)})
+            if not self._device_fault():
+                self._onset("sensor_nan",
+                            {"lengths": list(lengths), "velocities": list(velocities)})
             return False
         if ok and active:
             active.discard("sensor_nan")
@@ -462,6 +475,17 @@ class SafetySupervisor:
         self._onset(reason if reason in FAULTS else "operator_stop", {"reason": reason})
 
     # ------------------------------------------------------------------ internals
+    def _device_fault(self) -> bool:
+        """Ask the device for its fault (non-finite readings only); log it as ``drive_fault``
+        or ``sensor_fault`` by the part it names. Returns whether the device named one."""
+        ask = self.device_fault
+        text = ask() if ask is not None else None
+        if not text:
+            return False
+        name = "sensor_fault" if text.startswith("sensor") else "drive_fault"
+        self._onset(name, {"fault": text})
+        return True
+
     def _onset(self, name: str, detail: dict[str, Any]) -> None:
         if name in self._active:
             return

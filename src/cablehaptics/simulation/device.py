@@ -364,8 +364,9 @@ class SimulatedDevice(Device):
         return self._diag_layout
 
     def close(self) -> None:
-        """Stop the simulation; further ``advance`` calls raise."""
+        """Stop the simulation with zero torque commanded; further ``advance`` calls raise."""
         self._closed = True
+        self._commanded = (0.0,) * self._m
 
     # ------------------------------------------------------------------ faults
     def schedule_fault(self, name: str, at_time: float, **params: Any) -> Fault:
