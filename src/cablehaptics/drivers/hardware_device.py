@@ -1,0 +1,438 @@
+"""The hardware device: a force sensor driver and a set of reel drives behind ``Device``.
+
+:class:`HardwareDevice` composes a :class:`~cablehaptics.drivers.base.ForceSensorDriver` and a
+:class:`~cablehaptics.drivers.base.ReelDriveDriver`. Its life:
+
+1. **configure** (:meth:`HardwareDevice.configure`): open the sensor (start streaming) and the
+   drives (NMT, PDO mapping written and read back, heartbeat consumer, bus-load check), check
+   that there is one drive per cable, tare the sensor with the handle free.
+2. **home** (:meth:`HardwareDevice.home`): the paper's encoder initialisation. The handle is
+   held at the home pose, whose cable lengths are the initial lengths rho_i0; one exchange with
+   the drives at zero torque (before they are enabled) reads their payouts there, the encoder
+   offsets. Done at activation, or once by ``cablehaptics home`` into a home file.
+3. **activate** (:meth:`HardwareDevice.activate`): enable the drives at zero torque; the first
+   sample is the home one (lengths rho_i0, the sensor's newest record).
+4. **run**: each period the loop reads the sample (every read returns that period's sample),
+   :meth:`command_torques` stores the torques and :meth:`advance` does one ``drives.cycle``
+   (torques out, SYNC, every drive's feedback in), then takes the sensor record: the newest
+   one, or with ``sensor_lockstep`` the one sent after the SYNC. Lengths are
+   ``rho_i0 + payout_i - offset_i`` [m].
+5. **deactivate** (:meth:`deactivate`): ramp from the last torques to the least torque tau_min
+   over ``ramp_time``, then disable the drives. **close**: deactivate if active, then close
+   the drives (zero torque, disable) and the sensor; idempotent, never raises.
+
+Faults reach the safety supervisor through the readings: a sensor fault (status word, stale
+stream, saturation) makes the force NaN, a drive fault (an EMCY / fault state in the feedback,
+or feedback that did not arrive in time) makes the lengths and rates NaN and is latched, and
+:meth:`fault` names it (``"sensor ..."`` or ``"drive ..."``); the supervisor asks it whenever a
+reading is not finite and takes ``sensor_fault`` (hold) or ``drive_fault`` (stop).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from ..device.interface import Device
+from ..errors import DeviceError, DriverError, DriverInitializationError
+from .base import DriveFeedback, ForceSensorDriver, ReelDriveDriver
+
+__all__ = ["HardwareDevice"]
+
+_NAN = math.nan
+
+
+class HardwareDevice(Device):
+    """A real (or emulated) device: sensor + drives.
+
+    Args:
+        spec: The DeviceSpec; its ``initial_lengths`` are rho_i0 at home unless
+            ``initial_lengths`` is given, its ``min_torque`` is the deactivation target.
+        sensor: The force sensor driver (not opened yet).
+        drives: The reel drive driver, one drive per cable in cable order (not opened yet).
+        dt: Control period [s].
+        initial_lengths: rho_i0 [m] (overrides the spec's).
+        offsets: Drive payouts at home [m] (from a home file), or ``None``: taken at
+            activation.
+        realtime: Whether the loop must pace this device to the wall clock.
+        sensor_lockstep: Wait each period for the sensor record newer than the last one (the
+            emulator sends one per SYNC).
+        sensor_timeout: Longest wait for it [s].
+        velocity: ``"drive"`` (the drives' velocity) or ``"encoder"`` (position difference /
+            dt).
+        ramp_time: Deactivation ramp to tau_min [s].
+
+    Raises:
+        ConfigurationError: On a bad option.
+    """
+
+    simulated = False
+
+    def __init__(
+        self,
+        spec: Any,
+        sensor: ForceSensorDriver,
+        drives: ReelDriveDriver,
+        *,
+        dt: float = 1e-3,
+        initial_lengths: Sequence[float] | None = None,
+        offsets: Sequence[float] | None = None,
+        realtime: bool = True,
+        sensor_lockstep: bool = False,
+        sensor_timeout: float = 0.005,
+        velocity: str = "drive",
+        ramp_time: float = 0.2,
+    ) -> None:
+        from dataclasses import replace
+
+        import numpy as np
+
+        from ..config import finite_number
+        from ..errors import ConfigurationError
+
+        self.dt = finite_number("dt", dt, "s", positive=True)
+        if velocity not in ("drive", "encoder"):
+            raise ConfigurationError("velocity", velocity, "'drive' or 'encoder'")
+        m = spec.n_cables
+        rho0 = spec.initial_lengths if initial_lengths is None else initial_lengths
+        if rho0 is None or len(rho0) != m:
+            raise ConfigurationError("initial_lengths", rho0, f"{m} cable lengths at home [m]")
+        self._rho0 = tuple(float(v) for v in rho0)
+        self.spec = replace(spec, initial_lengths=np.array(self._rho0))
+        self.sensor = sensor
+        self.drives = drives
+        self._m = m
+        self._offsets = None if offsets is None else tuple(float(v) for v in offsets)
+        if self._offsets is not None and len(self._offsets) != m:
+            raise ConfigurationError("offsets", offsets, f"{m} payouts [m]")
+        self.requires_realtime = bool(realtime)
+        self.sensor_lockstep = bool(sensor_lockstep)
+        self.sensor_timeout = float(sensor_timeout)
+        self.velocity = velocity
+        self.ramp_time = float(ramp_time)
+        self.state = "new"
+        self._zero = (0.0,) * m
+        self._sent: tuple[float, ...] = self._zero
+        self._command: tuple[float, ...] = self._zero
+        self._lengths: tuple[float, ...] = (_NAN,) * m
+        self._rates: tuple[float, ...] = (_NAN,) * m
+        self._force: tuple[float, float, float] = (_NAN, _NAN, _NAN)
+        self._payout: tuple[float, ...] = self._zero
+        self._steps = 0
+        self._seq = -1
+        self._drive_fault: str | None = None
+        self._sensor_fault: str | None = None
+        self._wait = 0.0
+        self._tau_min = float(spec.min_torque)
+        self.errors: list[str] = []
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_config(cls, table: Any, *, spec: Any, dt: float = 1e-3, **_context: Any
+                    ) -> HardwareDevice:
+        """The ``hardware`` backend: parse ``[hardware]`` (:mod:`.config`), build the drivers,
+        configure and activate (see the module docstring).
+
+        Raises:
+            ConfigurationError, DriverNotAvailableError, DriverInitializationError,
+            DriverTimeoutError: As :meth:`configure` and :meth:`activate`.
+        """
+        from .config import HardwareConfig, read_home_file
+
+        cfg = HardwareConfig.from_table(table, reel_radius=float(spec.reel.radius),
+                                        rate=1.0 / dt)
+        rho0 = cfg.initial_lengths
+        offsets = None
+        home = cfg.home_path()
+        if home is not None:
+            rho0, offsets = read_home_file(home, spec.n_cables)
+        sensor, drives = cfg.build_drivers()
+        dev = cls(spec, sensor, drives, dt=dt, initial_lengths=rho0, offsets=offsets,
+                  realtime=cfg.realtime, sensor_lockstep=cfg.sensor_lockstep,
+                  sensor_timeout=cfg.sensor_timeout, velocity=cfg.velocity,
+                  ramp_time=cfg.ramp_time)
+        dev.source = cfg.source
+        try:
+            dev.configure()
+            dev.activate()
+        except BaseException:
+            dev.close()
+            raise
+        return dev
+
+    source: str | None = None
+
+    def describe(self) -> dict[str, Any]:
+        """What the log header records about the device."""
+        return {"sensor": f"{self.sensor.name} {self.sensor.address}",
+                "drives": f"{self.drives.name} {self.drives.address}",
+                "initial_lengths": list(self._rho0),
+                "offsets": None if self._offsets is None else list(self._offsets),
+                "config": self.source}
+
+    # ------------------------------------------------------------------ lifecycle
+    def configure(self) -> None:
+        """Connect the sensor and the drives, check the mapping, tare the sensor.
+
+        Raises:
+            DriverNotAvailableError, DriverInitializationError, DriverTimeoutError: From the
+                drivers, or a drive count that is not the number of cables.
+        """
+        if self.state != "new":
+            raise DeviceError(f"configure: the device is {self.state}, expected new")
+        self.sensor.open()
+        self.drives.open()
+        if self.drives.n_drives != self._m:
+            raise DriverInitializationError(
+                f"{self.drives.n_drives} drives for {self._m} cables", device=self.drives.name,
+                address=self.drives.address, expected=f"one drive per cable ({self._m})")
+        self.sensor.bias()
+        self.state = "configured"
+
+    def _exchange_at_zero(self) -> DriveFeedback:
+        fb = self.drives.cycle(self._zero)
+        if fb.fault:
+            raise DriverInitializationError(f"a drive is faulted: {fb.fault}",
+                                            device=self.drives.name, address=self.drives.address,
+                                            expected="healthy drives at activation")
+        return fb
+
+    def home(self) -> tuple[float, ...]:
+        """Take the encoder offsets with the handle held at home: enable the drives, one
+        exchange at zero torque, disable; returns the drives' payouts there [m].
+
+        Raises:
+            DeviceError: Not configured (or already active).
+            DriverInitializationError, DriverTimeoutError, DriverIOError: The drives did not
+                enable or answer.
+        """
+        if self.state != "configured":
+            raise DeviceError(f"home: the device is {self.state}, expected configured")
+        self.drives.enable()
+        try:
+            fb = self._exchange_at_zero()
+        finally:
+            self.drives.disable()
+        self._offsets = tuple(fb.payout)
+        return self._offsets
+
+    def activate(self) -> None:
+        """Enable the drives at zero torque and exchange once at zero torque: the drives'
+        payouts there become the encoder offsets (the handle is held at home) unless a home
+        file gave them. The first sample is that one. Device time restarts at 0.
+
+        Raises:
+            DeviceError: Not configured.
+            DriverInitializationError, DriverTimeoutError: The drives refused to enable.
+        """
+        if self.state != "configured":
+            raise DeviceError(f"activate: the device is {self.state}, expected configured")
+        self.drives.enable()
+        fb = self._exchange_at_zero()
+        if self._offsets is None:
+            self._offsets = tuple(fb.payout)
+        self._payout = tuple(fb.payout)
+        self._take(fb)
+        self._rates = self._zero if self.velocity == "encoder" else self._rates
+        self._read_sensor()
+        self._steps = 0
+        self._sent = self._command = self._zero
+        self.state = "active"
+
+    def deactivate(self) -> None:
+        """Ramp from the last torques to tau_min over ``ramp_time`` (one cycle a period), then
+        disable the drives. A driver error ends the ramp at once (the drives' own heartbeat
+        and quick stop take over); it is recorded in :attr:`errors`."""
+        if self.state != "active":
+            return
+        self.state = "deactivating"
+        start = self._sent
+        n = max(1, round(self.ramp_time / self.dt))
+        pace = self.requires_realtime
+        t_next = time.perf_counter()
+        try:
+            if self._drive_fault is None:
+                for k in range(1, n + 1):
+                    f = k / n
+                    tau = tuple(a + (self._tau_min - a) * f for a in start)
+                    self._sent = tau
+                    self._take(self.drives.cycle(tau))
+                    if pace:
+                        t_next += self.dt
+                        delay = t_next - time.perf_counter()
+                        if delay > 0:
+                            time.sleep(delay)
+            self.drives.disable()
+        except DriverError as exc:
+            self.errors.append(str(exc))
+            try:
+                self.drives.quick_stop()
+            except DriverError as exc2:
+                self.errors.append(str(exc2))
+        self.state = "configured"
+
+    def close(self) -> None:
+        """Deactivate (ramp to tau_min, disable), then zero torque, disconnect; idempotent and
+        never raises (errors go to :attr:`errors`)."""
+        if self.state == "closed":
+            return
+        try:
+            self.deactivate()
+        except Exception as exc:  # never let a close fail half-way
+            self.errors.append(f"deactivate: {exc}")
+        for part in (self.drives, self.sensor):
+            try:
+                part.close()
+            except Exception as exc:
+                self.errors.append(f"{getattr(part, 'name', part)}: close: {exc}")
+        self._sent = self._command = self._zero
+        self.state = "closed"
+
+    # ------------------------------------------------------------------ the cycle
+    def _take(self, fb: DriveFeedback) -> None:
+        payout = fb.payout
+        off = self._offsets or self._zero
+        rho0 = self._rho0
+        if fb.fault is not None and self._drive_fault is None:
+            self._drive_fault = f"drive {fb.fault}"
+        if self._drive_fault is not None:
+            self._lengths = self._rates = (_NAN,) * self._m
+            return
+        self._lengths = tuple([r + p - o for r, p, o in zip(rho0, payout, off, strict=True)])
+        if self.velocity == "drive":
+            self._rates = tuple(fb.payout_rate)
+        else:
+            dt = self.dt
+            self._rates = tuple([(a - b) / dt for a, b in zip(payout, self._payout, strict=True)])
+        self._payout = tuple(payout)
+
+    def _read_sensor(self) -> None:
+        sensor = self.sensor
+        reading = None
+        if self.sensor_lockstep:
+            wait_newer = getattr(sensor, "wait_newer", None)
+            if wait_newer is not None:
+                try:
+                    reading = wait_newer(self._seq, self.sensor_timeout)
+                except DriverError:
+                    reading = None
+        if reading is None:
+            reading = sensor.read()
+        self._seq = reading.sequence
+        if reading.fault is not None:
+            self._sensor_fault = f"sensor {reading.fault} (status 0x{reading.status:08X})"
+            self._force = (_NAN, _NAN, _NAN)
+        else:
+            self._sensor_fault = None
+            self._force = reading.force
+
+    def _require_active(self, what: str) -> None:
+        if self.state != "active":
+            raise DeviceError(f"{what}: the hardware device is {self.state}, expected active")
+
+    @property
+    def n_cables(self) -> int:
+        """Number of cables m."""
+        return self._m
+
+    def read_cable_lengths(self) -> list[float]:
+        """This period's encoder lengths rho_i0 + payout_i - offset_i [m] (NaN on a drive
+        fault).
+
+        Raises:
+            DeviceError: The device is not active.
+        """
+        if self.state != "active":
+            self._require_active("read_cable_lengths")
+        return list(self._lengths)
+
+    def read_cable_velocities(self) -> list[float]:
+        """This period's cable rates [m/s], positive pays out (NaN on a drive fault).
+
+        Raises:
+            DeviceError: The device is not active.
+        """
+        if self.state != "active":
+            self._require_active("read_cable_velocities")
+        return list(self._rates)
+
+    def read_force(self) -> tuple[float, float, float]:
+        """This period's sensor force, user on handle, base frame [N] (NaN on a sensor fault).
+
+        Raises:
+            DeviceError: The device is not active.
+        """
+        if self.state != "active":
+            self._require_active("read_force")
+        return self._force
+
+    def command_torques(self, torques: Sequence[float]) -> None:
+        """Store the winding torques [N m] (positive pulls) for the next :meth:`advance`.
+
+        Raises:
+            DeviceError: Not m torques, a non-finite one, or the device is not active.
+        """
+        if self.state != "active":
+            self._require_active("command_torques")
+        if len(torques) != self._m:
+            raise DeviceError(f"command_torques: got {len(torques)} torques: expected "
+                              f"{self._m} [N m]")
+        cmd = tuple(map(float, torques))
+        s = sum(cmd)
+        if not s - s == 0.0:
+            raise DeviceError(f"command_torques: {list(cmd)}: expected finite torques [N m]")
+        self._command = cmd
+
+    def advance(self, dt: float) -> None:
+        """One period: send the torques, SYNC, take every drive's feedback, then the sensor's
+        record. A driver error does not raise: it becomes a latched drive fault (NaN readings,
+        :meth:`fault`), so that the supervisor stops the device through its ramp.
+
+        Raises:
+            DeviceError: dt is not the control period, or the device is not active.
+        """
+        if self.state != "active":
+            self._require_active("advance")
+        if abs(dt - self.dt) > 1e-9 * self.dt:
+            raise DeviceError(f"advance: dt = {dt!r} s: expected the control period "
+                              f"{self.dt!r} s")
+        cmd = self._command
+        self._sent = cmd
+        t0 = time.perf_counter()
+        try:
+            fb = self.drives.cycle(cmd)
+        except DriverError as exc:
+            if self._drive_fault is None:
+                self._drive_fault = f"drive {exc}"
+            self._lengths = self._rates = (_NAN,) * self._m
+        else:
+            self._take(fb)
+        self._read_sensor()
+        self._wait = time.perf_counter() - t0
+        self._steps += 1
+
+    def time(self) -> float:
+        """Periods since activation times dt [s]."""
+        return self._steps * self.dt
+
+    def fault(self) -> str | None:
+        """The latched drive fault, else the current sensor fault, else ``None``."""
+        return self._drive_fault or self._sensor_fault
+
+    def diagnostics(self) -> dict[str, object]:
+        """``commanded_torques`` (m) [N m]: the torques last sent to the drives;
+        ``exchange_time`` [s]: the last period's wall time in the drive and sensor exchange
+        (mostly waiting on the wire); ``sensor_sequence``: the record's sequence number."""
+        return {"commanded_torques": self._sent, "exchange_time": self._wait,
+                "sensor_sequence": float(self._seq)}
+
+    def diagnostics_values(self) -> tuple[float, ...]:
+        """:meth:`diagnostics` flat."""
+        return (*self._sent, self._wait, float(self._seq))
+
+    @property
+    def offsets(self) -> tuple[float, ...] | None:
+        """The drives' payouts at home [m] (encoder offsets), once homed."""
+        return self._offsets
