@@ -21,7 +21,12 @@ then on every SYNC steps it.
 Control protocol (one JSON object per line, one answer per line):
 ``{"cmd": "status"}`` -> rig time, steps, resets, torques held, drive states, the true
 position and tensions; ``{"cmd": "inject", "fault": NAME, ...params}`` (see :data:`FAULTS`);
+``{"cmd": "schedule", "fault": NAME, "at": T, ...params}`` (in every later session, at session
+time T); ``{"cmd": "unschedule"}`` (no more scheduled faults, drive and sensor faults cleared);
 ``{"cmd": "quit"}``.
+
+:class:`EmulatorProcess` starts ``cablehaptics emulate`` in a child process on free ports (tests,
+benchmarks) and talks to its control port.
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ from ..config import Table
 from ..errors import ConfigurationError
 
 __all__ = ["DEFAULT_CAN_PORT", "DEFAULT_CONTROL_PORT", "DEFAULT_FT_PORT", "FAULTS", "Emulator",
-           "EmulatorConfig", "ScheduledFault", "die_with_parent", "parse_fault",
+           "EmulatorConfig", "EmulatorProcess", "ScheduledFault", "die_with_parent", "parse_fault",
            "run_emulator", "write_hardware_config"]
 
 DEFAULT_CAN_PORT = 29536
@@ -393,6 +398,19 @@ class Emulator:
                     elif cmd == "inject":
                         self.inject(req.pop("fault"), **req)
                         answer = {"ok": True}
+                    elif cmd == "schedule":  # from the next session on, at session time "at"
+                        name = req.pop("fault")
+                        if name not in FAULTS:
+                            raise ConfigurationError("fault", name, f"one of {list(FAULTS)}")
+                        at = float(req.pop("at", 0.0))
+                        with self.hub.lock:
+                            self.faults.append(ScheduledFault(name, at, req, done=True))
+                        answer = {"ok": True}
+                    elif cmd == "unschedule":
+                        with self.hub.lock:
+                            self.faults.clear()
+                            self.inject("clear")
+                        answer = {"ok": True}
                     elif cmd == "quit":
                         fh.write(b'{"ok": true}\n')
                         fh.flush()
@@ -432,20 +450,23 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
         "backend": "hardware",
         "realtime": False,
         "sensor_lockstep": True,
-        "velocity": "drive",
+        # not paced: a loaded machine may stall either process for a while, and the physics
+        # waits for the SYNC; long timeouts keep such stalls from reading as faults
+        "sensor_timeout": 0.5,
+        "velocity": "encoder",
         "initial_lengths": emulator.rig.initial_lengths,
         "sensor": {
             "type": "netft", "host": cfg.host, "port": emulator.ft.port,
             "counts_per_force": s.counts_per_force, "counts_per_torque": s.counts_per_torque,
             "rotation": [list(r) for r in s.rotation], "handle_mass": s.handle_mass,
-            "stale_time": s.stale_time, "force_limit": s.force_limit,
+            "stale_time": 0.5, "force_limit": s.force_limit,
         },
         "drives": {
             "type": cfg.drive_type, "interface": "socketcand", "host": cfg.host,
             "port": emulator.hub.port, "channel": cfg.channel, "bitrate": 1_000_000,
             "node_ids": list(cfg.node_ids), "counts_per_turn": list(cfg.counts_per_turn),
             "direction": list(cfg.direction), "rated_torque": cfg.rated_torque,
-            "heartbeat_ms": 50, "sync_timeout": 0.05,
+            "heartbeat_ms": 50, "sync_timeout": 0.5,
         },
     }}
     text = ("# Written by `cablehaptics emulate --write-config`: connects `cablehaptics run "
@@ -568,3 +589,105 @@ def run_emulator(
         for sig, handler in old.items():
             signal.signal(sig, handler)
     return 0
+
+
+class EmulatorProcess:
+    """``cablehaptics emulate`` in a child process on 127.0.0.1 with free ports.
+
+    Args:
+        directory: Where to write the hardware file (``hardware.toml``).
+        args: Extra command-line arguments (``--hand none``, ``--fault ...``, ``--plant``).
+        timeout: Longest wait for the emulator to listen [s].
+
+    Attributes:
+        hardware: The hardware file that connects ``run --hardware`` to it.
+        ports: Its ports (``can``, ``ft``, ``control``).
+        process: The ``subprocess.Popen``.
+
+    Raises:
+        DeviceError: It did not start (its stderr in the message).
+    """
+
+    def __init__(self, directory: str | Path, args: Sequence[str] = (), *,
+                 timeout: float = 60.0) -> None:
+        import subprocess
+
+        from ..errors import DeviceError
+
+        self.hardware = Path(directory) / "hardware.toml"
+        cmd = [sys.executable, "-m", "cablehaptics.cli.main", "emulate", "--can-port", "0",
+               "--ft-port", "0", "--control-port", "0", "--write-config", str(self.hardware),
+               *args]
+        env = dict(os.environ)
+        src = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+        self.process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                        text=True, env=env)
+        line = _readline(self.process, timeout)
+        if not line.startswith("ready "):
+            self.process.kill()
+            err = self.process.stderr.read() if self.process.stderr else ""
+            raise DeviceError(f"the emulator did not start: {line!r} {err.strip()[-2000:]}")
+        self.ports = {k: int(v) for k, v in (w.split("=") for w in line.split()[1:])}
+        self._sock: socket.socket | None = None
+        self._file: Any = None
+
+    def request(self, **req: Any) -> dict[str, Any]:
+        """One control request; returns the answer.
+
+        Raises:
+            DeviceError: The answer is an error.
+        """
+        from ..errors import DeviceError
+
+        if self._sock is None:
+            self._sock = socket.create_connection(("127.0.0.1", self.ports["control"]), 5.0)
+            self._file = self._sock.makefile("rwb")
+        self._file.write((json.dumps(req) + "\n").encode())
+        self._file.flush()
+        answer = json.loads(self._file.readline())
+        if not answer.get("ok"):
+            raise DeviceError(f"emulator: {answer.get('error')}")
+        return answer  # type: ignore[no-any-return]
+
+    def status(self) -> dict[str, Any]:
+        """The emulator's :meth:`Emulator.status`."""
+        return self.request(cmd="status")
+
+    def close(self) -> None:
+        """Stop the emulator (SIGTERM, then SIGKILL after 5 s); idempotent."""
+        import subprocess
+
+        if self._sock is not None:
+            self._file.close()
+            self._sock.close()
+            self._sock = None
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        for f in (self.process.stdout, self.process.stderr):
+            if f is not None:
+                f.close()
+
+    def __enter__(self) -> EmulatorProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _readline(process: Any, timeout: float) -> str:
+    import selectors
+
+    sel = selectors.DefaultSelector()
+    sel.register(process.stdout, selectors.EVENT_READ)
+    try:
+        if not sel.select(timeout):
+            return ""
+        return process.stdout.readline().strip()  # type: ignore[no-any-return]
+    finally:
+        sel.close()

@@ -1,0 +1,141 @@
+"""End to end: the controller in this process, `cablehaptics emulate` in another one on
+127.0.0.1 (socketcand CAN hub + emulated CiA 402 drives + emulated Net F/T), through the real
+drivers and HardwareDevice.
+
+Truth: the same scripted session on SimulatedDevice (same seed and plant). The emulator steps
+the very same physics one period per SYNC, so the runs differ only by what the wire changes:
+the drives' rounding of positions to counts (round, where the simulated encoder floors: at most
+one count, 7.7 um), the torque's per-mille quantisation (0.667 mN m), and the sensor's tare at
+start-up (it removes the first sample's noise, about 0.05 N, from every later reading).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("can")
+pytest.importorskip("canopen")
+
+from cablehaptics.cli.main import main
+from cablehaptics.device import paper_device
+from cablehaptics.device.backends import open_device
+from cablehaptics.device.conformance import run_conformance
+from cablehaptics.emulator.server import EmulatorProcess
+from cablehaptics.runtime import load_log
+from cablehaptics.simulation import SimulatedDevice
+
+LPC = paper_device().reel.length_per_count
+
+
+@pytest.fixture(scope="module")
+def explore(tmp_path_factory):
+    """An emulator with `cablehaptics run`'s defaults (box_sphere exploration, lumped, seed 0)."""
+    with EmulatorProcess(tmp_path_factory.mktemp("emu")) as emu:
+        yield emu
+
+
+@pytest.fixture(scope="module")
+def free(tmp_path_factory):
+    """An emulator with nobody holding the handle."""
+    with EmulatorProcess(tmp_path_factory.mktemp("emu_free"), ["--hand", "none"]) as emu:
+        yield emu
+
+
+def test_every_listener_binds_loopback(explore):
+    text = explore.hardware.read_text()
+    assert text.count('host = "127.0.0.1"') == 2
+    out = subprocess.run(["ss", "-lntup"], capture_output=True, text=True).stdout
+    pid = f"pid={explore.process.pid},"
+    mine = [line for line in out.splitlines() if pid in line]
+    if mine:  # ss is there: every socket of the emulator is on 127.0.0.1
+        assert all("127.0.0.1:" in line for line in mine), mine
+
+
+def test_scripted_run_matches_the_simulated_device(explore, tmp_path):
+    args = ["run", "--duration", "3", "--quiet"]
+    assert main([*args, "--hardware", str(explore.hardware), "--out", str(tmp_path / "hw")]) == 0
+    assert main([*args, "--out", str(tmp_path / "sim")]) == 0
+    hw, sim = load_log(tmp_path / "hw"), load_log(tmp_path / "sim")
+    assert len(hw) == len(sim) == 3000
+    assert hw.metadata["plant"] == "hardware" and not hw.metadata["simulated"]
+    # the first sample: the home lengths exactly (offsets taken there)
+    np.testing.assert_array_equal(hw.per_cable("length")[0], sim.per_cable("length")[0])
+    # the first 50 ms, before contact: lengths within 4 counts (measured 3); the torques
+    # differ more (a one-count difference is 7.7 mm/s in the velocity loop)
+    early = slice(0, 50)
+    assert np.max(np.abs(hw.per_cable("length")[early] - sim.per_cable("length")[early])) \
+        <= 4 * LPC + 1e-12
+    # the whole session (contacts with the box and the sphere amplify the differences)
+    dp = np.abs(hw.vector("p") - sim.vector("p"))
+    df = np.abs(hw.vector("f_sensor") - sim.vector("f_sensor"))
+    assert dp.max() < 0.5e-3, dp.max()            # measured 0.15 mm
+    assert math.sqrt(np.mean(df ** 2)) < 0.3      # measured 0.11 N rms
+    # it renders the scene: contact happened in both runs
+    assert hw["in_contact"].max() == sim["in_contact"].max() == 1
+
+
+def test_sessions_restart_the_emulated_rig_at_home(explore, tmp_path):
+    """Two runs against one emulator (each an NMT reset): bit-identical logs."""
+    args = ["run", "--duration", "0.5", "--quiet", "--hardware", str(explore.hardware)]
+    resets = explore.status()["resets"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b")]) == 0
+    assert explore.status()["resets"] >= resets + 2
+    a, b = load_log(tmp_path / "a"), load_log(tmp_path / "b")
+    for key in ("length", "cable_velocity", "torque_command"):
+        np.testing.assert_array_equal(a.per_cable(key), b.per_cable(key))
+    np.testing.assert_array_equal(a.vector("f_sensor"), b.vector("f_sensor"))
+
+
+def test_hardware_device_passes_the_conformance_suite(free):
+    spec = SimulatedDevice(paper_device()).spec
+    passed = run_conformance(lambda: open_device(free.hardware), dt=1e-3, spec=spec,
+                             probe=lambda dev: free.status()["torques"])
+    assert "close_zero" in passed and "signs" in passed and len(passed) == 9
+
+
+def test_drives_quick_stop_when_the_controller_is_killed(free):
+    """SIGKILL the controller process: the drives' heartbeat consumer (0x1016) sees the
+    controller's heartbeat stop and quick-stops (EMCY 0x8130), torque off."""
+    script = textwrap.dedent(f"""
+        import sys, time
+        from cablehaptics.device.backends import open_device
+        dev = open_device({str(free.hardware)!r})
+        k = 0
+        while True:
+            dev.command_torques([0.1] * 4)
+            dev.advance(1e-3)
+            k += 1
+            if k == 200:
+                print("running", flush=True)
+            time.sleep(0.001)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "running"
+        before = free.status()
+        assert set(before["states"]) == {"OPERATION ENABLED"}
+        assert all(t > 0 for t in before["torques"])
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 5.0:
+            st = free.status()
+            if set(st["states"]) == {"QUICK STOP ACTIVE"}:
+                break
+            time.sleep(0.002)
+        assert set(st["states"]) == {"QUICK STOP ACTIVE"}, st["states"]
+        assert st["torques"] == [0.0] * 4
+        assert all(0x8130 in codes for codes in st["emcy"])
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
