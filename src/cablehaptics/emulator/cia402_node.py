@@ -43,8 +43,10 @@ out, so the rig's winding torque (positive pulls) is ``-direction * permille / 1
 Injected faults (:meth:`Cia402Node.inject`): ``drive_fault`` (``code``, default 0x2310
 over-current: Fault reaction -> Fault, torque off, EMCY), ``torque_ignored`` (the power stage
 keeps the torque it holds whatever the target torque says; quick stop and disable still cut it),
-``encoder_freeze`` (position stays, velocity reads 0), ``clear``. Lost frames are the hub's
-(:meth:`~cablehaptics.emulator.socketcand.SocketcandHub.drop`).
+``encoder_freeze`` (position stays, velocity reads 0), ``mapping_ignored`` (PDO mapping entries
+are acknowledged but not stored, which only a read-back reveals), ``clear``. Injected faults
+persist through NMT resets (they are the hardware's); ``clear`` removes them. Lost frames are the
+hub's (:meth:`~cablehaptics.emulator.socketcand.SocketcandHub.drop`).
 
 ``python -m cablehaptics.emulator.cia402_node`` runs a CAN-only emulator (a hub and one node per
 id) and takes commands on stdin (see :func:`main`); the tests use it as the other process.
@@ -260,39 +262,47 @@ class Cia402Node:
             self.faults["torque_ignored"] = True
         elif name == "encoder_freeze":
             self.faults["encoder_freeze"] = (self._od[(0x6064, 0)].value, 0)
+        elif name == "mapping_ignored":
+            self.faults["mapping_ignored"] = True
         elif name == "clear":
             self.faults.clear()
         else:
             raise ValueError(
-                f"fault = {name!r}: expected drive_fault, torque_ignored, encoder_freeze, clear"
+                f"fault = {name!r}: expected drive_fault, torque_ignored, encoder_freeze, "
+                "mapping_ignored, clear"
             )
 
     def on_frame(self, frame: CanFrame) -> list[CanFrame]:
-        """A frame from the bus; returns this node's replies."""
-        out = self._take_pending()
+        """A frame from the bus; returns this node's replies (and any EMCY it caused)."""
+        out = self._handle(frame)
+        if self._pending:
+            out.extend(self._take_pending())
+        return out
+
+    def _handle(self, frame: CanFrame) -> list[CanFrame]:
         if frame.extended:
-            return out
+            return []
         cob, data = frame.cob_id, frame.data
         nid = self.node_id
         if cob == 0x000:
             if len(data) == 2 and data[1] in (0, nid):
-                out.extend(self._nmt_command(data[0]))
-            return out
+                return self._nmt_command(data[0])
+            return []
         if cob == 0x600 + nid:
             if self._nmt in (_NMT_PREOP, _NMT_OPERATIONAL) and len(data) == 8:
                 reply = self._sdo(data)
                 if reply is not None:
-                    out.append(CanFrame(0x580 + nid, reply))
-            return out
+                    return [CanFrame(0x580 + nid, reply)]
+            return []
         pdo = self._rpdo_by_cob.get(cob)
         if pdo is not None:
             if self._nmt == _NMT_OPERATIONAL:
-                out.extend(self._receive_rpdo(pdo, data))
-            return out
+                return self._receive_rpdo(pdo, data)
+            return []
         if cob == self._hb_cob and data:
             self._hb_last = self._clock()
             self._hb_armed = True
-        return out
+        return []
 
     def on_sync(self) -> list[CanFrame]:
         """A SYNC after the rig stepped: sample the encoder, send the synchronous TPDOs."""
@@ -366,7 +376,6 @@ class Cia402Node:
         self._mode = 0
         self._last_cw = 0
         self._sdo_job: dict[str, Any] | None = None
-        self.faults.clear()
         self._sample()
         self._reset_communication()
 
@@ -551,6 +560,8 @@ class Cia402Node:
             code = self._check_pdo_map(index, sub, value)
             if code:
                 return code
+            if sub and self.faults.get("mapping_ignored"):
+                return 0  # acknowledged, not stored: only a read-back reveals it
         e.value = value
         if index in (0x1016, 0x1017) or 0x1400 <= index <= 0x1403:
             self._rebuild_pdo_tables()
