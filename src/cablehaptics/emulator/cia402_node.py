@@ -778,7 +778,8 @@ def main(argv: list[str] | None = None) -> int:
     Prints ``port N`` when listening, then reads commands on stdin, one per line, answering each
     with one line (``ok ...`` or ``error ...``): ``state ID`` (402 state, NMT state, statusword,
     EMCY codes sent, heartbeat events), ``inject ID NAME [code=0x..]``, ``drop COBID N``,
-    ``torque CABLE`` (the rig's held torque [N m]), ``rig`` (steps, resets), ``quit``. It exits
+    ``torque CABLE`` (the rig's held torque [N m]), ``payout CABLE`` (its true payout [m] and
+    rate [m/s]), ``rig`` (steps, resets), ``quit``. It exits
     on ``quit``, at the end of stdin, and when its parent dies.
     """
     import argparse
@@ -847,6 +848,9 @@ def _command(words: list[str], nodes: dict[int, Cia402Node], hub: Any, rig: Any)
         return "ok"
     if cmd == "torque":
         return f"ok {rig.torque(int(words[1])):.9g}"
+    if cmd == "payout":
+        i = int(words[1])
+        return f"ok {rig.payout(i):.12g} {rig.payout_rate(i):.12g}"
     if cmd == "rig":
         return f"ok steps={getattr(rig, 'steps', -1)} resets={rig.resets} t={rig.time():.6f}"
     if cmd == "quit":

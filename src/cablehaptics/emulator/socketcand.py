@@ -292,6 +292,7 @@ class SocketcandHub:
     def _command(self, client: _Client, tokens: list[bytes], frames: list[CanFrame]) -> None:
         if not tokens:
             self.stats["bad"] += 1
+            self._write(client, b"< error empty command >")
             return
         cmd = tokens[0]
         if client.stage == 2 and cmd == b"send":
