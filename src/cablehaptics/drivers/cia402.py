@@ -41,10 +41,11 @@ import struct
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from ..errors import (
+    ConfigurationError,
     DriverError,
     DriverInitializationError,
     DriverIOError,
@@ -163,6 +164,19 @@ class Cia402Config:
     max_bus_load: float = 0.90
     statusword_pdo: bool = False
     source: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.sync_timeout * 1e3 >= self.heartbeat_ms / 2:
+            raise ConfigurationError(
+                "hardware.drives.sync_timeout", self.sync_timeout,
+                f"less than half the heartbeat time ({self.heartbeat_ms / 2e3:g} s): the driver "
+                "does not beat while it waits, and the drives would quick-stop",
+                source=self.source)
+        n = len(self.node_ids)
+        for key in ("counts_per_turn", "direction"):
+            if len(getattr(self, key)) != n:
+                raise ConfigurationError(f"hardware.drives.{key}", getattr(self, key),
+                                         f"{n} values, one per drive", source=self.source)
 
     @property
     def n_drives(self) -> int:
@@ -286,14 +300,19 @@ def _check_bus_load(config: Cia402Config) -> BusLoad:
     load = cia402_bus_load(config)
     if load.worst_case <= config.max_bus_load:
         return load
-    per_period = load.worst_case * config.bitrate / config.rate  # bits of one period
-    max_rate = config.rate * config.max_bus_load / load.worst_case
+    # the cyclic frames scale with the rate, the heartbeat does not
+    beat = sum(share for name, _n, _ps, _bits, share in load.rows if "heartbeat" in name)
+    max_rate = math.floor((config.max_bus_load - beat) / (load.worst_case - beat) * config.rate)
+    fit = 0
+    for k in range(config.n_drives - 1, 0, -1):
+        fewer = replace(config, node_ids=config.node_ids[:k],
+                        counts_per_turn=config.counts_per_turn[:k], direction=config.direction[:k])
+        if cia402_bus_load(fewer).worst_case <= config.max_bus_load:
+            fit = k
+            break
     n = config.n_drives
-    per_drive = sum(bits for name, nb, ps, bits, share in load.rows if "PDO" in name) / n
-    fixed = per_period - per_drive * n
-    fit = int((config.max_bus_load * config.bitrate / config.rate - fixed) // per_drive)
-    advice = [f"a lower rate (at most {max_rate:.0f} Hz)",
-              f"at most {max(fit, 0)} drives per bus (a second bus for the others)",
+    advice = [f"a lower rate (at most {max_rate} Hz)",
+              f"at most {fit} drives per bus (a second bus for the others)",
               "a higher bit rate", "CAN FD"]
     if config.statusword_pdo:
         advice.insert(0, "fewer mapped objects (statusword_pdo = false)")
@@ -444,7 +463,8 @@ class Cia402Drives(ReelDriveDriver):
         self._network: Any = None
         self._nodes: list[Any] = []
         self._codec: _Codec | None = None
-        self._cycling = False
+        self._cycling = False  # the cyclic exchange owns the bus (canopen's notifier stopped)
+        self._loop_beats = False  # cycle() has run since enable(): it sends the heartbeat
         self._enabled = False
         self._send_lock = threading.Lock()
         self._hb_stop = threading.Event()
@@ -732,6 +752,7 @@ class Cia402Drives(ReelDriveDriver):
                                 address=self.address, expected="open() and enable() first")
         if not self._cycling:
             self._enter_cycling()
+        self._loop_beats = True
         try:
             codec.encode(torques)
         except ValueError as exc:
@@ -790,7 +811,7 @@ class Cia402Drives(ReelDriveDriver):
             return
         import can
 
-        self._cycling = False
+        self._cycling = self._loop_beats = False
         net = self._network
         net.notifier = can.Notifier(self._bus, net.listeners, net.NOTIFIER_CYCLE)
 
@@ -802,7 +823,7 @@ class Cia402Drives(ReelDriveDriver):
 
         def beat() -> None:
             while not stop.wait(period):
-                if self._cycling:
+                if self._loop_beats:
                     continue  # cycle() beats; a stalled loop stops beating
                 try:
                     with lock:
@@ -823,15 +844,15 @@ class Cia402Drives(ReelDriveDriver):
             return
         first: DriverError | None = None
         if self._codec is not None and self._network is not None:
-            try:
-                if self._enabled and self._cycling:
+            if self._enabled and self._cycling:
+                try:  # zero torque at once; the disable below is what must succeed
                     self.cycle([0.0] * self.n_drives)
-            except DriverError as exc:
-                first = exc
+                except DriverError:
+                    pass
             try:
                 self.disable()
             except DriverError as exc:
-                first = first or exc
+                first = exc
             try:
                 self._leave_cycling()
                 self._network.nmt.send_command(0x80)
@@ -850,7 +871,7 @@ class Cia402Drives(ReelDriveDriver):
         net, bus = self._network, self._bus
         self._network = self._bus = self._codec = None
         self._nodes = []
-        self._cycling = self._enabled = False
+        self._cycling = self._enabled = self._loop_beats = False
         try:
             if net is not None and net.notifier is not None:
                 net.notifier.stop(1.0)
@@ -871,8 +892,12 @@ class Cia402Drives(ReelDriveDriver):
         self.open()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        try:
+            self.close()
+        except DriverError:
+            if exc_type is None:
+                raise  # else the error in flight is the one to see
 
 
 # ---------------------------------------------------------------------------- helpers
