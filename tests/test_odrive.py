@@ -62,7 +62,7 @@ def f32(x: float) -> float:
 
 
 class Emulator:
-    def __init__(self, heartbeat_ms=20.0, watchdog_ms=300.0) -> None:
+    def __init__(self, heartbeat_ms=20.0, watchdog_ms=300.0, estimate_ms=0.0) -> None:
         env = dict(os.environ)
         src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
         env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
@@ -71,7 +71,7 @@ class Emulator:
              "--nodes", ",".join(map(str, NODES)),
              "--direction", ",".join(map(str, DIRECTION)), "--radius", str(RADIUS),
              "--counts-per-turn", str(CPT), "--heartbeat-ms", str(heartbeat_ms),
-             "--watchdog-ms", str(watchdog_ms)],
+             "--watchdog-ms", str(watchdog_ms), "--estimate-ms", str(estimate_ms)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
         line = self.proc.stdout.readline()
         assert line.startswith("port "), line
@@ -216,6 +216,13 @@ class _Reel:
 
 def _frame(nid, cmd, data=b""):
     return CanFrame(arbitration_id(nid, cmd), data)
+
+
+def test_node_config_for_a_drive_of_the_controller_config():
+    drives = OdriveConfig(node_ids=(1, 2), direction=(1, -1), heartbeat_ms=25.0)
+    cfg = OdriveNodeConfig.for_drive(drives, 1, 0.03, watchdog_ms=80.0)
+    assert (cfg.direction, cfg.reel_radius, cfg.heartbeat_ms, cfg.watchdog_ms) == (
+        -1, 0.03, 25.0, 80.0)
 
 
 def test_node_state_machine_torque_sign_and_estimates():
@@ -450,5 +457,22 @@ def test_drives_stop_by_themselves_when_the_controller_is_killed():
             assert s["state"] == AXIS_STATE_IDLE
             assert int(s["error"]) & WATCHDOG_TIMER_EXPIRED
             assert float(emu(f"torque {i}")) == 0.0
+    finally:
+        emu.close()
+
+
+def test_without_sync_a_period_ends_with_the_cyclic_estimates():
+    # a real ODrive's mode: no SYNC, the drives send estimates every 2 ms on their own
+    emu = Emulator(estimate_ms=2.0)
+    try:
+        steps0 = emu("rig").split()[0]
+        d = OdriveDrives(_config(emu.port, sync=False), reel_radius=RADIUS)
+        with d:
+            d.enable()
+            for _ in range(10):
+                fb = d.cycle([0.0] * 4)
+            assert fb.fault is None and all(math.isfinite(p) for p in fb.payout)
+        assert emu("rig").split()[0] == steps0  # no SYNC: the emulated physics did not step
+        assert emu("rig").split()[1] == "resets=0"  # and no NMT reset was sent
     finally:
         emu.close()

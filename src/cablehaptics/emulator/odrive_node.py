@@ -16,9 +16,10 @@ listed in :mod:`cablehaptics.drivers.odrive`), with ODrive 0.6 behaviour:
 - **Heartbeat** (0x01) every ``heartbeat_ms`` and at once on a change of state or error:
   axis_error u32, axis_state u8, procedure_result u8 (0), trajectory_done u8 (1), one pad byte.
 - **Encoder estimates** (0x09): the answer to each SYNC (0x080, the emulator's period, see the
-  period rule in :mod:`cablehaptics.drivers.odrive`), and to a Get_Encoder_Estimates data
-  frame of length 0: position [turns] = ``direction * payout / (2 pi r)`` quantised to
-  ``counts_per_turn``, velocity [turns/s] likewise (not quantised), as float32.
+  period rule in :mod:`cablehaptics.drivers.odrive`), to a Get_Encoder_Estimates data frame of
+  length 0, and every ``estimate_ms`` when that is set (a real ODrive's cyclic message):
+  position [turns] = ``direction * payout / (2 pi r)`` quantised to ``counts_per_turn``,
+  velocity [turns/s] likewise (not quantised), as float32.
 - Frames of the node with a wrong length change nothing (counted in ``bad_frames``).
 
 Units at the reel: a positive ODrive torque turns toward positive turns, which pay cable out
@@ -50,6 +51,7 @@ from ..drivers.odrive import (
     AXIS_STATE_IDLE,
     CONTROL_MODE_TORQUE,
     INPUT_MODE_PASSTHROUGH,
+    OdriveConfig,
     arbitration_id,
 )
 from .socketcand import CanFrame
@@ -77,6 +79,8 @@ class OdriveNodeConfig:
         heartbeat_ms: Heartbeat period [ms].
         watchdog_ms: Watchdog time [ms] (0: off).
         torque_limit: Largest torque produced [N m].
+        estimate_ms: Cyclic encoder-estimate period [ms] like a real ODrive's
+            ``encoder_msg_rate_ms`` (0: estimates only in answer to SYNC, the emulator's period).
     """
 
     reel_radius: float = 0.02
@@ -85,14 +89,26 @@ class OdriveNodeConfig:
     heartbeat_ms: float = 100.0
     watchdog_ms: float = 50.0
     torque_limit: float = 10.0
+    estimate_ms: float = 0.0
 
     def __post_init__(self) -> None:
         if self.direction not in (1, -1):
             raise ValueError(f"direction = {self.direction!r}: expected +1 or -1")
         if not (self.reel_radius > 0 and self.counts_per_turn > 0 and self.heartbeat_ms > 0
-                and self.watchdog_ms >= 0 and self.torque_limit > 0):
+                and self.watchdog_ms >= 0 and self.torque_limit > 0 and self.estimate_ms >= 0):
             raise ValueError("reel_radius, counts_per_turn, heartbeat_ms, torque_limit must be "
                              "> 0 and watchdog_ms >= 0")
+
+    @classmethod
+    def for_drive(cls, drives: OdriveConfig, index: int, reel_radius: float,
+                  **overrides: Any) -> OdriveNodeConfig:
+        """The node that plays drive ``index`` of a controller's ``[hardware.drives]``
+        configuration (its direction and heartbeat period, the device's drum radius)."""
+        params: dict[str, Any] = dict(reel_radius=float(reel_radius),
+                                      direction=int(drives.direction[index]),
+                                      heartbeat_ms=float(drives.heartbeat_ms))
+        params.update(overrides)
+        return cls(**params)
 
 
 class OdriveNode:
@@ -129,6 +145,7 @@ class OdriveNode:
         self._frozen_pos: float | None = None
         self._last_rx = clock()
         self._hb_next = 0.0
+        self._est_next = 0.0
         self._pending: list[CanFrame] = []
         self._id_base = node_id << 5
 
@@ -194,6 +211,10 @@ class OdriveNode:
             self._latch(WATCHDOG_TIMER_EXPIRED)
         if now >= self._hb_next:
             self._heartbeat_now(now)
+        est = self.config.estimate_ms * 1e-3
+        if est and now >= self._est_next:
+            self._est_next = max(self._est_next + est, now)
+            self._pending.append(self._estimates())
         return self._take_pending()
 
     def inject(self, name: str, **params: Any) -> None:
@@ -309,6 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--heartbeat-ms", type=float, default=100.0)
     p.add_argument("--watchdog-ms", type=float, default=50.0)
     p.add_argument("--counts-per-turn", type=int, default=8192)
+    p.add_argument("--estimate-ms", type=float, default=0.0)
     args = p.parse_args(argv)
     _die_with_parent()
     ids = [int(v) for v in args.nodes.split(",") if v]
@@ -319,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     nodes = {}
     for i, nid in enumerate(ids):
         cfg = OdriveNodeConfig(args.radius, signs[i], args.counts_per_turn, args.heartbeat_ms,
-                               args.watchdog_ms)
+                               args.watchdog_ms, estimate_ms=args.estimate_ms)
         nodes[nid] = OdriveNode(nid, rig, i, cfg)
         hub.attach(nodes[nid])
     hub.start()
