@@ -372,4 +372,5 @@ def test_codec_units_by_hand():
 
 def test_benchmark_helper_measures_the_cyclic_codec():
     out = benchmark_codec(n_drives=4, periods=50, repeats=2)
-    assert out["n_drives"] == 4 and out["codec_us"] > 0 and out["socketcand_text_us"] > 0
+    assert out["n_drives"] == 4 and out["codec_us"] > 0 and out["socketcand_send_text_us"] > 0
+    assert out["socketcand_recv_parse_us"] > 0

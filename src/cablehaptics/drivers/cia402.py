@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import logging
 import math
+import operator
 import statistics
 import struct
 import threading
@@ -355,6 +356,9 @@ class _Codec:
             self.slot[0x700 + nid] = (3, i)
         self.statusword = config.statusword_pdo
         self.expected = n * (2 if config.statusword_pdo else 1)
+        self._rpdo_prefix = [f"< send {_RPDO1 + nid:03X} 2 " for nid in config.node_ids]
+        self._sync_text = "< send 080 0  >"
+        self._heartbeat_text = f"< send {0x700 + config.controller_id:03X} 1 5 >"
         self._pack = struct.Struct("<h").pack_into
         self._unpack = struct.Struct("<ii").unpack_from
 
@@ -370,6 +374,17 @@ class _Codec:
             p = round(v)
             lim = self.limit[i]
             pack(msg.data, 0, lim if p > lim else -lim if p < -lim else p)
+
+    def socketcand_text(self, heartbeat: bool) -> str:
+        """The period's RPDOs, SYNC (and heartbeat) as one socketcand command string, for one
+        TCP write instead of one per frame (the socketcand transport's fast path)."""
+        parts = [f"{prefix}{d[0]:x} {d[1]:x} >"
+                 for prefix, d in zip(self._rpdo_prefix, [m.data for m in self.rpdo],
+                                      strict=True)]
+        parts.append(self._sync_text)
+        if heartbeat:
+            parts.append(self._heartbeat_text)
+        return "".join(parts)
 
     def decode(self, msg: Any, pos: list[int], vel: list[int], sw: list[int],
                seen: list[int]) -> int:
@@ -426,12 +441,9 @@ class _Codec:
                 if state != "OPERATION ENABLED":
                     fault = f"cia402 node {self.ids[i]}: statusword 0x{word:04X} ({state})"
                     break
-        return DriveFeedback(
-            payout=tuple(p * s for p, s in zip(pos, scale, strict=True)),
-            payout_rate=tuple(v * s for v, s in zip(vel, scale, strict=True)),
-            fault=fault,
-            statuswords=tuple(sw) if self.statusword else (),
-        )
+        mul = operator.mul
+        return DriveFeedback(tuple(map(mul, pos, scale)), tuple(map(mul, vel, scale)), fault,
+                             tuple(sw) if self.statusword else ())
 
 
 def _bad_frame(nid: int, cob: int, data: Any, expected: str) -> DriverIOError:
@@ -463,6 +475,7 @@ class Cia402Drives(ReelDriveDriver):
         self._network: Any = None
         self._nodes: list[Any] = []
         self._codec: _Codec | None = None
+        self._batch: Any = None
         self._cycling = False  # the cyclic exchange owns the bus (canopen's notifier stopped)
         self._loop_beats = False  # cycle() has run since enable(): it sends the heartbeat
         self._enabled = False
@@ -555,6 +568,9 @@ class Cia402Drives(ReelDriveDriver):
             rated.append(r)
             limits.append(lim)
         self._codec = _Codec(cfg, rated, limits, can)
+        # socketcand: one TCP write per period (python-can's own writer, all frames at once)
+        self._batch = getattr(self._bus, "_tcp_send", None) if cfg.interface == "socketcand" \
+            else None
         net.nmt.send_command(0x01)  # start, all nodes
 
     def _configure(self, node: Any) -> tuple[int, int]:
@@ -764,13 +780,18 @@ class Cia402Drives(ReelDriveDriver):
             seen[i] = 0
         now = time.monotonic()
         try:
+            beat = now >= self._hb_due
+            if beat:
+                self._hb_due = now + self._hb_period
             with self._send_lock:
-                for msg in codec.rpdo:
-                    bus.send(msg)
-                bus.send(codec.sync)
-                if now >= self._hb_due:
-                    bus.send(codec.heartbeat)
-                    self._hb_due = now + self._hb_period
+                if self._batch is not None:
+                    self._batch(codec.socketcand_text(beat))
+                else:
+                    for msg in codec.rpdo:
+                        bus.send(msg)
+                    bus.send(codec.sync)
+                    if beat:
+                        bus.send(codec.heartbeat)
             deadline = time.monotonic() + self.config.sync_timeout
             got = 0
             pos, vel, sw = self._pos, self._vel, self._sw
@@ -935,14 +956,14 @@ def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5)
 
     Times, for ``n_drives`` drives, encoding the torques into the pre-built RPDO frames and
     decoding one TPDO1 per drive into payouts and rates (:class:`_Codec`, exactly what
-    :meth:`Cia402Drives.cycle` runs), and separately python-can's socketcand text formatting
-    and parsing of the same frames (``n_drives + 1`` sent, ``n_drives`` received), which the
-    socketcand transport adds (a SocketCAN or PCAN interface has its own, different cost).
+    :meth:`Cia402Drives.cycle` runs), and separately what the socketcand transport adds: the
+    driver's one-string text of the period's frames (``socketcand_send_text_us``) and
+    python-can's parsing of the ``n_drives`` received frames (``socketcand_recv_parse_us``).
+    A SocketCAN or PCAN interface has its own, different per-frame cost instead.
 
     Returns:
-        ``codec_us``: median of the per-period codec cost over ``repeats`` runs [us];
-        ``socketcand_text_us``: the same for python-can's ASCII conversion [us];
-        ``n_drives``, ``periods``.
+        ``codec_us``, ``socketcand_send_text_us``, ``socketcand_recv_parse_us``: medians over
+        ``repeats`` runs of the per-period cost [us]; ``n_drives``, ``periods``.
     """
     import can
     from can.interfaces.socketcand import socketcand as sc
@@ -957,7 +978,7 @@ def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5)
     pos, vel, sw, seen = [0] * n_drives, [0] * n_drives, [0] * n_drives, [0] * n_drives
     texts = [f"< frame {m.arbitration_id:03X} 1.000000 {bytes(m.data).hex()} >" for m in rx]
     clock = time.perf_counter
-    codec_runs, text_runs = [], []
+    codec_runs, send_runs, recv_runs = [], [], []
     for _ in range(repeats):
         t0 = clock()
         for _ in range(periods):
@@ -970,12 +991,14 @@ def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5)
         codec_runs.append((clock() - t0) / periods * 1e6)
         t0 = clock()
         for _ in range(periods):
-            for m in codec.rpdo:
-                sc.convert_can_message_to_ascii_message(m)
-            sc.convert_can_message_to_ascii_message(codec.sync)
+            codec.socketcand_text(False).encode("ascii")
+        send_runs.append((clock() - t0) / periods * 1e6)
+        t0 = clock()
+        for _ in range(periods):
             for t in texts:
                 sc.convert_ascii_message_to_can_message(t)
-        text_runs.append((clock() - t0) / periods * 1e6)
+        recv_runs.append((clock() - t0) / periods * 1e6)
     return {"codec_us": statistics.median(codec_runs),
-            "socketcand_text_us": statistics.median(text_runs),
+            "socketcand_send_text_us": statistics.median(send_runs),
+            "socketcand_recv_parse_us": statistics.median(recv_runs),
             "n_drives": n_drives, "periods": periods}
