@@ -374,3 +374,39 @@ def test_benchmark_helper_measures_the_cyclic_codec():
     out = benchmark_codec(n_drives=4, periods=50, repeats=2)
     assert out["n_drives"] == 4 and out["codec_us"] > 0 and out["socketcand_send_text_us"] > 0
     assert out["socketcand_recv_parse_us"] > 0
+
+
+def test_cycle_refuses_misuse_with_own_errors(clean):
+    with Cia402Drives(_config(clean.port)) as drives:
+        with pytest.raises(DriverIOError, match="before enable"):
+            drives.cycle([0.0] * 4)
+        drives.enable()
+        with pytest.raises(DriverIOError, match="3 torques for 4 drives"):
+            drives.cycle([0.0] * 3)
+        with pytest.raises(DriverIOError, match="not finite"):
+            drives.cycle([0.0, float("inf"), 0.0, 0.0])
+        drives.cycle([0.0] * 4)  # still usable
+
+
+def test_against_the_emulated_rig_of_the_simulated_device():
+    """The real EmulatedRig (the paper's device, as `cablehaptics run`) behind the nodes."""
+    emu = CanEmulator("--rig", "emulated", "--counts-per-turn", "16384", "--radius", "0.02",
+                      timeout=120.0)
+    try:
+        cfg = _config(emu.port, direction=(1,) * 4, counts_per_turn=(16384,) * 4)
+        tau = 5.0 * 0.02  # the minimum tension's torque [N m]
+        with Cia402Drives(cfg) as drives:
+            assert emu.cmd("rig").split()[2] == "t=0.000000"  # NMT reset: plant at home
+            drives.enable()
+            for _ in range(100):
+                fb = drives.cycle([tau] * 4)
+            assert emu.cmd("rig").split()[2] == "t=0.100000"  # one period per SYNC
+            per_count = 2 * math.pi * 0.02 / 16384
+            for i in range(4):
+                true_payout, _rate = map(float, emu.cmd(f"payout {i}").split())
+                assert abs(fb.payout[i] - true_payout) <= per_count
+                assert float(emu.cmd(f"torque {i}")) == pytest.approx(tau, abs=2.5e-4)
+        with Cia402Drives(cfg) as drives:  # the next session starts at home again
+            assert emu.cmd("rig").split()[2] == "t=0.000000"
+    finally:
+        emu.close()
