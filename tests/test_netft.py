@@ -460,3 +460,50 @@ def test_open_without_a_sensor_fails_with_the_initialisation_error():
         with pytest.raises(DriverInitializationError, match=r"netft at 127.0.0.1:\d+"):
             sensor.open()
     sensor.close()
+
+
+def test_random_loss_is_counted_exactly(remote):
+    sensor = _open(remote)
+    try:
+        remote.call("inject", ("loss", {"probability": 0.3, "seed": 7}))
+        remote.call("publish", 150)
+        remote.call("inject", ("clear", {}))
+        last = remote.call("publish", 1)  # a last record closes any trailing gap
+        dropped = remote.call("stats")["dropped"]
+        assert 20 < dropped < 80
+        assert _until(lambda: sensor.read().sequence == last)
+        assert sensor.statistics()["lost"] == dropped
+        assert sensor.statistics()["received"] == last - dropped
+    finally:
+        sensor.close()
+
+
+def test_delayed_stream_goes_stale_then_recovers(remote):
+    sensor = _open(remote, idle_after=0.0, stale_time=0.2)
+    try:
+        assert _until(lambda: sensor.read().fault is None)
+        remote.call("inject", ("delay", {"seconds": 1.0}))
+        assert _until(lambda: sensor.read().fault == "stale")
+        n = sensor.statistics()["received"]
+        assert _until(lambda: sensor.statistics()["received"] > n)  # late records arrive
+        remote.call("inject", ("delay", {"seconds": 0.0}))
+        assert _until(lambda: sensor.read().fault is None)
+        assert sensor.statistics()["lost"] == 0 and sensor.statistics()["out_of_order"] == 0
+    finally:
+        sensor.close()
+
+
+def test_a_request_for_n_samples_gets_exactly_n(remote):
+    port = remote.start()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.connect(("127.0.0.1", port))
+        s.settimeout(10.0)
+        s.send(encode_request(CMD_START_STREAMING, 4))
+        first = decode_record(s.recv(64))  # sent at once on the request
+        remote.call("publish", 10)
+        got = [first] + [decode_record(s.recv(64)) for _ in range(3)]
+        assert [r.rdt_sequence for r in got] == [1, 2, 3, 4]
+        s.settimeout(0.3)
+        with pytest.raises(TimeoutError):
+            s.recv(64)  # the stream ended after 4
+    assert remote.call("stats")["sent"] == 4
