@@ -56,7 +56,14 @@ from ..drivers.odrive import (
 )
 from .socketcand import CanFrame
 
-__all__ = ["ESTOP_REQUESTED", "WATCHDOG_TIMER_EXPIRED", "OdriveNode", "OdriveNodeConfig", "main"]
+__all__ = [
+    "ESTOP_REQUESTED",
+    "WATCHDOG_TIMER_EXPIRED",
+    "OdriveNode",
+    "OdriveNodeConfig",
+    "attach_odrive_nodes",
+    "main",
+]
 
 DRV_FAULT = 0x00000020
 WATCHDOG_TIMER_EXPIRED = 0x01000000
@@ -298,6 +305,27 @@ class OdriveNode:
     def _take_pending(self) -> list[CanFrame]:
         out, self._pending = self._pending, []
         return out
+
+
+def attach_odrive_nodes(hub: Any, rig: Any, drives: OdriveConfig, reel_radius: float,
+                        **overrides: Any) -> list[OdriveNode]:
+    """One :class:`OdriveNode` per drive of a controller's ``[hardware.drives]`` configuration
+    (node ``drives.node_ids[i]`` on cable i), attached to the socketcand ``hub``.
+
+    Args:
+        hub: The :class:`~cablehaptics.emulator.socketcand.SocketcandHub`.
+        rig: The rig the nodes drive.
+        drives: The drives' configuration (:class:`~cablehaptics.drivers.odrive.OdriveConfig`).
+        reel_radius: Drum radius [m].
+        overrides: :class:`OdriveNodeConfig` fields for every node (``watchdog_ms``, ...).
+    """
+    nodes = []
+    for i, nid in enumerate(drives.node_ids):
+        node = OdriveNode(nid, rig, i, OdriveNodeConfig.for_drive(drives, i, reel_radius,
+                                                                  **overrides))
+        hub.attach(node)
+        nodes.append(node)
+    return nodes
 
 
 # --------------------------------------------------------------------------------------------
