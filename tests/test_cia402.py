@@ -167,6 +167,10 @@ def test_lost_tpdo_raises_a_timeout_naming_the_drive(clean):
         emu.cmd("drop 0x182 1")
         with pytest.raises(DriverTimeoutError, match=r"node\(s\) \[2\]"):
             drives.cycle([0.0] * 4)
+        fb = drives.cycle([0.1] * 4)  # the next period is whole again, and current
+        per_count = 2 * math.pi * RADIUS / CPT
+        for i in range(4):
+            assert abs(fb.payout[i] - float(emu.cmd(f"payout {i}").split()[0])) <= per_count
 
 
 def test_a_stalled_loop_lets_the_drives_quick_stop_by_themselves(clean):

@@ -476,6 +476,7 @@ class Cia402Drives(ReelDriveDriver):
         self._nodes: list[Any] = []
         self._codec: _Codec | None = None
         self._batch: Any = None
+        self._stale = False  # a period timed out: drain its late frames first
         self._cycling = False  # the cyclic exchange owns the bus (canopen's notifier stopped)
         self._loop_beats = False  # cycle() has run since enable(): it sends the heartbeat
         self._enabled = False
@@ -776,10 +777,15 @@ class Cia402Drives(ReelDriveDriver):
                                 expected=f"{self.n_drives} finite torques [N m]") from exc
         bus = self._bus
         seen = self._seen
-        for i in range(len(seen)):
-            seen[i] = 0
+        pos, vel, sw = self._pos, self._vel, self._sw
         now = time.monotonic()
         try:
+            if self._stale:  # after a timeout: late TPDOs of that period must not count here
+                while (old := bus.recv(0.0)) is not None:
+                    codec.decode(old, pos, vel, sw, seen)
+                self._stale = False
+            for i in range(len(seen)):
+                seen[i] = 0
             beat = now >= self._hb_due
             if beat:
                 self._hb_due = now + self._hb_period
@@ -794,7 +800,6 @@ class Cia402Drives(ReelDriveDriver):
                         bus.send(codec.heartbeat)
             deadline = time.monotonic() + self.config.sync_timeout
             got = 0
-            pos, vel, sw = self._pos, self._vel, self._sw
             while got < codec.expected:
                 left = deadline - time.monotonic()
                 msg = bus.recv(left if left > 0.0 else 0.0)
@@ -810,6 +815,7 @@ class Cia402Drives(ReelDriveDriver):
                                 device=self.name, address=self.address) from exc
         if got < codec.expected:
             self.stats["timeouts"] += 1
+            self._stale = True
             want = 3 if codec.statusword else 1
             missing = [nid for nid, s in zip(codec.ids, seen, strict=True) if s != want]
             raise DriverTimeoutError(
