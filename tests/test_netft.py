@@ -507,3 +507,21 @@ def test_a_request_for_n_samples_gets_exactly_n(remote):
         with pytest.raises(TimeoutError):
             s.recv(64)  # the stream ended after 4
     assert remote.call("stats")["sent"] == 4
+
+
+def test_tare_refuses_a_faulted_sensor_and_times_out_without_records(remote):
+    from cablehaptics.errors import DriverIOError, DriverTimeoutError
+
+    sensor = _open(remote, bias_samples=5)
+    try:
+        with pytest.raises(DriverTimeoutError, match=r"0 of 5 records"):
+            sensor.bias(timeout=0.3)  # keep-alive off and nothing published: no record comes
+        remote.call("inject", ("status", {"word": 0x80000000}))
+        remote.call("publish", 1)
+        with pytest.raises(DriverIOError, match="status word set during the tare"):
+            _tare(sensor, remote)
+        assert not sensor.biased
+    finally:
+        sensor.close()
+    with pytest.raises(DriverIOError, match="not open"):
+        sensor.bias()

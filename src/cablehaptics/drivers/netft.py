@@ -469,8 +469,9 @@ class NetFtSensor(ForceSensorDriver):
 
     # -- tare -------------------------------------------------------------------------------
 
-    def bias(self) -> None:
-        """Tare with the handle free (see the module docstring: ``bias_mode`` client/sensor).
+    def bias(self, timeout: float | None = None) -> None:
+        """Tare with the handle free (see the module docstring: ``bias_mode`` client/sensor),
+        waiting at most ``timeout`` [s] (default ``connect_timeout``) for the records.
 
         Raises:
             DriverIOError: The driver is not open, or a record during the tare had a fault.
@@ -478,17 +479,18 @@ class NetFtSensor(ForceSensorDriver):
         """
         cfg = self.config
         self._require_open()
+        wait = cfg.connect_timeout if timeout is None else float(timeout)
         if cfg.bias_mode == "sensor":
             after = self._newest.record.rdt_sequence if self._newest is not None else -1
             self._send(CMD_SET_SOFTWARE_BIAS, 0)
             # records after the command carry the sensor's own tare
-            self._collect(max(2, min(cfg.bias_samples, 10)), cfg.connect_timeout,
+            self._collect(max(2, min(cfg.bias_samples, 10)), wait,
                           "RDT records after the bias command", after=after)
             self._force_offset = tuple(-v for v in self._weight_s)
             self._torque_offset = tuple(-v for v in self._weight_torque_s)
             self.biased = True
             return
-        records = self._collect(cfg.bias_samples, cfg.connect_timeout)
+        records = self._collect(cfg.bias_samples, wait)
         n = len(records)
         sums = [0.0] * 6
         for rec in records:
