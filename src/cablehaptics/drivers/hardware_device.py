@@ -23,7 +23,9 @@
 
 Faults reach the safety supervisor through the readings: a sensor fault (status word, stale
 stream, saturation) makes the force NaN, a drive fault (an EMCY / fault state in the feedback,
-or feedback that did not arrive in time) makes the lengths and rates NaN and is latched, and
+or feedback that did not arrive in time) quick-stops every drive at once (torque off: one drive
+without torque would let the others pull the handle away), makes the lengths and rates NaN and
+is latched (later periods no longer exchange with the drives), and
 :meth:`fault` names it (``"sensor ..."`` or ``"drive ..."``); the supervisor asks it whenever a
 reading is not finite and takes ``sensor_fault`` (hold) or ``drive_fault`` (stop).
 """
@@ -399,16 +401,18 @@ class HardwareDevice(Device):
             raise DeviceError(f"advance: dt = {dt!r} s: expected the control period "
                               f"{self.dt!r} s")
         cmd = self._command
-        self._sent = cmd
         t0 = time.perf_counter()
-        try:
-            fb = self.drives.cycle(cmd)
-        except DriverError as exc:
-            if self._drive_fault is None:
+        if self._drive_fault is None:
+            self._sent = cmd
+            try:
+                fb = self.drives.cycle(cmd)
+            except DriverError as exc:
                 self._drive_fault = f"drive {exc}"
-            self._lengths = self._rates = (_NAN,) * self._m
-        else:
-            self._take(fb)
+            else:
+                self._take(fb)
+            if self._drive_fault is not None:
+                self._lengths = self._rates = (_NAN,) * self._m
+                self.quick_stop()
         self._read_sensor()
         self._wait = time.perf_counter() - t0
         self._steps += 1
@@ -416,6 +420,21 @@ class HardwareDevice(Device):
     def time(self) -> float:
         """Periods since activation times dt [s]."""
         return self._steps * self.dt
+
+    def quick_stop(self) -> None:
+        """Quick stop every drive now (power stage off, whatever the torque commands): the
+        reaction to a drive fault, and the supervisor's emergency when a motor ignores its
+        torque commands. Latches a drive fault; later periods no longer exchange with the
+        drives. Never raises (errors go to :attr:`errors`)."""
+        if self._drive_fault is None:
+            self._drive_fault = "drive quick stop commanded (a motor ignored its torque)"
+        self._lengths = self._rates = (_NAN,) * self._m
+        self._sent = self._zero
+        if self.state in ("active", "deactivating"):
+            try:
+                self.drives.quick_stop()
+            except DriverError as exc:
+                self.errors.append(str(exc))
 
     def fault(self) -> str | None:
         """The latched drive fault, else the current sensor fault, else ``None``."""

@@ -20,7 +20,8 @@ then on every SYNC steps it.
 
 Control protocol (one JSON object per line, one answer per line):
 ``{"cmd": "status"}`` -> rig time, steps, resets, torques held, drive states, the true
-position and tensions; ``{"cmd": "inject", "fault": NAME, ...params}`` (see :data:`FAULTS`);
+position and tensions, the largest true tension of the session;
+``{"cmd": "inject", "fault": NAME, ...params}`` (see :data:`FAULTS`);
 ``{"cmd": "schedule", "fault": NAME, "at": T, ...params}`` (in every later session, at session
 time T); ``{"cmd": "unschedule"}`` (no more scheduled faults, drive and sensor faults cleared);
 ``{"cmd": "quit"}``.
@@ -243,6 +244,7 @@ class Emulator:
         self.stepping = False
         self.syncs = 0
         self.steps = 0
+        self.max_tension = 0.0
         self.stopped = threading.Event()
 
     # ------------------------------------------------------------------ lifecycle
@@ -306,6 +308,7 @@ class Emulator:
         if command == 0x81:
             self.rig.reset()
             self.stepping = False
+            self.max_tension = 0.0
             for f in self.faults:
                 f.done = False
             self.ft.publish()
@@ -327,6 +330,10 @@ class Emulator:
                 self.inject(f.name, **f.params)
         self.rig.step()
         self.steps += 1
+        tensions = self.rig.truth()["tensions"]
+        top = max(tensions)
+        if top > self.max_tension:
+            self.max_tension = top
         self.ft.publish()
 
     # ------------------------------------------------------------------ faults and status
@@ -373,6 +380,7 @@ class Emulator:
                 "heartbeat_events": [n.heartbeat_events for n in self.nodes],
                 "true_position": list(truth["true_position"]),
                 "tensions": list(truth["tensions"]),
+                "max_tension": self.max_tension,
                 "clients": self.hub.n_clients,
             }
 

@@ -15,6 +15,8 @@ with the contract's names. A fault takes effect at the first period boundary at 
 ``sensor_saturated`` each axis reads +-range (the sign of the true reading)
 ``encoder_jump``    cable ``cable``'s encoder jumps by ``size`` [m] (rounded to whole counts)
 ``cable_slack``     cable ``cable`` is cut: detached from the platform, it never pulls again
+``encoder_freeze``  cable ``cable``'s encoder reads its last length before ``at_time``, rate 0
+``torque_ignored``  cable ``cable``'s motor keeps its last torque before ``at_time``
 ==================  ============================================================================
 
 Sensor faults accept ``duration`` [s] (default: until the end of the run); cables are numbered
@@ -56,7 +58,8 @@ from .sensor import ForceSensor
 __all__ = ["FAULTS", "PLANTS", "RIGID_BACKENDS", "Fault", "SimulatedDevice"]
 
 #: The fault names of the contract.
-FAULTS = ("sensor_nan", "sensor_stale", "sensor_saturated", "encoder_jump", "cable_slack")
+FAULTS = ("sensor_nan", "sensor_stale", "sensor_saturated", "encoder_jump", "cable_slack",
+          "encoder_freeze", "torque_ignored")
 #: The plant models.
 PLANTS = ("lumped", "rigid")
 #: The rigid plant's backends: the numba kernel (the default; plain Python without numba) and
@@ -223,6 +226,8 @@ class SimulatedDevice(Device):
         self._faults: list[Fault] = []
         self._pending: list[Fault] = []
         self._sensor_faults: list[Fault] = []
+        self._held_lengths: dict[int, float] = {}  # encoder_freeze: cable -> frozen length
+        self._held_torques: dict[int, float] = {}  # torque_ignored: cable -> stuck torque
         self._closed = False
         # report slices: lengths, velocities, force reading, plant diagnostics, sensor state
         self._f = lay.force
@@ -293,6 +298,8 @@ class SimulatedDevice(Device):
                     raise DeviceError(
                         f"command_torques: torques[{i}] = {t!r}: expected a finite torque [N m]"
                     )
+        if self._held_torques:
+            commanded = tuple(self._held_torques.get(i, t) for i, t in enumerate(commanded))
         self._commanded = commanded
         self._values = None
 
@@ -329,6 +336,8 @@ class SimulatedDevice(Device):
         self._rep = self._unpack_report(self._io, self._report_at)
         if not self._kernel:
             self._splice_plant_values()
+        if self._held_lengths:
+            self._freeze_encoders()
         self._values = None
         if self._pending:
             self._apply_due_faults(end, cuts=True)
@@ -388,13 +397,15 @@ class SimulatedDevice(Device):
         allowed = {
             "encoder_jump": {"cable", "size"},
             "cable_slack": {"cable"},
+            "encoder_freeze": {"cable"},
+            "torque_ignored": {"cable"},
         }.get(name, {"duration"})
         for key in params:
             if key not in allowed:
                 raise ConfigurationError(
                     f"{name}.{key}", params[key], f"one of the parameters {sorted(allowed)}"
                 )
-        if name in ("encoder_jump", "cable_slack"):
+        if name in ("encoder_jump", "cable_slack", "encoder_freeze", "torque_ignored"):
             cable = params.get("cable")
             m = self.n_cables
             if isinstance(cable, bool) or not isinstance(cable, int) or not 0 <= cable < m:
@@ -423,6 +434,8 @@ class SimulatedDevice(Device):
         self._rep = self._unpack_report(self._io, self._report_at)
         if not self._kernel:
             self._splice_plant_values()
+        if self._held_lengths:
+            self._freeze_encoders()
         self._values = None
         return fault
 
@@ -448,7 +461,20 @@ class SimulatedDevice(Device):
                 self._encoders.jump(fault.params["cable"], fault.params["size"])
             elif fault.name == "cable_slack":
                 self._plant.cut_cable(fault.params["cable"])
+            elif fault.name == "encoder_freeze":
+                self._held_lengths[fault.params["cable"]] = self._rep[fault.params["cable"]]
+            elif fault.name == "torque_ignored":
+                i = fault.params["cable"]
+                self._held_torques[i] = self._commanded[i]
         self._pending = left
+
+    def _freeze_encoders(self) -> None:
+        """Replace the frozen encoders' readings: the held length, rate 0."""
+        r = list(self._rep)
+        for i, length in self._held_lengths.items():
+            r[i] = length
+            r[self._m + i] = 0.0
+        self._rep = tuple(r)
 
     # ------------------------------------------------------------------ read-out
     def _readout(self) -> None:
