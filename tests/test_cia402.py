@@ -161,12 +161,16 @@ def _wait_state(emu, node: int, state: str, timeout: float = 10.0) -> bool:
 
 def test_lost_tpdo_raises_a_timeout_naming_the_drive(clean):
     emu = clean
-    with Cia402Drives(_config(emu.port, sync_timeout=0.2)) as drives:
+    events = emu.state(1)["hb_events"]
+    with Cia402Drives(_config(emu.port, sync_timeout=0.8, heartbeat_ms=200)) as drives:
         drives.enable()
         drives.cycle([0.0] * 4)
         emu.cmd("drop 0x182 1")
         with pytest.raises(DriverTimeoutError, match=r"node\(s\) \[2\]"):
             drives.cycle([0.0] * 4)
+        # the driver kept beating through its 0.8 s wait: no drive quick-stopped
+        assert emu.state(1)["hb_events"] == events
+        assert emu.state(1)["state"] == "OPERATION ENABLED"
         fb = drives.cycle([0.1] * 4)  # the next period is whole again, and current
         per_count = 2 * math.pi * RADIUS / CPT
         for i in range(4):
@@ -175,13 +179,11 @@ def test_lost_tpdo_raises_a_timeout_naming_the_drive(clean):
 
 def test_a_stalled_loop_lets_the_drives_quick_stop_by_themselves(clean):
     emu = clean
-    with Cia402Drives(_config(emu.port, heartbeat_ms=60, sync_timeout=0.025)) as drives:
+    with Cia402Drives(_config(emu.port, heartbeat_ms=200, sync_timeout=0.05)) as drives:
         drives.enable()
         drives.cycle([0.05] * 4)  # from now on cycle() is the heartbeat
-        deadline = time.monotonic() + 10.0
-        while emu.state(1)["state"] != "QUICK STOP ACTIVE" and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert {emu.state(n)["state"] for n in (1, 2, 3, 4)} == {"QUICK STOP ACTIVE"}
+        for n in (1, 2, 3, 4):
+            assert _wait_state(emu, n, "QUICK STOP ACTIVE")
         assert all(float(emu.cmd(f"torque {i}")) == 0.0 for i in range(4))
         with pytest.raises(DriverIOError, match=r"heartbeat error") as info:
             for _ in range(3):
@@ -192,9 +194,9 @@ def test_a_stalled_loop_lets_the_drives_quick_stop_by_themselves(clean):
 def test_heartbeat_thread_keeps_the_drives_up_between_open_and_the_loop(clean):
     emu = clean
     events = emu.state(1)["hb_events"]
-    with Cia402Drives(_config(emu.port, heartbeat_ms=60, sync_timeout=0.025)) as drives:
+    with Cia402Drives(_config(emu.port, heartbeat_ms=200, sync_timeout=0.05)) as drives:
         drives.enable()
-        time.sleep(0.5)  # no cycle yet: the heartbeat thread beats
+        time.sleep(1.0)  # no cycle yet: the heartbeat thread beats
         assert emu.state(1)["state"] == "OPERATION ENABLED"
         assert emu.state(1)["hb_events"] == events
 
@@ -202,8 +204,8 @@ def test_heartbeat_thread_keeps_the_drives_up_between_open_and_the_loop(clean):
 _CONTROLLER = textwrap.dedent("""
     import sys, time
     from cablehaptics.drivers.cia402 import Cia402Config, Cia402Drives
-    cfg = Cia402Config(port=int(sys.argv[1]), direction=(1, 1, -1, 1), heartbeat_ms=100,
-                       sync_timeout=0.04)
+    cfg = Cia402Config(port=int(sys.argv[1]), direction=(1, 1, -1, 1), heartbeat_ms=300,
+                       sync_timeout=0.1)
     d = Cia402Drives(cfg)
     d.open(); d.enable()
     for k in range(20):

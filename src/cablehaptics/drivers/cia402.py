@@ -167,12 +167,6 @@ class Cia402Config:
     source: str | None = None
 
     def __post_init__(self) -> None:
-        if self.sync_timeout * 1e3 >= self.heartbeat_ms / 2:
-            raise ConfigurationError(
-                "hardware.drives.sync_timeout", self.sync_timeout,
-                f"less than half the heartbeat time ({self.heartbeat_ms / 2e3:g} s): the driver "
-                "does not beat while it waits, and the drives would quick-stop",
-                source=self.source)
         n = len(self.node_ids)
         for key in ("counts_per_turn", "direction"):
             if len(getattr(self, key)) != n:
@@ -801,8 +795,14 @@ class Cia402Drives(ReelDriveDriver):
             deadline = time.monotonic() + self.config.sync_timeout
             got = 0
             while got < codec.expected:
-                left = deadline - time.monotonic()
-                msg = bus.recv(left if left > 0.0 else 0.0)
+                now = time.monotonic()
+                if now >= self._hb_due:  # a long wait keeps beating (the loop is not stalled)
+                    self._hb_due = now + self._hb_period
+                    with self._send_lock:
+                        bus.send(codec.heartbeat)
+                left = deadline - now
+                wait = self._hb_due - now
+                msg = bus.recv((left if left < wait else wait) if left > 0.0 else 0.0)
                 if msg is None:
                     if left <= 0.0:
                         break
