@@ -245,6 +245,7 @@ class Emulator:
         self.syncs = 0
         self.steps = 0
         self.max_tension = 0.0
+        self._dropped: set[int] = set()
         self.stopped = threading.Event()
 
     # ------------------------------------------------------------------ lifecycle
@@ -356,11 +357,16 @@ class Emulator:
                 if frames:
                     self.hub.broadcast(frames)
             elif name == "can_drop":
-                self.hub.drop(int(params["cob_id"]), int(params.get("n", 1)))
+                cob = int(params["cob_id"])
+                self._dropped.add(cob)
+                self.hub.drop(cob, int(params.get("n", 1)))
             elif name == "clear":
                 for node in self.nodes:
                     node.inject("clear")
                 self.ft.inject("clear")
+                for cob in self._dropped:
+                    self.hub.drop(cob, 0)
+                self._dropped.clear()
             else:
                 self.ft.inject(name.removeprefix("sensor_"), **params)
 

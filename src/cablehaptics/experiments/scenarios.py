@@ -364,8 +364,6 @@ def run_session(
         meta["hardware"] = getattr(device, "describe", dict)()
         if session.supervisor.device_fault is None:
             session.supervisor.device_fault = device.fault
-        if session.supervisor.emergency is None and hasattr(device, "quick_stop"):
-            session.supervisor.emergency = device.quick_stop
     try:
         return run_loop(
             device,

@@ -51,12 +51,6 @@ event                 detected when                                             
                       ``follow_steps`` periods in which the controller asked it to
                       move faster than ``follow_speed`` (a live encoder changes by
                       several counts a period at that speed)
-``torque_ignored``    in a stop ramp: the low-passed force balance on the platform,  stop +
-                      sum of (commanded torque / radius) along each cable            emergency
-                      + sensor force + weight, exceeds ``wrench_tolerance``: a motor
-                      keeps a torque it was not commanded; ``emergency`` (the
-                      device's quick stop) is called, since more torque commands
-                      cannot stop it
 ``operator_stop``     Ctrl-C (SIGINT) or :meth:`request_stop`                        stop
 ===================== ============================================================ ==========
 
@@ -89,8 +83,6 @@ STOP = 3
 #: Supervisor mode names by value (the ``supervisor_mode`` log column).
 MODE_NAMES = {NORMAL: "normal", RAMP: "ramp", HOLD: "hold", STOP: "stop"}
 _ACTION_MODE = {"log": NORMAL, "ramp": RAMP, "hold": HOLD, "stop": STOP}
-#: Events after which the force reading cannot be trusted (no force-balance check then).
-_SENSOR_EVENTS = frozenset({"sensor_nan", "sensor_stale", "sensor_saturated", "sensor_fault"})
 
 
 @dataclass(frozen=True)
@@ -128,10 +120,6 @@ FAULTS: dict[str, Fault] = {
         Fault("drive_fault", "stop", "the device reports a drive fault (EMCY, lost feedback)"),
         Fault("encoder_frozen", "stop", "a cable's length stayed bit-identical for "
               "follow_steps periods while the controller drove it at over follow_speed"),
-        Fault("torque_ignored", "stop", "during a stop ramp, the force balance of the "
-              "commanded tensions, the sensor force and gravity is off by over "
-              "wrench_tolerance: a motor does not follow its torque command; the device's "
-              "emergency stop is called"),
         Fault("operator_stop", "stop", "Ctrl-C (SIGINT) or request_stop()"),
     )
 }
@@ -176,9 +164,6 @@ class SafetySupervisor:
             counts (a live encoder reaches at most 34 counts in the demo, lumped or rigid).
             The stop ramp of an ``encoder_frozen`` starts from the torques sent before the
             reading froze (later ones were computed from the frozen length).
-        wrench_tolerance: Force-balance residual that makes a motor ``torque_ignored`` [N]
-            (healthy stop ramps of the demo: at most 2.7 N).
-        wrench_time: Time constant of the residual's low-pass [s].
 
     Attributes:
         mode: Current behaviour (0 normal, 1 ramp, 2 hold, 3 stop).
@@ -209,8 +194,6 @@ class SafetySupervisor:
         follow_speed: float = 0.02,
         follow_steps: int = 8,
         follow_distance: float | None = None,
-        wrench_tolerance: float = 8.0,
-        wrench_time: float = 0.02,
     ) -> None:
         _check_positive("dt", dt)
         _check_non_negative("workspace_margin", workspace_margin)
@@ -239,19 +222,12 @@ class SafetySupervisor:
         _check_count("max_events_per_kind", max_events_per_kind)
         _check_positive("follow_speed", follow_speed)
         _check_count("follow_steps", follow_steps)
-        _check_positive("wrench_tolerance", wrench_tolerance)
-        _check_positive("wrench_time", wrench_time)
         self.follow_speed = float(follow_speed)
         self.follow_steps = int(follow_steps)
         if follow_distance is None:
             follow_distance = 100.0 * spec.reel.length_per_count
         _check_positive("follow_distance", follow_distance)
         self.follow_distance = float(follow_distance) / float(dt)  # in (m/s) x periods
-        self.wrench_tolerance = float(wrench_tolerance)
-        self._wrench_alpha = min(1.0, float(dt) / float(wrench_time))
-        self._anchors = [tuple(float(v) for v in a) for a in spec.mechanism.effective_anchors]
-        self._radius = float(spec.reel.radius)
-        self._weight = -9.81 * float(spec.platform.mass + spec.sensor.handle_mass)
         self._follow = _follow_function(spec.n_cables)
 
         self.spec = spec
@@ -284,9 +260,6 @@ class SafetySupervisor:
         #: The device's ``fault()`` (a hardware device's latched sensor or drive fault text),
         #: asked whenever a reading is not finite; ``None``: not asked.
         self.device_fault: Callable[[], str | None] | None = None
-        #: Called once when torque commands cannot stop the motors (``torque_ignored``): the
-        #: device's quick stop (power stage off). ``None``: not called.
-        self.emergency: Callable[[], None] | None = None
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -317,8 +290,6 @@ class SafetySupervisor:
         self._follow_sums = [0.0] * self.n_cables
         self._follow_from: dict[int, tuple[float, ...]] = {}
         self._follow_started: list[int] = []
-        self._residual = [0.0, 0.0, 0.0]
-        self._last_force_in: Sequence[float] = (0.0, 0.0, 0.0)
 
     @property
     def mode_name(self) -> str:
@@ -346,7 +317,6 @@ class SafetySupervisor:
         """
         last = self._last_lengths
         desired = self._desired
-        self._last_force_in = force
         if desired is not None and last is not None and self.mode == NORMAL:
             # encoder_frozen: a length that does not change while the cable was driven
             started = self._follow_started
@@ -392,7 +362,6 @@ class SafetySupervisor:
     ) -> bool:
         self._t = t
         self._step += 1
-        self._last_force_in = force
         active = self._active
         fx, fy, fz = force
         lim = self.force_limit
@@ -485,8 +454,6 @@ class SafetySupervisor:
         active = self._active
         self._desired = (getattr(output, "desired_cable_velocities", None)
                          if output is not None and self.mode == NORMAL else None)
-        if output is not None and self.mode == STOP and active.isdisjoint(_SENSOR_EVENTS):
-            self._check_wrench(output.position)
         if output is not None:
             torques = output.torques
             x, y, z = output.position
@@ -562,35 +529,6 @@ class SafetySupervisor:
         self._onset(reason if reason in FAULTS else "operator_stop", {"reason": reason})
 
     # ------------------------------------------------------------------ internals
-    def _check_wrench(self, position: Sequence[float]) -> None:
-        """torque_ignored: low-passed force balance of the torques sent last period (their
-        tensions along the cables at the FK position), the sensor force and the weight."""
-        x, y, z = position
-        r = self._radius
-        sx = sy = 0.0
-        sz = self._weight
-        for (ax, ay, az), tau in zip(self._anchors, self._last_torques, strict=True):
-            dx, dy, dz = ax - x, ay - y, az - z
-            n = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if n > 0.0:
-                k = tau / (r * n)
-                sx += k * dx
-                sy += k * dy
-                sz += k * dz
-        f = self._last_force_in
-        res = self._residual
-        a = self._wrench_alpha
-        res[0] += a * (sx + f[0] - res[0])
-        res[1] += a * (sy + f[1] - res[1])
-        res[2] += a * (sz + f[2] - res[2])
-        size = math.sqrt(res[0] ** 2 + res[1] ** 2 + res[2] ** 2)
-        if size > self.wrench_tolerance and "torque_ignored" not in self._active:
-            self._onset("torque_ignored", {"residual": list(res), "tolerance":
-                                           self.wrench_tolerance, "torques":
-                                           list(self._last_torques)})
-            if self.emergency is not None:
-                self.emergency()
-
     def _device_fault(self) -> bool:
         """Ask the device for its fault (non-finite readings only); log it as ``drive_fault``
         or ``sensor_fault`` by the part it names. Returns whether the device named one."""
