@@ -162,7 +162,8 @@ def _wait_state(emu, node: int, state: str, timeout: float = 10.0) -> bool:
 def test_lost_tpdo_raises_a_timeout_naming_the_drive(clean):
     emu = clean
     events = emu.state(1)["hb_events"]
-    with Cia402Drives(_config(emu.port, sync_timeout=0.8, heartbeat_ms=200)) as drives:
+    cfg = _config(emu.port, sync_timeout=0.8, heartbeat_ms=200, loop_heartbeat=True)
+    with Cia402Drives(cfg) as drives:
         drives.enable()
         drives.cycle([0.0] * 4)
         emu.cmd("drop 0x182 1")
@@ -179,7 +180,8 @@ def test_lost_tpdo_raises_a_timeout_naming_the_drive(clean):
 
 def test_a_stalled_loop_lets_the_drives_quick_stop_by_themselves(clean):
     emu = clean
-    with Cia402Drives(_config(emu.port, heartbeat_ms=200, sync_timeout=0.05)) as drives:
+    cfg = _config(emu.port, heartbeat_ms=200, sync_timeout=0.05, loop_heartbeat=True)
+    with Cia402Drives(cfg) as drives:
         drives.enable()
         drives.cycle([0.05] * 4)  # from now on cycle() is the heartbeat
         for n in (1, 2, 3, 4):
@@ -191,12 +193,15 @@ def test_a_stalled_loop_lets_the_drives_quick_stop_by_themselves(clean):
         assert info.value.code == 0x8130
 
 
-def test_heartbeat_thread_keeps_the_drives_up_between_open_and_the_loop(clean):
+def test_heartbeat_thread_keeps_the_drives_up_while_the_driver_is_open(clean):
     emu = clean
     events = emu.state(1)["hb_events"]
     with Cia402Drives(_config(emu.port, heartbeat_ms=200, sync_timeout=0.05)) as drives:
         drives.enable()
         time.sleep(1.0)  # no cycle yet: the heartbeat thread beats
+        assert emu.state(1)["state"] == "OPERATION ENABLED"
+        drives.cycle([0.0] * 4)
+        time.sleep(1.0)  # without loop_heartbeat the thread beats on after the first cycle
         assert emu.state(1)["state"] == "OPERATION ENABLED"
         assert emu.state(1)["hb_events"] == events
 

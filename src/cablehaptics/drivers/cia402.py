@@ -15,8 +15,9 @@ object per period), single-threaded, SYNC-driven:
 count 0, entries, count, PDO valid, transmission type 1 = every SYNC), reads every entry back and
 refuses a mismatch; configures each drive's heartbeat consumer 0x1016 on the controller's
 heartbeat (so a drive quick-stops by itself when the computer stops talking); produces that
-heartbeat (a thread until the cyclic exchange starts, then :meth:`Cia402Drives.cycle` itself, so
-a stalled loop also stops the drives); and refuses a schedule whose worst-case bus load is over
+heartbeat (a thread while the driver is open; with ``loop_heartbeat = true``,
+:meth:`Cia402Drives.cycle` itself from the first exchange on, so that a stalled loop also stops
+the drives); and refuses a schedule whose worst-case bus load is over
 ``max_bus_load`` (:func:`cia402_bus_load`).
 
 Units and signs (per drive ``i``): payout [m] = direction_i * counts * 2 pi r / counts_per_turn_i,
@@ -144,6 +145,10 @@ class Cia402Config:
         sdo_timeout: Longest wait for one SDO answer [s].
         max_bus_load: Worst-case bus load refused above (fraction).
         statusword_pdo: Also map the statusword into TPDO2 (more bus load).
+        loop_heartbeat: From the first :meth:`Cia402Drives.cycle` on, only ``cycle()`` sends
+            the heartbeat, so the drives also stop when the control loop stalls for longer
+            than ``heartbeat_ms`` (not only when the process dies or the link is lost). The
+            loop must then start cycling at once after the first exchange.
         source: The file the table came from.
     """
 
@@ -164,6 +169,7 @@ class Cia402Config:
     sdo_timeout: float = 0.3
     max_bus_load: float = 0.90
     statusword_pdo: bool = False
+    loop_heartbeat: bool = False
     source: str | None = None
 
     def __post_init__(self) -> None:
@@ -240,13 +246,17 @@ class Cia402Config:
         sw = table.raw("statusword_pdo", False)
         if not isinstance(sw, bool):
             raise table.error("statusword_pdo", sw, "true or false")
+        loop_hb = table.raw("loop_heartbeat", False)
+        if not isinstance(loop_hb, bool):
+            raise table.error("loop_heartbeat", loop_hb, "true or false")
         table.finish()
         return cls(
             interface=interface, host=host, port=port, channel=channel, bitrate=bitrate,
             node_ids=tuple(ids), counts_per_turn=tuple(cpt), direction=tuple(direction),
             rated_torque=rated, reel_radius=radius, rate=the_rate, heartbeat_ms=hb,
             controller_id=ctrl, sync_timeout=sync_timeout, sdo_timeout=sdo_timeout,
-            max_bus_load=max_load, statusword_pdo=sw, source=table.source,
+            max_bus_load=max_load, statusword_pdo=sw, loop_heartbeat=loop_hb,
+            source=table.source,
         )
 
 
@@ -471,6 +481,7 @@ class Cia402Drives(ReelDriveDriver):
         self._codec: _Codec | None = None
         self._batch: Any = None
         self._stale = False  # a period timed out: drain its late frames first
+        self._loop_hb = config.loop_heartbeat
         self._cycling = False  # the cyclic exchange owns the bus (canopen's notifier stopped)
         self._loop_beats = False  # cycle() has run since enable(): it sends the heartbeat
         self._enabled = False
@@ -780,7 +791,7 @@ class Cia402Drives(ReelDriveDriver):
                 self._stale = False
             for i in range(len(seen)):
                 seen[i] = 0
-            beat = now >= self._hb_due
+            beat = self._loop_hb and now >= self._hb_due
             if beat:
                 self._hb_due = now + self._hb_period
             with self._send_lock:
@@ -796,13 +807,15 @@ class Cia402Drives(ReelDriveDriver):
             got = 0
             while got < codec.expected:
                 now = time.monotonic()
-                if now >= self._hb_due:  # a long wait keeps beating (the loop is not stalled)
+                if self._loop_hb and now >= self._hb_due:  # a long wait keeps beating
                     self._hb_due = now + self._hb_period
                     with self._send_lock:
                         bus.send(codec.heartbeat)
                 left = deadline - now
-                wait = self._hb_due - now
-                msg = bus.recv((left if left < wait else wait) if left > 0.0 else 0.0)
+                wait = self._hb_due - now if self._loop_hb else left
+                if wait > left:
+                    wait = left
+                msg = bus.recv(wait if wait > 0.0 else 0.0)
                 if msg is None:
                     if left <= 0.0:
                         break
@@ -847,10 +860,11 @@ class Cia402Drives(ReelDriveDriver):
         msg = can.Message(arbitration_id=0x700 + self.config.controller_id, data=b"\x05",
                           is_extended_id=False)
         bus, lock, stop, period = self._bus, self._send_lock, self._hb_stop, self._hb_period
+        loop_heartbeat = self.config.loop_heartbeat
 
         def beat() -> None:
             while not stop.wait(period):
-                if self._loop_beats:
+                if self._loop_beats and loop_heartbeat:
                     continue  # cycle() beats; a stalled loop stops beating
                 try:
                     with lock:
