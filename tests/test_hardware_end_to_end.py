@@ -139,3 +139,73 @@ def test_drives_quick_stop_when_the_controller_is_killed(free):
         proc.kill()
         proc.wait()
         proc.stdout.close()
+
+
+def _session_with(emu, fault, at, hardware=None, duration=1.4, **params):
+    """One session with ``fault`` scheduled at ``at`` [s]; returns the result and the
+    emulator's status after it (the device is closed by then)."""
+    from cablehaptics.experiments.scenarios import build_session, run_session
+
+    emu.request(cmd="unschedule")
+    emu.request(cmd="schedule", fault=fault, at=at, **params)
+    try:
+        session = build_session("box_sphere", hardware=hardware or emu.hardware)
+        result = run_session(session, None, duration=duration)
+        return result, emu.status()
+    finally:
+        emu.request(cmd="unschedule")
+
+
+def _names(result):
+    return [e["name"] for e in result.events]
+
+
+@pytest.mark.parametrize(
+    ("fault", "params", "event", "stopped_by"),
+    [
+        ("drive_fault", {"cable": 1, "code": 0x2310}, "drive_fault", "drive_fault"),
+        ("can_drop", {"cob_id": 0x182, "n": -1}, "drive_fault", "drive_fault"),
+        ("encoder_freeze", {"cable": 0}, "encoder_frozen", "encoder_frozen"),
+        ("cable_cut", {"cable": 2}, "cable_slack", "cable_slack"),
+        ("sensor_status", {"word": 0x100}, "sensor_fault", None),
+        ("sensor_saturate", {"on": True}, "sensor_fault", None),
+        ("sensor_freeze", {"on": True}, "sensor_stale", None),
+    ],
+)
+def test_each_wire_fault_gets_its_safe_state(explore, fault, params, event, stopped_by):
+    result, st = _session_with(explore, fault, 1.0, **params)
+    first = result.events[0]
+    assert first["name"] == event, result.events[:2]
+    assert 1.0 <= first["t"] < 1.1
+    assert result.stopped_by == stopped_by
+    if stopped_by is None:  # a sensor fault holds the cables at the least tension
+        assert result.supervisor_mode == "hold" and result.n_steps == 1400
+    # after the session: no drive holds torque (stopped, or ramped to tau_min and disabled)
+    assert st["torques"] == [0.0] * 4
+    assert "OPERATION ENABLED" not in st["states"]
+    if fault == "drive_fault":
+        assert st["states"][1] == "FAULT" and 0x2310 in st["emcy"][1]
+    if fault == "encoder_freeze":
+        assert st["max_tension"] < paper_device().max_tension
+
+
+def test_a_motor_that_ignores_torque_is_cut_when_the_session_ends(explore):
+    """The power stage keeps its torque whatever is commanded; the deactivation disables the
+    drives, which cuts it."""
+    _result, st = _session_with(explore, "torque_ignored", 1.0, duration=1.2, cable=0)
+    assert st["torques"] == [0.0] * 4
+    assert set(st["states"]) == {"SWITCH ON DISABLED"}
+
+
+def test_a_silent_sensor_is_stale(explore, tmp_path):
+    """No datagram at all: the driver's stale time (0.02 s here) makes the force NaN."""
+    text = explore.hardware.read_text()
+    text = text.replace("stale_time = 0.5", "stale_time = 0.02").replace(
+        "sensor_timeout = 0.5", "sensor_timeout = 0.005")
+    hw = tmp_path / "h.toml"
+    hw.write_text(text)
+    result, _st = _session_with(explore, "sensor_silence", 1.0, hardware=hw, duration=1.1,
+                               on=True)
+    assert _names(result)[0] == "sensor_fault"
+    assert "stale" in result.events[0]["detail"]["fault"]
+    assert result.supervisor_mode == "hold"
