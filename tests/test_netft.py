@@ -525,3 +525,21 @@ def test_tare_refuses_a_faulted_sensor_and_times_out_without_records(remote):
         sensor.close()
     with pytest.raises(DriverIOError, match="not open"):
         sensor.bias()
+
+
+@pytest.mark.parametrize("size", [0, 12, 35, 37, 72, 500])
+def test_truncated_and_oversized_datagrams_on_the_wire_never_become_readings(remote, size):
+    sensor = _open(remote)
+    try:
+        r0 = _fresh(sensor, remote)
+        remote.call("wrench", (9.0, 9.0, 9.0, 0.0, 0.0, 0.0))
+        remote.call("inject", ("corrupt", {"n": 3, "size": size}))
+        remote.call("publish", 3)
+        assert _until(lambda: sensor.statistics()["bad"] == 3)
+        r1 = sensor.read()
+        assert r1.sequence == r0.sequence and r1.force == r0.force  # nothing taken from them
+        r = _fresh(sensor, remote)  # the next good record: 3 sequence numbers skipped
+        assert r.sequence == r0.sequence + 4 and abs(r.force[0] - 9.0) < 1e-5
+        assert sensor.statistics()["lost"] == 3 and sensor.statistics()["bad"] == 3
+    finally:
+        sensor.close()

@@ -34,6 +34,8 @@ name           parameters                                      effect on the wir
 ``saturate``   ``on``                                          every force axis at +-full_scale
 ``status``     ``word`` (u32)                                  that status word in every record
 ``silence``    ``on``                                          nothing is sent (a dead sensor)
+``corrupt``    ``n``, ``size`` (bytes, != 36)                  the next n datagrams cut or
+                                                               padded to ``size`` bytes
 ``clear``      -                                               every fault off
 =============  ==============================================  ===============================
 
@@ -65,7 +67,8 @@ from ..errors import ConfigurationError, DeviceError
 __all__ = ["FAULTS", "NetFtServer"]
 
 #: The fault names :meth:`NetFtServer.inject` accepts.
-FAULTS = ("loss", "delay", "reorder", "freeze", "saturate", "status", "silence", "clear")
+FAULTS = ("loss", "delay", "reorder", "freeze", "saturate", "status", "silence", "corrupt",
+          "clear")
 
 _I32_MIN, _I32_MAX = -(1 << 31), (1 << 31) - 1
 _U32 = 1 << 32
@@ -219,6 +222,14 @@ class NetFtServer:
                 self._faults["delay"] = d
             elif name == "reorder":
                 self._faults["reorder"] = _count(params, "reorder")
+            elif name == "corrupt":
+                size = params.get("size", 20)
+                if isinstance(size, bool) or not isinstance(size, int) or not (
+                    0 <= size <= 1024 and size != RECORD.size
+                ):
+                    raise ConfigurationError("corrupt.size", size,
+                                             "a datagram size 0..1024 other than 36 [bytes]")
+                self._faults["corrupt"] = (_count(params, "corrupt"), size)
             elif name in ("freeze", "saturate", "silence"):
                 self._faults[name] = bool(params.get("on", True))
             elif name == "status":
@@ -284,6 +295,11 @@ class NetFtServer:
             if self._remaining == 0:
                 self._client = None
         f = self._faults
+        corrupt = f.get("corrupt")
+        if corrupt and corrupt[0] > 0:
+            n, size = corrupt
+            f["corrupt"] = (n - 1, size)
+            packet = (packet * (size // len(packet) + 1))[:size]  # cut or padded
         if f.get("loss_n", 0) > 0:
             f["loss_n"] -= 1
             self.stats["dropped"] += 1
