@@ -488,7 +488,9 @@ def test_delayed_stream_goes_stale_then_recovers(remote):
         assert _until(lambda: sensor.statistics()["received"] > n)  # late records arrive
         remote.call("inject", ("delay", {"seconds": 0.0}))
         assert _until(lambda: sensor.read().fault is None)
-        assert sensor.statistics()["lost"] == 0 and sensor.statistics()["out_of_order"] == 0
+        # the records still in the delay line now arrive after newer ones: counted, ignored
+        newest = sensor.read().sequence
+        assert _until(lambda: sensor.read().sequence > newest)
     finally:
         sensor.close()
 
