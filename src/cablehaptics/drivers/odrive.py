@@ -1,7 +1,8 @@
 """ODrive motor controllers over CAN (the CANSimple protocol), in torque control.
 
-CANSimple (ODrive firmware 0.5/0.6) uses 11-bit identifiers ``node_id << 5 | cmd_id`` (node ids
-0..63) and little-endian payloads. The messages this driver uses:
+CANSimple (ODrive firmware 0.6; the heartbeat's first five bytes read the same in 0.5) uses
+11-bit identifiers ``node_id << 5 | cmd_id`` (node ids 0..63) and little-endian payloads.
+The messages this driver uses:
 
 ========  ========================  =========  =====================================================
 cmd_id    name                      direction  payload
@@ -35,8 +36,8 @@ on a real rig (then the period ends with each drive's next cyclic estimate) or l
 is node 4's Get_Version identifier, which a real node 4 may answer with one extra frame per
 period (nothing else on the bus uses it). At :meth:`OdriveDrives.open`, with ``sync = true``,
 the driver also sends the CANopen NMT "reset node, all nodes" frame (0x000, ``81 00``): it is
-how a new controller session restarts the emulated plant at home; a real ODrive ignores it
-(0x000 is node 0's Get_Version).
+how a new controller session restarts the emulated plant at home. ODrives have no NMT; on a
+real bus 0x000 is node 0's Get_Version request, so with a node 0 set ``sync = false``.
 
 Faults reported in :class:`~cablehaptics.drivers.base.DriveFeedback.fault`: a non-zero
 ``axis_error`` in a heartbeat (its bits named), an axis that left CLOSED_LOOP_CONTROL after
