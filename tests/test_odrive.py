@@ -193,7 +193,8 @@ def test_four_drives_at_1khz_on_1mbit_are_over_the_worst_case_limit():
 
 def test_cycle_cost_helper():
     cost = measure_cycle_cost(4, 200)
-    assert set(cost) == {"encode", "decode", "total"} and cost["encode"] > 0 < cost["decode"]
+    assert set(cost) == {"encode", "decode", "total", "socketcand"}
+    assert cost["encode"] > 0 < cost["decode"] and cost["socketcand"] > 0
 
 
 class _Reel:

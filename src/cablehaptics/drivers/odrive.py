@@ -665,14 +665,18 @@ class OdriveDrives(ReelDriveDriver):
 
 def measure_cycle_cost(n_drives: int = 4, repeats: int = 2000) -> dict[str, float]:
     """Median cost of the driver's per-period work, excluding the wire [s]: encoding the
-    torques (python-can messages included) and decoding ``n_drives`` encoder estimates into a
-    :class:`DriveFeedback`. For ``bench/hardware.py``.
+    torques (python-can messages included, ``encode``) and decoding ``n_drives`` encoder
+    estimates into a :class:`DriveFeedback` (``decode``); ``total`` is their sum. For
+    ``bench/hardware.py``. ``socketcand`` is, apart, python-can's own text codec of the
+    socketcand transport for the same frames (to ASCII for the sends, from ASCII for the
+    replies), which a CAN adapter (socketcan) does not pay.
 
     Raises:
         DriverNotAvailableError: python-can is missing.
     """
     try:
         import can
+        from can.interfaces.socketcand import socketcand as sc
     except ImportError as exc:  # pragma: no cover - the hardware extra is installed in tests
         from ..errors import DriverNotAvailableError
 
@@ -683,20 +687,28 @@ def measure_cycle_cost(n_drives: int = 4, repeats: int = 2000) -> dict[str, floa
     drv._message_cls = can.Message
     drv._heartbeat_at = [0.0] * n_drives
     replies = [(arbitration_id(nid, 0x09), _F32X2.pack(0.25 * nid, -0.5)) for nid in ids]
+    lines = [f"< frame {aid:03X} 1.000000 {data.hex().upper()} >" for aid, data in replies]
     torques = [0.1 * k for k in range(n_drives)]
-    enc, dec = [], []
+    enc, dec, text = [], [], []
     clock = time.perf_counter
     for _ in range(repeats):
         t0 = clock()
-        drv.encode_torques(torques)
+        msgs = drv.encode_torques(torques)
         t1 = clock()
         for aid, data in replies:
             drv.handle(aid, data, False, 0.0)
         drv.feedback(0.0)
         t2 = clock()
+        for m in msgs:
+            sc.convert_can_message_to_ascii_message(m)
+        for line in lines:
+            sc.convert_ascii_message_to_can_message(line)
+        t3 = clock()
         enc.append(t1 - t0)
         dec.append(t2 - t1)
-    enc.sort()
-    dec.sort()
-    e, d = enc[len(enc) // 2], dec[len(dec) // 2]
-    return {"encode": e, "decode": d, "total": e + d}
+        text.append(t3 - t2)
+    for v in (enc, dec, text):
+        v.sort()
+    half = repeats // 2
+    e, d = enc[half], dec[half]
+    return {"encode": e, "decode": d, "total": e + d, "socketcand": text[half]}
