@@ -61,11 +61,17 @@ def f32(x: float) -> float:
 # the emulator process
 
 
+def _child_env() -> dict[str, str]:
+    """This checkout's package first in the child processes."""
+    env = dict(os.environ)
+    src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
+    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
 class Emulator:
     def __init__(self, heartbeat_ms=20.0, watchdog_ms=300.0, estimate_ms=0.0) -> None:
-        env = dict(os.environ)
-        src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
-        env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+        env = _child_env()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "cablehaptics.emulator.odrive_node", "--port", "0",
              "--nodes", ",".join(map(str, NODES)),
@@ -438,7 +444,7 @@ def test_drives_stop_by_themselves_when_the_controller_is_killed():
     emu = Emulator(watchdog_ms=100.0)
     try:
         ctrl = subprocess.Popen([sys.executable, "-c", _CONTROLLER, str(emu.port)],
-                                stdout=subprocess.PIPE, text=True, env=dict(os.environ))
+                                stdout=subprocess.PIPE, text=True, env=_child_env())
         try:
             assert ctrl.stdout.readline().strip() == "running"
             time.sleep(0.05)
