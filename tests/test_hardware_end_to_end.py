@@ -175,8 +175,8 @@ def _names(result):
 def test_each_wire_fault_gets_its_safe_state(explore, fault, params, event, stopped_by):
     result, st = _session_with(explore, fault, 1.0, **params)
     first = result.events[0]
-    assert first["name"] == event, result.events[:2]
-    assert 1.0 <= first["t"] < 1.1
+    assert first["name"] == event, [e["detail"] for e in result.events[:2]]
+    assert 1.0 <= first["t"] < 1.1, [e["detail"] for e in result.events[:2]]
     assert result.stopped_by == stopped_by
     if stopped_by is None:  # a sensor fault holds the cables at the least tension
         assert result.supervisor_mode == "hold" and result.n_steps == 1400
@@ -209,3 +209,24 @@ def test_a_silent_sensor_is_stale(explore, tmp_path):
     assert _names(result)[0] == "sensor_fault"
     assert "stale" in result.events[0]["detail"]["fault"]
     assert result.supervisor_mode == "hold"
+
+
+def test_home_writes_offsets_that_a_later_session_uses(free, tmp_path, capsys):
+    home = tmp_path / "home.toml"
+    assert main(["home", "--hardware", str(free.hardware), "--out", str(home)]) == 0
+    assert f"wrote {home}" in capsys.readouterr().out
+    from cablehaptics.drivers.config import read_home_file
+
+    rho0, offsets = read_home_file(home, 4)
+    spec = SimulatedDevice(paper_device()).spec
+    np.testing.assert_allclose(rho0, spec.initial_lengths, rtol=0, atol=1e-12)
+    hw = tmp_path / "h.toml"
+    hw.write_text(free.hardware.read_text().replace(
+        "[hardware]\n", f'[hardware]\nhome = "{home.name}"\n', 1))
+    with open_device(hw) as dev:
+        assert dev.describe()["offsets"] == list(offsets)
+        np.testing.assert_allclose(dev.read_cable_lengths(), rho0, atol=1e-12)
+    bad = tmp_path / "s.toml"
+    bad.write_text('[hardware]\nbackend = "simulated"\n')
+    assert main(["home", "--hardware", str(bad), "--out", str(tmp_path / "x.toml")]) == 2
+    assert not (tmp_path / "x.toml").exists()

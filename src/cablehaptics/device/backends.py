@@ -17,8 +17,9 @@ classmethod, called as ``factory(table, spec=spec, dt=dt, **context)`` with
 - ``context``: what the session knows and a simulated backend needs (``plant``, ``hand``,
   ``seed``, ``start_position``, ``device_options``); a hardware backend ignores it.
 
-It returns a :class:`~cablehaptics.device.Device` ready for the loop: configured and activated
-(a hardware device: connected, mapping checked, sensor tared, drives enabled at zero torque).
+It returns a :class:`~cablehaptics.device.Device` ready for the loop (a hardware device:
+connected, mapping checked, sensor tared; it enables its drives at zero torque at its first
+reading, the loop's first period).
 
 The hardware configuration file::
 

@@ -41,7 +41,7 @@ from ..device.interface import Device
 from ..errors import DeviceError, DriverError, DriverInitializationError
 from .base import DriveFeedback, ForceSensorDriver, ReelDriveDriver
 
-__all__ = ["HardwareDevice"]
+__all__ = ["HardwareDevice", "home_device"]
 
 _NAN = math.nan
 
@@ -132,10 +132,12 @@ class HardwareDevice(Device):
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_config(cls, table: Any, *, spec: Any, dt: float = 1e-3, **_context: Any
-                    ) -> HardwareDevice:
-        """The ``hardware`` backend: parse ``[hardware]`` (:mod:`.config`), build the drivers,
-        configure and activate (see the module docstring).
+    def from_config(cls, table: Any, *, spec: Any, dt: float = 1e-3, defer_connect: bool = False,
+                    **_context: Any) -> HardwareDevice:
+        """The ``hardware`` backend: parse ``[hardware]`` (:mod:`.config`), build the drivers and
+        configure them (unless ``defer_connect``: then :meth:`connect` does); the device
+        activates itself at its first reading or command (the loop's first period; see
+        :attr:`activate_on_first_use`).
 
         Raises:
             ConfigurationError, DriverNotAvailableError, DriverInitializationError,
@@ -156,13 +158,33 @@ class HardwareDevice(Device):
                   sensor_timeout=cfg.sensor_timeout, velocity=cfg.velocity,
                   ramp_time=cfg.ramp_time)
         dev.source = cfg.source
-        try:
-            dev.configure()
-            dev.activate()
-        except BaseException:
-            dev.close()
-            raise
+        dev.activate_on_first_use = True
+        if not defer_connect:
+            dev.connect()
         return dev
+
+    def connect(self) -> None:
+        """:meth:`configure`, closing everything again if it fails (the deferred half of
+        :meth:`from_config` with ``defer_connect=True``: a session builds its controller first,
+        so that no long computation runs while the drives watch the heartbeat)."""
+        if self.state != "new":
+            return
+        try:
+            self.configure()
+        except BaseException:
+            self.close()
+            raise
+
+    #: Activate at the first reading or command (the loop's first period), so that no time
+    #: passes between enabling the drives and the cyclic exchange that feeds their heartbeat
+    #: consumer (building the controller and the log may take longer than its time).
+    activate_on_first_use = False
+
+    def _first_use(self, what: str) -> None:
+        if self.state == "configured" and self.activate_on_first_use:
+            self.activate()
+        else:
+            self._require_active(what)
 
     source: str | None = None
 
@@ -347,7 +369,7 @@ class HardwareDevice(Device):
             DeviceError: The device is not active.
         """
         if self.state != "active":
-            self._require_active("read_cable_lengths")
+            self._first_use("read_cable_lengths")
         return list(self._lengths)
 
     def read_cable_velocities(self) -> list[float]:
@@ -357,7 +379,7 @@ class HardwareDevice(Device):
             DeviceError: The device is not active.
         """
         if self.state != "active":
-            self._require_active("read_cable_velocities")
+            self._first_use("read_cable_velocities")
         return list(self._rates)
 
     def read_force(self) -> tuple[float, float, float]:
@@ -367,7 +389,7 @@ class HardwareDevice(Device):
             DeviceError: The device is not active.
         """
         if self.state != "active":
-            self._require_active("read_force")
+            self._first_use("read_force")
         return self._force
 
     def command_torques(self, torques: Sequence[float]) -> None:
@@ -377,7 +399,7 @@ class HardwareDevice(Device):
             DeviceError: Not m torques, a non-finite one, or the device is not active.
         """
         if self.state != "active":
-            self._require_active("command_torques")
+            self._first_use("command_torques")
         if len(torques) != self._m:
             raise DeviceError(f"command_torques: got {len(torques)} torques: expected "
                               f"{self._m} [N m]")
@@ -396,7 +418,7 @@ class HardwareDevice(Device):
             DeviceError: dt is not the control period, or the device is not active.
         """
         if self.state != "active":
-            self._require_active("advance")
+            self._first_use("advance")
         if abs(dt - self.dt) > 1e-9 * self.dt:
             raise DeviceError(f"advance: dt = {dt!r} s: expected the control period "
                               f"{self.dt!r} s")
@@ -418,7 +440,10 @@ class HardwareDevice(Device):
         self._steps += 1
 
     def time(self) -> float:
-        """Periods since activation times dt [s]."""
+        """Periods since activation times dt [s] (activates a device opened by
+        :meth:`from_config` on its first call)."""
+        if self.state == "configured" and self.activate_on_first_use:
+            self.activate()
         return self._steps * self.dt
 
     def quick_stop(self) -> None:
@@ -455,3 +480,45 @@ class HardwareDevice(Device):
     def offsets(self) -> tuple[float, ...] | None:
         """The drives' payouts at home [m] (encoder offsets), once homed."""
         return self._offsets
+
+
+def home_device(hardware: Any, out: Any, *, spec: Any = None, dt: float = 1e-3
+                ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """``cablehaptics home``: with the handle held at the home pose, connect, take the drives'
+    payouts there (the encoder offsets) and write them with the initial lengths rho_i0 into the
+    home file ``out``; a later ``home = "FILE"`` in ``[hardware]`` uses them instead of taking
+    offsets at activation.
+
+    Returns:
+        ``(initial_lengths, offsets)`` [m].
+
+    Raises:
+        ConfigurationError: A bad hardware file, or a backend other than ``hardware``.
+        DriverError: The hardware did not come up or answer.
+    """
+    from ..device.backends import read_hardware_config
+    from ..device.spec import DeviceSpec, load_device, paper_device
+    from ..errors import ConfigurationError
+    from .config import HardwareConfig, write_home_file
+
+    if spec is None:
+        spec = paper_device()
+    elif not isinstance(spec, DeviceSpec):
+        spec = load_device(spec)
+    table = read_hardware_config(hardware)
+    if table is None or table.data.get("backend", "hardware") != "hardware":
+        raise ConfigurationError("hardware.backend", None if table is None else
+                                 table.data.get("backend"), "'hardware' (a real device to home)",
+                                 source=None if table is None else table.source)
+    cfg = HardwareConfig.from_table(table, reel_radius=float(spec.reel.radius), rate=1.0 / dt)
+    sensor, drives = cfg.build_drivers()
+    dev = HardwareDevice(spec, sensor, drives, dt=dt, initial_lengths=cfg.initial_lengths,
+                         realtime=cfg.realtime)
+    try:
+        dev.configure()
+        offsets = dev.home()
+    finally:
+        dev.close()
+    rho0 = tuple(float(v) for v in dev.spec.initial_lengths)
+    write_home_file(out, rho0, offsets, note="taken with the handle held at the home pose")
+    return rho0, offsets

@@ -307,7 +307,8 @@ def build_session(
         from ..device.backends import open_device
 
         dev = open_device(hardware, spec=base, dt=dt, plant=plant, hand=hand_model, seed=seed,
-                          start_position=start, device_options=device_options)
+                          start_position=start, device_options=device_options,
+                          defer_connect=True)
         if not getattr(dev, "simulated", False):
             hand_model = None  # a real (or emulated) hand holds the handle
             start = np.asarray(dev.spec.home_position(), dtype=float)
@@ -325,8 +326,17 @@ def build_session(
     # the true cable lengths there, and the controller must use the same.
     spec = dev.spec
     controller = AdmittanceController(spec, the_scene, dt=dt, **(controller_options or {}))
+    if hardware is not None and not getattr(dev, "simulated", False):
+        # one step at home before the drives are enabled loads the compiled kernels: the
+        # loop's first period must not outlast the drives' heartbeat time
+        m = spec.n_cables
+        controller.reset(start)
+        controller.step([float(v) for v in spec.initial_lengths], [0.0] * m, (0.0, 0.0, 0.0))
     controller.reset(start)
     supervisor = SafetySupervisor(spec, dt=dt, **(supervisor_options or {}))
+    connect = getattr(dev, "connect", None)
+    if connect is not None:  # a hardware device connects once everything else is built
+        connect()
     return Session(spec, the_scene, dev, controller, supervisor, hand_model, start, duration, dt)
 
 
