@@ -161,8 +161,12 @@ def test_config_from_table():
                "port": 29536, "channel": "can0", "bitrate": 1000000, "node_ids": [1, 2, 3, 4],
                "direction": [1, 1, -1, 1], "heartbeat_ms": 50, "sync_timeout": 0.002},
               "hardware.drives", "H.toml")
-    cfg = OdriveConfig.from_table(t)
+    cfg = OdriveConfig.from_table(t, reel_radius=0.03, rate=500.0)
     assert cfg.direction == (1, 1, -1, 1) and cfg.heartbeat_limit == pytest.approx(0.15)
+    assert (cfg.reel_radius, cfg.rate) == (0.03, 500.0)  # the session's, as the table has none
+    assert OdriveDrives(cfg).reel_radius == 0.03
+    assert OdriveConfig.from_table(Table({"reel_radius": 0.025}, "hardware.drives"),
+                                   reel_radius=0.03).reel_radius == 0.025
     assert OdriveConfig.from_table(Table({"direction": -1}, "hardware.drives")).direction == (
         -1,) * 4
     with pytest.raises(ConfigurationError, match=r"H.toml: hardware\.drives\.direction"):
@@ -175,6 +179,20 @@ def test_config_from_table():
         OdriveConfig.from_table(Table({"rated_torque": 0.5}, "hardware.drives"))
     with pytest.raises(ConfigurationError, match="udp_multicast"):
         OdriveConfig.from_table(Table({"interface": "udp_multicast"}, "hardware.drives"))
+
+
+def test_the_hardware_file_builds_the_odrive_driver():
+    from cablehaptics.drivers.config import HardwareConfig
+    from cablehaptics.drivers.netft import NetFtSensor
+
+    t = Table({"sensor": {"type": "netft", "counts_per_force": 5e5},
+               "drives": {"type": "odrive", "node_ids": [1, 2, 3, 5], "direction": -1}},
+              "hardware", "H.toml")
+    sensor, drives = HardwareConfig.from_table(t, reel_radius=0.03, rate=500.0).build_drivers()
+    assert isinstance(sensor, NetFtSensor) and sensor.config.counts_per_force == 5e5
+    assert isinstance(drives, OdriveDrives) and drives.n_drives == 4
+    assert (drives.reel_radius, drives.config.rate, drives.config.direction) == (
+        0.03, 500.0, (-1, -1, -1, -1))
 
 
 def test_bus_load_over_the_limit_is_refused_before_opening_the_bus():

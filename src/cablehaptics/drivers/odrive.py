@@ -172,7 +172,8 @@ class OdriveConfig:
         heartbeat_timeout: A drive whose last heartbeat is older is reported lost [s]
             (default 3 heartbeat periods).
         enable_timeout: Longest wait for a state change or the first heartbeats [s].
-        rate: Control rate the bus-load check assumes [Hz].
+        rate: Control rate the bus-load check assumes [Hz] (the session's by default).
+        reel_radius: Drum radius [m] (turns -> cable length; the device spec's by default).
         max_bus_load: Worst-case bus load refused above this fraction.
         source: The file it came from.
     """
@@ -191,6 +192,7 @@ class OdriveConfig:
     enable_timeout: float = 1.0
     rate: float = 1000.0
     max_bus_load: float = 0.9
+    reel_radius: float = 0.02
     source: str | None = None
 
     def __post_init__(self) -> None:
@@ -213,7 +215,8 @@ class OdriveConfig:
             raise bad("interface", self.interface,
                       "socketcand (127.0.0.1), socketcan or a hardware interface "
                       "(udp_multicast leaves the loopback interface)")
-        for key in ("sync_timeout", "heartbeat_ms", "enable_timeout", "rate", "bitrate"):
+        for key in ("sync_timeout", "heartbeat_ms", "enable_timeout", "rate", "bitrate",
+                    "reel_radius"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
                 math.isfinite(v) and v > 0
@@ -234,8 +237,14 @@ class OdriveConfig:
         return 3e-3 * self.heartbeat_ms
 
     @classmethod
-    def from_table(cls, table: Table | Mapping[str, Any]) -> OdriveConfig:
+    def from_table(cls, table: Table | Mapping[str, Any], *, reel_radius: float | None = None,
+                   rate: float | None = None) -> OdriveConfig:
         """Parse ``[hardware.drives]``; unknown keys are rejected.
+
+        Args:
+            table: The table.
+            reel_radius: Drum radius from the device spec [m], when the table has none.
+            rate: Control rate [Hz] from the session, when the table has none.
 
         Raises:
             ConfigurationError: Naming the file, the field, the value and what was expected.
@@ -290,7 +299,11 @@ class OdriveConfig:
             heartbeat_timeout=hb_timeout,
             enable_timeout=table.number("enable_timeout", d.enable_timeout, unit="s",
                                         minimum=0, exclusive_minimum=True),
-            rate=table.number("rate", d.rate, unit="Hz", minimum=0, exclusive_minimum=True),
+            rate=table.number("rate", d.rate if rate is None else float(rate), unit="Hz",
+                              minimum=0, exclusive_minimum=True),
+            reel_radius=table.number("reel_radius",
+                                     d.reel_radius if reel_radius is None else float(reel_radius),
+                                     unit="m", minimum=0, exclusive_minimum=True),
             max_bus_load=table.number("max_bus_load", d.max_bus_load, minimum=0,
                                       maximum=1, exclusive_minimum=True),
         )
@@ -320,7 +333,7 @@ class OdriveDrives(ReelDriveDriver):
 
     Args:
         config: The drives' configuration.
-        reel_radius: Drum radius [m] (turns -> cable length).
+        reel_radius: Drum radius [m] (turns -> cable length); ``config.reel_radius`` if None.
         bus: An already opened python-can bus to use instead of opening one (tests); it is
             not shut down by :meth:`close`.
 
@@ -329,7 +342,10 @@ class OdriveDrives(ReelDriveDriver):
 
     name = "odrive"
 
-    def __init__(self, config: OdriveConfig, *, reel_radius: float, bus: Any = None) -> None:
+    def __init__(self, config: OdriveConfig, *, reel_radius: float | None = None,
+                 bus: Any = None) -> None:
+        if reel_radius is None:
+            reel_radius = config.reel_radius
         if not (math.isfinite(reel_radius) and reel_radius > 0):
             raise ConfigurationError("reel_radius", reel_radius, "a finite number > 0 [m]",
                                      source=config.source)

@@ -107,11 +107,13 @@ class OdriveNodeConfig:
                              "> 0 and watchdog_ms >= 0")
 
     @classmethod
-    def for_drive(cls, drives: OdriveConfig, index: int, reel_radius: float,
+    def for_drive(cls, drives: OdriveConfig, index: int, reel_radius: float | None = None,
                   **overrides: Any) -> OdriveNodeConfig:
         """The node that plays drive ``index`` of a controller's ``[hardware.drives]``
-        configuration (its direction and heartbeat period, the device's drum radius)."""
-        params: dict[str, Any] = dict(reel_radius=float(reel_radius),
+        configuration (its direction and heartbeat period; the drum radius ``reel_radius``,
+        by default the configuration's)."""
+        radius = drives.reel_radius if reel_radius is None else reel_radius
+        params: dict[str, Any] = dict(reel_radius=float(radius),
                                       direction=int(drives.direction[index]),
                                       heartbeat_ms=float(drives.heartbeat_ms))
         params.update(overrides)
@@ -307,8 +309,8 @@ class OdriveNode:
         return out
 
 
-def attach_odrive_nodes(hub: Any, rig: Any, drives: OdriveConfig, reel_radius: float,
-                        **overrides: Any) -> list[OdriveNode]:
+def attach_odrive_nodes(hub: Any, rig: Any, drives: OdriveConfig,
+                        reel_radius: float | None = None, **overrides: Any) -> list[OdriveNode]:
     """One :class:`OdriveNode` per drive of a controller's ``[hardware.drives]`` configuration
     (node ``drives.node_ids[i]`` on cable i), attached to the socketcand ``hub``.
 
@@ -316,7 +318,7 @@ def attach_odrive_nodes(hub: Any, rig: Any, drives: OdriveConfig, reel_radius: f
         hub: The :class:`~cablehaptics.emulator.socketcand.SocketcandHub`.
         rig: The rig the nodes drive.
         drives: The drives' configuration (:class:`~cablehaptics.drivers.odrive.OdriveConfig`).
-        reel_radius: Drum radius [m].
+        reel_radius: Drum radius [m] (default ``drives.reel_radius``).
         overrides: :class:`OdriveNodeConfig` fields for every node (``watchdog_ms``, ...).
     """
     nodes = []
