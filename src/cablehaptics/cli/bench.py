@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--only",
         action="append",
-        choices=["kinematics", "control", "runtime", "calibration"],
+        choices=["kinematics", "control", "runtime", "calibration", "hardware"],
         help="run only this topic (repeatable)",
     )
     p.set_defaults(func=_run)

@@ -44,6 +44,7 @@ from .base import DriveFeedback, ForceSensorDriver, ReelDriveDriver
 __all__ = ["HardwareDevice", "home_device"]
 
 _NAN = math.nan
+_add = float.__add__
 
 
 class HardwareDevice(Device):
@@ -128,6 +129,8 @@ class HardwareDevice(Device):
         self._sensor_fault: str | None = None
         self._wait = 0.0
         self._tau_min = float(spec.min_torque)
+        self._base: tuple[float, ...] | None = None
+        self._wait_newer = getattr(sensor, "wait_newer", None) if sensor_lockstep else None
         self.errors: list[str] = []
 
     # ------------------------------------------------------------------ construction
@@ -240,6 +243,7 @@ class HardwareDevice(Device):
         finally:
             self.drives.disable()
         self._offsets = tuple(fb.payout)
+        self._base = None
         return self._offsets
 
     def activate(self) -> None:
@@ -257,6 +261,7 @@ class HardwareDevice(Device):
         fb = self._exchange_at_zero()
         if self._offsets is None:
             self._offsets = tuple(fb.payout)
+        self._base = None
         self._payout = tuple(fb.payout)
         self._take(fb)
         self._rates = self._zero if self.velocity == "encoder" else self._rates
@@ -317,33 +322,35 @@ class HardwareDevice(Device):
     # ------------------------------------------------------------------ the cycle
     def _take(self, fb: DriveFeedback) -> None:
         payout = fb.payout
-        off = self._offsets or self._zero
-        rho0 = self._rho0
         if fb.fault is not None and self._drive_fault is None:
             self._drive_fault = f"drive {fb.fault}"
         if self._drive_fault is not None:
             self._lengths = self._rates = (_NAN,) * self._m
             return
-        self._lengths = tuple([r + p - o for r, p, o in zip(rho0, payout, off, strict=True)])
+        # rho0 - offset is constant: one add per cable
+        base = self._base
+        if base is None:
+            off = self._offsets or self._zero
+            base = self._base = tuple(r - o for r, o in zip(self._rho0, off, strict=True))
+        self._lengths = tuple(map(_add, base, payout))
         if self.velocity == "drive":
             self._rates = tuple(fb.payout_rate)
         else:
-            dt = self.dt
-            self._rates = tuple([(a - b) / dt for a, b in zip(payout, self._payout, strict=True)])
+            inv = 1.0 / self.dt
+            self._rates = tuple([(a - b) * inv for a, b in zip(payout, self._payout,
+                                                                strict=True)])
         self._payout = tuple(payout)
 
     def _read_sensor(self) -> None:
-        sensor = self.sensor
         reading = None
-        if self.sensor_lockstep:
-            wait_newer = getattr(sensor, "wait_newer", None)
-            if wait_newer is not None:
-                try:
-                    reading = wait_newer(self._seq, self.sensor_timeout)
-                except DriverError:
-                    reading = None
+        wait_newer = self._wait_newer
+        if wait_newer is not None:
+            try:
+                reading = wait_newer(self._seq, self.sensor_timeout)
+            except DriverError:
+                reading = None
         if reading is None:
-            reading = sensor.read()
+            reading = self.sensor.read()
         self._seq = reading.sequence
         if reading.fault is not None:
             self._sensor_fault = f"sensor {reading.fault} (status 0x{reading.status:08X})"
