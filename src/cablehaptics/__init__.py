@@ -55,6 +55,7 @@ _LAZY: dict[str, str] = {
     "SensorSpec": "device",
     "load_device": "device",
     "paper_device": "device",
+    "open_device": "device.backends",
     # environment
     "Box": "environment",
     "Plane": "environment",
@@ -145,6 +146,7 @@ __all__ = [
     "load_log",
     "load_scene",
     "minimum_poses",
+    "open_device",
     "paper_device",
     "renderable_force_radius",
     "run_loop",
@@ -181,6 +183,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the names without importing t
         load_device,
         paper_device,
     )
+    from .device.backends import open_device
     from .environment import Box, Plane, Scene, Shape, Sphere, builtin_scene, load_scene
     from .kinematics import (
         ForceBall,

@@ -14,16 +14,21 @@ from dataclasses import dataclass
 __all__ = [
     "CABLE_SLACK",
     "CONTROLLER_ERROR",
+    "DRIVE_FAULT",
+    "ENCODER_FREEZE",
+    "ENCODER_FROZEN",
     "ENCODER_JUMP",
     "FAULTS",
     "INJECTABLE_FAULTS",
     "LOOP_OVERRUN",
     "LOOP_OVERRUN_SUSTAINED",
     "OPERATOR_STOP",
+    "SENSOR_FAULT",
     "SENSOR_FAULTS",
     "SENSOR_NAN",
     "SENSOR_SATURATED",
     "SENSOR_STALE",
+    "TORQUE_IGNORED",
     "TORQUE_SATURATION",
     "TORQUE_SATURATION_SUSTAINED",
     "WORKSPACE_EXIT",
@@ -41,7 +46,14 @@ TORQUE_SATURATION_SUSTAINED = "torque_saturation_sustained"
 LOOP_OVERRUN = "loop_overrun"
 LOOP_OVERRUN_SUSTAINED = "loop_overrun_sustained"
 CONTROLLER_ERROR = "controller_error"
+SENSOR_FAULT = "sensor_fault"
+DRIVE_FAULT = "drive_fault"
+ENCODER_FROZEN = "encoder_frozen"
 OPERATOR_STOP = "operator_stop"
+#: Injected only (a simulated or emulated device's fault; the supervisor sees its effect, which
+#: it reports as ``encoder_frozen``).
+ENCODER_FREEZE = "encoder_freeze"
+TORQUE_IGNORED = "torque_ignored"
 
 
 @dataclass(frozen=True)
@@ -91,7 +103,18 @@ FAULTS: dict[str, Fault] = {
         Fault(LOOP_OVERRUN, "log", "a real-time period ended after its deadline"),
         Fault(LOOP_OVERRUN_SUSTAINED, "stop", "overrun_limit consecutive overruns"),
         Fault(CONTROLLER_ERROR, "stop", "the controller raised or gave non-finite torques"),
+        Fault(SENSOR_FAULT, "hold", "the device reports a force sensor fault (status word, "
+              "stale stream, saturation)"),
+        Fault(DRIVE_FAULT, "stop", "the device reports a drive fault (EMCY, lost feedback)"),
+        Fault(ENCODER_FROZEN, "stop", "a cable's length stayed bit-identical for follow_steps "
+              "periods while the controller drove it at over follow_speed"),
         Fault(OPERATOR_STOP, "stop", "Ctrl-C (SIGINT) or request_stop()"),
+        Fault(ENCODER_FREEZE, "stop", "injected only: detected as encoder_frozen",
+              "cable `cable`'s encoder reads its last length before at_time, rate 0",
+              ("cable",)),
+        Fault(TORQUE_IGNORED, "stop", "injected only: the cable stops following its command, "
+              "detected as encoder_frozen", "cable `cable`'s motor keeps its last torque "
+              "before at_time", ("cable",)),
     )
 }
 

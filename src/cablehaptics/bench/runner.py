@@ -26,7 +26,7 @@ __all__ = ["TARGETS", "BenchReport", "Target", "machine_info", "run_benchmarks"]
 
 #: Topic modules, in the order they run.
 TOPICS: tuple[str, ...] = (
-    "kinematics", "control", "runtime", "calibration", "simulation", "startup",
+    "kinematics", "control", "runtime", "calibration", "simulation", "startup", "hardware",
 )
 
 
@@ -85,6 +85,8 @@ TARGETS: tuple[Target, ...] = (
            "`cablehaptics calibrate`, n = 100,000, peak memory", "MB"),
     Target("help_s", 0.3, True, "`cablehaptics --help`, whole command", "s"),
     Target("device_s", 0.3, True, "`cablehaptics device`, whole command", "s"),
+    Target("driver_cost_us_median", 30.0, True, "drivers' own cost per period, 4 drives + F/T",
+           "us"),
 )
 
 

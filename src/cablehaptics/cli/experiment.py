@@ -17,6 +17,9 @@ def register(subparsers) -> None:
     )
     parser.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
     parser.add_argument("--plant", choices=["lumped", "rigid"], default="lumped")
+    parser.add_argument("--hardware", default=None, metavar="FILE",
+                        help="hardware TOML file; the experiments need the simulated device's "
+                             "ground truth, so only backend = 'simulated' (its plant) is accepted")
     parser.add_argument("--quick", action="store_true", help="short runs and small grids")
     parser.add_argument("--dask", metavar="ADDRESS", default=None,
                         help="run sweeps on this Dask scheduler (default: local processes)")
@@ -33,6 +36,9 @@ def register(subparsers) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from ..device import load_device
+    from ..device.backends import simulated_plant
+
+    plant = simulated_plant(args.hardware, args.plant)
     from ..experiments import make_executor, run_experiment
     from ..experiments.executor import interruptible
     from ..experiments.target import targeting
@@ -42,7 +48,7 @@ def _run(args: argparse.Namespace) -> int:
     claim_output_dir(args.out, "experiment", force=args.force)
     with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None),
           make_executor(args.dask, args.workers) as executor):
-        metrics = run_experiment(args.name, args.out, plant=args.plant, quick=args.quick,
+        metrics = run_experiment(args.name, args.out, plant=plant, quick=args.quick,
                                  executor=executor)
     rows = metrics.get("summary", [])
     for row in rows:

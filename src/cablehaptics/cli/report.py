@@ -18,6 +18,9 @@ def register(subparsers) -> None:
                         "needs initial_lengths (from calibrate --write-device)")
     parser.add_argument("--quick", action="store_true", help="short runs and small grids")
     parser.add_argument("--plant", choices=["lumped", "rigid"], default="lumped")
+    parser.add_argument("--hardware", default=None, metavar="FILE",
+                        help="hardware TOML file; the experiments need the simulated device's "
+                             "ground truth, so only backend = 'simulated' (its plant) is accepted")
     parser.add_argument("--dask", metavar="ADDRESS", default=None,
                         help="run sweeps on this Dask scheduler (default: local processes)")
     parser.add_argument("--rerun", action="store_true", help="ignore results already in DIR")
@@ -28,6 +31,9 @@ def register(subparsers) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from ..device import load_device
+    from ..device.backends import simulated_plant
+
+    plant = simulated_plant(args.hardware, args.plant)
     from ..experiments import build_report, make_executor
     from ..experiments.executor import interruptible
     from ..experiments.target import targeting
@@ -37,7 +43,7 @@ def _run(args: argparse.Namespace) -> int:
     claim_output_dir(args.out, "report", force=args.force)
     with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None),
           make_executor(args.dask) as executor):
-        path = build_report(args.out, plant=args.plant, quick=args.quick, executor=executor,
+        path = build_report(args.out, plant=plant, quick=args.quick, executor=executor,
                             rerun=args.rerun, progress=print)
     from ..fused import EXPERIMENT_PATH
 

@@ -36,6 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="log directory, must not hold a log yet (default: runs/run)")
     p.add_argument("--force", action="store_true",
                    help="log into a directory that holds other files (never over a log)")
+    p.add_argument("--hardware", type=Path, default=None, metavar="FILE",
+                   help="hardware TOML file ([hardware] section): run on that device backend "
+                        "instead of the simulated device (see docs/hardware.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 
@@ -51,7 +54,8 @@ def _run(args: argparse.Namespace) -> int:
         in_range("--duration", args.duration, 0.0, 86400.0, "s", low_inclusive=False)
     hand = None if args.hand == "none" else args.hand
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
-                            dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed)
+                            dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed,
+                            hardware=args.hardware)
     from ..device.scene_fit import scene_fit_warnings
 
     for text in scene_fit_warnings(session.scene, session.spec):

@@ -52,6 +52,7 @@ import numpy as np
 
 from ..device.interface import Device
 from ..errors import CableHapticsError, ConfigurationError, DeviceError
+from .controller import Controller
 from .fused_loop import run_hybrid
 from .interrupt import SigintStop
 from .log import LogWriter, RunLog
@@ -298,7 +299,7 @@ def _flat_diagnostics(device: Any) -> Callable[[], tuple[float, ...]]:
 
 def run_loop(
     device: Device,
-    controller: Any,
+    controller: Controller,
     *,
     duration: float,
     rate: float = 1000.0,

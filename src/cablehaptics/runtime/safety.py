@@ -44,6 +44,14 @@ event                 detected when                                             
 ``loop_overrun``      a real-time period's work ended after its deadline (logged);   log, stop
                       ``overrun_limit`` consecutive overruns stop the loop
 ``controller_error``  the controller raised, or returned a non-finite torque         stop
+``sensor_fault``      a reading is not finite and the device's ``fault()`` names     hold
+                      its force sensor (status word, stale stream, saturation)
+``drive_fault``       a reading is not finite and the device's ``fault()`` names     stop
+                      a drive (EMCY, lost feedback, bus error)
+``encoder_frozen``    a cable's length reading stays bit-identical for               stop
+                      ``follow_steps`` periods in which the controller asked it to
+                      move faster than ``follow_speed`` (a live encoder changes by
+                      several counts a period at that speed)
 ``operator_stop``     Ctrl-C (SIGINT) or :meth:`request_stop`                        stop
 ===================== ============================================================ ==========
 
@@ -115,6 +123,16 @@ class SafetySupervisor:
         overrun_limit: Consecutive overruns that stop the loop.
         ramp_time: Duration of the ramps of the ``ramp`` and ``stop`` behaviours [s].
         max_events_per_kind: Most events logged per kind in a run (later ones are counted).
+        follow_speed: Desired cable speed above which an unchanged length reading counts
+            toward ``encoder_frozen`` [m/s] (2.6 counts a period at 1 kHz on the paper device).
+        follow_steps: Such periods (not necessarily consecutive, reset by any change of the
+            reading) that make the encoder frozen. In the box-and-sphere demo a live encoder
+            reaches at most 3.
+        follow_distance: Or: the desired motion summed over those periods that makes it
+            frozen [m] (fast motions are caught in a period or two); default 100 encoder
+            counts (a live encoder reaches at most 34 counts in the demo, lumped or rigid).
+            The stop ramp of an ``encoder_frozen`` starts from the torques sent before the
+            reading froze (later ones were computed from the frozen length).
 
     Attributes:
         mode: Current behaviour (0 normal, 1 ramp, 2 hold, 3 stop).
@@ -143,6 +161,9 @@ class SafetySupervisor:
         ramp_time: float = 0.2,
         max_events_per_kind: int = 100,
         dropout_recovery: float | None = 0.1,
+        follow_speed: float = 0.02,
+        follow_steps: int = 8,
+        follow_distance: float | None = None,
     ) -> None:
         _check_positive("dt", dt)
         _check_non_negative("workspace_margin", workspace_margin)
@@ -175,6 +196,15 @@ class SafetySupervisor:
         self.recovery_steps = (
             None if dropout_recovery is None else max(1, round(dropout_recovery / dt))
         )
+        _check_positive("follow_speed", follow_speed)
+        _check_count("follow_steps", follow_steps)
+        self.follow_speed = float(follow_speed)
+        self.follow_steps = int(follow_steps)
+        if follow_distance is None:
+            follow_distance = 100.0 * spec.reel.length_per_count
+        _check_positive("follow_distance", follow_distance)
+        self.follow_distance = float(follow_distance) / float(dt)  # in (m/s) x periods
+        self._follow = _follow_function(spec.n_cables)
 
         self.spec = spec
         self.n_cables = spec.n_cables
@@ -203,6 +233,9 @@ class SafetySupervisor:
             self.n_cables, self._facets, self._box
         )
         self.event_sink: Callable[[dict[str, Any]], None] | None = None
+        #: The device's ``fault()`` (a hardware device's latched sensor or drive fault text),
+        #: asked whenever a reading is not finite; ``None``: not asked.
+        self.device_fault: Callable[[], str | None] | None = None
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -230,6 +263,11 @@ class SafetySupervisor:
         self._good_steps = 0
         self._t = 0.0
         self._step = 0
+        self._desired: Sequence[float] | None = None
+        self._follow_counts = [0] * self.n_cables
+        self._follow_sums = [0.0] * self.n_cables
+        self._follow_from: dict[int, tuple[float, ...]] = {}
+        self._follow_started: list[int] = []
 
     @property
     def mode_name(self) -> str:
@@ -255,9 +293,27 @@ class SafetySupervisor:
         Returns:
             False if a reading is not finite (the controller must not see it), else True.
         """
+        last = self._last_lengths
+        desired = self._desired
+        if desired is not None and last is not None and self.mode == NORMAL:
+            # encoder_frozen: a length that does not change while the cable was driven
+            started = self._follow_started
+            i = self._follow(lengths, last, desired, self._follow_counts, self._follow_sums,
+                             self.follow_speed, self.follow_steps, self.follow_distance, started)
+            if started:
+                for j in started:
+                    self._follow_from[j] = self._last_torques
+                started.clear()
+            if i >= 0:
+                self._t = t
+                self._onset("encoder_frozen", {
+                    "cable": i, "length": lengths[i], "desired_velocity": desired[i],
+                    "periods": self._follow_counts[i]})
+                if self.stop_reason == "encoder_frozen" and self._ramp_k == 0:
+                    # ramp from the torques sent before the reading froze
+                    self._ramp_from = self._follow_from.get(i, self._ramp_from)
         # Fast path: no fault active and every reading well inside its limits. It does exactly
         # what the full checks below would do in that case (they are the reference).
-        last = self._last_lengths
         if (
             last is not None
             and not self._active
@@ -293,7 +349,8 @@ class SafetySupervisor:
             if math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz):
                 self._onset("sensor_saturated", {"force": [fx, fy, fz], "limit": lim})
             else:
-                self._onset("sensor_nan", {"force": [fx, fy, fz]})
+                if not self._device_fault():
+                    self._onset("sensor_nan", {"force": [fx, fy, fz]})
                 ok = False
         else:
             if active:
@@ -302,7 +359,9 @@ class SafetySupervisor:
                 self._check_stale(force)
         s = sum(lengths) + sum(velocities)
         if not (s - s == 0.0):  # NaN or inf in some length or rate
-            self._onset("sensor_nan", {"lengths": list(lengths), "velocities": list(velocities)})
+            if not self._device_fault():
+                self._onset("sensor_nan",
+                            {"lengths": list(lengths), "velocities": list(velocities)})
             return False
         if ok and active:
             active.discard("sensor_nan")
@@ -367,11 +426,14 @@ class SafetySupervisor:
         ):
             torques = output.torques
             self._last_torques = torques
+            self._desired = getattr(output, "desired_cable_velocities", None)
             return torques  # type: ignore[no-any-return]
         return self._command_full(t, output)
 
     def _command_full(self, t: float, output: Any | None) -> tuple[float, ...]:
         active = self._active
+        self._desired = (getattr(output, "desired_cable_velocities", None)
+                         if output is not None and self.mode == NORMAL else None)
         if output is not None:
             torques = output.torques
             x, y, z = output.position
@@ -510,6 +572,17 @@ class SafetySupervisor:
             if self.event_sink is not None:
                 self.event_sink(event)
 
+    def _device_fault(self) -> bool:
+        """Ask the device for its fault (non-finite readings only); log it as ``drive_fault``
+        or ``sensor_fault`` by the part it names. Returns whether the device named one."""
+        ask = self.device_fault
+        text = ask() if ask is not None else None
+        if not text:
+            return False
+        name = "sensor_fault" if text.startswith("sensor") else "drive_fault"
+        self._onset(name, {"fault": text})
+        return True
+
     def _onset(self, name: str, detail: dict[str, Any]) -> None:
         if name == "sensor_nan" and self.recovery_steps is not None:
             self._good_steps = 0  # a new bad reading restarts the recovery time
@@ -608,6 +681,32 @@ def _fast_path_functions(
     exec(compile(src_in, "<cablehaptics.runtime.safety.inputs_ok>", "exec"), namespace)
     exec(compile(src_cmd, "<cablehaptics.runtime.safety.command_ok>", "exec"), namespace)
     return namespace["inputs_ok"], namespace["command_ok"]
+
+
+def _follow_function(m: int) -> Callable[..., int]:
+    """Compile ``follow(L, P, D, counts, sums, v_min, n, dist, started)`` for m cables: per
+    cable, a length ``L[i]`` equal to the previous ``P[i]`` while ``|D[i]| > v_min`` adds one to
+    ``counts[i]`` and ``|D[i]|`` to ``sums[i]`` (and appends i to ``started`` on the first), a
+    changed length resets both; returns the first cable whose count reached n or sum reached
+    dist, else -1 (unrolled: about 0.5 us for four cables)."""
+    lines = ["def follow(L, P, D, c, s, v_min, n, dist, started):", "    try:",
+             f"        {', '.join(f'l{i}' for i in range(m))}, = L",
+             f"        {', '.join(f'p{i}' for i in range(m))}, = P",
+             f"        {', '.join(f'd{i}' for i in range(m))}, = D",
+             "    except (TypeError, ValueError):", "        return -1", "    hit = -1"]
+    for i in range(m):
+        lines += [f"    if l{i} != p{i}:", f"        if c[{i}]:",
+                  f"            c[{i}] = 0", f"            s[{i}] = 0.0",
+                  f"    elif d{i} > v_min or d{i} < -v_min:",
+                  f"        if not c[{i}]:", f"            started.append({i})",
+                  f"        c[{i}] += 1", f"        s[{i}] += d{i} if d{i} > 0.0 else -d{i}",
+                  f"        if (c[{i}] >= n or s[{i}] >= dist) and hit < 0:",
+                  f"            hit = {i}"]
+    lines.append("    return hit")
+    namespace: dict[str, Any] = {}
+    exec(compile("\n".join(lines) + "\n", "<cablehaptics.runtime.safety.follow>", "exec"),
+         namespace)
+    return namespace["follow"]  # type: ignore[no-any-return]
 
 
 def _outside_function(

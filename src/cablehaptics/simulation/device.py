@@ -37,7 +37,15 @@ import numpy as np
 from ..device.interface import Device
 from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError, DeviceError
-from ..faults import CABLE_SLACK, ENCODER_JUMP, INJECTABLE_FAULTS, SENSOR_NAN, SENSOR_STALE
+from ..faults import (
+    CABLE_SLACK,
+    ENCODER_FREEZE,
+    ENCODER_JUMP,
+    INJECTABLE_FAULTS,
+    SENSOR_NAN,
+    SENSOR_STALE,
+    TORQUE_IGNORED,
+)
 from ..faults import FAULTS as FAULT_TABLE
 from ..faults import SENSOR_FAULTS as _SENSOR_FAULTS
 from .encoder import Encoders
@@ -221,6 +229,8 @@ class SimulatedDevice(Device):
         self._faults: list[ScheduledFault] = []
         self._pending: list[ScheduledFault] = []
         self._sensor_faults: list[ScheduledFault] = []
+        self._held_lengths: dict[int, float] = {}  # encoder_freeze: cable -> frozen length
+        self._held_torques: dict[int, float] = {}  # torque_ignored: cable -> stuck torque
         self._closed = False
         # report slices: lengths, velocities, force reading, plant diagnostics, sensor state
         self._f = lay.force
@@ -291,6 +301,8 @@ class SimulatedDevice(Device):
                     raise DeviceError(
                         f"command_torques: torques[{i}] = {t!r}: expected a finite torque [N m]"
                     )
+        if self._held_torques:
+            commanded = tuple(self._held_torques.get(i, t) for i, t in enumerate(commanded))
         self._commanded = commanded
         self._values = None
 
@@ -327,6 +339,8 @@ class SimulatedDevice(Device):
         self._rep = self._unpack_report(self._io, self._report_at)
         if not self._kernel:
             self._splice_plant_values()
+        if self._held_lengths:
+            self._freeze_encoders()
         self._values = None
         if self._pending:
             self._apply_due_faults(end, cuts=True)
@@ -362,8 +376,9 @@ class SimulatedDevice(Device):
         return self._diag_layout
 
     def close(self) -> None:
-        """Stop the simulation; further ``advance`` calls raise."""
+        """Stop the simulation with zero torque commanded; further ``advance`` calls raise."""
         self._closed = True
+        self._commanded = (0.0,) * self._m
 
     # ------------------------------------------------------------------ the fused path
     def fused_arrays(self) -> tuple[int, np.ndarray, np.ndarray, int] | None:
@@ -464,7 +479,7 @@ class SimulatedDevice(Device):
                 raise ConfigurationError(
                     f"{name}.{key}", params[key], f"one of the parameters {sorted(allowed)}"
                 )
-        if name in (ENCODER_JUMP, CABLE_SLACK):
+        if name in (ENCODER_JUMP, CABLE_SLACK, ENCODER_FREEZE, TORQUE_IGNORED):
             cable = params.get("cable")
             m = self.n_cables
             if isinstance(cable, bool) or not isinstance(cable, int) or not 0 <= cable < m:
@@ -493,6 +508,8 @@ class SimulatedDevice(Device):
         self._rep = self._unpack_report(self._io, self._report_at)
         if not self._kernel:
             self._splice_plant_values()
+        if self._held_lengths:
+            self._freeze_encoders()
         self._values = None
         return fault
 
@@ -518,7 +535,20 @@ class SimulatedDevice(Device):
                 self._encoders.jump(fault.params["cable"], fault.params["size"])
             elif fault.name == CABLE_SLACK:
                 self._plant.cut_cable(fault.params["cable"])
+            elif fault.name == ENCODER_FREEZE:
+                self._held_lengths[fault.params["cable"]] = self._rep[fault.params["cable"]]
+            elif fault.name == TORQUE_IGNORED:
+                i = fault.params["cable"]
+                self._held_torques[i] = self._commanded[i]
         self._pending = left
+
+    def _freeze_encoders(self) -> None:
+        """Replace the frozen encoders' readings: the held length, rate 0."""
+        r = list(self._rep)
+        for i, length in self._held_lengths.items():
+            r[i] = length
+            r[self._m + i] = 0.0
+        self._rep = tuple(r)
 
     # ------------------------------------------------------------------ read-out
     def _readout(self) -> None:
