@@ -47,6 +47,8 @@ def _assert_same(a, b):
         ("sensor_saturated", 0.1, {}),
         ("encoder_jump", 0.2, {"cable": 1, "size": 0.01}),
         ("cable_slack", 0.2, {"cable": 2}),
+        ("encoder_freeze", 0.2, {"cable": 1}),
+        ("torque_ignored", 0.2, {"cable": 0}),
     ],
 )
 def test_fused_run_equals_the_period_by_period_run(plant, fault):
@@ -55,11 +57,19 @@ def test_fused_run_equals_the_period_by_period_run(plant, fault):
     assert ref.path == "per-period" and ref.fused_periods == 0
     assert fused.path == "fused" and fused.fused_periods > 0
     _assert_same(ref, fused)
-    if fault is not None:
+    if fault is not None and fault[0] in ("encoder_freeze", "torque_ignored"):
+        # injected only; the supervisor sees the frozen or unfollowed cable (or nothing yet)
+        assert all(e["name"] == "encoder_frozen" for e in fused.events[:1])
+    elif fault is not None:
         assert fused.events[0]["name"] == fault[0]
         # the period a fault is applied in, and every period from the first event on, run by
         # the reference code (the supervisor latches); a cut cable is found by the physics
-        assert fused.fused_periods < fused.events[0]["step"]
+        recovered = [e["step"] for e in fused.events if e["name"] == "sensor_recovered"]
+        if not recovered:
+            assert fused.fused_periods < fused.events[0]["step"]
+        else:  # a sensor dropout ends the hold: from the recovery on, fused again
+            held = recovered[0] - fused.events[0]["step"]
+            assert fused.events[0]["step"] <= fused.fused_periods <= fused.n_steps - held
 
 
 def test_unsupervised_and_on_disk_logs_are_identical_too(tmp_path):

@@ -70,8 +70,9 @@ __all__ = [
 DONE, STOPPED_INPUTS, STOPPED_CONTROLLER, STOPPED_COMMAND = 0, 1, 2, 3
 
 # the supervisor's constants in ``sup``
-SUP_ON, SUP_STALE, SUP_FLIM, SUP_JUMP, SUP_VMAX, SUP_RES, SUP_TMIN, SUP_TMAX, SUP_BOX = range(9)
-SUP_SIZE = 9
+(SUP_ON, SUP_STALE, SUP_FLIM, SUP_JUMP, SUP_VMAX, SUP_RES, SUP_TMIN, SUP_TMAX, SUP_BOX,
+ SUP_FOLLOW) = range(10)
+SUP_SIZE = 10
 
 # columns of a record (the loop's log columns, m cables, D plant diagnostics)
 C_T, C_WALL, C_LATE, C_COMP, C_POS, C_VEL, C_FS, C_FG, C_FC, C_FT = 0, 1, 2, 3, 4, 7, 10, 13, 16, 19
@@ -88,7 +89,7 @@ def record_width(m, n_plant):
 def closed_loop_periods(
     kind, buf, io, m, n_max, steps0, control_dt, remaining, noise,
     prm, scene, cstate, cout, vel,
-    sup, facets, box, last_l, last_f, commanded, rec,
+    sup, facets, box, last_l, last_f, last_d, commanded, rec,
 ):
     """Run up to ``n_max`` closed-loop periods (module docstring).
 
@@ -107,6 +108,10 @@ def closed_loop_periods(
         facets: Rows (a, b, c, d) of the shrunk workspace hull.
         box: The optional box's lower and upper corners (6), read if ``sup[SUP_BOX]``.
         last_l, last_f: The supervisor's last lengths (m) [m] and force (3) [N], updated.
+        last_d: The desired cable velocities of the last period (m) [m/s] (zeros if none),
+            updated: a length unchanged while the last period drove its cable faster than
+            ``sup[SUP_FOLLOW]`` starts the supervisor's ``encoder_frozen`` count, which only the
+            reference path keeps, so such a period is left to it.
         commanded: The torques commanded in the last period (m) [N m], updated.
         rec: Records out, one row per period (``record_width`` columns).
 
@@ -127,6 +132,7 @@ def closed_loop_periods(
     tmin = sup[SUP_TMIN]
     tmax = sup[SUP_TMAX]
     has_box = sup[SUP_BOX] != 0.0
+    vfollow = sup[SUP_FOLLOW]
     n_facets = facets.shape[0]
     inf = math.inf
     desired = O_CABLES
@@ -165,6 +171,8 @@ def closed_loop_periods(
             for i in range(m):
                 if not (-jump <= lengths[i] - last_l[i] <= jump and -vmax <= rates[i] < inf):
                     ok = False
+                if lengths[i] == last_l[i] and (last_d[i] > vfollow or last_d[i] < -vfollow):
+                    ok = False  # the encoder_frozen count would start (reference path)
             if not ok:
                 return k, remaining, blocks, STOPPED_INPUTS
         # 3. the control step
@@ -205,6 +213,7 @@ def closed_loop_periods(
                 return k, remaining, blocks, STOPPED_COMMAND
             for i in range(m):
                 last_l[i] = lengths[i]
+                last_d[i] = cout[desired + i]
             if stale:
                 last_f[0] = fx
                 last_f[1] = fy

@@ -51,6 +51,7 @@ class FusedRunner:
         self._vel = np.zeros(3)
         self._last_l = np.full(m, math.nan)
         self._last_f = np.full(3, math.nan)
+        self._last_d = np.zeros(m)
         self._commanded = np.zeros(m)
         self._sup = np.zeros(SUP_SIZE)
         self._facets = np.zeros((0, 4))
@@ -60,7 +61,7 @@ class FusedRunner:
             self._sup[:] = [
                 1.0, 1.0 if p["stale"] else 0.0, p["force_limit"], p["jump"],
                 p["max_cable_speed"], p["slack_residual"], p["tau_min"], p["tau_max"],
-                0.0 if p["box"] is None else 1.0,
+                0.0 if p["box"] is None else 1.0, p["follow_speed"],
             ]
             self._facets = np.array(p["facets"], dtype=float).reshape(-1, 4)
             if p["box"] is not None:
@@ -90,6 +91,8 @@ class FusedRunner:
             self._last_l[:] = p["last_lengths"]
             last_f = p["last_force"]
             self._last_f[:] = (math.nan,) * 3 if last_f is None else last_f
+            last_d = p["last_desired"]
+            self._last_d[:] = 0.0 if last_d is None else last_d
         model = self.controller.model
         self._vel[:] = model.velocity_floats
         noise, rng_state, left = dev.noise_blocks(n_max)
@@ -98,7 +101,7 @@ class FusedRunner:
             self._kind, self._buf, self._io, self._m, n_max, steps0, dev.control_dt,
             left, noise, self._prm, self._scene, self._cstate, self._cout,
             self._vel, self._sup, self._facets, self._box, self._last_l, self._last_f,
-            self._commanded, self._rec,
+            self._last_d, self._commanded, self._rec,
         )
         commanded = tuple(self._commanded.tolist())
         dev.after_fused(n, commanded, remaining, len(noise), used, rng_state)
@@ -108,7 +111,7 @@ class FusedRunner:
             if sup is not None:
                 sup.record_fast_steps(
                     n, (steps0 + n - 1) * dev.control_dt, tuple(self._last_l.tolist()),
-                    tuple(self._last_f.tolist()), commanded,
+                    tuple(self._last_f.tolist()), commanded, tuple(self._last_d.tolist()),
                 )
             self.periods += n
         self.chunks += 1

@@ -516,13 +516,17 @@ class SafetySupervisor:
         return (
             self.mode == NORMAL and not self._active and not self._slack_count
             and not self._saturated and self._last_lengths is not None and not self.finished
+            and not any(self._follow_counts)
         )
 
     def fast_path_parameters(self) -> dict[str, Any]:
         """The constants of the fast-path tests, for a compiled loop that applies them itself
         (the fused simulation): ``force_limit`` [N], ``jump`` [m], ``max_cable_speed`` [m/s],
         ``slack_residual`` [m], ``tau_min``, ``tau_max`` [N m], ``stale`` (whether the force
-        must differ from the last), ``facets`` (rows a, b, c, d: inside iff
+        must differ from the last), ``follow_speed`` [m/s] and ``last_desired`` (the last
+        period's desired cable velocities [m/s], or ``None``) of the ``encoder_frozen`` check
+        (a compiled loop leaves to :meth:`check_inputs` any period in which its count would
+        start), ``facets`` (rows a, b, c, d: inside iff
         a x + b y + c z + d <= 0, evaluated in that order), ``box`` (lower and upper corners
         [m], or ``None``), ``last_lengths`` [m] and ``last_force`` [N] (``None`` if unset)."""
         return {
@@ -531,6 +535,7 @@ class SafetySupervisor:
             "tau_min": self.tau_min, "tau_max": self.tau_max,
             "stale": self.stale_steps is not None, "facets": [tuple(f) for f in self._facets],
             "box": self._box, "last_lengths": self._last_lengths, "last_force": self._last_force,
+            "follow_speed": self.follow_speed, "last_desired": self._desired,
         }
 
     def record_fast_steps(
@@ -540,6 +545,7 @@ class SafetySupervisor:
         lengths: Sequence[float],
         force: tuple[float, float, float],
         torques: tuple[float, ...],
+        desired: Sequence[float] | None = None,
     ) -> None:
         """Account for ``n`` steps that another loop checked with exactly the fast-path tests
         and that all passed, the last at time ``t`` [s] with these readings and torques: the
@@ -553,6 +559,8 @@ class SafetySupervisor:
             self._same_force = 0
             self._last_force = force
         self._last_torques = torques
+        if desired is not None:  # the last step's, which the encoder_frozen check compares with
+            self._desired = desired
 
     # ------------------------------------------------------------------ internals
     def _recover_step(self) -> None:

@@ -402,7 +402,10 @@ class SimulatedDevice(Device):
 
     def fusable_periods(self, limit: int) -> int:
         """How many of the next periods (at most ``limit``) no scheduled fault touches: none
-        is applied in them and no sensor fault is active in their readings."""
+        is applied in them, no sensor fault is active in their readings, and no frozen encoder
+        or ignored torque (applied in Python each period) is in force."""
+        if self._held_lengths or self._held_torques:
+            return 0
         n = limit
         steps = self._plant._steps
         dt = self.control_dt
