@@ -194,7 +194,7 @@ def test_file_level_rejections(tmp_path):
 
 
 def test_scene_constructor_rejections():
-    with pytest.raises(ConfigurationError, match=r"objects\[0\] = 3: expected a Plane"):
+    with pytest.raises(ConfigurationError, match=r"objects\[0\] = 3: expected a Shape"):
         Scene([3])
     with pytest.raises(ConfigurationError, match=r"mass = -1: expected a positive"):
         Scene([], mass=-1)

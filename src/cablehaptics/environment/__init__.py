@@ -7,6 +7,9 @@ mass m_p and damping c of the admittance model.
 """
 
 from .box import Box
+from .capsule import Capsule
+from .cylinder import Cylinder
+from .mesh import Mesh, check_watertight, load_mesh
 from .plane import Plane
 from .scene import Scene, SceneContact, builtin_scene, builtin_scene_names, load_scene
 from .shape import Shape
@@ -14,6 +17,9 @@ from .sphere import Sphere
 
 __all__ = [
     "Box",
+    "Capsule",
+    "Cylinder",
+    "Mesh",
     "Plane",
     "Scene",
     "SceneContact",
@@ -21,5 +27,7 @@ __all__ = [
     "Sphere",
     "builtin_scene",
     "builtin_scene_names",
+    "check_watertight",
+    "load_mesh",
     "load_scene",
 ]

@@ -5,16 +5,17 @@ ints, a flat float buffer): jitted when numba is present, plain Python otherwise
 ``contact_floats`` and the scene's ``contact_floats`` call them, and so does the controller's
 step kernel, so there is exactly one implementation of eqs. (25)-(28).
 
-Packed scene. A scene is a flat float buffer of :data:`ROW` floats per object:
+The packed scene's layout is :mod:`._layout`. Shape parameters (``[PARAM:]``): plane
+``(nx, ny, nz, offset)`` with g = n . p - offset; sphere ``(cx, cy, cz, radius)``; box
+``(cx, cy, cz, hx, hy, hz, p)`` with the half sizes h and the edge exponent p of eq. (27) (0 for
+the nearest-face normal); the other shapes' in their modules.
 
-- ``[KIND]``: :data:`PLANE`, :data:`SPHERE`, :data:`BOX`, or :data:`OTHER` (a user's own shape,
-  evaluated in Python by the scene, skipped here);
-- ``[STIFFNESS]``, ``[DAMPING]``: K_c [N/m] and c_w [N s/m];
-- ``[BOUND:BOUND + 4]``: the bounding sphere's centre [m, base frame] and its squared radius
-  [m^2] (``inf`` for unbounded objects): outside it g > 0 and the object is skipped;
-- ``[PARAM:]``: plane ``(nx, ny, nz, offset)`` with g = n . p - offset; sphere
-  ``(cx, cy, cz, radius)``; box ``(cx, cy, cz, hx, hy, hz, p)`` with the half sizes h and the
-  edge exponent p of eq. (27) (0 for the nearest-face normal).
+The dispatch table. :func:`shape_query` is the one place where a shape's code meets its kernel:
+every shape module defines ``<shape>_query(data, q, op, x, y, z, ex, ey, ez)`` in the object's
+own frame, answering ``op`` = :data:`CONTACT` with ``(g, nx, ny, nz)`` at (x, y, z) and ``op`` =
+:data:`CAST` with ``(t, nx, ny, nz)``: the first t in [0, 1] at which the segment from (x, y, z)
+to (ex, ey, ez) enters the solid from outside, and the outward normal there (t > 1: no entry).
+Adding a shape is its module plus one line here (see docs/ARCHITECTURE.md, "Adding a shape").
 """
 
 from __future__ import annotations
@@ -22,30 +23,46 @@ from __future__ import annotations
 import math
 
 from .._jit import maybe_jit
+from ._layout import (
+    BOUND,
+    DAMPING,
+    KIND,
+    OTHER,
+    PARAM,
+    POSE,
+    POSED,
+    ROW,
+    STIFFNESS,
+)
+from ._mesh_kernels import MESH, mesh_query
+from .capsule import CAPSULE, capsule_query
+from .cylinder import CYLINDER, cylinder_query
 
 __all__ = [
     "BOX",
+    "CAST",
+    "CONTACT",
     "OTHER",
     "PLANE",
     "ROW",
     "SPHERE",
     "box_contact",
+    "object_contact",
+    "object_query",
     "plane_contact",
     "scene_contact",
+    "shape_query",
     "sphere_contact",
 ]
 
 PLANE = 0.0
 SPHERE = 1.0
 BOX = 2.0
-OTHER = 3.0
-#: Floats per object in a packed scene.
-ROW = 14
-KIND = 0
-STIFFNESS = 1
-DAMPING = 2
-BOUND = 3
-PARAM = 7
+#: ``op`` of the queries: the contact at a point, or the first entry along a segment.
+CONTACT = 0
+CAST = 1
+#: No entry along a segment.
+NO_HIT = 2.0
 
 
 @maybe_jit
@@ -149,26 +166,213 @@ def box_contact(x, y, z, cx, cy, cz, hx, hy, hz, p):
 
 
 @maybe_jit
-def object_contact(data, i, x, y, z):
-    """``(g, nx, ny, nz)`` of object i of a packed scene (g = inf for :data:`OTHER`)."""
+def plane_query(data, q, op, x, y, z, ex, ey, ez):
+    """The plane's query (see the module docstring); parameters ``(nx, ny, nz, offset)``."""
+    nx = data[q]
+    ny = data[q + 1]
+    nz = data[q + 2]
+    off = data[q + 3]
+    if op == CONTACT:
+        return plane_contact(x, y, z, nx, ny, nz, off)
+    g0 = nx * x + ny * y + nz * z - off
+    g1 = nx * ex + ny * ey + nz * ez - off
+    if g0 > 0.0 and g1 < 0.0:
+        return g0 / (g0 - g1), nx, ny, nz
+    return NO_HIT, nx, ny, nz
+
+
+@maybe_jit
+def sphere_query(data, q, op, x, y, z, ex, ey, ez):
+    """The ball's query; parameters ``(cx, cy, cz, radius)``."""
+    cx = data[q]
+    cy = data[q + 1]
+    cz = data[q + 2]
+    r = data[q + 3]
+    if op == CONTACT:
+        return sphere_contact(x, y, z, cx, cy, cz, r)
+    t = ball_entry(x - cx, y - cy, z - cz, ex - x, ey - y, ez - z, r)
+    if t > 1.0:
+        return NO_HIT, 0.0, 0.0, 1.0
+    hx = x + t * (ex - x) - cx
+    hy = y + t * (ey - y) - cy
+    hz = z + t * (ez - z) - cz
+    inv = 1.0 / math.sqrt(hx * hx + hy * hy + hz * hz)
+    return t, hx * inv, hy * inv, hz * inv
+
+
+@maybe_jit
+def ball_entry(ax, ay, az, dx, dy, dz, r):
+    """First t in [0, 1] where a + t d enters the ball |p| <= r from outside (else 2) [-]."""
+    c = ax * ax + ay * ay + az * az - r * r
+    if not c > 0.0:
+        return NO_HIT
+    a = dx * dx + dy * dy + dz * dz
+    b = ax * dx + ay * dy + az * dz
+    if b >= 0.0 or a == 0.0:
+        return NO_HIT
+    disc = b * b - a * c
+    if disc < 0.0:
+        return NO_HIT
+    t = c / (-b + math.sqrt(disc))  # the smaller root, without cancellation
+    return t if t <= 1.0 else NO_HIT
+
+
+@maybe_jit
+def slab_entry(ax, ay, az, dx, dy, dz, hx, hy, hz):
+    """Entry of a + t d into the box |p_k| <= h_k from outside: ``(t, axis, sign)`` (t > 1: none).
+
+    ``axis`` (0, 1, 2) is the face crossed last, ``sign`` its outward normal's sign.
+    """
+    t0 = -math.inf
+    t1 = math.inf
+    axis = -1
+    sign = 0.0
+    for k in range(3):
+        a = ax if k == 0 else (ay if k == 1 else az)
+        d = dx if k == 0 else (dy if k == 1 else dz)
+        h = hx if k == 0 else (hy if k == 1 else hz)
+        if d == 0.0:
+            if a > h or a < -h:
+                return NO_HIT, -1, 0.0
+            continue
+        inv = 1.0 / d
+        lo = (-h - a) * inv
+        hi = (h - a) * inv
+        s = -1.0
+        if lo > hi:
+            lo, hi = hi, lo
+            s = 1.0
+        if lo > t0:
+            t0 = lo
+            axis = k
+            sign = s
+        if hi < t1:
+            t1 = hi
+    if axis < 0 or t0 > t1 or t0 <= 0.0 or t0 > 1.0:
+        return NO_HIT, -1, 0.0
+    return t0, axis, sign
+
+
+@maybe_jit
+def box_query(data, q, op, x, y, z, ex, ey, ez):
+    """The box's query; parameters ``(cx, cy, cz, hx, hy, hz, p)``."""
+    cx = data[q]
+    cy = data[q + 1]
+    cz = data[q + 2]
+    if op == CONTACT:
+        return box_contact(
+            x, y, z, cx, cy, cz, data[q + 3], data[q + 4], data[q + 5], data[q + 6]
+        )
+    t, axis, sign = slab_entry(
+        x - cx, y - cy, z - cz, ex - x, ey - y, ez - z, data[q + 3], data[q + 4], data[q + 5]
+    )
+    if axis == 0:
+        return t, sign, 0.0, 0.0
+    if axis == 1:
+        return t, 0.0, sign, 0.0
+    return t, 0.0, 0.0, sign
+
+
+@maybe_jit
+def shape_query(kind, data, q, op, x, y, z, ex, ey, ez):
+    """THE DISPATCH TABLE: the query of the shape of code ``kind``, parameters at ``data[q:]``.
+
+    Points in the object's own frame; see the module docstring for ``op`` and the results.
+    """
+    if kind == PLANE:
+        return plane_query(data, q, op, x, y, z, ex, ey, ez)
+    if kind == SPHERE:
+        return sphere_query(data, q, op, x, y, z, ex, ey, ez)
+    if kind == BOX:
+        return box_query(data, q, op, x, y, z, ex, ey, ez)
+    if kind == CYLINDER:
+        return cylinder_query(data, q, op, x, y, z, ex, ey, ez)
+    if kind == CAPSULE:
+        return capsule_query(data, q, op, x, y, z, ex, ey, ez)
+    if kind == MESH:
+        return mesh_query(data, q, op, x, y, z, ex, ey, ez)
+    return (math.inf if op == CONTACT else NO_HIT), 0.0, 0.0, 1.0
+
+
+@maybe_jit
+def to_local(data, p, x, y, z):
+    """The base-frame point (x, y, z) [m] in the frame of the pose at ``data[p:p + 12]``."""
+    dx = x - data[p]
+    dy = y - data[p + 1]
+    dz = z - data[p + 2]
+    r = p + 3
+    return (
+        data[r] * dx + data[r + 3] * dy + data[r + 6] * dz,
+        data[r + 1] * dx + data[r + 4] * dy + data[r + 7] * dz,
+        data[r + 2] * dx + data[r + 5] * dy + data[r + 8] * dz,
+    )
+
+
+@maybe_jit
+def to_base(data, p, x, y, z):
+    """The point (x, y, z) [m] of the frame of the pose at ``data[p:p + 12]`` in the base frame."""
+    r = p + 3
+    return (
+        data[r] * x + data[r + 1] * y + data[r + 2] * z + data[p],
+        data[r + 3] * x + data[r + 4] * y + data[r + 5] * z + data[p + 1],
+        data[r + 6] * x + data[r + 7] * y + data[r + 8] * z + data[p + 2],
+    )
+
+
+@maybe_jit
+def rotate(data, p, x, y, z):
+    """The vector (x, y, z) of the frame of the pose at ``data[p:p + 12]`` in the base frame."""
+    r = p + 3
+    return (
+        data[r] * x + data[r + 1] * y + data[r + 2] * z,
+        data[r + 3] * x + data[r + 4] * y + data[r + 5] * z,
+        data[r + 6] * x + data[r + 7] * y + data[r + 8] * z,
+    )
+
+
+@maybe_jit
+def object_query(data, i, op, x, y, z, ex, ey, ez):
+    """The query of object i of a packed scene, points and normal in the base frame.
+
+    Objects outside the query's reach (their bounding sphere) are not evaluated: the contact is
+    then ``(inf, 0, 0, 1)``, the cast :data:`NO_HIT`.
+    """
     o = i * ROW
     kind = data[o + KIND]
-    q = o + PARAM
-    if kind == PLANE:
-        return plane_contact(x, y, z, data[q], data[q + 1], data[q + 2], data[q + 3])
-    if kind == SPHERE:
-        return sphere_contact(x, y, z, data[q], data[q + 1], data[q + 2], data[q + 3])
-    if kind == BOX:
-        return box_contact(
-            x, y, z, data[q], data[q + 1], data[q + 2], data[q + 3], data[q + 4], data[q + 5],
-            data[q + 6],
-        )
-    return math.inf, 0.0, 0.0, 1.0
+    if kind == OTHER:
+        return (math.inf if op == CONTACT else NO_HIT), 0.0, 0.0, 1.0
+    posed = data[o + POSED] != 0.0
+    if posed:
+        x, y, z = to_local(data, o + POSE, x, y, z)
+        if op == CAST:
+            ex, ey, ez = to_local(data, o + POSE, ex, ey, ez)
+    b = o + BOUND
+    r2 = data[b + 3]
+    if r2 < math.inf:
+        ax = x - data[b]
+        ay = y - data[b + 1]
+        az = z - data[b + 2]
+        if op == CONTACT:
+            if ax * ax + ay * ay + az * az >= r2:
+                return math.inf, 0.0, 0.0, 1.0
+        elif ball_entry(ax, ay, az, ex - x, ey - y, ez - z, math.sqrt(r2)) > 1.0:
+            if ax * ax + ay * ay + az * az >= r2:
+                return NO_HIT, 0.0, 0.0, 1.0
+    v, nx, ny, nz = shape_query(kind, data, o + PARAM, op, x, y, z, ex, ey, ez)
+    if posed:
+        nx, ny, nz = rotate(data, o + POSE, nx, ny, nz)
+    return v, nx, ny, nz
+
+
+@maybe_jit
+def object_contact(data, i, x, y, z):
+    """``(g, nx, ny, nz)`` of object i of a packed scene, base frame (g = inf if skipped)."""
+    return object_query(data, i, CONTACT, x, y, z, x, y, z)
 
 
 @maybe_jit
 def scene_contact(data, n, x, y, z):
-    """The summed contact of the n objects of a packed scene at P = (x, y, z) [m, base frame].
+    """The summed penalty contact of the n objects of a packed scene at P = (x, y, z) [m, base].
 
     Objects are skipped without evaluation when P lies outside their bounding sphere.
 
@@ -180,16 +384,10 @@ def scene_contact(data, n, x, y, z):
     fx = fy = fz = sxx = sxy = sxz = syy = syz = szz = depth = 0.0
     count = 0
     for i in range(n):
-        o = i * ROW
-        b = o + BOUND
-        ex = x - data[b]
-        ey = y - data[b + 1]
-        ez = z - data[b + 2]
-        if ex * ex + ey * ey + ez * ez >= data[b + 3]:
-            continue
         g, nx, ny, nz = object_contact(data, i, x, y, z)
         if not g < 0.0:
             continue
+        o = i * ROW
         k = -data[o + STIFFNESS] * g  # eq. (25): f_c = -K_c n g, g < 0
         fx += k * nx
         fy += k * ny

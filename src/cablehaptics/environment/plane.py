@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigurationError
-from ._kernels import PARAM, PLANE, plane_contact
+from ._kernels import PLANE, plane_contact
 from .shape import Shape, _vector
 
 __all__ = ["Plane"]
@@ -23,12 +24,14 @@ class Plane(Shape):
         stiffness: Contact stiffness K_c [N/m].
         damping: Normal contact damping c_w [N s/m].
         name: A label.
+        static_friction, dynamic_friction: Coulomb coefficients mu_s, mu_d (see :class:`Shape`).
 
     Raises:
         ConfigurationError: If a vector is malformed or the normal is zero.
     """
 
     kind = "plane"
+    code = PLANE
 
     def __init__(
         self,
@@ -37,8 +40,10 @@ class Plane(Shape):
         stiffness: float = 2.0e4,
         damping: float = 100.0,
         name: str = "plane",
+        static_friction: float = 0.0,
+        dynamic_friction: float | None = None,
     ) -> None:
-        super().__init__(stiffness, damping, name)
+        super().__init__(stiffness, damping, name, static_friction, dynamic_friction)
         self._point = _vector("point", point, "m")
         nx, ny, nz = _vector("normal", normal, "")
         length = math.sqrt(nx * nx + ny * ny + nz * nz)
@@ -69,10 +74,27 @@ class Plane(Shape):
         """``(g, nx, ny, nz)`` at P = (x, y, z) [m, base frame]."""
         return plane_contact(x, y, z, *self._args)
 
-    def _packed(self) -> list[float]:
-        row = self._packed_common(PLANE, (0.0, 0.0, 0.0), math.inf)
-        row[PARAM : PARAM + 4] = self._args
-        return row
+    @classmethod
+    def from_table(cls, t: Any, common: dict[str, Any]) -> Plane:
+        return cls(t.vector("point", unit="m"), t.vector("normal"), **common)
+
+    def _kernel_row(self, posed: bool) -> tuple:
+        if not posed:
+            return list(self._args), None, (0.0, 0.0, 0.0), math.inf
+        # In its own frame (origin at ``point``, base axes) the plane is n . p = 0.
+        nx, ny, nz = self._normal
+        ident = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        return [nx, ny, nz, 0.0], (self._point, ident), (0.0, 0.0, 0.0), math.inf
+
+    def explore(self, go, here, start, depth, clearance, dwell, slide_angle) -> None:
+        """A press on the plane below the script's start pose."""
+        n = np.asarray(self._normal, dtype=float)
+        q = np.asarray(self._point, dtype=float)
+        p0 = np.asarray(start, dtype=float)
+        foot = p0 - n * float((p0 - q) @ n)  # the plane point below p0
+        go(foot + n * clearance)
+        go(foot - n * depth, dwell)
+        go(foot + n * clearance)
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -38,19 +38,28 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._jit import float_buffer
+from .._jit import HAVE_NUMBA
 from ..config import Table, load_toml
 from ..errors import ConfigurationError
+from . import _layout as L
 from ._kernels import scene_contact
 from .box import Box
-from .plane import Plane
 from .shape import Shape, _number, _vector
-from .sphere import Sphere
 
-__all__ = ["Scene", "SceneContact", "builtin_scene", "builtin_scene_names", "load_scene"]
+__all__ = [
+    "RENDERINGS",
+    "Scene",
+    "SceneContact",
+    "builtin_scene",
+    "builtin_scene_names",
+    "load_scene",
+]
 
 _BUILTIN = ("free", "box_sphere", "floor", "corner")
-_KINDS = ("plane", "sphere", "box")
+#: The contact laws: the proxy (god-object) of :mod:`.proxy`, or the paper's penalty, eq. (25).
+RENDERINGS = ("proxy", "penalty")
+#: Standard gravity on movable objects [m/s^2], base frame.
+_WORLD_GRAVITY = (0.0, 0.0, -9.81)
 
 
 @dataclass(frozen=True)
@@ -87,6 +96,9 @@ class Scene:
         damping: The free-space damping c of eq. (16) [N s/m], >= 0.
         name: A label.
         description: Free text for reports.
+        rendering: ``"proxy"`` (the default: a god-object proxy that never crosses a surface,
+            with friction, :mod:`.proxy`) or ``"penalty"`` (the paper's law, eq. (25)).
+        world_gravity: The gravity acceleration on movable objects, base frame [m/s^2].
 
     Raises:
         ConfigurationError: If a parameter is out of range, an object is not a :class:`Shape`,
@@ -101,12 +113,20 @@ class Scene:
         damping: float = 4.0,
         name: str = "scene",
         description: str = "",
+        rendering: str = "proxy",
+        world_gravity: ArrayLike = _WORLD_GRAVITY,
     ) -> None:
         objs = tuple(objects)
         seen: set[str] = set()
+        if rendering not in RENDERINGS:
+            raise ConfigurationError("rendering", rendering, f"one of {list(RENDERINGS)}")
+        self._rendering = rendering
+        self._world_gravity = _vector("world_gravity", world_gravity, "m/s^2")
         for i, obj in enumerate(objs):
             if not isinstance(obj, Shape):
-                raise ConfigurationError(f"objects[{i}]", obj, "a Plane, Sphere or Box")
+                raise ConfigurationError(
+                    f"objects[{i}]", obj, f"a Shape (one of the types {list(Shape.registry)} or your own)"
+                )
             if obj.name in seen:
                 raise ConfigurationError(
                     f"objects[{i}].name", obj.name, "a name no other object of the scene has"
@@ -125,30 +145,88 @@ class Scene:
         self._compile()
 
     def _compile(self) -> None:
-        """The packed scene of :mod:`._kernels` (one row per object) for the kernels.
+        """The packed scene of :mod:`._layout` for the kernels.
 
-        Objects that are not a Plane, Sphere or Box are kept aside and evaluated in Python
-        through their own ``contact_floats``.
+        One row per object, the world block, then each object's variable-length data (mesh
+        trees, motion scripts, rigid bodies) at offsets written into its row. Objects without a
+        kernel (code :data:`~._layout.OTHER`) are kept aside and evaluated in Python through
+        their own ``contact_floats``.
         """
-        rows: list[float] = []
-        for obj in self._objects:
-            rows.extend(obj._packed())
-        self._packed = float_buffer(rows)
+        n = len(self._objects)
+        rows = [obj._packed() for obj in self._objects]
+        ext = [0.0] * L.E_SIZE
+        ext[L.E_RENDER] = 1.0 if self._rendering == "proxy" else 0.0
+        ext[L.E_GRAVITY : L.E_GRAVITY + 3] = self._world_gravity
+        ext[L.E_SUBSTEPS] = 4.0
+        chunks: list[Any] = []
+        offset = n * L.ROW + L.E_SIZE
+        bodies = 0
+        for i, obj in enumerate(self._objects):
+            extra = getattr(obj, "_extra_data", None)
+            if extra is not None:
+                block = extra()
+                rows[i][L.PARAM] = float(offset)
+                chunks.append(block)
+                offset += len(block)
+            if obj.motion is not None:
+                block = obj.motion._block(rows[i])
+                rows[i][L.MOTION] = float(offset)
+                ext[L.E_DYNAMIC] = 1.0
+                chunks.append(block)
+                offset += len(block)
+            if obj.body is not None:
+                block = obj.body._block(obj, rows[i], i)
+                rows[i][L.BODY] = float(offset)
+                if bodies == 0:
+                    ext[L.E_BODY0] = float(offset)
+                bodies += 1
+                ext[L.E_DYNAMIC] = 1.0
+                chunks.append(block)
+                offset += len(block)
+        ext[L.E_BODIES] = float(bodies)
+        flat = [v for row in rows for v in row] + ext
+        if HAVE_NUMBA:
+            parts = [np.asarray(flat, dtype=np.float64)]
+            parts += [np.asarray(c, dtype=np.float64).ravel() for c in chunks]
+            self._packed = np.concatenate(parts)
+        else:
+            for c in chunks:
+                flat.extend(float(v) for v in np.asarray(c, dtype=float).ravel())
+            self._packed = flat
         self._others = tuple(
             (o.contact_floats, o.stiffness, o.damping)
             for o in self._objects
-            if not isinstance(o, Plane | Sphere | Box)
+            if o.code == L.OTHER
         )
 
     @property
     def packed(self) -> Any:
-        """The packed objects for the kernels (float64 array under numba, else a list)."""
+        """The packed scene for the kernels (float64 array under numba, else a list).
+
+        Kernels write to it (a mesh's cached closest triangle; the world state in a controller's
+        copy), so a controller works on its own copy.
+        """
         return self._packed
 
     @property
     def has_other_shapes(self) -> bool:
-        """Whether an object is not a Plane, Sphere or Box (evaluated outside the kernels)."""
+        """Whether an object has no kernel (code ``OTHER``: evaluated outside the kernels)."""
         return bool(self._others)
+
+    @property
+    def rendering(self) -> str:
+        """``"proxy"`` or ``"penalty"`` (the paper's law, eq. (25))."""
+        return self._rendering
+
+    @property
+    def world_gravity(self) -> tuple[float, float, float]:
+        """Gravity acceleration on movable objects, base frame [m/s^2]."""
+        return self._world_gravity
+
+    @property
+    def is_dynamic(self) -> bool:
+        """Whether an object moves (a scripted motion or a movable body)."""
+        return any(o.motion is not None or o.body is not None for o in self._objects)
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -204,9 +282,17 @@ class Scene:
         raise ConfigurationError("name", name, f"one of {[o.name for o in self._objects]}")
 
     def with_objects(self, objects: Iterable[Shape]) -> Scene:
-        """A copy with other objects (same f_g, m_p, c and name)."""
+        """A copy with other objects (same f_g, m_p, c, name and rendering)."""
         return Scene(
-            objects, self._gravity, self._mass, self._damping, self._name, self._description
+            objects, self._gravity, self._mass, self._damping, self._name, self._description,
+            self._rendering, self._world_gravity,
+        )
+
+    def with_rendering(self, rendering: str) -> Scene:
+        """A copy rendered with ``"proxy"`` or ``"penalty"`` (the paper's law)."""
+        return Scene(
+            self._objects, self._gravity, self._mass, self._damping, self._name,
+            self._description, rendering, self._world_gravity,
         )
 
     def with_edge_exponent(self, edge_exponent: float | None) -> Scene:
@@ -278,6 +364,12 @@ class Scene:
             "mass": self._mass,
             "damping": self._damping,
             "gravity_force": list(self._gravity),
+            "rendering": self._rendering,
+            **(
+                {"world_gravity": list(self._world_gravity)}
+                if self._world_gravity != _WORLD_GRAVITY
+                else {}
+            ),
             "objects": [o.to_dict() for o in self._objects],
         }
 
@@ -300,10 +392,14 @@ class Scene:
         mass = root.number("mass", unit="kg", minimum=0.0, exclusive_minimum=True)
         damping = root.number("damping", unit="N s/m", minimum=0.0)
         gravity = root.vector("gravity_force", (0.0, 0.0, 0.0), unit="N")
+        rendering = root.string("rendering", "proxy", choices=RENDERINGS)
+        world_gravity = root.vector("world_gravity", _WORLD_GRAVITY, unit="m/s^2")
         objects = [_read_object(t) for t in root.tables("objects")]
         root.finish()
         try:
-            return cls(objects, gravity, mass, damping, name, description)
+            return cls(
+                objects, gravity, mass, damping, name, description, rendering, world_gravity
+            )
         except ConfigurationError as exc:
             raise ConfigurationError(exc.field, exc.value, exc.expected, source=source) from None
 
@@ -344,34 +440,35 @@ def builtin_scene(name: str) -> Scene:
 
 
 def _read_object(t: Table) -> Shape:
-    kind = t.string("type", choices=_KINDS)
-    common = {
+    """One ``[[objects]]`` table: the registered shape class of its ``type`` reads the rest."""
+    kind = t.string("type", choices=tuple(Shape.registry))
+    common: dict[str, Any] = {
         "name": t.string("name", kind),
         "stiffness": t.number("stiffness", unit="N/m", minimum=0.0, exclusive_minimum=True),
         "damping": t.number("damping", unit="N s/m", minimum=0.0),
     }
-    if kind == "plane":
-        obj: Any = (Plane, {"point": t.vector("point", unit="m"), "normal": t.vector("normal")})
-    elif kind == "sphere":
-        radius = t.number("radius", unit="m", minimum=0.0, exclusive_minimum=True)
-        obj = (Sphere, {"center": t.vector("center", unit="m"), "radius": radius})
-    else:
-        args = {"center": t.vector("center", unit="m"), "size": t.vector("size", unit="m")}
-        if t.has("edge_exponent"):
-            args["edge_exponent"] = t.number(
-                "edge_exponent", minimum=0.0, exclusive_minimum=True
-            )
-        obj = (Box, args)
-    t.finish()
-    cls, args = obj
+    if t.has("static_friction"):
+        common["static_friction"] = t.number("static_friction", minimum=0.0)
+    if t.has("dynamic_friction"):
+        common["dynamic_friction"] = t.number("dynamic_friction", minimum=0.0)
     try:
-        return cls(**args, **common)
+        obj = Shape.registry[kind].from_table(t, common)
+        if t.has("motion"):
+            from .moving import Motion
+
+            obj = obj.with_motion(Motion.from_table(t.table("motion")))
+        if t.has("mass"):
+            from .movable import Body
+
+            obj = obj.with_body(Body.from_table(t))
     except ConfigurationError as exc:
+        if exc.source is not None:
+            raise
         raise ConfigurationError(
             t.name(exc.field), exc.value, exc.expected, source=t.source
         ) from None
-
-
+    t.finish()
+    return obj
 
 
 def _add_contacts(total: tuple, others: tuple, x: float, y: float, z: float) -> tuple:

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..device.spec import DeviceSpec, load_device, paper_device
-from ..environment import Box, Plane, Scene, Sphere, builtin_scene, load_scene
+from ..environment import Scene, builtin_scene, load_scene
 from ..errors import ConfigurationError
 from ..runtime import RunResult, SafetySupervisor, run_loop
 from .common import check_plant
@@ -105,72 +105,11 @@ def exploration_script(
         go(np.add(p0, d))
     here = np.asarray(points[-1])
     for obj in scene.objects:
-        if isinstance(obj, Box):
-            _explore_box(obj, here, go, press_depth, clearance, dwell)
-        elif isinstance(obj, Sphere):
-            _explore_sphere(obj, here, go, press_depth, clearance, dwell, slide_angle)
-        elif isinstance(obj, Plane):
-            _explore_plane(obj, p0, go, press_depth, clearance, dwell)
+        # Each shape knows how to be explored (Shape.explore; a generic press by default).
+        obj.explore(go, here, p0, press_depth, clearance, dwell, slide_angle)
         here = np.asarray(points[-1])
     go(p0, dwell)
     return times, points
-
-
-def _explore_box(box: Any, here: np.ndarray, go: Callable, depth: float, clear: float,
-                 dwell: float) -> None:
-    c = np.asarray(box.center, dtype=float)
-    h = 0.5 * np.asarray(box.size, dtype=float)
-    # The face turned toward the hand: the axis where the hand is farthest out, in half sizes.
-    rel = (here - c) / h
-    axis = int(np.argmax(np.abs(rel)))
-    sign = 1.0 if rel[axis] >= 0 else -1.0
-    n = np.zeros(3)
-    n[axis] = sign
-    # The slide goes over the edge toward +z (or toward +x when pressing on a z face).
-    over = 2 if axis != 2 else 0
-    t = np.zeros(3)
-    t[over] = 1.0
-    face = c + n * h
-    go(face + n * clear)  # approach
-    go(face - n * depth, dwell)  # press on the face
-    slide_end = face - n * depth + t * (h[over] + clear)
-    go(c + n * (h - depth) + t * 0.5 * h[over])  # slide along the face toward the edge
-    go(slide_end)  # over the edge: the target passes the edge, the handle follows round it
-    top = c + t * h[over]
-    go(top - t * depth + n * 0.5 * h[axis], dwell)  # press on the next face, near the edge
-    go(top - t * depth)  # slide across it to its middle
-    go(top + t * clear)  # leave
-
-
-def _explore_sphere(sphere: Any, here: np.ndarray, go: Callable, depth: float, clear: float,
-                    dwell: float, angle_deg: float) -> None:
-    c = np.asarray(sphere.center, dtype=float)
-    r = float(sphere.radius)
-    u = here - c
-    norm = float(np.linalg.norm(u))
-    u = u / norm if norm > 0 else np.array([1.0, 0.0, 0.0])
-    # Slide in the plane of u and the vertical (or of u and x if u is vertical).
-    ref = np.array([0.0, 0.0, 1.0]) if abs(u[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    w = ref - u * float(ref @ u)
-    w /= float(np.linalg.norm(w))
-    go(c + u * (r + clear))  # approach
-    go(c + u * (r - depth), dwell)  # press
-    steps = 6
-    for k in range(1, steps + 1):  # slide over the surface along a great circle
-        a = math.radians(angle_deg) * k / steps
-        go(c + (u * math.cos(a) + w * math.sin(a)) * (r - depth))
-    a = math.radians(angle_deg)
-    go(c + (u * math.cos(a) + w * math.sin(a)) * (r + clear))  # leave
-
-
-def _explore_plane(plane: Any, p0: Point, go: Callable, depth: float, clear: float,
-                   dwell: float) -> None:
-    n = np.asarray(plane.unit_normal, dtype=float)
-    q = np.asarray(plane.point, dtype=float)
-    foot = np.asarray(p0) - n * float((np.asarray(p0) - q) @ n)  # the plane point below p0
-    go(foot + n * clear)
-    go(foot - n * depth, dwell)
-    go(foot + n * clear)
 
 
 def exploration_hand(scene: Scene, start: ArrayLike, **options: Any) -> Any:
