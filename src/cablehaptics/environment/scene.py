@@ -125,7 +125,7 @@ class Scene:
         for i, obj in enumerate(objs):
             if not isinstance(obj, Shape):
                 raise ConfigurationError(
-                    f"objects[{i}]", obj, f"a Shape (one of the types {list(Shape.registry)} or your own)"
+                    f"objects[{i}]", obj, f"a Shape ({list(Shape.registry)} or your own)"
                 )
             if obj.name in seen:
                 raise ConfigurationError(

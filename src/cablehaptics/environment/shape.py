@@ -72,8 +72,9 @@ class Shape(ABC):
         ConfigurationError: If the stiffness or damping is out of range, or the name is not a
             string.
 
-    Every concrete subclass that sets ``kind`` and defines :meth:`from_table` is registered in :attr:`registry` under it: the
-    scene reader finds it there (``type = kind``) and calls its :meth:`from_table`.
+    Every concrete subclass that sets ``kind`` and defines :meth:`from_table` is registered in
+    :attr:`registry` under it: the scene reader finds it there (``type = kind``) and calls its
+    :meth:`from_table`.
     """
 
     #: The ``type`` of the shape in scene TOML files.
