@@ -1,6 +1,7 @@
 """The benchmark runner behind ``cablehaptics bench``.
 
-Each topic module of this package (``kinematics``, ``control``, ``calibration``, ``runtime``)
+Each topic module of this package (``kinematics``, ``control``, ``calibration``, ``runtime``,
+``environment``)
 exposes ``run(quick: bool) -> dict``; the runner calls them in one process, one after the other,
 adds the machine's description, checks every number against its target, and writes a JSON file and
 a Markdown table. Timings are medians (and p99 where stated) measured after a warm-up, so that the
@@ -25,7 +26,7 @@ from typing import Any
 __all__ = ["TARGETS", "BenchReport", "Target", "machine_info", "run_benchmarks"]
 
 #: Topic modules, in the order they run.
-TOPICS: tuple[str, ...] = ("kinematics", "control", "runtime", "calibration")
+TOPICS: tuple[str, ...] = ("kinematics", "control", "runtime", "calibration", "environment")
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,8 @@ TARGETS: tuple[Target, ...] = (
     Target("calibration_s.30", 0.05, True, "calibration, n = 30 poses", "s"),
     Target("calibration_s.100000", 5.0, True, "calibration, n = 100,000 poses", "s"),
     Target("calibration_peak_mb_100000", 2048.0, True, "calibration memory, n = 100,000", "MB"),
+    Target("mesh_query_us_median.20480", 3.0, True, "mesh query in the step, 20k triangles", "us"),
+    Target("mesh_query_us_median.100000", 3.0, True, "mesh query in the step, 100k tri.", "us"),
 )
 
 

@@ -34,7 +34,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jit import maybe_jit
 from ..errors import ConfigurationError
+from ._kernels import CAST, CONTACT, rotate, to_local
+from ._layout import PARAM, POSE
 from ._mesh_kernels import MESH, NODE, mesh_cast, mesh_closest, mesh_query
 from .shape import Shape, _vector, rotation_matrix
 
@@ -116,10 +119,11 @@ def check_watertight(
     degenerate = int(np.count_nonzero(area2 <= 1e-14 * scale * scale))
     directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     undirected = np.sort(directed, axis=1)
-    _, counts = np.unique(undirected, axis=0, return_counts=True)
+    nv = np.int64(len(v))
+    _, counts = np.unique(undirected[:, 0] * nv + undirected[:, 1], return_counts=True)
     open_edges = int(np.count_nonzero(counts == 1))
     non_manifold = int(np.count_nonzero(counts > 2))
-    _, dcounts = np.unique(directed, axis=0, return_counts=True)
+    _, dcounts = np.unique(directed[:, 0] * nv + directed[:, 1], return_counts=True)
     inconsistent = int(np.count_nonzero(dcounts > 1))
     problems = []
     if degenerate:
@@ -182,7 +186,10 @@ def _records(v: NDArray, f: NDArray) -> NDArray[np.float64]:
     vn = _unit(vn)
     # Edge pseudonormals: the sum of the two incident face normals.
     directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    keys, inverse = np.unique(np.sort(directed, axis=1), axis=0, return_inverse=True)
+    undirected = np.sort(directed, axis=1)
+    keys, inverse = np.unique(
+        undirected[:, 0] * np.int64(len(v)) + undirected[:, 1], return_inverse=True
+    )
     inverse = inverse.ravel()
     en = np.zeros((len(keys), 3))
     np.add.at(en, inverse, np.tile(fn, (3, 1)))
@@ -231,15 +238,28 @@ def build_tree(vertices: ArrayLike, faces: ArrayLike, leaf_size: int = _LEAF) ->
         stack.extend([left + 1, left])
     n = len(ranges)
     nodes = np.zeros((n, NODE))
+    link = np.asarray(links, dtype=float)
+    nodes[:, 6:8] = link
+    # Leaf boxes: a min/max over each leaf's contiguous range of ``order``; inner nodes: the
+    # union of their children's, children having larger indices than their parent.
+    leaf = link[:, 1] < 0
+    starts = np.array([r[0] for r in ranges])
+    leaf_ids = np.flatnonzero(leaf)
+    first = starts[leaf_ids]
+    sort = np.argsort(first)
     lo_sorted = lo_t[order]
     hi_sorted = hi_t[order]
-    starts = np.array([r[0] for r in ranges])
-    ends = np.array([r[1] for r in ranges])
-    # Each node's range is contiguous in ``order``: its box is a min/max over that range.
-    for i in range(n):
-        nodes[i, 0:3] = lo_sorted[starts[i] : ends[i]].min(axis=0)
-        nodes[i, 3:6] = hi_sorted[starts[i] : ends[i]].max(axis=0)
-    nodes[:, 6:8] = np.asarray(links, dtype=float)
+    nodes[leaf_ids[sort], 0:3] = np.minimum.reduceat(lo_sorted, first[sort], axis=0)
+    nodes[leaf_ids[sort], 3:6] = np.maximum.reduceat(hi_sorted, first[sort], axis=0)
+    boxes = nodes[:, 0:6].tolist()
+    for i in range(n - 1, -1, -1):
+        a, b = links[i]
+        if b > 0:
+            ba = boxes[a]
+            bb = boxes[b]
+            boxes[i] = [min(ba[0], bb[0]), min(ba[1], bb[1]), min(ba[2], bb[2]),
+                        max(ba[3], bb[3]), max(ba[4], bb[4]), max(ba[5], bb[5])]
+    nodes[:, 0:6] = boxes
     return MeshTree(nodes, records[order], order)
 
 
@@ -375,13 +395,7 @@ class Mesh(Shape):
 
     def contact_floats(self, x: float, y: float, z: float) -> tuple[float, float, float, float]:
         """``(g, nx, ny, nz)`` at P = (x, y, z) [m, base frame]: exact, see the module docs."""
-        from ._kernels import PARAM, rotate, to_local
-
-        data = self._buffer()
-        lx, ly, lz = to_local(data, 10, x, y, z)
-        g, nx, ny, nz = mesh_query(data, PARAM, 0, lx, ly, lz, lx, ly, lz)
-        nx, ny, nz = rotate(data, 10, nx, ny, nz)
-        return g, nx, ny, nz
+        return posed_mesh_query(self._buffer(), CONTACT, x, y, z, x, y, z)
 
     def segment_cast(self, start: ArrayLike, end: ArrayLike) -> tuple[float, NDArray]:
         """Where the segment from ``start`` to ``end`` (base frame [m]) first enters the solid.
@@ -390,17 +404,12 @@ class Mesh(Shape):
             ``(t, normal)``: the fraction t in (0, 1] of the segment and the face's outward
             normal (base frame), or ``(inf, zeros)`` if it does not enter.
         """
-        from ._kernels import PARAM, rotate, to_local
-
         x0, y0, z0 = _vector("start", start, "m")
         x1, y1, z1 = _vector("end", end, "m")
-        data = self._buffer()
-        a = to_local(data, 10, x0, y0, z0)
-        b = to_local(data, 10, x1, y1, z1)
-        t, nx, ny, nz = mesh_query(data, PARAM, 1, *a, *b)
+        t, nx, ny, nz = posed_mesh_query(self._buffer(), CAST, x0, y0, z0, x1, y1, z1)
         if t > 1.0:
             return math.inf, np.zeros(3)
-        return t, np.array(rotate(data, 10, nx, ny, nz))
+        return t, np.array([nx, ny, nz])
 
     @classmethod
     def from_table(cls, t: Any, common: dict[str, Any]) -> Mesh:
@@ -451,6 +460,17 @@ class Mesh(Shape):
         )
 
     __hash__ = Shape.__hash__
+
+
+@maybe_jit
+def posed_mesh_query(data, op, x, y, z, ex, ey, ez):
+    """The query of the first object of ``data``, a mesh, in the base frame (no cull)."""
+    lx, ly, lz = to_local(data, POSE, x, y, z)
+    if op == CAST:
+        ex, ey, ez = to_local(data, POSE, ex, ey, ez)
+    v, nx, ny, nz = mesh_query(data, PARAM, op, lx, ly, lz, ex, ey, ez)
+    nx, ny, nz = rotate(data, POSE, nx, ny, nz)
+    return v, nx, ny, nz
 
 
 def _numeric(value: Any) -> bool:
