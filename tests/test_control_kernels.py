@@ -172,8 +172,9 @@ def test_a_scene_with_a_shape_of_its_own_gives_the_same_step():
     home = spec.home_position()
     center, radius = home + np.array([0.0, 0.0, 0.05]), 0.052  # 2 mm of contact at home
     floor = Plane(home - np.array([0.0, 0.0, 0.001]), [0, 0, 1], name="floor")
-    own = Scene([floor, _Ball(center, radius)])
-    built_in = Scene([floor, Sphere(center, radius, name="ball")])
+    # Shapes of one's own are rendered with the penalty law (the proxy cannot cast them).
+    own = Scene([floor, _Ball(center, radius)], rendering="penalty")
+    built_in = Scene([floor, Sphere(center, radius, name="ball")], rendering="penalty")
     assert own.has_other_shapes and not built_in.has_other_shapes
     np.testing.assert_allclose(own.contact_floats(*home), built_in.contact_floats(*home),
                                rtol=1e-12, atol=1e-15)

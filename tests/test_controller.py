@@ -25,6 +25,7 @@ def _scene(home):
         gravity_force=[0.0, 0.0, -2.0],
         mass=0.5,
         damping=4.0,
+        rendering="penalty",  # these tests check the step against eqs. (24)-(26) themselves
     )
 
 

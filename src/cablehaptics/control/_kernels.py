@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 
 from .._jit import maybe_jit
-from ..environment._kernels import scene_contact
+from ..environment._world import world_contact
 from ..kinematics._kernels import FK_OK, gauss_newton_fk
 
 # Parameter indices of ``prm``.
@@ -445,7 +445,8 @@ def control_step(lengths, rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, scene, state
         fsx, fsy, fsz: Sensor force f_s, base frame [N].
         vx0, vy0, vz0: Model velocity at the start of the step, base frame [m/s].
         prm, state, out: The buffers of the module docstring.
-        scene: The packed scene of :mod:`cablehaptics.environment._kernels`.
+        scene: The packed scene of :mod:`cablehaptics.environment._layout`; its world block
+            (proxy, time, moving and movable objects) is advanced in place.
 
     Returns:
         :data:`OK` (``out`` and ``state`` updated) or :data:`FK_FAILED` (position state
@@ -454,8 +455,10 @@ def control_step(lengths, rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, scene, state
     status = fk_stage(lengths, prm, state, out)
     if status != OK:
         return status
-    contact = scene_contact(
-        scene, int(prm[P_OBJECTS]), out[O_POS], out[O_POS + 1], out[O_POS + 2]
+    # The environment: the penalty sum, or the proxy / moving / movable world step (its state
+    # lives in ``scene``), environment._world.world_contact.
+    contact = world_contact(
+        scene, int(prm[P_OBJECTS]), out[O_POS], out[O_POS + 1], out[O_POS + 2], prm[P_DT]
     )
     finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact)
     return OK

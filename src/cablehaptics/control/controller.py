@@ -72,7 +72,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._jit import HAVE_NUMBA, float_buffer
 from ..device.spec import DeviceSpec
-from ..environment.scene import Scene
+from ..environment._world import world_contact as _world_contact
+from ..environment.scene import Scene, _add_contacts
 from ..errors import ConfigurationError, DeviceError, KinematicsError
 from . import _kernels as K
 from ._kernels import control_step as _control_step
@@ -240,7 +241,8 @@ class AdmittanceController:
         self._t_ref = t_ref
         self._model._cache(self._dt)
         self._prm = float_buffer(self._parameters(terms, t_lo, t_hi))
-        self._scene_data = scene.packed
+        # The controller's own copy: the world step keeps the proxy and moving objects in it.
+        self._scene_data = _copy(scene.packed)
         m = self._m
         self._state = float_buffer([0.0] * (K.S_UNITS + 3 * m))
         self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
@@ -365,6 +367,19 @@ class AdmittanceController:
         # The warm start extrapolates from the position one step back along the velocity.
         self._state[K.S_X : K.S_X + 6] = (x, y, z, x - vx * dt, y - vy * dt, z - vz * dt)
         self._started = True
+        # The world starts again: time 0, the proxy unplaced, the objects at their scene poses.
+        self._scene_data = _copy(self._scene.packed)
+
+    @property
+    def proxy_position(self) -> NDArray[np.float64] | None:
+        """The proxy (god-object) position [m], base frame; ``None`` with the penalty law or
+        before the first step."""
+        from ..environment import _layout as L
+
+        e = len(self._scene.objects) * L.ROW
+        if self._scene.rendering != "proxy" or self._scene_data[e + L.E_INIT] == 0.0:
+            return None
+        return np.array(self._scene_data[e + L.E_PROXY : e + L.E_PROXY + 3], dtype=float)
 
     # ------------------------------------------------------------------ the control step
     def step(
@@ -473,7 +488,9 @@ class AdmittanceController:
         status = _fk_stage(rho, prm, state, out)
         if status != K.OK:
             return status
-        contact = self._scene.contact_floats(out[K.O_POS], out[K.O_POS + 1], out[K.O_POS + 2])
+        x, y, z = out[K.O_POS], out[K.O_POS + 1], out[K.O_POS + 2]
+        contact = _world_contact(self._scene_data, len(self._scene.objects), x, y, z, self._dt)
+        contact = _add_contacts(contact, self._scene._others, x, y, z)
         _finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact)
         return K.OK
 
@@ -542,6 +559,11 @@ class AdmittanceController:
             )
         p = self._mechanism.initial_position(values)
         return float(p[0]), float(p[1]), float(p[2])
+
+
+def _copy(packed):
+    """A copy of a packed scene (a float64 array under numba, else a list)."""
+    return packed.copy() if HAVE_NUMBA else list(packed)
 
 
 def _feedforward_terms(feedforward) -> frozenset[str]:

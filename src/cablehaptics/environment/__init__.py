@@ -10,21 +10,29 @@ from .box import Box
 from .capsule import Capsule
 from .cylinder import Cylinder
 from .mesh import Mesh, check_watertight, load_mesh
+from .movable import Body
+from .moving import Motion
 from .plane import Plane
+from .proxy import BodyState, World, WorldContact
 from .scene import Scene, SceneContact, builtin_scene, builtin_scene_names, load_scene
 from .shape import Shape
 from .sphere import Sphere
 
 __all__ = [
+    "Body",
+    "BodyState",
     "Box",
     "Capsule",
     "Cylinder",
     "Mesh",
+    "Motion",
     "Plane",
     "Scene",
     "SceneContact",
     "Shape",
     "Sphere",
+    "World",
+    "WorldContact",
     "builtin_scene",
     "builtin_scene_names",
     "check_watertight",
