@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from meshes import box as box_mesh
-from meshes import l_prism
 
 from cablehaptics.environment import Body, Box, Mesh, Motion, Plane, Scene, World
 from cablehaptics.experiments.metrics import force_direction_jumps
+from meshes import box as box_mesh
+from meshes import l_prism
 
 DT = 1e-3
 K = 2e4
@@ -134,7 +134,7 @@ def test_sliding_over_a_convex_box_edge_turns_the_force_smoothly():
     cube = Box((0.0, 0.0, 0.0), (0.2, 0.4, 0.2), stiffness=K, damping=100.0, name="box",
                edge_exponent=2.0)
     world = World(Scene([cube]))
-    ps, fs = _loop(world, 2000, _edge_target, p0=(0.0, 0.0, 0.105))
+    _, fs = _loop(world, 2000, _edge_target, p0=(0.0, 0.0, 0.105))
     jumps = force_direction_jumps(fs)
     in_contact = np.linalg.norm(fs, axis=1) > 1e-6
     assert in_contact[400:1000].all() and in_contact[1700:].any()  # top, then the side face
