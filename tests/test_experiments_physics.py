@@ -83,8 +83,12 @@ def test_bounce_rejects_unknown_override(tmp_path):
 def test_edges_quick(tmp_path):
     metrics = run_experiment("edges", tmp_path, quick=True, executor=SerialExecutor())
     _check_common(tmp_path, metrics)
-    cases = {c["edge_exponent"]: c for c in metrics["cases"]}
+    cases = {c["edge_exponent"]: c for c in metrics["cases"] if c["rendering"] == "penalty"}
     nearest, weighted = cases[None], cases[2.0]
+    proxy = next(c for c in metrics["cases"] if c["rendering"] == "proxy")
+    # The proxy beside them, on the same path: the force turns smoothly around the edge.
+    assert proxy["max_direction_jump_deg"] <= 2.0
+    assert proxy["max_direction_jump_deg"] < weighted["max_direction_jump_deg"]
     # Fig. 6(a): the nearest-face normal flips by 90 degrees in one step under the edge.
     assert nearest["max_direction_jump_deg"] == pytest.approx(90.0, abs=5.0)
     assert weighted["max_direction_jump_deg"] < nearest["max_direction_jump_deg"]
@@ -110,6 +114,10 @@ def test_trajectory_quick(tmp_path):
     assert t_min - 1e-6 <= metrics["min_tension"] and metrics["max_tension"] < 100.0
     assert metrics["default_controller"]["min_tension"] < t_min
     assert not any(metrics["sustained_oscillation"].values())
+    proxy = metrics["proxy_rendering"]
+    assert set(proxy["max_penetration"]) == {"box", "sphere"}
+    assert all(0.0 < d < 0.05 for d in proxy["max_penetration"].values())
+    assert not any(proxy["sustained_oscillation"].values())
 
 
 def test_bandwidth_quick(tmp_path):

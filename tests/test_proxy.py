@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cablehaptics.environment import Body, Box, Mesh, Motion, Plane, Scene, World
+from cablehaptics.environment import Body, Box, Mesh, Motion, Plane, Scene, Sphere, World
 from cablehaptics.experiments.metrics import force_direction_jumps
 from meshes import box as box_mesh
 from meshes import l_prism
@@ -203,3 +203,24 @@ def test_a_box_pushed_along_a_table_conserves_momentum():
     d_total = (m * v - p_mass0) + body.mass * (body.velocity - body0.velocity)
     world_impulse = body.world_impulse - body0.world_impulse
     np.testing.assert_allclose(d_total, external + world_impulse, rtol=1e-9, atol=1e-9)
+
+
+def test_sliding_over_a_sphere_keeps_contact_like_the_penalty_law():
+    ball = Sphere((0.0, 0.0, 0.0), 0.06, stiffness=K, damping=100.0)
+
+    def target(t):
+        a = min(max(t - 0.5, 0.0), 1.0) * np.pi / 2
+        r = 0.04 if t > 0.3 else 0.08
+        return np.array([r * np.sin(a), 0.0, r * np.cos(a)])
+
+    depth = {}
+    for rendering in ("proxy", "penalty"):
+        world = World(Scene([ball], rendering=rendering))
+        ps, fs = _loop(world, 1800, target, p0=(0.0, 0.0, 0.07))
+        g = np.linalg.norm(ps, axis=1) - 0.06
+        inside = g < -1e-5
+        assert np.all(np.linalg.norm(fs[1:][inside[:-1]], axis=1) > 0.0)  # never lost
+        depth[rendering] = -g.min()
+    # The hand's 300 N/m pulls 2 cm in: about 6 N, 0.3 mm at K_c, plus the slide's dynamics.
+    assert depth["proxy"] < 2e-3
+    assert depth["proxy"] == pytest.approx(depth["penalty"], rel=0.5)

@@ -55,7 +55,7 @@ __all__ = [
     "load_scene",
 ]
 
-_BUILTIN = ("free", "box_sphere", "floor", "corner")
+_BUILTIN = ("free", "box_sphere", "floor", "corner", "mesh_table", "push_box", "paddle")
 #: The contact laws: the proxy (god-object) of :mod:`.proxy`, or the paper's penalty, eq. (25).
 RENDERINGS = ("proxy", "penalty")
 #: Standard gravity on movable objects [m/s^2], base frame.
@@ -427,6 +427,11 @@ def builtin_scene(name: str) -> Scene:
     - ``floor``: a horizontal floor under virtual gravity, the bouncing ball (Fig. 8).
     - ``corner``: the top edge of a box with the weighted normal, Fig. 6(b); use
       ``.with_edge_exponent(None)`` for Fig. 6(a).
+    - ``mesh_table``: a ring (a triangle mesh) lying on a table, with friction (proxy).
+    - ``push_box``: a movable box on a table, to push (proxy).
+    - ``paddle``: a scripted paddle swinging in front of the handle (proxy).
+
+    The paper's four use ``rendering = "penalty"`` (its law, eq. (25)), the others the proxy.
 
     Raises:
         ConfigurationError: If ``name`` is not one of them.
@@ -435,8 +440,10 @@ def builtin_scene(name: str) -> Scene:
         raise ConfigurationError("scene", name, f"one of {list(_BUILTIN)}")
     import tomllib
 
-    text = resources.files("cablehaptics").joinpath(f"data/scenes/{name}.toml").read_text()
-    return Scene.from_dict(tomllib.loads(text), source=f"{name}.toml")
+    resource = resources.files("cablehaptics").joinpath(f"data/scenes/{name}.toml")
+    with resources.as_file(resource) as path:
+        # The file's own path as the source: mesh files are found relative to it.
+        return Scene.from_dict(tomllib.loads(path.read_text()), source=str(path))
 
 
 def _read_object(t: Table) -> Shape:

@@ -55,6 +55,8 @@ __all__ = ["Pose", "Shape", "rotation_matrix"]
 #: A pose: translation t [m] and rotation R (rows), p_base = R p_local + t.
 Pose = tuple[tuple[float, float, float], tuple[tuple[float, float, float], ...]]
 _IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+#: Margin of the packed bounding spheres [m] (larger than the proxy's touch distance).
+_BOUND_MARGIN = 1e-5
 
 
 class Shape(ABC):
@@ -298,9 +300,10 @@ class Shape(ABC):
         posed = posed or self._motion is not None or self._body is not None
         params, pose, center, radius = self._kernel_row(posed)
         row[PARAM : PARAM + len(params)] = params
-        # A hair beyond the bound, so that a point on the bounding sphere is still evaluated.
+        # 10 um beyond the bound: a point on the surface is still evaluated, and so is the
+        # proxy, which rests just outside it (it must see g < _world.TOUCH to be constrained).
         row[BOUND : BOUND + 3] = center
-        row[BOUND + 3] = radius * radius * (1.0 + 1e-12) if radius < math.inf else math.inf
+        row[BOUND + 3] = (radius + _BOUND_MARGIN) ** 2 if radius < math.inf else math.inf
         if pose is not None:
             t, rot = pose
             flat = [*t, *rot[0], *rot[1], *rot[2]]

@@ -74,6 +74,8 @@ def _edge_case(task: dict[str, Any]) -> dict[str, Any]:
     from .recording import record_closed_loop
 
     scene = builtin_scene("corner").with_edge_exponent(task["edge_exponent"])
+    rendering = task.get("rendering", "penalty")
+    scene = scene.with_rendering(rendering)  # the proxy ignores the normal rule
     path = _path(task["scale"])
     hand = HandModel.following(path)
     start = path[0][1]
@@ -93,6 +95,7 @@ def _edge_case(task: dict[str, Any]) -> dict[str, Any]:
     layer = np.where(over_top, rec.contact_force[:, 0], 0.0)
     return {
         "edge_exponent": task["edge_exponent"],
+        "rendering": rendering,
         "max_direction_jump_deg": float(jumps.max()) if jumps.size else 0.0,
         "sideways_impulse_ns": float(np.sum(push) * rec.dt),
         "sideways_push_onset_n_per_step": float(max(0.0, onset.max())) if onset.size else 0.0,
@@ -133,6 +136,8 @@ def run_edges(
     exponents = (None, 2.0) if quick else EDGE_EXPONENTS
     scale = 0.6 if quick else 1.0
     tasks = [{"plant": plant, "edge_exponent": p, "scale": scale} for p in exponents]
+    # The proxy (god-object) beside the paper's law, on the same path.
+    tasks.append({"plant": plant, "edge_exponent": None, "scale": scale, "rendering": "proxy"})
     ex = executor if executor is not None else ProcessExecutor()
     try:
         results = ex.map(_edge_case, tasks)
@@ -145,8 +150,9 @@ def run_edges(
     ax_path.add_patch(_box_patch())
     for r in results:
         xz = np.array(r["path_xz"])
-        ax_path.plot(xz[:, 0], xz[:, 1], lw=1.2, label=_label(r["edge_exponent"]))
-        ax_jump.plot(r["time"], r["jumps"], lw=1, label=_label(r["edge_exponent"]))
+        label = _label(r["edge_exponent"], r["rendering"])
+        ax_path.plot(xz[:, 0], xz[:, 1], lw=1.2, label=label)
+        ax_jump.plot(r["time"], r["jumps"], lw=1, label=label)
     ax_path.set_xlim(0.28, 0.48)
     ax_path.set_ylim(0.64, 0.83)
     ax_path.set_aspect("equal")
@@ -162,8 +168,11 @@ def run_edges(
 
     cases = [{k: v for k, v in r.items() if k not in ("path_xz", "force_xz", "time", "jumps")}
              for r in results]
-    nearest = next(c for c in cases if c["edge_exponent"] is None)
+    nearest = next(
+        c for c in cases if c["edge_exponent"] is None and c["rendering"] == "penalty"
+    )
     weighted = [c for c in cases if c["edge_exponent"] is not None]
+    proxy = next(c for c in cases if c["rendering"] == "proxy")
     best = min(weighted, key=lambda c: c["max_direction_jump_deg"])
     metrics: dict[str, Any] = {
         "experiment": "edges",
@@ -192,23 +201,31 @@ def run_edges(
          "value": best["max_direction_jump_deg"], "unit": "deg/step",
          "paper": "Fig. 6(b): smooth, matches what a user expects", "headline": True,
          "met": best["max_direction_jump_deg"] < nearest["max_direction_jump_deg"]},
+        {"quantity": "largest force-direction jump, proxy (god-object) rendering",
+         "value": proxy["max_direction_jump_deg"], "unit": "deg/step",
+         "paper": "beyond the paper: target <= 2 deg/step", "headline": True,
+         "met": proxy["max_direction_jump_deg"] <= 2.0},
     ] + [
-        {"quantity": f"sideways impulse rounding the corner, {_label(c['edge_exponent'])}",
+        {"quantity": "sideways impulse rounding the corner, "
+                     f"{_label(c['edge_exponent'], c['rendering'])}",
          "value": c["sideways_impulse_ns"], "unit": "N s",
-         "paper": "artificial push away from the vertical face" if c["edge_exponent"] is None
-         else ""}
+         "paper": "artificial push away from the vertical face"
+         if c["edge_exponent"] is None and c["rendering"] == "penalty" else ""}
         for c in cases
     ] + [
-        {"quantity": f"sideways push onset, {_label(c['edge_exponent'])}",
+        {"quantity": f"sideways push onset, {_label(c['edge_exponent'], c['rendering'])}",
          "value": c["sideways_push_onset_n_per_step"], "unit": "N/step",
-         "paper": "f_c suddenly changes direction" if c["edge_exponent"] is None else ""}
+         "paper": "f_c suddenly changes direction"
+         if c["edge_exponent"] is None and c["rendering"] == "penalty" else ""}
         for c in cases
     ]
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
 
 
-def _label(p: float | None) -> str:
+def _label(p: float | None, rendering: str = "penalty") -> str:
+    if rendering == "proxy":
+        return "proxy (god-object)"
     return "nearest-face normal" if p is None else f"weighted normal, p = {p:g}"
 
 

@@ -8,6 +8,9 @@ over its surface, then leaves. (An earlier path went straight from the free-moti
 the box and struck the box's lower +x edge at 0.9 s, at speed: that impact slackened a cable,
 0.0 N.)
 
+The tour is also run with the proxy (god-object) rendering (``proxy_rendering`` in the metrics),
+beside the paper's penalty law.
+
 The controller is the one a demanding user would choose (:data:`DEMANDING_CONTROLLER`): the full
 feed-forward (the platform and reels follow the model's accelerations) with a 50 N pretension.
 The controller's defaults (static feed-forward, 30 N) are run too. With them the least tension
@@ -155,7 +158,11 @@ def run_trajectory(
     runs = {name: _tour(scene, path, plant, duration, options)
             for name, options in (("demanding", DEMANDING_CONTROLLER),
                                   ("default", DEFAULT_CONTROLLER))}
+    # The proxy (god-object) rendering beside the paper's law, with the demanding controller.
+    runs["proxy"] = _tour(scene.with_rendering("proxy"), path, plant, duration,
+                          DEMANDING_CONTROLLER)
     rec, rig, penetration, oscillation, sustained, depth_signals = runs["demanding"]
+    proxy_run = runs["proxy"]
     min_tension = float(np.nanmin(rec.tensions))
     default = runs["default"]
     default_min_tension = float(np.nanmin(default[0].tensions))
@@ -164,6 +171,7 @@ def run_trajectory(
     ax = fig.add_subplot(projection="3d")
     _draw_scene(ax, scene)
     ax.plot(*rec.position.T, lw=1.2, color="C3", label="platform (encoders)")
+    ax.plot(*proxy_run[0].position.T, lw=0.8, color="C0", label="platform, proxy rendering")
     targets = np.array([p for _, p in path])
     ax.plot(*targets.T, "k.", ms=4, label="hand waypoints")
     ax.set_xlabel("x [m]")
@@ -216,6 +224,13 @@ def run_trajectory(
             "max_penetration": default[2],
             "surface_oscillation": default[3],
         },
+        "proxy_rendering": {
+            "options": "the same controller, rendering = 'proxy' (god-object)",
+            "min_tension": float(np.nanmin(proxy_run[0].tensions)),
+            "max_penetration": proxy_run[2],
+            "surface_oscillation": proxy_run[3],
+            "sustained_oscillation": proxy_run[4],
+        },
         "figures": ["trajectory.png", "trajectory_signals.png"],
         "elapsed_s": time.perf_counter() - started,
         "parameters": {
@@ -242,6 +257,10 @@ def run_trajectory(
     ] + [
         {"quantity": "rigid contacts without sustained oscillation", "value": stable, "unit": "",
          "paper": "target: stable, no sustained oscillation", "met": stable, "headline": True},
+        {"quantity": "rigid contacts without sustained oscillation, proxy rendering",
+         "value": not any(proxy_run[4].values()), "unit": "",
+         "paper": "beyond the paper: the god-object proxy",
+         "met": not any(proxy_run[4].values())},
     ]
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
