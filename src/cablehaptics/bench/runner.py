@@ -1,6 +1,7 @@
 """The benchmark runner behind ``cablehaptics bench``.
 
-Each topic module of this package (``kinematics``, ``control``, ``calibration``, ``runtime``)
+Each topic module of this package (``kinematics``, ``control``, ``calibration``, ``runtime``,
+``environment``)
 exposes ``run(quick: bool) -> dict``; the runner calls them in one process, one after the other,
 adds the machine's description, checks every number against its target, and writes a JSON file and
 a Markdown table. Timings are medians (and p99 where stated) measured after a warm-up, so that the
@@ -27,6 +28,7 @@ __all__ = ["TARGETS", "BenchReport", "Target", "machine_info", "run_benchmarks"]
 #: Topic modules, in the order they run.
 TOPICS: tuple[str, ...] = (
     "kinematics", "control", "runtime", "calibration", "simulation", "startup", "hardware",
+    "environment",
 )
 
 
@@ -87,6 +89,8 @@ TARGETS: tuple[Target, ...] = (
     Target("device_s", 0.3, True, "`cablehaptics device`, whole command", "s"),
     Target("driver_cost_us_median", 30.0, True, "drivers' own cost per period, 4 drives + F/T",
            "us"),
+    Target("mesh_query_us_median.20480", 3.0, True, "mesh query in the step, 20k triangles", "us"),
+    Target("mesh_query_us_median.100000", 3.0, True, "mesh query in the step, 100k tri.", "us"),
 )
 
 
