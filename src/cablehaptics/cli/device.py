@@ -88,7 +88,35 @@ def format_report(spec: DeviceSpec, summary: WorkspaceSummary, source: str) -> s
         f"{summary.condition_number_center:.3f} at the centre",
         f"  largest force in every direction at the centre: {summary.max_force_center:.2f} N",
     ]
+    lines += _stiffness_lines(spec, summary)
     return "\n".join(lines)
+
+
+def _stiffness_lines(spec: DeviceSpec, summary: WorkspaceSummary) -> list[str]:
+    """The structure stiffness K (kinematics.structure_stiffness) at home, or at the centre."""
+    from ..errors import ConfigurationError
+    from ..kinematics import directional_stiffness, holding_tensions, structure_stiffness
+
+    at_home = spec.initial_lengths is not None
+    p = spec.home_position() if at_home else np.asarray(summary.center, dtype=float)
+    weight = (spec.platform.mass + spec.sensor.handle_mass) * 9.81
+    try:
+        t = holding_tensions(spec.mechanism, p, (0.0, 0.0, -weight), spec.actuator.min_tension)
+    except ConfigurationError:
+        return ["structure stiffness: the weight cannot be held at " + _vec(p) + " m"]
+    k = structure_stiffness(spec.mechanism, p, t, spec.cable_stiffness_ea)
+    eig = np.linalg.eigvalsh(k)
+    where = "home" if at_home else "the centre"
+    return [
+        f"structure stiffness at {where} (reels held, EA = {spec.cable_stiffness_ea:.4g} N, "
+        f"tensions {_vec(t, 1)} N holding the weight):",
+        f"  K [kN/m], base frame:            {_vec(k[0] / 1e3, 2)}",
+        f"                                   {_vec(k[1] / 1e3, 2)}",
+        f"                                   {_vec(k[2] / 1e3, 2)}",
+        f"  along z (pressing down):         {directional_stiffness(k, (0, 0, 1)) / 1e3:.2f} kN/m",
+        f"  softest .. stiffest direction:   {eig[0] / 1e3:.2f} .. {eig[-1] / 1e3:.2f} kN/m "
+        "(in series with every rendered wall)",
+    ]
 
 
 def _vec(v: Any, digits: int = 4) -> str:

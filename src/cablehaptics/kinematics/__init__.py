@@ -3,6 +3,12 @@ tension distribution and the wrench-feasible workspace."""
 
 from .force_set import STANDARD_GRAVITY, ForceBall, ForcePolytope, ForceSet
 from .mechanism import ForwardKinematicsResult, Mechanism
+from .stiffness import (
+    directional_stiffness,
+    holding_tensions,
+    series_stiffness,
+    structure_stiffness,
+)
 from .tension import TensionDistribution, distribute_tensions, solve_tension_distribution
 from .workspace import (
     WorkspaceMap,
@@ -27,10 +33,14 @@ __all__ = [
     "WorkspaceMap",
     "WorkspaceSummary",
     "condition_number_map",
+    "directional_stiffness",
     "distribute_tensions",
+    "holding_tensions",
     "is_wrench_feasible",
     "renderable_force_radius",
+    "series_stiffness",
     "solve_tension_distribution",
+    "structure_stiffness",
     "workspace_grid",
     "workspace_map",
     "workspace_summary",
