@@ -20,6 +20,7 @@ __all__ = [
     "apex_heights",
     "bandwidth_3db",
     "contact_restitution",
+    "felt_stiffness",
     "force_direction_jumps",
     "high_frequency_rms",
     "limit_cycle_amplitude",
@@ -377,3 +378,35 @@ def limit_cycle_amplitude(values: ArrayLike, dt: float, *, window: float, cutoff
     last = high_frequency_rms(y[-k:], step, cutoff_hz)
     previous = high_frequency_rms(y[-2 * k : -k], step, cutoff_hz)
     return last, previous
+
+
+def felt_stiffness(
+    forces: ArrayLike, displacements: ArrayLike, first: slice, second: slice
+) -> float:
+    """Felt stiffness: force change over TRUE displacement change between two holds [N/m].
+
+    k = (mean F over ``second`` - mean F over ``first``) / (mean x over ``second`` - mean x over
+    ``first``), with F the force of the hand on the handle along the pressing direction [N] and x
+    the true handle displacement along it [m] (both signed the same way, so a stiff surface gives
+    k > 0).
+
+    Args:
+        forces: F per sample [N], shape (n,).
+        displacements: x per sample [m], shape (n,).
+        first, second: The sample windows of the two holds (for example 10 N then 30 N).
+
+    Raises:
+        ConfigurationError: On mismatched arrays, empty windows or no displacement change.
+    """
+    f = _vector("forces", forces, min_length=2)
+    x = _vector("displacements", displacements, min_length=2)
+    if f.shape != x.shape:
+        raise ConfigurationError("displacements", f"shape {x.shape}", f"shape {f.shape}")
+    a, b = f[first], f[second]
+    xa, xb = x[first], x[second]
+    if a.size == 0 or b.size == 0:
+        raise ConfigurationError("window", (first, second), "two non-empty sample windows")
+    dx = float(xb.mean() - xa.mean())
+    if dx == 0.0:
+        raise ConfigurationError("displacements", dx, "a displacement change between the holds")
+    return float((b.mean() - a.mean()) / dx)

@@ -74,6 +74,11 @@ class StabilityRun:
         oscillation_previous_rms: The same in the window before [m].
         max_penetration: Deepest penetration [m].
         final_penetration: Mean penetration over the last window [m].
+        felt_stiffness: Stiffness felt on the true handle in the press test of
+            :mod:`.transparency` with the same K_c, c_w and m_p [N/m] (NaN if it failed).
+        felt_ratio: felt_stiffness / K_c.
+        felt_stable: Whether the press test was stable (bounded, passive, still).
+        transparent: ``stable`` and ``felt_stable`` and felt_ratio >= 0.9.
     """
 
     stiffness: float
@@ -88,6 +93,14 @@ class StabilityRun:
     oscillation_previous_rms: float
     max_penetration: float
     final_penetration: float
+    felt_stiffness: float = math.nan
+    felt_ratio: float = math.nan
+    felt_stable: bool = False
+    transparent: bool = False
+
+
+#: Least felt / virtual stiffness counted as "felt as stiff as asked".
+FELT_RATIO = 0.9
 
 
 def stability_grid(quick: bool) -> dict[str, list[float]]:
@@ -181,12 +194,15 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
     base = {"stiffness": k, "damping": cw, "mass": m}
     diverged = {
         **base, "stable": False, "reason": "diverged", "min_energy": math.nan,
+        "felt_stiffness": math.nan, "felt_ratio": math.nan, "felt_stable": False,
+        "transparent": False,
         "min_energy_free": math.nan, "energy_allowance": math.nan,
         "oscillation_rms": math.nan, "oscillation_previous_rms": math.nan,
         "max_penetration": math.nan, "final_penetration": math.nan,
     }
     try:
-        rig = build_session(scene, plant=plant, hand=hand, start_position=start, seed=task["seed"])
+        rig = build_session(scene, plant=plant, hand=hand, start_position=start, seed=task["seed"],
+                            controller_options=task.get("controller_options"))
         from .recording import record_closed_loop
 
         def stop(t: float, out) -> bool:
@@ -208,7 +224,17 @@ def _strike(task: dict[str, Any]) -> dict[str, Any]:
         oscillation_tolerance=task["oscillation_tolerance"],
         contact_index=contact, allowance=0.5 * m * float(v_c @ v_c),
     )
-    return asdict(StabilityRun(**base, **verdict))
+    from .transparency import measure_felt_stiffness
+
+    press = measure_felt_stiffness(
+        k, damping=cw, mass=m, plant=plant, controller_options=task.get("controller_options"),
+        seed=task["seed"],
+    )
+    felt = {
+        "felt_stiffness": press.felt, "felt_ratio": press.ratio, "felt_stable": press.stable,
+        "transparent": bool(verdict["stable"] and press.stable and press.ratio >= FELT_RATIO),
+    }
+    return asdict(StabilityRun(**base, **verdict, **felt))
 
 
 def run_stability(
@@ -221,6 +247,7 @@ def run_stability(
     energy_tolerance: float = 0.01,
     oscillation_tolerance: float = 2.0e-5,
     model_damping: float = 4.0,
+    controller_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Sweep the Z-width map, classify every run, draw the map; write ``metrics.json``.
 
@@ -234,11 +261,17 @@ def run_stability(
         energy_tolerance: Passivity observer tolerance [J].
         oscillation_tolerance: Limit-cycle RMS threshold [m] (about 2.6 encoder counts).
         model_damping: Free-space damping c of the admittance model [N s/m].
+        controller_options: Extra ``AdmittanceController`` keywords for every run.
+
+    Every cell also runs the press test of :mod:`.transparency` (the felt stiffness on the true
+    handle); the headline is the largest wall both stable and felt within 10 % of K_c.
 
     Returns:
         The metrics: ``runs`` (every cell), ``max_stable_stiffness`` per mass and damping
         (``{mass: {damping: K}}``, the largest K_c stable together with every smaller one on the
-        grid, 0 if none), ``max_stable_stiffness_overall`` [N/m], and the report summary.
+        grid, 0 if none), ``max_stable_stiffness_overall`` [N/m], the same for the walls also
+        felt as asked (``max_transparent_stiffness``, ``max_transparent_stiffness_overall``), and
+        the report summary.
     """
     from .executor import ProcessExecutor
 
@@ -253,6 +286,7 @@ def run_stability(
             "plant": plant, "stiffness": float(k), "damping": float(c), "mass": float(m),
             "duration": duration, "window": window, "seed": 0, "model_damping": model_damping,
             "energy_tolerance": energy_tolerance, "oscillation_tolerance": oscillation_tolerance,
+            "controller_options": controller_options,
         }
         for m in g["mass"] for c in g["damping"] for k in g["stiffness"]
     ]
@@ -262,22 +296,10 @@ def run_stability(
     finally:
         if executor is None:
             ex.close()
-    table: dict[str, dict[str, float]] = {}
-    for m in g["mass"]:
-        row: dict[str, float] = {}
-        for c in g["damping"]:
-            cells = sorted(
-                (r for r in runs if r["mass"] == m and r["damping"] == c),
-                key=lambda r: r["stiffness"],
-            )
-            best = 0.0
-            for r in cells:
-                if not r["stable"]:
-                    break
-                best = r["stiffness"]
-            row[f"{c:g}"] = best
-        table[f"{m:g}"] = row
+    table = _largest(runs, g, "stable")
+    felt_table = _largest(runs, g, "transparent")
     overall = max((v for row in table.values() for v in row.values()), default=0.0)
+    felt_overall = max((v for row in felt_table.values() for v in row.values()), default=0.0)
     dt = 1e-3
     _draw_map(out / "zwidth.png", runs, g, dt, plant)
     metrics: dict[str, Any] = {
@@ -296,6 +318,8 @@ def run_stability(
         "runs": runs,
         "max_stable_stiffness": table,
         "max_stable_stiffness_overall": overall,
+        "max_transparent_stiffness": felt_table,
+        "max_transparent_stiffness_overall": felt_overall,
         "executor": getattr(ex, "name", type(ex).__name__),
         "figures": ["zwidth.png"],
         "elapsed_s": time.perf_counter() - started,
@@ -315,9 +339,16 @@ def run_stability(
         ],
     }
     metrics["summary"] = [
-        {"quantity": "largest stable wall stiffness at 1 kHz", "value": overall, "unit": "N/m",
-         "paper": "target >= 50 kN/m (best admittance devices); impedance penalty wall at 1 kHz: "
-                  "a few kN/m", "met": overall >= 5.0e4, "headline": True},
+        {"quantity": "largest wall stable and felt as stiff as asked (within 10 %) at 1 kHz",
+         "value": felt_overall, "unit": "N/m",
+         "paper": "target >= 50 kN/m (best admittance devices), felt on the true handle",
+         "met": felt_overall >= 5.0e4, "headline": True},
+        {"quantity": "largest stable wall stiffness at 1 kHz (virtual, not felt)", "value": overall,
+         "unit": "N/m", "paper": "impedance penalty wall at 1 kHz: a few kN/m"},
+    ] + [
+        {"quantity": f"felt / virtual stiffness at K_c = {k:g} N/m (best stable cell)",
+         "value": v, "unit": "", "paper": "issue 13: >= 0.9 up to 100 kN/m, >= 0.8 at 200 kN/m"}
+        for k, v in _best_ratio(runs).items()
     ] + [
         {"quantity": f"largest stable K_c, m_p = {m} kg, c_w = {c} N s/m", "value": v,
          "unit": "N/m", "paper": ""}
@@ -325,6 +356,41 @@ def run_stability(
     ]
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
+
+
+def _largest(runs: list[dict[str, Any]], g: dict[str, list[float]],
+             key: str) -> dict[str, dict[str, float]]:
+    """Per mass and damping, the largest K_c for which ``key`` holds together with every smaller
+    K_c of the grid (0 if none) [N/m]."""
+    table: dict[str, dict[str, float]] = {}
+    for m in g["mass"]:
+        row: dict[str, float] = {}
+        for c in g["damping"]:
+            cells = sorted(
+                (r for r in runs if r["mass"] == m and r["damping"] == c),
+                key=lambda r: r["stiffness"],
+            )
+            best = 0.0
+            for r in cells:
+                if not r[key]:
+                    break
+                best = r["stiffness"]
+            row[f"{c:g}"] = best
+        table[f"{m:g}"] = row
+    return table
+
+
+def _best_ratio(runs: list[dict[str, Any]]) -> dict[float, float]:
+    """Per K_c, the best felt / virtual ratio over the cells stable in both tests (NaN if none)."""
+    best: dict[float, float] = {}
+    for r in sorted(runs, key=lambda r: r["stiffness"]):
+        ok = r["stable"] and r["felt_stable"] and math.isfinite(r["felt_ratio"])
+        prev = best.get(r["stiffness"], math.nan)
+        if ok and not prev >= r["felt_ratio"]:
+            best[r["stiffness"]] = float(r["felt_ratio"])
+        else:
+            best.setdefault(r["stiffness"], prev)
+    return best
 
 
 def _draw_map(path: Path, runs: list[dict[str, Any]], g: dict[str, list[float]], dt: float,
