@@ -14,6 +14,14 @@ Buffers of :func:`control_step` (flat float buffers, preallocated by the control
   u_i of J ``[S_UNITS:S_UNITS + 3 m]`` of forward kinematics' last iterate;
 - ``out``: what the step computed, at the ``O_*`` indices, then four blocks of m floats: rho_dot_d,
   the unsaturated torques, the torques, the feed-forward tensions.
+
+Cable-stretch compensation (:func:`stretch_lengths`, :func:`stretch_update`) keeps its numbers
+after the blocks above, so that the fixed indices do not move: in ``prm`` from
+``T0 = P_ANCHORS + 3 m`` (:func:`stretch_base`): the on flag, 1 / EA_c [1/N], the low-pass
+coefficient, the tracking torque floor's flag and gain (in units of K_p), then the m
+free-length offsets c_i [m]; in ``state`` from ``U0 = S_UNITS + 3 m``: the m low-passed tension
+estimates [N], the m corrected lengths [m] forward kinematics solves for, then a flag (1 once
+a step has completed since the reset, :func:`torque_floor`).
 """
 
 from __future__ import annotations
@@ -205,6 +213,89 @@ def admittance_step(
 
 
 @maybe_jit
+def stretch_base(m):
+    """Offsets (T0 in ``prm``, U0 in ``state``) of the stretch-compensation numbers."""
+    return P_ANCHORS + 3 * m, S_UNITS + 3 * m
+
+
+@maybe_jit
+def stretch_lengths(lengths, prm, state):
+    """The geometric cable lengths forward kinematics solves for [m], in ``state[U0 + m:]``.
+
+    The encoders measure the reels: l_i = rho_i0 + radius theta_i, with rho_i0 the geometric
+    length at encoder initialisation, where the tension was t_i0. The free length is then
+    L_i = l_i - c_i with c_i = rho_i0 t_i0 / (EA + t_i0), and the cable, stretched by the tension
+    t_i, is rho_i = L_i (1 + t_i / EA) long. With the compensation on, t_i is the low-passed
+    estimate in ``state[U0:U0 + m]``; off, rho_i = l_i exactly (c_i = 0, no factor).
+    """
+    m = int(prm[P_M])
+    t0, u0 = stretch_base(m)
+    on = prm[t0] != 0.0
+    inv_ea = prm[t0 + 1]
+    for i in range(m):
+        if on:
+            state[u0 + m + i] = (lengths[i] - prm[t0 + 5 + i]) * (1.0 + state[u0 + i] * inv_ea)
+        else:
+            state[u0 + m + i] = lengths[i]
+    return state[u0 + m : u0 + 2 * m]
+
+
+@maybe_jit
+def stretch_update(prm, state, out):
+    """Low-pass the tension estimate toward this step's feed-forward tensions t_ff [N].
+
+    t_est <- t_est + alpha (t_ff - t_est), alpha = 1 - exp(-2 pi f_c dt) (a first-order filter at
+    f_c): t_ff balances the measured force and the platform's weight (the static distribution),
+    which is what the cables carry at rest; the filter keeps the correction below the
+    platform-on-cables mode.
+    """
+    m = int(prm[P_M])
+    t0, u0 = stretch_base(m)
+    if prm[t0] == 0.0:
+        return
+    alpha = prm[t0 + 2]
+    tensions = O_CABLES + 3 * m
+    for i in range(m):
+        state[u0 + i] += alpha * (out[tensions + i] - state[u0 + i])
+
+
+@maybe_jit
+def torque_floor(rates, prm, state, out, i, lo):
+    """The least torque of cable i this step [N m]: tau_min, raised while the cable slackens.
+
+    The cause of slack cables. When the admittance model stops at a contact faster than the
+    hand, the hand carries the platform on toward some anchor; the velocity law, tracking the
+    stopped model, drops that cable's torque from r t (tens of N) to tau_min in one period. The
+    drum (reflected mass I / r^2, 0.15 kg on the paper device) on the cable's spring (EA / rho,
+    about 16 kN/m), no longer damped by the saturated law, swings past the new equilibrium by
+    about as much as the drop (a ~50 Hz mode), and tau_min can wind it back in at only
+    t_min r^2 / I (33 m/s^2): the cable goes slack 5-30 ms after the contact starts.
+
+    The floor. The drum should then follow the platform, not the model. With v the platform
+    velocity of forward kinematics over the last period (base frame; with the stretch
+    compensation on, of the stretch-corrected lengths, so close to the true handle's) and u_i
+    the cable's unit vector, rho_dot_i - u_i . v is the rate at which the drum pays out against
+    the platform's motion: the rate at which the cable's stretch shrinks, positive when it
+    slackens. The floor is raised to tau_min + g K_p (rho_dot_i - u_i . v) when that is larger
+    (g = ``prm[T0 + 4]``, :data:`~cablehaptics.control.controller.FLOOR_GAIN`): the damping of
+    the drum-on-cable mode that the saturated law no longer gives. It never lowers tau_min, is
+    tau_min while the drums move with the platform, and is off on the first step after a
+    reset (no last position to take v from; the flag ``state[U0 + 2 m]``).
+    """
+    m = int(prm[P_M])
+    t0, u0 = stretch_base(m)
+    if prm[t0 + 3] == 0.0 or state[u0 + 2 * m] == 0.0:
+        return lo
+    u = S_UNITS + 3 * i
+    plat = (
+        state[u] * (out[O_POS] - state[S_X])
+        + state[u + 1] * (out[O_POS + 1] - state[S_X + 1])
+        + state[u + 2] * (out[O_POS + 2] - state[S_X + 2])
+    ) / prm[P_DT]
+    return max(lo, lo + prm[t0 + 4] * prm[P_KP] * (rates[i] - plat))
+
+
+@maybe_jit
 def fk_stage(lengths, prm, state, out):
     """Warm-started Gauss-Newton forward kinematics, as ``Mechanism.fk_floats_jacobian``.
 
@@ -220,8 +311,9 @@ def fk_stage(lengths, prm, state, out):
     x0 = state[S_X]
     y0 = state[S_X + 1]
     z0 = state[S_X + 2]
+    rho = stretch_lengths(lengths, prm, state)
     x, y, z, rms, iterations, status = gauss_newton_fk(
-        lengths, prm, P_ANCHORS, int(prm[P_M]), x0 + x0 - state[S_PX],
+        rho, prm, P_ANCHORS, int(prm[P_M]), x0 + x0 - state[S_PX],
         y0 + y0 - state[S_PX + 1], z0 + z0 - state[S_PX + 2], prm[P_FK_TOL],
         int(prm[P_FK_MAX]), True, state, S_INV,
     )
@@ -421,11 +513,13 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
     if prm[P_REEL] != 0.0 or prm[P_PLATFORM] != 0.0:
         inertial_feedforward(prm, state, S_INV, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, raw)
     # 6. saturation, eq. (23): min(max(tau, tau_min), tau_max), NaN -> tau_min
-    lo = prm[P_TAU_MIN]
     hi = prm[P_TAU_MAX]
     for i in range(m):
+        lo = min(torque_floor(rates, prm, state, out, i, prm[P_TAU_MIN]), hi)
         t = out[raw + i]
         out[torques + i] = (hi if t > hi else t) if t > lo else lo
+    stretch_update(prm, state, out)
+    state[stretch_base(m)[1] + 2 * m] = 1.0  # a last position exists (torque_floor)
     state[S_PX] = state[S_X]
     state[S_PX + 1] = state[S_X + 1]
     state[S_PX + 2] = state[S_X + 2]

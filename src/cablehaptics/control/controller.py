@@ -99,6 +99,16 @@ _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 #: Element types passed to the step kernel as they are.
 _FLOATS = frozenset((float, np.float64))
 
+#: Default cut-off of the stretch compensation's tension low-pass [Hz] (below the ~55 Hz
+#: platform-on-cables mode of the paper device; 20-40 Hz works).
+STRETCH_FILTER_HZ = 20.0
+#: Default EA_c / EA of the stretch compensation: compensating with EA scaled up by this safety
+#: factor under-compensates slightly, the safe side (over-compensation is non-passive).
+STRETCH_EA_MARGIN = 1.02
+
+#: The tracking floor's gain, in units of K_p (see ``tracking_floor``).
+FLOOR_GAIN = 2.0
+
 #: Fraction of the reel-only velocity-loop pole per step used by :func:`default_velocity_gain`.
 _GAIN_FRACTION = 1.0
 
@@ -183,6 +193,28 @@ class AdmittanceController:
             s^2 / rho (1e-8 m for s = 1e-4 m), so the default 1e-4 m still gives the position to
             nanometres (far below the 7.7 um encoder count) in one iteration.
         fk_max_iterations: Forward-kinematics iteration limit.
+        stretch_compensation: Correct the encoder lengths for the cables' stretch before forward
+            kinematics (``docs/stretch.md``): each cable's tension is estimated as the force
+            feed-forward's t_ff (the measured force and the platform's weight, distributed),
+            low-passed at ``stretch_filter_hz``, and its length is scaled by 1 + t / EA_c from
+            the free length the encoders imply (their initialisation at ``initial_tensions``).
+            ``None`` (the default) turns it on whenever the ``static`` feed-forward is on and the
+            spec has ``initial_lengths``; ``True`` requires both.
+        stretch_filter_hz: Cut-off of the tension estimate's first-order low-pass [Hz].
+        stretch_ea: EA_c [N] the compensation uses; ``None`` for ``spec.cable_stiffness_ea``
+            times :data:`STRETCH_EA_MARGIN`. Under-estimating EA over-compensates, which is not
+            passive (see ``docs/stretch.md``); identify it with ``cablehaptics identify``.
+        initial_tensions: The cable tensions [N], m floats, when the encoders were initialised at
+            the pose of ``spec.initial_lengths``; ``None`` for the least-total tensions >=
+            ``actuator.min_tension`` that hold the platform's weight there
+            (:func:`~cablehaptics.kinematics.holding_tensions`, what a simulated device holds).
+        tracking_floor: Raise a cable's torque floor when its drum winds slower than the
+            platform (as forward kinematics sees it) approaches its anchor, by
+            :data:`FLOOR_GAIN` K_p times the difference, so that a cable the hand shortens
+            faster than the model (contact onsets) stays taut instead of going slack
+            (:func:`._kernels.torque_floor`); ``False`` is the paper's fixed floor tau_min;
+            ``None`` (the default) turns it on with the ``static`` feed-forward, so that
+            ``feedforward="none"`` is the paper's law exactly.
 
     Raises:
         ConfigurationError: If a parameter is out of range.
@@ -201,6 +233,11 @@ class AdmittanceController:
         max_torque: float | None = None,
         fk_tolerance: float = 1e-4,
         fk_max_iterations: int = 20,
+        stretch_compensation: bool | None = None,
+        stretch_filter_hz: float = STRETCH_FILTER_HZ,
+        stretch_ea: float | None = None,
+        initial_tensions: Sequence[float] | None = None,
+        tracking_floor: bool | None = None,
     ) -> None:
         if not isinstance(spec, DeviceSpec):
             raise ConfigurationError("spec", spec, "a DeviceSpec")
@@ -239,10 +276,22 @@ class AdmittanceController:
             )
         self._t_ref = t_ref
         self._model._cache(self._dt)
-        self._prm = float_buffer(self._parameters(terms, t_lo, t_hi))
-        self._scene_data = scene.packed
         m = self._m
-        self._state = float_buffer([0.0] * (K.S_UNITS + 3 * m))
+        stretch = self._stretch_parameters(
+            "static" in terms, stretch_compensation, stretch_filter_hz, stretch_ea,
+            initial_tensions,
+        )
+        if tracking_floor is None:
+            tracking_floor = "static" in terms
+        if not isinstance(tracking_floor, bool):
+            raise ConfigurationError("tracking_floor", tracking_floor, "True, False or None")
+        self._tracking_floor = tracking_floor
+        stretch[3:3] = [2.0 if tracking_floor else 0.0,
+                        FLOOR_GAIN]
+        self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch)
+        self._scene_data = scene.packed
+        self._state = float_buffer([0.0] * (K.S_UNITS + 5 * m + 1))
+        self._reset_stretch()
         self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
         self._snapshot = self._out.tolist if HAVE_NUMBA else self._out.copy
         self._others = scene.has_other_shapes
@@ -290,7 +339,77 @@ class AdmittanceController:
         prm[K.P_ANCHORS :] = [float(v) for v in self._mechanism.effective_anchors.ravel()]
         return prm
 
+    def _stretch_parameters(self, static, enabled, filter_hz, ea, initial) -> list[float]:
+        """The stretch compensation's ``prm`` tail (:func:`._kernels.stretch_base`)."""
+        spec = self._spec
+        m = self._m
+        rho0 = spec.initial_lengths
+        if enabled is None:
+            enabled = static and rho0 is not None
+        elif not isinstance(enabled, bool):
+            raise ConfigurationError("stretch_compensation", enabled, "True, False or None")
+        elif enabled and not static:
+            raise ConfigurationError(
+                "stretch_compensation", enabled,
+                "False with a feed-forward without 'static' (its tension estimate is t_ff)",
+            )
+        elif enabled and rho0 is None:
+            raise ConfigurationError(
+                "stretch_compensation", enabled,
+                "False for a spec without initial_lengths (the encoder initialisation pose)",
+            )
+        hz = _scalar("stretch_filter_hz", filter_hz, "Hz", positive=True)
+        ea_c = spec.cable_stiffness_ea * STRETCH_EA_MARGIN if ea is None else ea
+        ea_c = _scalar("stretch_ea", ea_c, "N", positive=True)
+        self._stretch = bool(enabled)
+        self._stretch_ea = ea_c
+        self._stretch_hz = hz
+        t0 = [0.0] * m
+        offsets = [0.0] * m
+        if enabled:
+            if initial is None:
+                from ..kinematics.stiffness import holding_tensions
+
+                weight = (spec.platform.mass + spec.sensor.handle_mass) * GRAVITY
+                t0 = [float(v) for v in holding_tensions(
+                    self._mechanism, spec.home_position(), (0.0, 0.0, -weight),
+                    spec.actuator.min_tension,
+                )]
+            else:
+                t0 = [float(v) for v in initial]
+                if len(t0) != m or not all(math.isfinite(v) and v >= 0.0 for v in t0):
+                    raise ConfigurationError(
+                        "initial_tensions", initial, f"{m} finite tensions >= 0 [N]"
+                    )
+            offsets = [float(r) * t / (ea_c + t) for r, t in zip(rho0, t0, strict=True)]
+        self._t0 = t0
+        alpha = -math.expm1(-2.0 * math.pi * hz * self._dt)
+        return [1.0 if enabled else 0.0, 1.0 / ea_c, alpha, *offsets]
+
+    def _reset_stretch(self) -> None:
+        """Start the tension estimate at the encoder-initialisation tensions."""
+        m = self._m
+        u0 = K.S_UNITS + 3 * m
+        self._state[u0 : u0 + m] = self._t0
+        self._state[u0 + 2 * m] = 0.0
+
     # ------------------------------------------------------------------ parameters and state
+    @property
+    def stretch_compensation(self) -> bool:
+        """Whether the encoder lengths are corrected for the cables' stretch."""
+        return self._stretch
+
+    @property
+    def stretch_ea(self) -> float:
+        """EA_c [N] the stretch compensation uses."""
+        return self._stretch_ea
+
+    @property
+    def tension_estimate(self) -> NDArray[np.float64]:
+        """The stretch compensation's low-passed tension estimate [N], shape (m,)."""
+        u0 = K.S_UNITS + 3 * self._m
+        return np.array(self._state[u0 : u0 + self._m], dtype=float)
+
     @property
     def spec(self) -> DeviceSpec:
         return self._spec
@@ -364,6 +483,7 @@ class AdmittanceController:
         dt = self._dt
         # The warm start extrapolates from the position one step back along the velocity.
         self._state[K.S_X : K.S_X + 6] = (x, y, z, x - vx * dt, y - vy * dt, z - vz * dt)
+        self._reset_stretch()
         self._started = True
 
     # ------------------------------------------------------------------ the control step

@@ -28,7 +28,14 @@ import numpy as np
 from ..errors import CableHapticsError
 from .metrics import felt_stiffness, port_energy
 
-__all__ = ["FeltStiffness", "felt_stiffness_table", "measure_felt_stiffness", "scaled_ea_spec"]
+__all__ = [
+    "FeltStiffness",
+    "ForceReversal",
+    "felt_stiffness_table",
+    "measure_felt_stiffness",
+    "measure_force_reversal",
+    "scaled_ea_spec",
+]
 
 #: Floor gap below the home pose [m]; the two force levels [N]; ramp and hold lengths [s].
 _GAP = 0.002
@@ -159,3 +166,79 @@ def measure_felt_stiffness(
 def felt_stiffness_table(stiffnesses, **options: Any) -> list[dict[str, Any]]:
     """:func:`measure_felt_stiffness` for each K_w [N/m], as dicts (for metrics.json)."""
     return [asdict(measure_felt_stiffness(float(k), **options)) for k in stiffnesses]
+
+
+@dataclass(frozen=True)
+class ForceReversal:
+    """One force-reversal test.
+
+    Attributes:
+        max_fk_error: Largest |FK position - true position| after the start settled [m].
+        min_tension: Least true cable tension after the start settled [N].
+        stable: Whether the run stayed bounded and between the plates.
+    """
+
+    max_fk_error: float
+    min_tension: float
+    stable: bool
+
+
+def measure_force_reversal(
+    force: float = 30.0,
+    *,
+    stiffness: float = 5.0e4,
+    plant: str = "lumped",
+    controller_options: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> ForceReversal:
+    """A force hand presses the handle down onto a floor, up against a ceiling, down again.
+
+    The floor (normal +z) and the ceiling (normal -z) are virtual planes of stiffness K_w through
+    the home pose (a two-sided wall holding the handle's height); the hand's force goes -F, +F,
+    -F along z (ramps of 0.1 s, holds of 0.25 s), so every cable's tension swings by tens of
+    newtons. The figure is the
+    largest error of the controller's forward kinematics against the true handle position.
+
+    Args:
+        force: F [N].
+        stiffness: K_w [N/m] of both plates.
+        plant: ``"lumped"`` or ``"rigid"``.
+        controller_options: Extra ``AdmittanceController`` keywords.
+        seed: Sensor noise seed.
+    """
+    from ..control import AdmittanceController
+    from ..device.spec import paper_device
+    from ..environment import Plane, Scene
+    from ..simulation import HandModel, SimulatedDevice
+    from .recording import record_closed_loop
+
+    spec0 = paper_device()
+    start = spec0.home_position()
+    z = float(start[2])
+    plates = [
+        Plane((0.0, 0.0, z), (0.0, 0.0, 1.0), stiffness=stiffness, damping=50.0,
+              name="floor"),
+        Plane((0.0, 0.0, z), (0.0, 0.0, -1.0), stiffness=stiffness, damping=50.0,
+              name="ceiling"),
+    ]
+    scene = Scene(plates, mass=0.5, damping=4.0, name="plates")
+    ramp, hold = 0.1, 0.25
+    times, values, t = [0.0], [0.0], 0.0
+    for f in (-force, force, -force):
+        t += ramp
+        times.append(t)
+        values.append(f)
+        t += hold
+        times.append(t)
+        values.append(f)
+    hand = HandModel.pushing([(ti, (0.0, 0.0, fi)) for ti, fi in zip(times, values, strict=True)])
+    device = SimulatedDevice(spec0, plant=plant, hand=hand, start_position=start, seed=seed)
+    spec = device.spec
+    ctrl = AdmittanceController(spec, scene, **(controller_options or {}))
+    ctrl.reset(start)
+    rec = record_closed_loop(device, ctrl, t, dt=1e-3)
+    settled = slice(round(0.05 / rec.dt), len(rec))
+    error = np.linalg.norm(rec.position - rec.true_position, axis=1)[settled]
+    inside = bool(np.all(np.abs(rec.true_position[:, 2] - z) < 0.02))
+    return ForceReversal(float(error.max()), float(np.nanmin(rec.tensions[settled])), inside)
+
