@@ -18,10 +18,10 @@ Buffers of :func:`control_step` (flat float buffers, preallocated by the control
 Cable-stretch compensation (:func:`stretch_lengths`, :func:`stretch_update`) keeps its numbers
 after the blocks above, so that the fixed indices do not move: in ``prm`` from
 ``T0 = P_ANCHORS + 3 m`` (:func:`stretch_base`): the on flag, 1 / EA_c [1/N], the low-pass
-coefficient, the tracking torque floor's flag and gain (in units of K_p), then the m
-free-length offsets c_i [m]; in ``state`` from ``U0 = S_UNITS + 3 m``: the m low-passed tension
-estimates [N], the m corrected lengths [m] forward kinematics solves for, then a flag (1 once
-a step has completed since the reset, :func:`torque_floor`).
+coefficient, the tracking torque floor's flag and gain (in units of K_p), the m free-length
+offsets c_i [m], then the handle mass m_h [kg]; in ``state`` from ``U0 = S_UNITS + 3 m``: the m
+low-passed tension estimates [N], the m corrected lengths [m] forward kinematics solves for, then a
+flag (1 once a step has completed since the reset, :func:`torque_floor`).
 """
 
 from __future__ import annotations
@@ -226,7 +226,7 @@ def stretch_lengths(lengths, prm, state):
     length at encoder initialisation, where the tension was t_i0. The free length is then
     L_i = l_i - c_i with c_i = rho_i0 t_i0 / (EA + t_i0), and the cable, stretched by the tension
     t_i, is rho_i = L_i (1 + t_i / EA) long. With the compensation on, t_i is the low-passed
-    estimate in ``state[U0:U0 + m]``; off, rho_i = l_i exactly (c_i = 0, no factor).
+    estimate of :func:`stretch_update`; off, rho_i = l_i exactly (c_i = 0, no factor).
     """
     m = int(prm[P_M])
     t0, u0 = stretch_base(m)
@@ -241,22 +241,42 @@ def stretch_lengths(lengths, prm, state):
 
 
 @maybe_jit
-def stretch_update(prm, state, out):
-    """Low-pass the tension estimate toward this step's feed-forward tensions t_ff [N].
+def stretch_update(prm, state, out, ax, ay, az):
+    """Low-pass the tension estimate toward this step's static tensions [N].
 
-    t_est <- t_est + alpha (t_ff - t_est), alpha = 1 - exp(-2 pi f_c dt) (a first-order filter at
-    f_c): t_ff balances the measured force and the platform's weight (the static distribution),
-    which is what the cables carry at rest; the filter keeps the correction below the
-    platform-on-cables mode.
+    The target is the tensions that balance the user's force and the platform's weight: what the
+    cables carry while the user presses. That is t_ff less its inertial share (with the
+    ``inertial`` feed-forward) and less the handle's inertia the sensor reads, -m_h a, with
+    m_h = ``prm[T0 + 5 + m]`` (``sensor.handle_mass``): t_ff + J (J^T J)^-1 (m + m_h) a. The
+    filter is first order, t <- t + alpha (t_target - t),
+    alpha = 1 - exp(-2 pi f_c dt). Fast changes are left out on purpose: within a 20 ms contact
+    the platform lags the drums through the cables (the platform-on-cables mode, ~55 Hz), and
+    compensating that part shows the controller the lagging platform, a delayed spring that
+    gives energy (measured: a bouncing ball 80 % too high with the inertial share compensated).
+    (ax, ay, az) is the model's acceleration [m/s^2], base frame, of this step.
     """
     m = int(prm[P_M])
     t0, u0 = stretch_base(m)
     if prm[t0] == 0.0:
         return
     alpha = prm[t0 + 2]
+    mass = prm[P_INERTIAL_MASS] + prm[t0 + 5 + m]
     tensions = O_CABLES + 3 * m
+    sx = sy = sz = 0.0
+    if mass != 0.0:
+        c11 = state[S_INV]
+        c12 = state[S_INV + 1]
+        c13 = state[S_INV + 2]
+        c22 = state[S_INV + 3]
+        c23 = state[S_INV + 4]
+        c33 = state[S_INV + 5]
+        sx = c11 * ax + c12 * ay + c13 * az
+        sy = c12 * ax + c22 * ay + c23 * az
+        sz = c13 * ax + c23 * ay + c33 * az
     for i in range(m):
-        state[u0 + i] += alpha * (out[tensions + i] - state[u0 + i])
+        u = S_UNITS + 3 * i
+        t_in = -mass * (state[u] * sx + state[u + 1] * sy + state[u + 2] * sz)
+        state[u0 + i] += alpha * (out[tensions + i] - t_in - state[u0 + i])
 
 
 @maybe_jit
@@ -518,7 +538,7 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
         lo = min(torque_floor(rates, prm, state, out, i, prm[P_TAU_MIN]), hi)
         t = out[raw + i]
         out[torques + i] = (hi if t > hi else t) if t > lo else lo
-    stretch_update(prm, state, out)
+    stretch_update(prm, state, out, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt)
     state[stretch_base(m)[1] + 2 * m] = 1.0  # a last position exists (torque_floor)
     state[S_PX] = state[S_X]
     state[S_PX + 1] = state[S_X + 1]

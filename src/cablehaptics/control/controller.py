@@ -101,7 +101,7 @@ _FLOATS = frozenset((float, np.float64))
 
 #: Default cut-off of the stretch compensation's tension low-pass [Hz] (below the ~55 Hz
 #: platform-on-cables mode of the paper device; 20-40 Hz works).
-STRETCH_FILTER_HZ = 20.0
+STRETCH_FILTER_HZ = 10.0
 #: Default EA_c / EA of the stretch compensation: compensating with EA scaled up by this safety
 #: factor under-compensates slightly, the safe side (over-compensation is non-passive).
 STRETCH_EA_MARGIN = 1.02
@@ -384,7 +384,7 @@ class AdmittanceController:
             offsets = [float(r) * t / (ea_c + t) for r, t in zip(rho0, t0, strict=True)]
         self._t0 = t0
         alpha = -math.expm1(-2.0 * math.pi * hz * self._dt)
-        return [1.0 if enabled else 0.0, 1.0 / ea_c, alpha, *offsets]
+        return [1.0 if enabled else 0.0, 1.0 / ea_c, alpha, *offsets, spec.sensor.handle_mass]
 
     def _reset_stretch(self) -> None:
         """Start the tension estimate at the encoder-initialisation tensions."""
@@ -406,7 +406,8 @@ class AdmittanceController:
 
     @property
     def tension_estimate(self) -> NDArray[np.float64]:
-        """The stretch compensation's low-passed tension estimate [N], shape (m,)."""
+        """The stretch compensation's low-passed tension estimate [N], shape (m,)
+        (:func:`._kernels.stretch_update`)."""
         u0 = K.S_UNITS + 3 * self._m
         return np.array(self._state[u0 : u0 + self._m], dtype=float)
 
