@@ -107,7 +107,7 @@ STRETCH_FILTER_HZ = 10.0
 STRETCH_EA_MARGIN = 1.02
 
 #: The tracking floor's gain, in units of K_p (see ``tracking_floor``).
-FLOOR_GAIN = 2.0
+FLOOR_GAIN = 3.0
 
 #: Fraction of the reel-only velocity-loop pole per step used by :func:`default_velocity_gain`.
 _GAIN_FRACTION = 1.0
