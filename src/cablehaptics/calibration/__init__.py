@@ -6,6 +6,7 @@ from .initial_estimate import InitialEstimate, initial_estimate, initial_positio
 from .problem import CalibrationProblem, minimum_poses
 from .result import CalibrationResult
 from .solver import calibrate
+from .stiffness_identification import StiffnessIdentification, identify_cable_stiffness
 from .study import run_calibration_study
 from .synthetic import SyntheticCalibrationData, synthesize
 from .uncertainty import cramer_rao_covariance
@@ -15,9 +16,11 @@ __all__ = [
     "CalibrationResult",
     "Gauge",
     "InitialEstimate",
+    "StiffnessIdentification",
     "SyntheticCalibrationData",
     "calibrate",
     "cramer_rao_covariance",
+    "identify_cable_stiffness",
     "initial_estimate",
     "initial_positions",
     "jacobian_condition_number",

@@ -455,8 +455,18 @@ class AdmittanceController:
 
     @property
     def pretension(self) -> float:
-        """The force feed-forward's reference tension t_ref [N]."""
+        """The force feed-forward's reference tension t_ref [N] (settable between steps, within
+        [t_min, t_max]: the internal tension the cables hold; EA identification steps it)."""
         return self._t_ref
+
+    @pretension.setter
+    def pretension(self, value: float) -> None:
+        t = _scalar("pretension", value, "N", positive=False)
+        lo, hi = self._prm[K.P_T_LO], self._prm[K.P_T_HI]
+        if not lo <= t <= hi:
+            raise ConfigurationError("pretension", value, f"a tension in [{lo:g}, {hi:g}] N")
+        self._t_ref = t
+        self._prm[K.P_T_REF] = t
 
     @property
     def model(self) -> AdmittanceModel:
