@@ -57,6 +57,7 @@ def run_experiment(
     plant: str = "lumped",
     quick: bool = False,
     executor: Executor | None = None,
+    controller_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run the experiment ``name`` into ``out_dir``; returns its metrics (also in metrics.json).
 
@@ -66,12 +67,25 @@ def run_experiment(
         plant: ``"lumped"`` or ``"rigid"``.
         quick: Short runs and small grids.
         executor: Executor for sweeps (``None``: a local process pool on every core).
+        controller_options: Extra ``AdmittanceController`` keywords (for example
+            ``{"stretch_compensation": False}``), for the experiments that take them.
 
     Raises:
-        ConfigurationError: On an unknown experiment or plant.
+        ConfigurationError: On an unknown experiment or plant, or controller options for an
+            experiment that does not take them.
     """
     if name not in EXPERIMENTS:
         raise ConfigurationError("experiment", name, f"one of {list(EXPERIMENTS)}")
     if plant not in PLANTS:
         raise ConfigurationError("plant", plant, f"one of {list(PLANTS)}")
-    return EXPERIMENTS[name](Path(out_dir), plant=plant, quick=quick, executor=executor)
+    extra: dict[str, Any] = {}
+    if controller_options:
+        import inspect
+
+        if "controller_options" not in inspect.signature(EXPERIMENTS[name]).parameters:
+            raise ConfigurationError(
+                "controller_options", controller_options,
+                f"none for the {name!r} experiment (it takes no controller options)",
+            )
+        extra["controller_options"] = dict(controller_options)
+    return EXPERIMENTS[name](Path(out_dir), plant=plant, quick=quick, executor=executor, **extra)

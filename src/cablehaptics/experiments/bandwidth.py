@@ -62,7 +62,7 @@ def _tone(task: dict[str, Any]) -> dict[str, Any]:
     cycles = max(3, math.ceil(0.3 * f))
     duration = _SETTLE + cycles / f
     hand = HandModel.holding() if task["hand"] else None
-    options = {"feedforward": task["feedforward"]}
+    options = {**(task.get("controller_options") or {}), "feedforward": task["feedforward"]}
     rig = build_session(builtin_scene("free"), plant=task["plant"], hand=hand, seed=0,
                         controller_options=options)
     loop = VelocityCommandLoop(rig.controller, sine_command(_AMPLITUDE, f), rig.start_position)
@@ -85,7 +85,8 @@ def _tone(task: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_bandwidth(
-    out_dir: str | Path, *, plant: str = "lumped", quick: bool = False, executor=None
+    out_dir: str | Path, *, plant: str = "lumped", quick: bool = False, executor=None,
+    controller_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Measure the Bode plot of velocity tracking; write ``bode.png`` and ``metrics.json``.
 
@@ -94,6 +95,8 @@ def run_bandwidth(
         plant: ``"lumped"`` or ``"rigid"``.
         quick: 4 frequencies instead of 12.
         executor: Executor for the runs (``None``: a local process pool on every core).
+        controller_options: Extra ``AdmittanceController`` keywords for every run (each
+            case's ``feedforward`` wins).
 
     Returns:
         The metrics: ``frequencies_hz``, ``gain_db``, ``phase_deg``, ``bandwidth_hz`` (no hand,
@@ -110,7 +113,8 @@ def run_bandwidth(
     started = time.perf_counter()
     freqs = [2.0, 8.0, 20.0, 50.0] if quick else np.geomspace(1.5, 80.0, 12).round(3).tolist()
     combos = [(h, ff) for ff in FEEDFORWARDS for h in (False, True)]
-    tasks = [{"plant": plant, "hand": h, "feedforward": ff, "frequency": float(f)}
+    tasks = [{"plant": plant, "hand": h, "feedforward": ff, "frequency": float(f),
+              "controller_options": controller_options}
              for h, ff in combos for f in freqs]
     ex = executor if executor is not None else ProcessExecutor()
     try:

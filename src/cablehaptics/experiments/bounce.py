@@ -129,7 +129,8 @@ def ideal_bounce(
     return np.array(times), np.array(heights)
 
 
-def _drop(params: dict[str, float], plant: str, feedforward: str, duration: float):
+def _drop(params: dict[str, float], plant: str, feedforward: str, duration: float,
+          controller_options: dict[str, Any] | None = None):
     """One drop through the closed loop; returns the recording and the floor height [m]."""
     from ..device.spec import paper_device
     from ..environment import Plane, Scene
@@ -142,7 +143,8 @@ def _drop(params: dict[str, float], plant: str, feedforward: str, duration: floa
     scene = Scene([floor], gravity_force=(0.0, 0.0, -m * g), mass=m,
                   damping=params["model_damping"], name="bounce")
     session = build_session(scene, plant=plant, hand=None, start_position=start, seed=0,
-                            controller_options={"feedforward": feedforward})
+                            controller_options={**(controller_options or {}),
+                                                "feedforward": feedforward})
     rec = record_closed_loop(session.device, session.controller, duration, dt=session.dt)
     return rec, floor_z, scene, session
 
@@ -176,6 +178,7 @@ def run_bounce(
     plant: str = "lumped",
     quick: bool = False,
     executor=None,
+    controller_options: dict[str, Any] | None = None,
     **overrides: float,
 ) -> dict[str, Any]:
     """Drop the virtual ball, measure its apexes, compare with the free ball; write Fig. 8.
@@ -185,6 +188,8 @@ def run_bounce(
         plant: ``"lumped"`` or ``"rigid"``.
         quick: Record 1.0 s (three bounces) instead of 1.5 s.
         executor: Unused (three short runs); accepted for a uniform interface.
+        controller_options: Extra ``AdmittanceController`` keywords (each case's
+            ``feedforward`` wins).
         **overrides: Any key of :data:`BOUNCE_DEFAULTS`.
 
     Returns:
@@ -219,7 +224,7 @@ def run_bounce(
     records = {}
     handle_mass = 0.0
     for ff in BOUNCE_FEEDFORWARDS:
-        rec, floor_z, scene, session = _drop(params, plant, ff, duration)
+        rec, floor_z, scene, session = _drop(params, plant, ff, duration, controller_options)
         handle_mass = session.spec.sensor.handle_mass
         height = rec.position[:, 2] - floor_z
         measured = apex_heights(height)

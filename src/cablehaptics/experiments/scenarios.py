@@ -363,6 +363,7 @@ def run_demo(
     plant: str = "lumped",
     figures: bool = True,
     progress: Callable[[float, float], None] | None = None,
+    controller_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The main job: the paper's box-and-sphere scene explored by a scripted hand.
 
@@ -375,6 +376,7 @@ def run_demo(
         plant: ``"lumped"`` or ``"rigid"``.
         figures: Whether to draw the figures.
         progress: Called as ``progress(t, duration)``.
+        controller_options: Extra ``AdmittanceController`` keywords.
 
     Returns:
         The summary (also in ``summary.json``), with the paths written under ``"files"``.
@@ -386,7 +388,7 @@ def run_demo(
     if log_dir.exists():
         shutil.rmtree(log_dir)
     root.mkdir(parents=True, exist_ok=True)
-    session = build_session("box_sphere", plant=plant)
+    session = build_session("box_sphere", plant=plant, controller_options=controller_options)
     result = run_session(session, log_dir, duration=duration, progress=progress,
                          metadata={"job": "demo"})
     summary = result.summary()

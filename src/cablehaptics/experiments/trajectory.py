@@ -85,7 +85,8 @@ def _path(scale: float) -> list[tuple[float, tuple[float, float, float]]]:
 
 
 def _tour(scene, path, plant: str, duration: float, controller_options: dict[str, Any]):
-    """One run of the tour: the recording, the session and the per-object contact metrics."""
+    """One run of the tour: the recording, the session and the per-object contact metrics
+    (penetration, oscillation, sustained, depth signal, felt stiffness)."""
     from ..simulation import HandModel
     from .recording import record_closed_loop
 
@@ -94,6 +95,7 @@ def _tour(scene, path, plant: str, duration: float, controller_options: dict[str
                         controller_options=dict(controller_options))
     rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
     penetration: dict[str, float] = {}
+    felt: dict[str, float] = {}
     oscillation: dict[str, float] = {}
     sustained: dict[str, bool] = {}
     depth_signals = {}
@@ -102,6 +104,9 @@ def _tour(scene, path, plant: str, duration: float, controller_options: dict[str
         depth = np.maximum(0.0, -g)
         depth_signals[obj.name] = depth
         penetration[obj.name] = float(depth.max())
+        felt[obj.name] = _felt_secant(obj, rec, depth, rec.true_position)
+        fk_depth = np.maximum(0.0, -np.array([obj.contact_floats(*p)[0] for p in rec.position]))
+        felt[obj.name + " (virtual, FK depth)"] = _felt_secant(obj, rec, fk_depth, rec.position)
         run = _longest_run(depth > 0.0)
         samples = depth[run]
         if samples.size >= 64:
@@ -109,7 +114,21 @@ def _tour(scene, path, plant: str, duration: float, controller_options: dict[str
         else:
             oscillation[obj.name] = 0.0
         sustained[obj.name] = oscillation[obj.name] > OSCILLATION_TOLERANCE
-    return rec, rig, penetration, oscillation, sustained, depth_signals
+    return rec, rig, penetration, oscillation, sustained, depth_signals, felt
+
+
+def _felt_secant(obj, rec, depth: np.ndarray, positions: np.ndarray) -> float:
+    """Felt stiffness of one object [N/m]: the median, over the samples more than 1 mm deep, of
+    the hand's force along the outward normal over the depth (a secant stiffness; with the TRUE
+    depth what the hand feels, with forward kinematics' depth what the controller renders,
+    which includes the wall's and the hand's damping while sliding); NaN if never that deep."""
+    deep = depth > 1.0e-3
+    if not deep.any():
+        return math.nan
+    pts = positions[deep]
+    normals = np.array([obj.contact_floats(*p)[1:4] for p in pts])
+    push = -np.einsum("ij,ij->i", rec.hand_force[deep], normals)
+    return float(np.median(push / depth[deep]))
 
 
 def _longest_run(mask: np.ndarray) -> slice:
@@ -125,7 +144,8 @@ def _longest_run(mask: np.ndarray) -> slice:
 
 
 def run_trajectory(
-    out_dir: str | Path, *, plant: str = "lumped", quick: bool = False, executor=None
+    out_dir: str | Path, *, plant: str = "lumped", quick: bool = False, executor=None,
+    controller_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Trace the Fig. 7 tour; draw the 3D path and write ``metrics.json``.
 
@@ -134,6 +154,7 @@ def run_trajectory(
         plant: ``"lumped"`` or ``"rigid"``.
         quick: Accepted for a uniform interface; the tour is the same (about 4 s of compute).
         executor: Unused (one run); accepted for a uniform interface.
+        controller_options: Extra ``AdmittanceController`` keywords for both runs.
 
     Returns:
         The metrics: ``max_penetration`` ({object: m}), ``min_tension`` [N],
@@ -152,12 +173,15 @@ def run_trajectory(
     path = _path(scale)
     scene = builtin_scene("box_sphere")
     duration = path[-1][0] + 0.3 * scale
-    runs = {name: _tour(scene, path, plant, duration, options)
+    extra = dict(controller_options or {})
+    runs = {name: _tour(scene, path, plant, duration, {**options, **extra})
             for name, options in (("demanding", DEMANDING_CONTROLLER),
                                   ("default", DEFAULT_CONTROLLER))}
-    rec, rig, penetration, oscillation, sustained, depth_signals = runs["demanding"]
+    rec, rig, penetration, oscillation, sustained, depth_signals, felt = runs["demanding"]
     min_tension = float(np.nanmin(rec.tensions))
     default = runs["default"]
+    stiffness = {obj.name: float(obj.stiffness) for obj in scene.objects}
+    stiffness.update({f"{k} (virtual, FK depth)": v for k, v in list(stiffness.items())})
     default_min_tension = float(np.nanmin(default[0].tensions))
 
     fig = figure(7.0, 6.0)
@@ -204,6 +228,8 @@ def run_trajectory(
         "quick": quick,
         "duration": duration,
         "max_penetration": penetration,
+        "virtual_stiffness": stiffness,
+        "felt_stiffness": felt,
         "min_tension": min_tension,
         "surface_oscillation": oscillation,
         "sustained_oscillation": sustained,
@@ -214,6 +240,7 @@ def run_trajectory(
             "min_tension": default_min_tension,
             "max_tension": float(np.nanmax(default[0].tensions)),
             "max_penetration": default[2],
+            "felt_stiffness": default[6],
             "surface_oscillation": default[3],
         },
         "figures": ["trajectory.png", "trajectory_signals.png"],
@@ -228,6 +255,12 @@ def run_trajectory(
         {"quantity": f"largest penetration, {name}", "value": v, "unit": "m",
          "paper": "penetration only when the actuators saturate"}
         for name, v in penetration.items()
+    ] + [
+        {"quantity": f"felt / virtual stiffness, {name}, {label}",
+         "value": value / stiffness[name], "unit": "",
+         "paper": "felt on the true handle: hand force over true depth (secant), > 1 mm deep"}
+        for label, values in (("demanding", felt), ("default", default[6]))
+        for name, value in values.items()
     ] + [
         {"quantity": "least cable tension", "value": min_tension, "unit": "N",
          "paper": f"kept >= tau_min / radius = {rig.spec.actuator.min_tension:g} N (eq. 23)",
