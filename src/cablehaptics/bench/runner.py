@@ -25,7 +25,7 @@ from typing import Any
 __all__ = ["TARGETS", "BenchReport", "Target", "machine_info", "run_benchmarks"]
 
 #: Topic modules, in the order they run.
-TOPICS: tuple[str, ...] = ("kinematics", "control", "runtime", "calibration")
+TOPICS: tuple[str, ...] = ("kinematics", "control", "runtime", "calibration", "transparency")
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,7 @@ TARGETS: tuple[Target, ...] = (
     Target("calibration_s.30", 0.05, True, "calibration, n = 30 poses", "s"),
     Target("calibration_s.100000", 5.0, True, "calibration, n = 100,000 poses", "s"),
     Target("calibration_peak_mb_100000", 2048.0, True, "calibration memory, n = 100,000", "MB"),
+    Target("felt_ratio.200000", 0.8, False, "felt / virtual stiffness, 200 kN/m wall", ""),
 )
 
 
