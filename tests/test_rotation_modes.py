@@ -72,3 +72,20 @@ def test_rigid_plant_rings_at_the_predicted_rotation_modes(tension):
     freqs = np.fft.rfftfreq(8 * x.size, 1e-3)  # zero-padded: 0.08 Hz bins
     peak = freqs[np.argmax(np.abs(np.fft.rfft(x, 8 * x.size)))]
     assert peak == pytest.approx(predicted.min(), rel=0.05)
+
+
+def test_bandwidth_run_on_the_rigid_plant_rings_at_a_predicted_rotation_mode():
+    from cablehaptics.experiments.bandwidth import _tone, predicted_rotation_modes
+
+    predicted = np.array(predicted_rotation_modes())
+    assert predicted.min() == pytest.approx(10.0, abs=2.5)  # the paper's "10 Hz"
+    task = {"plant": "rigid", "hand": False, "feedforward": "static", "frequency": 8.0}
+    static = _tone(task)
+    assert np.min(np.abs(predicted - static["tilt_ring_hz"])) < 0.1 * static["tilt_ring_hz"]
+    # the paper's law holds the cables near t_min: softer rotations, ringing lower and larger
+    paper = _tone({**task, "feedforward": "none"})
+    assert paper["tilt_ring_hz"] < 0.7 * predicted.min()
+    assert paper["tilt_rms_rad"] > 2.0 * static["tilt_rms_rad"]
+    # a holding hand damps the paper's law's rotation
+    held = _tone({**task, "feedforward": "none", "hand": True})
+    assert held["tilt_rms_rad"] < 0.7 * paper["tilt_rms_rad"]

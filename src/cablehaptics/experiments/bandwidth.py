@@ -17,8 +17,12 @@ inertial terms of the paper's future work (``"full"``: the platform's share of t
 acceleration and the reels' inertia), each with no hand on the handle and with the impedance hand
 model holding it (default arm impedance, its target fixed at the start pose; the hand resists the
 motion as a spring, damper and mass that the sensor measures). With the rigid-body plant the
-platform's tilt is recorded too and its peak-to-peak amplitude reported at each frequency, to
-look for the rotation-induced oscillation the paper sees near 10 Hz.
+platform carries the paper-like force sensor and handle below P
+(:func:`~cablehaptics.simulation.handle.handle_assembly`: mass centre 1.6 cm below P), and its
+rotation is recorded: the tilt's peak-to-peak, the rotation about y forced at the drive
+frequency, and the frequency at which it rings (``tilt_ring_hz``), against the rotation modes the
+geometry predicts (``predicted_rotation_modes_hz``, :func:`predicted_rotation_modes`), to look for
+the rotation-induced oscillation the paper sees near 10 Hz.
 
 An earlier version drove the admittance model with a force added to the sensor reading. With a
 force feed-forward the controller also pushes that force onto the real platform, as if a hand had
@@ -63,10 +67,16 @@ def _tone(task: dict[str, Any]) -> dict[str, Any]:
     duration = _SETTLE + cycles / f
     hand = HandModel.holding() if task["hand"] else None
     options = {**(task.get("controller_options") or {}), "feedforward": task["feedforward"]}
+    device_options = None
+    if task["plant"] == "rigid" and task.get("handle", True):
+        from ..device.spec import paper_device
+        from ..simulation.handle import handle_assembly
+
+        device_options = handle_assembly(paper_device()).plant_options()
     rig = build_session(builtin_scene("free"), plant=task["plant"], hand=hand, seed=0,
-                        controller_options=options)
+                        controller_options=options, device_options=device_options)
     loop = VelocityCommandLoop(rig.controller, sine_command(_AMPLITUDE, f), rig.start_position)
-    extra = ("platform_tilt",) if task["plant"] == "rigid" else ()
+    extra = ("platform_tilt", "platform_rotation") if task["plant"] == "rigid" else ()
     rec = record_closed_loop(rig.device, loop, duration, dt=rig.dt, extra=extra)
     keep = rec.time >= duration - cycles / f - 1e-9
     t = rec.time[keep]
@@ -81,7 +91,42 @@ def _tone(task: dict[str, Any]) -> dict[str, Any]:
     if "platform_tilt" in rec.extra:
         tilt = rec.extra["platform_tilt"][keep]
         out["tilt_ptp_rad"] = float(np.nanmax(tilt) - np.nanmin(tilt))
+        # the rotation about base y (R[0, 2] = sin theta_y) forced at the drive frequency
+        rot = rec.extra["platform_rotation"][keep]
+        theta_y = np.arcsin(np.clip(rot[:, 2], -1.0, 1.0))
+        out["tilt_response_rad"] = sine_fit(t, theta_y, f).amplitude
+        out["tilt_rms_rad"], out["tilt_ring_hz"] = _ringing(theta_y, rec.dt)
     return out
+
+
+def _ringing(theta: np.ndarray, dt: float) -> tuple[float, float]:
+    """RMS [rad] and dominant frequency [Hz] (zero-padded FFT peak) of a rotation signal."""
+    x = theta - theta.mean()
+    n = 8 * x.size
+    spectrum = np.abs(np.fft.rfft(x * np.hanning(x.size), n))
+    return float(x.std()), float(np.fft.rfftfreq(n, dt)[int(np.argmax(spectrum[1:])) + 1])
+
+
+def predicted_rotation_modes(hand: bool = False) -> list[float]:
+    """Rotation modes [Hz] the geometry predicts at home (:func:`~cablehaptics.kinematics.modes.
+    platform_modes`): the paper-like platform, sensor and handle
+    (:func:`~cablehaptics.simulation.handle.handle_assembly`), the default controller's
+    feed-forward tensions, reels held; ``hand`` adds the impedance hand's mass at P."""
+    from ..control import AdmittanceController
+    from ..environment import builtin_scene
+    from ..kinematics.modes import platform_modes
+    from ..simulation.hand import DEFAULT_HAND_MASS
+    from ..simulation.handle import handle_assembly
+
+    spec = _spec()
+    p = spec.home_position()
+    body = handle_assembly(spec)
+    t = AdmittanceController(spec, builtin_scene("free")).feedforward_tensions(p, (0, 0, 0))
+    mass = body.mass + (DEFAULT_HAND_MASS if hand else 0.0)
+    centre = body.mass_centre * body.mass / mass
+    modes = platform_modes(spec.mechanism, p, t, spec.cable_stiffness_ea, mass, body.inertia,
+                           mass_centre=centre)
+    return [float(v) for v in modes.rotation_modes()]
 
 
 def run_bandwidth(
@@ -141,6 +186,9 @@ def run_bandwidth(
         }
         if "tilt_ptp_rad" in rows[0]:
             case["tilt_ptp_rad"] = [r["tilt_ptp_rad"] for r in rows]
+            case["tilt_response_rad"] = [r["tilt_response_rad"] for r in rows]
+            case["tilt_rms_rad"] = float(np.median([r["tilt_rms_rad"] for r in rows]))
+            case["tilt_ring_hz"] = float(np.median([r["tilt_ring_hz"] for r in rows]))
             k = int(np.argmax(case["tilt_ptp_rad"]))
             case["tilt_peak_frequency_hz"] = f_list[k]
             case["tilt_peak_rad"] = case["tilt_ptp_rad"][k]
@@ -194,6 +242,7 @@ def run_bandwidth(
         "bandwidth_above_range": bw is None,
         "cases": cases,
         "tracking_band_widening_from_inertial_hz": widen(False, "full"),
+        "predicted_rotation_modes_hz": predicted_rotation_modes(False),
         "tracking_band_widening_from_inertial_with_hand_hz": widen(True, "full"),
         "figures": ["bode.png"],
         "elapsed_s": time.perf_counter() - started,
@@ -222,6 +271,15 @@ def run_bandwidth(
         summary.append({"quantity": f"gain peak ({label})", "value": case["peak_gain_db"],
                         "unit": f"dB at {case['peak_frequency_hz']:g} Hz",
                         "paper": "rigid plant: rotation oscillation near 10 Hz"})
+        if "tilt_ring_hz" in case:
+            summary.append({"quantity": f"platform rotation ringing ({label})",
+                            "value": case["tilt_ring_hz"],
+                            "unit": f"Hz (median RMS {1e3 * case['tilt_rms_rad']:.2f} mrad); "
+                                    "predicted from the geometry, reels held: "
+                                    + ", ".join(f"{v:.1f}" for v in
+                                                metrics["predicted_rotation_modes_hz"]) + " Hz",
+                            "paper": "unconstrained end-effector rotations near 10 Hz, "
+                                     "minimised by a holding hand"})
         if "tilt_peak_rad" in case:
             summary.append({"quantity": f"largest platform tilt ({label})",
                             "value": case["tilt_peak_rad"],

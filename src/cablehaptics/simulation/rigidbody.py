@@ -64,9 +64,11 @@ __all__ = ["RigidBodyPlant", "frame_inertia", "rigid_period", "rigid_run", "rigi
 
 # state layout: p, p_dot, p_ddot, sensor low-pass, motor work, quaternion, omega (platform frame)
 _P, _V, _A, _S, _W, _Q, _OM, _TH = 0, 3, 6, 9, 12, 13, 17, 20
-# params layout: the lumped kernel's 20, then the inertia I and its inverse (row-major)
-_I, _IINV = 20, 29
-_NPARAMS = 38
+# params layout: the lumped kernel's 20, then the inertia I about P and the inverse of the
+# inertia about the mass centre (row-major; the same when the mass centre is P), then the mass
+# centre c relative to P (platform frame) [m]
+_I, _IINV, _MC = 20, 29, 38
+_NPARAMS = 41
 # cables layout: anchor a_i (3), attachment r_i in the platform frame (3), L_i0, active flag
 _CB = 8
 
@@ -98,6 +100,61 @@ def symmetric_3x3(params, at):
 
 
 @maybe_jit
+def offset_mass_terms(bx, by, bz, fx, fy, fz, wx, wy, wz, cx, cy, cz, inv_mass,
+                      r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    """The moment terms of a mass centre c off P (platform frame) [N m], and omega x (omega x c).
+
+    With the mass centre at c (platform frame), the Newton-Euler equations about P couple:
+    M (p_ddot + R (alpha x c + omega x (omega x c))) = F and
+    I_P alpha + omega x I_P omega + M c x R^T p_ddot = tau_P, where tau_P includes the weight's
+    moment c x R^T M g. Eliminating p_ddot: I_c alpha = b - c x R^T F' + M c x (omega x
+    (omega x c)), with I_c = I_P + M [c]_x [c]_x the inertia about the mass centre, b = R^T tau
+    - omega x I_P omega the cables' moment less the gyroscopic term, and F' the forces other than
+    gravity (the weight's moment about P cancels against its share of c x F).
+
+    Args:
+        bx, by, bz: b, platform frame [N m]. fx, fy, fz: F', base frame [N].
+        wx, wy, wz: omega, platform frame [rad/s]. cx, cy, cz: c [m]. inv_mass: 1 / M [1/kg].
+        r00..r22: R, row-major.
+
+    Returns:
+        The moment I_c alpha (3) and omega x (omega x c) (3), platform frame.
+    """
+    mass = 1.0 / inv_mass
+    # F' in the platform frame
+    gx = r00 * fx + r10 * fy + r20 * fz
+    gy = r01 * fx + r11 * fy + r21 * fz
+    gz = r02 * fx + r12 * fy + r22 * fz
+    # omega x c, then omega x (omega x c)
+    ox = wy * cz - wz * cy
+    oy = wz * cx - wx * cz
+    oz = wx * cy - wy * cx
+    ex = wy * oz - wz * oy
+    ey = wz * ox - wx * oz
+    ez = wx * oy - wy * ox
+    bx += -(cy * gz - cz * gy) + mass * (cy * ez - cz * ey)
+    by += -(cz * gx - cx * gz) + mass * (cz * ex - cx * ez)
+    bz += -(cx * gy - cy * gx) + mass * (cx * ey - cy * ex)
+    return bx, by, bz, ex, ey, ez
+
+
+@maybe_jit
+def offset_acceleration(ax, ay, az, dwx, dwy, dwz, ex, ey, ez, cx, cy, cz,
+                        r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    """P's acceleration with the mass centre off P: F / M - R (alpha x c + omega x (omega x c))
+    [m/s^2], base frame; (ax, ay, az) = F / M, alpha = (dwx, dwy, dwz) and omega x (omega x c)
+    = (ex, ey, ez) in the platform frame."""
+    sx = dwy * cz - dwz * cy + ex
+    sy = dwz * cx - dwx * cz + ey
+    sz = dwx * cy - dwy * cx + ez
+    return (
+        ax - (r00 * sx + r01 * sy + r02 * sz),
+        ay - (r10 * sx + r11 * sy + r12 * sz),
+        az - (r20 * sx + r21 * sy + r22 * sz),
+    )
+
+
+@maybe_jit
 def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
     """Advance the rigid-body plant by ``nsub`` physics steps (numba-compatible kernel).
 
@@ -118,6 +175,10 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
      mode, hmass, kx, ky, kz, bx_, by_, bz_) = kernel_scalars(params)
     i00, i01, i02, i11, i12, i22 = symmetric_3x3(params, _I)
     j00, j01, j02, j11, j12, j22 = symmetric_3x3(params, _IINV)
+    cx = params[_MC]
+    cy = params[_MC + 1]
+    cz = params[_MC + 2]
+    has_offset = cx != 0.0 or cy != 0.0 or cz != 0.0
     px, py, pz, vx, vy, vz, sx, sy, sz, work = load_translation(state)
     qw = state[_Q]
     qx = state[_Q + 1]
@@ -195,13 +256,26 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
         bx -= wy * lz - wz * ly
         by -= wz * lx - wx * lz
         bz -= wx * ly - wy * lx
+        if has_offset:
+            bx, by, bz, ex_, ey_, ez_ = offset_mass_terms(
+                bx, by, bz, fx + gx, fy + gy, fz - fgz + gz, wx, wy, wz, cx, cy, cz, inv_mass,
+                r00, r01, r02, r10, r11, r12, r20, r21, r22,
+            )
         # velocities first (symplectic Euler) ...
+        dwx = j00 * bx + j01 * by + j02 * bz
+        dwy = j01 * bx + j11 * by + j12 * bz
+        dwz = j02 * bx + j12 * by + j22 * bz
+        if has_offset:
+            ax, ay, az = offset_acceleration(
+                ax, ay, az, dwx, dwy, dwz, ex_, ey_, ez_, cx, cy, cz,
+                r00, r01, r02, r10, r11, r12, r20, r21, r22,
+            )
         vx += dt * ax
         vy += dt * ay
         vz += dt * az
-        wx += dt * (j00 * bx + j01 * by + j02 * bz)
-        wy += dt * (j01 * bx + j11 * by + j12 * bz)
-        wz += dt * (j02 * bx + j12 * by + j22 * bz)
+        wx += dt * dwx
+        wy += dt * dwy
+        wz += dt * dwz
         # ... then the pose with the new velocities: exact exponential map of omega dt
         px += dt * vx
         py += dt * vy
@@ -322,6 +396,16 @@ def frame_inertia(spec: DeviceSpec) -> np.ndarray:
     return inertia
 
 
+def mass_centre_of_moving(offset: ArrayLike, moving: float, total: float) -> np.ndarray:
+    """The mass centre of everything moving [m], platform frame: the platform-sensor-handle
+    body's ``offset`` (its mass ``moving`` [kg]) with a gripping hand's point mass at P, so
+    c = offset moving / total (``total`` [kg] with the hand)."""
+    c = np.asarray(offset, dtype=float)
+    if c.shape != (3,) or not np.all(np.isfinite(c)):
+        raise ConfigurationError("mass_centre", np.asarray(offset).tolist(), "3 finite numbers [m]")
+    return c * (moving / total)
+
+
 def check_rotation(rotation: ArrayLike | None) -> np.ndarray:
     """A 3 x 3 rotation matrix from ``rotation`` (``None``: identity), or a ConfigurationError."""
     rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
@@ -390,6 +474,11 @@ class RigidBodyPlant(KernelPlant):
             :func:`frame_inertia`.
         start_rotation: Orientation R at t = 0 (platform to base frame), (3, 3), or ``None`` for
             the identity (the paper's constant orientation).
+        mass_centre: Mass centre of the platform, sensor and handle relative to P, platform
+            frame [m] (default P itself; :func:`~.handle.handle_assembly` gives the paper-like
+            handle and sensor hung below P). A gripping hand's mass sits at P. With an offset,
+            ``energy()``'s rotational term includes the translation-rotation coupling, but its
+            gravity term is still that of P.
 
     Raises:
         ConfigurationError: If an option is malformed or the start pose cannot be held.
@@ -410,6 +499,7 @@ class RigidBodyPlant(KernelPlant):
         cable_damping: bool = True,
         platform_inertia: ArrayLike | None = None,
         start_rotation: ArrayLike | None = None,
+        mass_centre: ArrayLike = (0.0, 0.0, 0.0),
     ) -> None:
         super().__init__(spec, start_position, hand, control_dt, substeps, gravity)
         m = self.n_cables
@@ -431,7 +521,17 @@ class RigidBodyPlant(KernelPlant):
             cable_damping, _NPARAMS,
         )
         params[_I : _I + 9] = inertia.ravel().tolist()
-        params[_IINV : _IINV + 9] = np.linalg.inv(inertia).ravel().tolist()
+        centre = mass_centre_of_moving(mass_centre, moving, self.total_mass)
+        about_centre = inertia - self.total_mass * (
+            float(centre @ centre) * np.eye(3) - np.outer(centre, centre))
+        if not np.all(np.linalg.eigvalsh(about_centre) > 0.0):
+            raise ConfigurationError(
+                "mass_centre", list(np.ravel(mass_centre)),
+                "an offset whose parallel-axis share fits in the inertia about P",
+            )
+        self.mass_centre = centre
+        params[_IINV : _IINV + 9] = np.linalg.inv(about_centre).ravel().tolist()
+        params[_MC : _MC + 3] = centre.tolist()
         cables: list[float] = []
         for i in range(m):
             cables += [float(v) for v in mech.anchors[i]]
@@ -520,6 +620,9 @@ class RigidBodyPlant(KernelPlant):
         return diagnostics
 
     def _rotation_energy(self) -> float:
-        """Rotational kinetic energy 1/2 omega . I omega [J] (omega in the platform frame)."""
+        """Rotational kinetic energy 1/2 omega . I omega [J] (omega in the platform frame), plus
+        the coupling M p_dot . R (omega x c) of a mass centre c off P."""
         w = np.array(self.angular_velocity)
-        return 0.5 * float(w @ self.inertia @ w)
+        coupling = self.total_mass * float(
+            np.array(self.velocity) @ (self.rotation @ np.cross(w, self.mass_centre)))
+        return 0.5 * float(w @ self.inertia @ w) + coupling
