@@ -20,8 +20,9 @@ after the blocks above, so that the fixed indices do not move: in ``prm`` from
 ``T0 = P_ANCHORS + 3 m`` (:func:`stretch_base`): the on flag, 1 / EA_c [1/N], the low-pass
 coefficient, the tracking torque floor's flag and gain (in units of K_p), the m free-length
 offsets c_i [m], then the handle mass m_h [kg]; in ``state`` from ``U0 = S_UNITS + 3 m``: the m
-low-passed tension estimates [N], the m corrected lengths [m] forward kinematics solves for, then a
-flag (1 once a step has completed since the reset, :func:`torque_floor`).
+low-passed tension estimates [N], the m corrected lengths [m] forward kinematics solves for, a
+flag (1 once a step has completed since the reset, :func:`torque_floor`), then m floats of
+scratch.
 """
 
 from __future__ import annotations
@@ -241,42 +242,34 @@ def stretch_lengths(lengths, prm, state):
 
 
 @maybe_jit
-def stretch_update(prm, state, out, ax, ay, az):
+def stretch_update(prm, state, fsx, fsy, fsz, ax, ay, az):
     """Low-pass the tension estimate toward this step's static tensions [N].
 
     The target is the tensions that balance the user's force and the platform's weight: what the
-    cables carry while the user presses. That is t_ff less its inertial share (with the
-    ``inertial`` feed-forward) and less the handle's inertia the sensor reads, -m_h a, with
-    m_h = ``prm[T0 + 5 + m]`` (``sensor.handle_mass``): t_ff + J (J^T J)^-1 (m + m_h) a. The
-    filter is first order, t <- t + alpha (t_target - t),
+    cables carry while the user presses. That is the force feed-forward's distribution
+    (:func:`static_tensions`, closest to t_ref within the bounds) of h = f_s + m_h a + M g: the
+    sensor reading f_s less the handle's inertia it reads (-m_h a, m_h = ``prm[T0 + 5 + m]``,
+    ``sensor.handle_mass``, a the model's acceleration (ax, ay, az) [m/s^2], base frame), with no
+    inertial share of the platform. The filter is first order, t <- t + alpha (t_target - t),
     alpha = 1 - exp(-2 pi f_c dt). Fast changes are left out on purpose: within a 20 ms contact
     the platform lags the drums through the cables (the platform-on-cables mode, ~55 Hz), and
     compensating that part shows the controller the lagging platform, a delayed spring that
     gives energy (measured: a bouncing ball 80 % too high with the inertial share compensated).
-    (ax, ay, az) is the model's acceleration [m/s^2], base frame, of this step.
+    The target is computed into the scratch ``state[U0 + 2 m + 1:U0 + 3 m + 1]``.
     """
     m = int(prm[P_M])
     t0, u0 = stretch_base(m)
     if prm[t0] == 0.0:
         return
+    mh = prm[t0 + 5 + m]
+    scratch = u0 + 2 * m + 1
+    static_tensions(
+        prm, state, S_UNITS, state, S_INV, fsx + mh * ax, fsy + mh * ay, fsz + mh * az,
+        0.0, 0.0, 0.0, state, scratch,
+    )
     alpha = prm[t0 + 2]
-    mass = prm[P_INERTIAL_MASS] + prm[t0 + 5 + m]
-    tensions = O_CABLES + 3 * m
-    sx = sy = sz = 0.0
-    if mass != 0.0:
-        c11 = state[S_INV]
-        c12 = state[S_INV + 1]
-        c13 = state[S_INV + 2]
-        c22 = state[S_INV + 3]
-        c23 = state[S_INV + 4]
-        c33 = state[S_INV + 5]
-        sx = c11 * ax + c12 * ay + c13 * az
-        sy = c12 * ax + c22 * ay + c23 * az
-        sz = c13 * ax + c23 * ay + c33 * az
     for i in range(m):
-        u = S_UNITS + 3 * i
-        t_in = -mass * (state[u] * sx + state[u + 1] * sy + state[u + 2] * sz)
-        state[u0 + i] += alpha * (out[tensions + i] - t_in - state[u0 + i])
+        state[u0 + i] += alpha * (state[scratch + i] - state[u0 + i])
 
 
 @maybe_jit
@@ -538,7 +531,7 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
         lo = min(torque_floor(rates, prm, state, out, i, prm[P_TAU_MIN]), hi)
         t = out[raw + i]
         out[torques + i] = (hi if t > hi else t) if t > lo else lo
-    stretch_update(prm, state, out, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt)
+    stretch_update(prm, state, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt)
     state[stretch_base(m)[1] + 2 * m] = 1.0  # a last position exists (torque_floor)
     state[S_PX] = state[S_X]
     state[S_PX + 1] = state[S_X + 1]

@@ -290,7 +290,7 @@ class AdmittanceController:
                         FLOOR_GAIN]
         self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch)
         self._scene_data = scene.packed
-        self._state = float_buffer([0.0] * (K.S_UNITS + 5 * m + 1))
+        self._state = float_buffer([0.0] * (K.S_UNITS + 6 * m + 1))
         self._reset_stretch()
         self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
         self._snapshot = self._out.tolist if HAVE_NUMBA else self._out.copy
