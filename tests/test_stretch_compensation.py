@@ -86,6 +86,7 @@ def test_free_space_motion_is_unchanged():
 
 def test_kernel_length_correction_inverts_the_cable_model():
     spec = paper_device()
+    mech = spec.mechanism
     t0 = np.array([8.0, 9.0, 10.0, 11.0])
     ctrl = AdmittanceController(spec, builtin_scene("free"), initial_tensions=t0.tolist())
     ea = ctrl.stretch_ea
@@ -94,16 +95,27 @@ def test_kernel_length_correction_inverts_the_cable_model():
     free0 = rho0 * ea / (ea + t0)  # the unstretched lengths at the encoder initialisation
     paid = np.array([0.01, -0.02, 0.005, 0.0])
     t = np.array([20.0, 35.0, 50.0, 5.0])
+    encoder = rho0 + paid  # what the encoders read: no stretch
+    # one step there fills J and (J^T J)^-1 of that pose in the state
+    ctrl.step(encoder.tolist(), [0.0] * 4, (0.0, 0.0, 0.0))
     state = ctrl._state
     _, u0 = K.stretch_base(4)
     state[u0 : u0 + 4] = t
-    encoder = tuple((rho0 + paid).tolist())  # what the encoders read: no stretch
-    got = np.array(K.stretch_lengths(encoder, ctrl._prm, state))
-    expected = (free0 + paid) * (1.0 + t / ea)  # the stretched geometric lengths
-    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+    got = np.array(K.stretch_lengths(tuple(encoder.tolist()), ctrl._prm, state))
+    stretched = (free0 + paid) * (1.0 + t / ea)  # the stretched geometric lengths
+    jac = np.array(state[K.S_UNITS : K.S_UNITS + 12]).reshape(4, 3)
+    projected = encoder + jac @ np.linalg.pinv(jac) @ (stretched - encoder)
+    np.testing.assert_allclose(got, projected, rtol=0, atol=1e-12)
+    # the null-space share moves no position: forward kinematics agrees to 10 um (second order
+    # in the 2.6 mm null-space share over the 1 m cables)
+    guess = spec.home_position()
+    p_full = mech.forward_kinematics(stretched, guess=guess)
+    p_proj = mech.forward_kinematics(got, guess=guess)
+    assert np.linalg.norm(p_full - p_proj) < 1e-5
+    assert np.linalg.norm(p_full - mech.forward_kinematics(encoder, guess=guess)) > 1e-4
     off = AdmittanceController(spec, builtin_scene("free"), stretch_compensation=False)
-    np.testing.assert_array_equal(np.array(K.stretch_lengths(encoder, off._prm, off._state)),
-                                  encoder)
+    np.testing.assert_array_equal(
+        np.array(K.stretch_lengths(tuple(encoder.tolist()), off._prm, off._state)), encoder)
 
 
 def test_configuration_errors():

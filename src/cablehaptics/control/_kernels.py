@@ -226,18 +226,34 @@ def stretch_lengths(lengths, prm, state):
     The encoders measure the reels: l_i = rho_i0 + radius theta_i, with rho_i0 the geometric
     length at encoder initialisation, where the tension was t_i0. The free length is then
     L_i = l_i - c_i with c_i = rho_i0 t_i0 / (EA + t_i0), and the cable, stretched by the tension
-    t_i, is rho_i = L_i (1 + t_i / EA) long. With the compensation on, t_i is the low-passed
-    estimate of :func:`stretch_update`; off, rho_i = l_i exactly (c_i = 0, no factor).
+    t_i, is L_i (1 + t_i / EA) long: the correction d_i = L_i (1 + t_i / EA) - l_i. Only its
+    share in the range of J moves the platform; the rest (the null space of J^T, for m = 4 one
+    direction) changes no position forward kinematics can find, only its residual, which the
+    supervisor reads to detect slack cables. So the lengths are l + J (J^T J)^-1 J^T d, with J of
+    the last step's forward kinematics (in ``state``): the same position to first order, and the
+    residual of the encoders alone, even when the estimate is wrong (a saturated sensor while the
+    supervisor holds tau_min). With the compensation off, the lengths are l exactly.
     """
     m = int(prm[P_M])
     t0, u0 = stretch_base(m)
-    on = prm[t0] != 0.0
+    on = prm[t0] != 0.0 and state[u0 + 2 * m] != 0.0
     inv_ea = prm[t0 + 1]
+    gx = gy = gz = 0.0
     for i in range(m):
+        state[u0 + m + i] = lengths[i]
         if on:
-            state[u0 + m + i] = (lengths[i] - prm[t0 + 5 + i]) * (1.0 + state[u0 + i] * inv_ea)
-        else:
-            state[u0 + m + i] = lengths[i]
+            d = (lengths[i] - prm[t0 + 5 + i]) * (1.0 + state[u0 + i] * inv_ea) - lengths[i]
+            u = S_UNITS + 3 * i
+            gx += state[u] * d
+            gy += state[u + 1] * d
+            gz += state[u + 2] * d
+    if on:
+        sx = state[S_INV] * gx + state[S_INV + 1] * gy + state[S_INV + 2] * gz
+        sy = state[S_INV + 1] * gx + state[S_INV + 3] * gy + state[S_INV + 4] * gz
+        sz = state[S_INV + 2] * gx + state[S_INV + 4] * gy + state[S_INV + 5] * gz
+        for i in range(m):
+            u = S_UNITS + 3 * i
+            state[u0 + m + i] += state[u] * sx + state[u + 1] * sy + state[u + 2] * sz
     return state[u0 + m : u0 + 2 * m]
 
 
