@@ -279,8 +279,15 @@ def stretch_update(prm, state, fsx, fsy, fsz, ax, ay, az):
         return
     mh = prm[t0 + 5 + m]
     scratch = u0 + 2 * m + 1
+    # the user's force, its magnitude shrunk by the dead band f_0 (``prm[T0 + 6 + m]``)
+    ux = fsx + mh * ax
+    uy = fsy + mh * ay
+    uz = fsz + mh * az
+    norm = math.sqrt(ux * ux + uy * uy + uz * uz)
+    band = prm[t0 + 6 + m]
+    keep = 0.0 if norm <= band else 1.0 - band / norm
     static_tensions(
-        prm, state, S_UNITS, state, S_INV, fsx + mh * ax, fsy + mh * ay, fsz + mh * az,
+        prm, state, S_UNITS, state, S_INV, keep * ux, keep * uy, keep * uz,
         0.0, 0.0, 0.0, state, scratch,
     )
     alpha = prm[t0 + 2]

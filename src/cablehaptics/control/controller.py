@@ -109,6 +109,12 @@ STRETCH_EA_MARGIN = 1.02
 #: The tracking floor's gain, in units of K_p (see ``tracking_floor``).
 FLOOR_GAIN = 3.0
 
+#: Dead band on the user's force in the stretch compensation's tension estimate [N]: its
+#: magnitude is shrunk by this much (the stretch of 2 N is 0.08 mm on the paper device; the
+#: change between two presses, the felt stiffness, is untouched), so that the handle's
+#: unmodelled inertia and the sensor noise do not move the platform in free flight.
+STRETCH_DEAD_BAND = 2.0
+
 #: Fraction of the reel-only velocity-loop pole per step used by :func:`default_velocity_gain`.
 _GAIN_FRACTION = 1.0
 
@@ -384,7 +390,8 @@ class AdmittanceController:
             offsets = [float(r) * t / (ea_c + t) for r, t in zip(rho0, t0, strict=True)]
         self._t0 = t0
         alpha = -math.expm1(-2.0 * math.pi * hz * self._dt)
-        return [1.0 if enabled else 0.0, 1.0 / ea_c, alpha, *offsets, spec.sensor.handle_mass]
+        return [1.0 if enabled else 0.0, 1.0 / ea_c, alpha, *offsets, spec.sensor.handle_mass,
+                STRETCH_DEAD_BAND]
 
     def _reset_stretch(self) -> None:
         """Start the tension estimate at the encoder-initialisation tensions."""
