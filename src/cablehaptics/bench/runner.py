@@ -28,7 +28,7 @@ __all__ = ["TARGETS", "BenchReport", "Target", "machine_info", "run_benchmarks"]
 #: Topic modules, in the order they run.
 TOPICS: tuple[str, ...] = (
     "kinematics", "control", "runtime", "calibration", "simulation", "startup", "hardware",
-    "environment",
+    "environment", "transparency",
 )
 
 
@@ -91,6 +91,7 @@ TARGETS: tuple[Target, ...] = (
            "us"),
     Target("mesh_query_us_median.20480", 3.0, True, "mesh query in the step, 20k triangles", "us"),
     Target("mesh_query_us_median.100000", 3.0, True, "mesh query in the step, 100k tri.", "us"),
+    Target("felt_ratio.200000", 0.8, False, "felt / virtual stiffness, 200 kN/m wall", ""),
 )
 
 

@@ -17,9 +17,11 @@ __all__ = [
     "CalibrationResult",
     "Gauge",
     "InitialEstimate",
+    "StiffnessIdentification",
     "SyntheticCalibrationData",
     "calibrate",
     "cramer_rao_covariance",
+    "identify_cable_stiffness",
     "initial_estimate",
     "initial_positions",
     "jacobian_condition_number",
@@ -35,9 +37,11 @@ _LAZY = {
     "CalibrationResult": "result",
     "Gauge": "gauge",
     "InitialEstimate": "initial_estimate",
+    "StiffnessIdentification": "stiffness_identification",
     "SyntheticCalibrationData": "synthetic",
     "calibrate": "solver",
     "cramer_rao_covariance": "uncertainty",
+    "identify_cable_stiffness": "stiffness_identification",
     "initial_estimate": "initial_estimate",
     "initial_positions": "initial_estimate",
     "jacobian_condition_number": "diagnostics",
@@ -81,6 +85,7 @@ if TYPE_CHECKING:
     from .problem import CalibrationProblem, minimum_poses
     from .result import CalibrationResult
     from .solver import calibrate
+    from .stiffness_identification import StiffnessIdentification, identify_cable_stiffness
     from .study import run_calibration_study
     from .synthetic import SyntheticCalibrationData, synthesize
     from .uncertainty import cramer_rao_covariance

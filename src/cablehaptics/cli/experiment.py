@@ -31,6 +31,8 @@ def register(subparsers) -> None:
     parser.add_argument("--out", required=True, help="output directory")
     parser.add_argument("--force", action="store_true",
                         help="write into a directory that holds another kind of output")
+    parser.add_argument("--no-stretch-compensation", action="store_true",
+                        help="controllers without the cable-stretch compensation")
     parser.set_defaults(func=_run)
 
 
@@ -48,8 +50,9 @@ def _run(args: argparse.Namespace) -> int:
     claim_output_dir(args.out, "experiment", force=args.force)
     with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None),
           make_executor(args.dask, args.workers) as executor):
+        options = {"stretch_compensation": False} if args.no_stretch_compensation else None
         metrics = run_experiment(args.name, args.out, plant=plant, quick=args.quick,
-                                 executor=executor)
+                                 executor=executor, controller_options=options)
     rows = metrics.get("summary", [])
     for row in rows:
         print(f"{row['quantity']}: {json.dumps(row['value'])} {row.get('unit', '')}")

@@ -40,6 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="hardware TOML file ([hardware] section): run on that device backend "
                         "instead of the simulated device (see docs/hardware.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-stretch-compensation", action="store_true",
+                   help="turn the controller's cable-stretch compensation off")
     p.set_defaults(func=_run)
 
 
@@ -55,7 +57,9 @@ def _run(args: argparse.Namespace) -> int:
     hand = None if args.hand == "none" else args.hand
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
                             dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed,
-                            hardware=args.hardware)
+                            hardware=args.hardware,
+                            controller_options=({"stretch_compensation": False}
+                                                if args.no_stretch_compensation else None))
     from ..device.scene_fit import scene_fit_warnings
 
     for text in scene_fit_warnings(session.scene, session.spec):

@@ -340,6 +340,7 @@ def run_demo(
     figures: bool = True,
     progress: Callable[[float, float], None] | None = None,
     hardware: Any = None,
+    controller_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The main job: the paper's box-and-sphere scene explored by a scripted hand.
 
@@ -353,13 +354,15 @@ def run_demo(
         figures: Whether to draw the figures.
         progress: Called as ``progress(t, duration)``.
         hardware: A hardware configuration for :func:`build_session`, or ``None``.
+        controller_options: Extra ``AdmittanceController`` keywords.
 
     Returns:
         The summary (also in ``summary.json``), with the paths written under ``"files"``.
     """
     import shutil
 
-    session = build_session("box_sphere", plant=plant, hardware=hardware)
+    session = build_session("box_sphere", plant=plant, hardware=hardware,
+                            controller_options=controller_options)
     root = Path(out)
     log_dir = root / "log"
     if log_dir.exists():

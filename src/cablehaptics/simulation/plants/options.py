@@ -38,6 +38,8 @@ class PlantOptions:
             (3 x 3) [kg m^2]; ``None`` the tetrahedral frame's.
         start_rotation: Rigid plants only: orientation at t = 0 (3 x 3, platform to base frame);
             ``None`` the identity.
+        mass_centre: Rigid plants only: the mass centre of the moving body (platform, sensor
+            and handle) relative to P, platform frame [m]; (0, 0, 0) is at P.
     """
 
     hand: HandModel | None = None
@@ -50,14 +52,15 @@ class PlantOptions:
     cable_damping: bool = True
     platform_inertia: Any = None
     start_rotation: Any = None
+    mass_centre: Any = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        for name in ("start_velocity", "platform_inertia", "start_rotation"):
+        for name in ("start_velocity", "platform_inertia", "start_rotation", "mass_centre"):
             object.__setattr__(self, name, _frozen(getattr(self, name)))
 
 
 #: The options only a rigid plant reads.
-RIGID_ONLY_OPTIONS = ("platform_inertia", "start_rotation")
+RIGID_ONLY_OPTIONS = ("platform_inertia", "start_rotation", "mass_centre")
 #: Every option's name.
 OPTION_NAMES = tuple(f.name for f in fields(PlantOptions))
 
