@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "cable_colors",
     "plot_forces",
     "plot_tensions",
     "plot_timing",
@@ -20,6 +21,24 @@ __all__ = [
     "save_standard_figures",
     "standard_figures",
 ]
+
+
+#: Distinct colours for up to 10 cables (matplotlib's "tab10", RGB in [0, 1]).
+_TAB10 = (
+    (0.122, 0.467, 0.706), (1.000, 0.498, 0.055), (0.173, 0.627, 0.173), (0.839, 0.153, 0.157),
+    (0.580, 0.404, 0.741), (0.549, 0.337, 0.294), (0.890, 0.467, 0.761), (0.498, 0.498, 0.498),
+    (0.737, 0.741, 0.133), (0.090, 0.745, 0.812),
+)
+
+
+def cable_colors(m: int) -> list[tuple[float, float, float]]:
+    """m distinct colours (RGB in [0, 1]), one per cable: tab10 up to 10 cables, evenly spaced
+    hues beyond."""
+    if m <= len(_TAB10):
+        return list(_TAB10[:m])
+    import colorsys
+
+    return [colorsys.hsv_to_rgb(i / m, 0.75, 0.85) for i in range(m)]
 
 
 def _figure(width: float = 7.0, height: float = 4.5) -> Any:

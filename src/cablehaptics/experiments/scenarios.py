@@ -323,6 +323,7 @@ def run_session(
     realtime: bool = False,
     progress: Callable[[float, float], None] | None = None,
     metadata: dict[str, Any] | None = None,
+    observer: Callable[[float, bytes], float] | None = None,
 ) -> RunResult:
     """Run a session through the runtime loop, logging into ``out`` (or in memory if ``None``).
 
@@ -333,6 +334,7 @@ def run_session(
         realtime: Pace to the wall clock.
         progress: Called as ``progress(t, duration)`` about ten times a second.
         metadata: Extra description for the log header.
+        observer: The loop's observer (the live view's :class:`~cablehaptics.viewer.LoopLink`).
     """
     if duration is None:
         duration = session.duration if session.duration is not None else 10.0
@@ -353,6 +355,7 @@ def run_session(
         log=out,
         progress=progress,
         metadata=meta,
+        observer=observer,
     )
 
 

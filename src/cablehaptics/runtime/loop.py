@@ -334,6 +334,7 @@ def run_loop(
     handle_sigint: bool = True,
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
+    observer: Callable[[float, bytes], float] | None = None,
 ) -> RunResult:
     """Run the closed loop for ``duration`` seconds at ``rate``.
 
@@ -357,6 +358,10 @@ def run_loop(
             supervisor ramps the torques down, the log is flushed and the result returned.
         clock: Wall clock [s] (default ``time.perf_counter``); injectable for tests.
         sleep: Sleep function [s] (default ``time.sleep``); injectable for tests.
+        observer: Called as ``observer(t, record)`` every ``observer.every`` periods (default
+            1), after the period's work and timing, with the period's packed log record; it
+            returns the wall time it held the loop [s] (a pause; real-time deadlines move by
+            it) or 0. The live view's hook (:class:`cablehaptics.viewer.LoopLink`).
 
     Returns:
         The :class:`RunResult`; the log is closed (flushed, with its ``timing.json``).
@@ -444,6 +449,7 @@ def run_loop(
         check_inputs = supervisor.check_inputs
         command = supervisor.command
     nan = math.nan
+    every = max(1, int(getattr(observer, "every", 1)))
     k = 0
     try:
         if realtime:
@@ -492,11 +498,12 @@ def run_loop(
             comp = end - now
             try:
                 o = out
-                push(pack(t, now - t_start, late, comp, *o.position, *o.model_velocity,
+                rec = pack(t, now - t_start, late, comp, *o.position, *o.model_velocity,
                           *o.sensor_force, *o.gravity_force, *o.contact_force, *o.total_force,
                           o.in_contact, o.penetration, o.fk_residual, o.fk_iterations,
                           *lengths, *velocities, *o.desired_cable_velocities,
-                          *o.torques_unsaturated, *o.torques, *torques, moded.mode, *d))
+                          *o.torques_unsaturated, *o.torques, *torques, moded.mode, *d)
+                push(rec)
             except struct.error as exc:
                 raise DeviceError(
                     f"step {k}: a diagnostics value or reading changed size ({exc}); expected "
@@ -518,6 +525,10 @@ def run_loop(
                         supervisor.on_overrun(t, end - deadline)
                 elif supervisor is not None:
                     supervisor.on_period_ok()
+            if observer is not None and not k % every:
+                held = observer(t, rec)
+                if held:
+                    deadline += held
             if k & 31 == 31:
                 if end - last_flush >= writer.flush_interval:
                     last_flush = end

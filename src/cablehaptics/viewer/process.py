@@ -1,0 +1,181 @@
+"""Start, watch and stop the viewer in its own process.
+
+The viewer (the viser web server and its scene) never runs in the control loop's process: a page
+being served there stalls a 1 kHz loop for milliseconds. :class:`ViewerProcess` creates the
+shared :class:`~cablehaptics.viewer.snapshot.SnapshotChannel`, starts ``python -m
+cablehaptics.viewer.serve`` with a description of the device, the scene and the log columns,
+and waits until it listens. The child dies with its parent: it asks the kernel for ``SIGTERM``
+when the parent dies (``prctl(PR_SET_PDEATHSIG)``, set before ``exec`` and again in the child)
+and also polls ``os.getppid()``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from ..errors import CableHapticsError, ConfigurationError, DriverNotAvailableError
+from .snapshot import SnapshotChannel
+
+__all__ = ["LOOPBACK", "ViewerProcess", "check_viewer_installed", "host_warning",
+           "set_parent_death_signal"]
+
+#: The viewer's default address: this machine only.
+LOOPBACK = "127.0.0.1"
+_PR_SET_PDEATHSIG = 1
+
+
+def check_viewer_installed() -> None:
+    """Raise :class:`DriverNotAvailableError` with the fix if viser is missing."""
+    try:
+        import viser  # noqa: F401
+    except ImportError as exc:
+        raise DriverNotAvailableError(
+            "the live view needs viser: pip install 'cablehaptics[viewer]'"
+        ) from exc
+
+
+def host_warning(host: str) -> str | None:
+    """The warning to print for a viewer bound to ``host`` (``None`` for loopback)."""
+    if host in (LOOPBACK, "localhost", "::1"):
+        return None
+    return (f"warning: the viewer listens on {host}: anyone who can reach this address can see "
+            "the device and move the hand")
+
+
+def set_parent_death_signal(signum: int = 15) -> bool:
+    """Ask the kernel to send ``signum`` to this process when its parent dies (Linux); returns
+    whether it worked."""
+    try:
+        import ctypes
+        import ctypes.util
+
+        name = ctypes.util.find_library("c")
+        if not name:
+            return False
+        libc = ctypes.CDLL(name, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+class ViewerProcess:
+    """The viewer's process and the shared channel to it.
+
+    Args:
+        meta: What the viewer draws: ``columns`` (the log's), ``scene`` and ``device`` (their
+            dicts), ``start_position``, and optionally ``log_dir`` (its events are shown),
+            ``title``, ``simulated``, ``live_hand`` (whether the gizmo moves a hand).
+        host: Address to listen on (default loopback; any other prints :func:`host_warning`).
+        port: TCP port (0: a free one).
+        timeout: How long to wait for the viewer to listen [s].
+
+    Raises:
+        DriverNotAvailableError: If viser is missing.
+        CableHapticsError: If the viewer does not start within ``timeout``.
+    """
+
+    def __init__(self, meta: Mapping[str, Any], *, host: str = LOOPBACK, port: int = 0,
+                 timeout: float = 60.0) -> None:
+        check_viewer_installed()
+        if not isinstance(port, int) or isinstance(port, bool) or not 0 <= port <= 65535:
+            raise ConfigurationError("port", port, "a TCP port 0..65535 (0: a free one)")
+        columns = list(meta["columns"])
+        self.channel = SnapshotChannel(len(columns))
+        info = dict(meta)
+        info.update(channel=self.channel.name, host=host, port=port, parent_pid=os.getpid())
+        fd, path = tempfile.mkstemp(prefix="cablehaptics-view-", suffix=".json")
+        with os.fdopen(fd, "w") as f:
+            json.dump(info, f, default=_jsonable)
+        self._meta_path = Path(path)
+        warning = host_warning(host)
+        if warning:
+            warnings.warn(warning, stacklevel=2)
+            print(warning, file=sys.stderr)
+        env = dict(os.environ)
+        src = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH")
+                                   else "")
+        # the child's messages go to a file (a pipe nobody reads could fill and block it)
+        self._err = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "cablehaptics.viewer.serve", str(path)],
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=self._err,
+            preexec_fn=set_parent_death_signal,
+        )
+        self.host = host
+        self.port = 0
+        deadline = time.monotonic() + timeout
+        while True:
+            _pid, port_now, ready = self.channel.viewer()
+            if ready == 1:
+                self.port = port_now
+                break
+            if ready < 0 or self.proc.poll() is not None:
+                err = self._stderr()
+                self.close()
+                raise CableHapticsError(f"the viewer did not start: {err or 'exited'}")
+            if time.monotonic() > deadline:
+                self.close()
+                raise CableHapticsError(f"the viewer did not start within {timeout:g} s")
+            time.sleep(0.02)
+
+    @property
+    def url(self) -> str:
+        """The page's address."""
+        host = "localhost" if self.host == "0.0.0.0" else self.host
+        return f"http://{host}:{self.port}"
+
+    @property
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def _stderr(self) -> str:
+        """The last line the viewer wrote to stderr."""
+        try:
+            self.proc.wait(2)
+        except subprocess.TimeoutExpired:
+            pass
+        self._err.seek(0)
+        lines = self._err.read().decode(errors="replace").strip().splitlines()
+        return lines[-1] if lines else ""
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Stop the viewer and remove the shared block and the description file."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout)
+        self._err.close()
+        self.channel.close()
+        try:
+            self._meta_path.unlink()
+        except FileNotFoundError:
+            pass
+
+    def __enter__(self) -> ViewerProcess:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _jsonable(value: Any) -> Any:
+    tolist = getattr(value, "tolist", None)
+    if tolist is not None:
+        return tolist()
+    return str(value)
