@@ -260,9 +260,9 @@ class ViewerApp:
         colors = _cable_palette(self.m)
         zeros = np.zeros(2)
         self.plot_tension = gui.add_uplot(
-            (zeros,) + tuple(zeros for _ in range(self.m)),
-            (up.Series(label="t [s]"),) + tuple(
-                up.Series(label=f"{i + 1}", stroke=colors[i], width=1.5) for i in range(self.m)),
+            (zeros, *(zeros for _ in range(self.m))),
+            (up.Series(label="t [s]"),
+             *(up.Series(label=f"{i + 1}", stroke=colors[i], width=1.5) for i in range(self.m))),
             title="tensions [N]", aspect=2.2, legend=up.Legend(show=False))
         self.plot_force = gui.add_uplot(
             (zeros, zeros, zeros),
@@ -485,14 +485,14 @@ class ViewerApp:
                                                              if extras["paused"] else ""))
             if math.isfinite(extras["stiffness"]):
                 ff = int(extras["feedforward"])
+                mode_ff = FEEDFORWARD_MODES[ff] if 0 <= ff < len(FEEDFORWARD_MODES) else "?"
                 lines.append(f"K_c {extras['stiffness']:.0f} N/m, c {extras['damping']:.2f} "
-                             f"N s/m, m_p {extras['mass']:.2f} kg, feed-forward "
-                             f"{FEEDFORWARD_MODES[ff] if 0 <= ff < len(FEEDFORWARD_MODES) else '?'}")
+                             f"N s/m, m_p {extras['mass']:.2f} kg, feed-forward {mode_ff}")
         self.status.content = "  \n".join(lines)
         d = self._plot
         if len(d["t"]) >= 2:
             ts = np.asarray(d["t"])
-            self.plot_tension.data = (ts,) + tuple(np.asarray(d[f"T{i}"]) for i in range(self.m))
+            self.plot_tension.data = (ts, *(np.asarray(d[f"T{i}"]) for i in range(self.m)))
             self.plot_force.data = (ts, np.asarray(d["fs"]), np.asarray(d["fc"]))
             self.plot_pen.data = (ts, np.asarray(d["pen"]))
             self.plot_late.data = (ts, np.asarray(d["late"]))
@@ -553,5 +553,5 @@ def _cable_palette(m: int) -> list[str]:
     from ..plotting import cable_colors
 
     return [
-        "#%02x%02x%02x" % tuple(int(255 * x) for x in rgb[:3]) for rgb in cable_colors(m)
+        "#" + "".join(f"{int(255 * x):02x}" for x in rgb[:3]) for rgb in cable_colors(m)
     ]

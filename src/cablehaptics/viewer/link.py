@@ -233,7 +233,7 @@ class LoopLink:
         while self._paused:
             self._publish(record)
             time.sleep(0.01)
-            pid, _port, ready = self.channel.viewer()
+            _pid, _port, ready = self.channel.viewer()
             if ready < 0:
                 break
             ctl = self.channel.read_control()
