@@ -105,6 +105,7 @@ class SnapshotChannel:
                 raise ConfigurationError("n_columns", n_columns, "a positive integer")
             size = 8 * (_HEADER + n_columns + _EXTRA + _CTRL)
             self._shm = shared_memory.SharedMemory(create=True, size=size)
+            _CREATED.add(self._shm.name)
             self.owner = True
             a = np.ndarray((size // 8,), dtype=np.float64, buffer=self._shm.buf)
             a[:] = 0.0
@@ -288,9 +289,15 @@ def extra_index(name: str) -> int:
     return _E[name]
 
 
+#: Names of the blocks this process created (their registration stays with the tracker).
+_CREATED: set[str] = set()
+
+
 def _untrack(shm: shared_memory.SharedMemory) -> None:
     """Stop this process's resource tracker from unlinking a block it only attached to
     (Python < 3.13 registers attached blocks too, and would remove the block at exit)."""
+    if shm.name in _CREATED:
+        return
     try:
         from multiprocessing import resource_tracker
 
