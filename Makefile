@@ -25,6 +25,9 @@ demo: $(STAMP)
 	$(BIN)/cablehaptics demo --out runs/demo
 
 test: $(STAMP)
+	@# Debian's Chromium for the live view's browser test (installed when missing and root)
+	@command -v chromium >/dev/null 2>&1 || [ "$$(id -u)" != 0 ] || ! command -v apt-get >/dev/null 2>&1 || \
+		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null)
 	$(BIN)/ruff check src tests examples
 	$(BIN)/python -m pytest -n 2 -q; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 1; fi; exit $$rc
 

@@ -35,6 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/run"),
                    help="log directory, must not hold a log yet (default: runs/run)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--view", action="store_true",
+                   help="show the run live in the browser (on 127.0.0.1; the 'viewer' extra); "
+                        "with --hand live, drag the hand there yourself")
     p.set_defaults(func=_run)
 
 
@@ -43,6 +46,13 @@ def _run(args: argparse.Namespace) -> int:
     from ..runtime import ProgressBar
 
     hand = None if args.hand == "none" else args.hand
+    if args.view:
+        from ..viewer.live import run_viewed
+
+        result = run_viewed(args, sys.stderr)
+        print(format_summary(result.summary()))
+        print(f"log: {args.out}")
+        return 0
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
                             dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed)
     bar = None if args.quiet else ProgressBar(sys.stderr)

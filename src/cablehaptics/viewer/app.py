@@ -227,7 +227,7 @@ class ViewerApp:
         self.gizmo = None
         if self.live_hand:
             self.gizmo = sc.add_transform_controls(
-                "/hand_target", scale=0.15, disable_rotations=True, position=tuple(p),
+                "/hand_target", scale=0.3, disable_rotations=True, position=tuple(p),
                 depth_test=False)
             sc.add_icosphere("/hand_target/marker", radius=0.012, color=(240, 60, 60),
                              opacity=0.8)
@@ -237,8 +237,8 @@ class ViewerApp:
                 self.move_target(np.asarray(event.target.position, dtype=float), gizmo=False)
 
         server_cam = self.server.initial_camera
-        server_cam.position = (float(centre[0]) + size * 1.3, float(centre[1]) - size * 1.1,
-                               float(centre[2]) + size * 0.6)
+        server_cam.position = (float(p[0]) + size * 0.75, float(p[1]) - size * 0.85,
+                               float(p[2]) + size * 0.35)
         server_cam.look_at = tuple(float(v) for v in p)
 
     def _cable_points(self, p: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from .link import DEFAULT_EVERY, LoopLink, TunableController
 from .live_hand import LiveTarget, live_hand
 from .process import LOOPBACK, ViewerProcess
 
-__all__ = ["attach_view", "live_session", "run_live", "view_meta"]
+__all__ = ["attach_view", "live_session", "run_live", "run_viewed", "view_meta"]
 
 
 def live_session(
@@ -162,4 +162,38 @@ def run_live(
                            progress=progress, observer=link,
                            metadata={"job": "view", "hand": "live"})
     finally:
+        viewer.close()
+
+
+def run_viewed(args: Any, stream: Any) -> Any:
+    """``cablehaptics run --view``: the run of the parsed ``args`` (scene, device, hand, plant,
+    rate, seed, duration, realtime, out, quiet) with a live view; ``--hand live`` gives the
+    person's hand (then the run is real time and lasts ``--duration``, default 600 s)."""
+    from ..experiments.scenarios import build_session, run_session
+    from ..runtime import ProgressBar
+
+    dt = 1.0 / args.rate if args.rate > 0 else args.rate
+    target = None
+    duration = args.duration
+    realtime = args.realtime
+    if args.hand == "live":
+        session, target = live_session(args.scene, device=args.device, plant=args.plant, dt=dt,
+                                       seed=args.seed)
+        duration = 600.0 if duration is None else duration
+        realtime = True
+    else:
+        hand = None if args.hand == "none" else args.hand
+        session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
+                                dt=dt, seed=args.seed)
+        session.controller = TunableController(session.controller)
+    viewer, link = attach_view(session, target=target, log_dir=args.out,
+                               title=f"run: {session.scene.name}")
+    print(f"live view: {viewer.url}", file=stream, flush=True)
+    bar = None if args.quiet else ProgressBar(stream)
+    try:
+        return run_session(session, args.out, duration=duration, realtime=realtime,
+                           progress=bar, observer=link)
+    finally:
+        if bar is not None:
+            bar.close()
         viewer.close()
