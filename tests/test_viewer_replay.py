@@ -73,13 +73,13 @@ def test_replay_rejects_what_is_not_a_replayable_log(tmp_path):
     pytest.importorskip("viser")
     from cablehaptics.viewer.replay import ReplayViewer
 
-    with pytest.raises(ConfigurationError, match="header.json"):
+    with pytest.raises(ConfigurationError, match=r"header\.json"):
         ReplayViewer(tmp_path)
     s = build_session("free", hand=None)
     from cablehaptics.runtime import run_loop
 
     run_loop(s.device, s.controller, duration=0.01, log=tmp_path / "bare")  # no scene in it
-    with pytest.raises(ConfigurationError, match="metadata.device"):
+    with pytest.raises(ConfigurationError, match=r"metadata\.device"):
         ReplayViewer(tmp_path / "bare")
 
 

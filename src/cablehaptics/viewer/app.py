@@ -50,6 +50,8 @@ PLOT_SPAN = 5.0
 #: Trail length [s].
 TRAIL_SPAN = 2.0
 _SLACK = (230, 0, 230)
+#: uPlot's x axis is a plain number (seconds), not a calendar date.
+_XSCALE = {"x": {"time": False}}
 _OBJECT_COLOR = (120, 150, 200)
 
 
@@ -176,6 +178,7 @@ class ViewerApp:
         self._events: list[str] = []
         self._slack_labels = [False] * self.m
         self._target = self.home.copy()
+        self._dragging = False
         self._build_scene()
         self._build_panel()
 
@@ -234,11 +237,12 @@ class ViewerApp:
 
             @self.gizmo.on_update
             def _(event: Any) -> None:
+                self._dragging = getattr(event, "phase", "update") != "end"
                 self.move_target(np.asarray(event.target.position, dtype=float), gizmo=False)
 
         server_cam = self.server.initial_camera
-        server_cam.position = (float(p[0]) + size * 0.75, float(p[1]) - size * 0.85,
-                               float(p[2]) + size * 0.35)
+        server_cam.position = (float(p[0]) + size * 0.5, float(p[1]) - size * 0.6,
+                               float(p[2]) + size * 0.22)
         server_cam.look_at = tuple(float(v) for v in p)
 
     def _cable_points(self, p: np.ndarray) -> np.ndarray:
@@ -254,29 +258,29 @@ class ViewerApp:
                                            is not None else "replay")
         gui.set_panel_label(f"cablehaptics {title}")
         self.status = gui.add_markdown("waiting for the loop...")
-        self.events_md = gui.add_markdown("**events:** none")
-        if self.channel is not None:
-            self._build_controls()
         colors = _cable_palette(self.m)
         zeros = np.zeros(2)
         self.plot_tension = gui.add_uplot(
             (zeros, *(zeros for _ in range(self.m))),
             (up.Series(label="t [s]"),
              *(up.Series(label=f"{i + 1}", stroke=colors[i], width=1.5) for i in range(self.m))),
-            title="tensions [N]", aspect=2.2, legend=up.Legend(show=False))
+            title="tensions [N]", aspect=2.2, scales=_XSCALE, legend=up.Legend(show=False))
         self.plot_force = gui.add_uplot(
             (zeros, zeros, zeros),
             (up.Series(label="t [s]"), up.Series(label="|f_sensor|", stroke="#1e6ee6", width=1.5),
              up.Series(label="|f_contact|", stroke="#ff7800", width=1.5)),
-            title="forces [N]", aspect=2.2)
+            title="forces [N]", aspect=2.2, scales=_XSCALE)
         self.plot_pen = gui.add_uplot(
             (zeros, zeros), (up.Series(label="t [s]"),
                              up.Series(label="penetration", stroke="#c02020", width=1.5)),
-            title="penetration [mm]", aspect=2.6, legend=up.Legend(show=False))
+            title="penetration [mm]", aspect=2.6, scales=_XSCALE, legend=up.Legend(show=False))
         self.plot_late = gui.add_uplot(
             (zeros, zeros), (up.Series(label="t [s]"),
                              up.Series(label="lateness", stroke="#606060", width=1.5)),
-            title="loop lateness [us]", aspect=2.6, legend=up.Legend(show=False))
+            title="loop lateness [us]", aspect=2.6, scales=_XSCALE, legend=up.Legend(show=False))
+        self.events_md = gui.add_markdown("**events:** none")
+        if self.channel is not None:
+            self._build_controls()
 
     def _build_controls(self) -> None:
         gui = self.server.gui
@@ -382,8 +386,10 @@ class ViewerApp:
                       fault_duration=duration, fault=1.0)
 
     # ------------------------------------------------------------------ rendering
-    def render(self, row: np.ndarray, extras: Mapping[str, float] | None = None) -> None:
-        """Draw one log record (and, live, the snapshot's extras)."""
+    def render(self, row: np.ndarray, extras: Mapping[str, float] | None = None, *,
+               panel: bool = False) -> None:
+        """Draw one log record (and, live, the snapshot's extras); ``panel``: refresh the
+        panel now (else at most 10 times a second)."""
         c = self.col
         v = row
         p = np.array([v[c["p_x"]], v[c["p_y"]], v[c["p_z"]]])
@@ -431,7 +437,14 @@ class ViewerApp:
                     self._anchor_labels[i].text = f"A{i + 1} SLACK" if slack else f"A{i + 1}"
         self.frames += 1
         self._record_plots(t, v, tensions, fs, fc, pen)
-        if time.monotonic() - self._panel_t >= 0.1:
+        if self.gizmo is not None and not self._dragging and self.frames % 10 == 0:
+            ctl = self.channel.control() if self.channel is not None else None
+            if ctl is not None and ctl["target_set"]:
+                goal = np.array([ctl["target_x"], ctl["target_y"], ctl["target_z"]])
+                if np.linalg.norm(goal - self._target) > 1e-6:
+                    self._target = goal  # the control block was written by someone else
+                    self.gizmo.position = tuple(goal)
+        if panel or time.monotonic() - self._panel_t >= 0.1:
             self._panel_t = time.monotonic()
             self._update_panel(t, v, p, tensions, fs, fc, pen, extras)
 
@@ -497,6 +510,21 @@ class ViewerApp:
             self.plot_pen.data = (ts, np.asarray(d["pen"]))
             self.plot_late.data = (ts, np.asarray(d["late"]))
         self._read_events()
+
+    def set_plot_window(self, rows: np.ndarray) -> None:
+        """Replay: plot these records (the last seconds before the shown time)."""
+        c = self.col
+        d = self._plot
+        for q in d.values():
+            q.clear()
+        step = max(1, len(rows) // 200)
+        for v in rows[::step]:
+            tensions = (np.array([v[c[f"tension_{i}"]] for i in range(1, self.m + 1)])
+                        if "tension_1" in c else np.full(self.m, np.nan))
+            fs = np.array([v[c[f"f_sensor_{a}"]] for a in "xyz"])
+            fc = np.array([v[c[f"f_contact_{a}"]] for a in "xyz"])
+            self._plot_t = -math.inf
+            self._record_plots(float(v[c["t"]]), v, tensions, fs, fc, float(v[c["penetration"]]))
 
     def show_events(self, events: list[dict[str, Any]]) -> None:
         """Show the last events (dicts of the run log's events file)."""

@@ -147,7 +147,12 @@ class ReplayViewer:
                            len(self.time) - 1))
 
     def _show(self, t: float) -> None:
-        self.app.render(self.log.data[self.index(t)])
+        from .app import PLOT_SPAN
+
+        k = self.index(t)
+        lo = self.index(t - PLOT_SPAN)
+        self.app.set_plot_window(self.log.data[lo : k + 1])
+        self.app.render(self.log.data[k], panel=True)
 
     def _run(self) -> None:
         last = time.monotonic()
