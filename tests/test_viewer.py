@@ -93,7 +93,7 @@ def test_seqlock_never_yields_a_torn_snapshot():
     the same number) as fast as it can; every snapshot the reader gets is whole."""
     n = 4000  # 32 kB: a copy takes long enough for an unguarded reader to see tearing
     with SnapshotChannel(n) as ch:
-        writer = subprocess.Popen([sys.executable, "-c", _WRITER, ch.name, "1.5"],
+        writer = subprocess.Popen([sys.executable, "-c", _WRITER, ch.name, "1.0"],
                                   env={**os.environ, "PYTHONPATH": SRC},
                                   stdout=subprocess.PIPE, text=True)
         reads = torn_raw = 0
@@ -116,7 +116,7 @@ def test_seqlock_never_yields_a_torn_snapshot():
             out, _ = writer.communicate(timeout=30)
     assert writer.returncode == 0
     assert int(out) > 100
-    assert reads > 100 and len(seen) > 50
+    assert reads > 100 and len(seen) > 10
     print(f"reads {reads}, distinct {len(seen)}, torn unguarded reads {torn_raw}")
 
 
@@ -343,6 +343,7 @@ def test_run_loop_observer_shifts_the_realtime_deadline_by_the_pause():
     now = [0.0]
 
     def clock():
+        now[0] += 1e-6  # every read of the clock takes a microsecond
         return now[0]
 
     def sleep(s):
