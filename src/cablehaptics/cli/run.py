@@ -42,6 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-stretch-compensation", action="store_true",
                    help="turn the controller's cable-stretch compensation off")
+    p.add_argument("--view", action="store_true",
+                   help="show the run live in the browser (on 127.0.0.1; the 'viewer' extra); "
+                        "with --hand live, drag the hand there yourself")
     p.set_defaults(func=_run)
 
 
@@ -55,6 +58,13 @@ def _run(args: argparse.Namespace) -> int:
     if args.duration is not None:
         in_range("--duration", args.duration, 0.0, 86400.0, "s", low_inclusive=False)
     hand = None if args.hand == "none" else args.hand
+    if args.view:
+        from ..viewer.live import run_viewed
+
+        result = run_viewed(args, sys.stderr)
+        print(format_summary(result.summary()))
+        print(f"log: {args.out}")
+        return 0
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
                             dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed,
                             hardware=args.hardware,

@@ -314,6 +314,7 @@ def run_loop(
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
     fused: bool | None = None,
+    observer: Callable[[float, bytes], float] | None = None,
 ) -> RunResult:
     """Run the closed loop for ``duration`` seconds at ``rate``.
 
@@ -343,6 +344,10 @@ def run_loop(
             numba plant and an ``AdmittanceController``), ``False`` never, ``True`` requires
             it. The records are the same floats either way (the timing columns aside); the
             result says which ran (``RunResult.fused_periods``, ``RunResult.path``).
+        observer: Called as ``observer(t, record)`` every ``observer.every`` periods (default
+            1), after the period's work and timing, with the period's packed log record; it
+            returns the wall time it held the loop [s] (a pause; real-time deadlines move by
+            it) or 0. The live view's hook (:class:`cablehaptics.viewer.LoopLink`).
 
     Returns:
         The :class:`RunResult`; the log is closed (flushed, with its ``timing.json``).
@@ -374,8 +379,9 @@ def run_loop(
             f"diagnostics layout {layout}"
         )
     runner: Any = None
-    why_not = "real time" if realtime else "turned off"
-    if fused is not False and not realtime:
+    why_not = ("real time" if realtime else "a live view observes every period"
+               if observer is not None else "turned off")
+    if fused is not False and not realtime and observer is None:
         from ..fused import fused_runner
 
         runner, why_not = fused_runner(device, controller, supervisor, len(columns))
@@ -419,6 +425,7 @@ def run_loop(
         check_inputs = supervisor.check_inputs
         command = supervisor.command
     nan = math.nan
+    every = max(1, int(getattr(observer, "every", 1)))
     k = 0
     try:
         sigint.__enter__()
@@ -468,11 +475,12 @@ def run_loop(
             comp = end - now
             try:
                 o = out
-                push(pack(t, now - t_start, late, comp, *o.position, *o.model_velocity,
+                rec = pack(t, now - t_start, late, comp, *o.position, *o.model_velocity,
                           *o.sensor_force, *o.gravity_force, *o.contact_force, *o.total_force,
                           o.in_contact, o.penetration, o.fk_residual, o.fk_iterations,
                           *lengths, *velocities, *o.desired_cable_velocities,
-                          *o.torques_unsaturated, *o.torques, *torques, moded.mode, *d))
+                          *o.torques_unsaturated, *o.torques, *torques, moded.mode, *d)
+                push(rec)
             except struct.error as exc:
                 raise DeviceError(
                     f"step {k}: a diagnostics value or reading changed size ({exc}); expected "
@@ -501,6 +509,10 @@ def run_loop(
                         skipped += missed
                 elif supervisor is not None:
                     supervisor.on_period_ok()
+            if observer is not None and not k % every:
+                held = observer(t, rec)
+                if held:
+                    deadline += held
             if k & 31 == 31:
                 if end - last_flush >= writer.flush_interval:
                     last_flush = end
