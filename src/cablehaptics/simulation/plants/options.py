@@ -39,7 +39,7 @@ class PlantOptions:
         start_rotation: Rigid plants only: orientation at t = 0 (3 x 3, platform to base frame);
             ``None`` the identity.
         mass_centre: Rigid plants only: the mass centre of the moving body (platform, sensor
-            and handle) relative to P, platform frame [m]; (0, 0, 0) is at P.
+            and handle) relative to P, platform frame [m]; ``None`` is P itself.
     """
 
     hand: HandModel | None = None
@@ -52,7 +52,7 @@ class PlantOptions:
     cable_damping: bool = True
     platform_inertia: Any = None
     start_rotation: Any = None
-    mass_centre: Any = (0.0, 0.0, 0.0)
+    mass_centre: Any = None
 
     def __post_init__(self) -> None:
         for name in ("start_velocity", "platform_inertia", "start_rotation", "mass_centre"):

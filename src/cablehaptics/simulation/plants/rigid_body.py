@@ -502,7 +502,7 @@ class RigidBodyPlant(KernelPlant):
         start_velocity, initial_tension = o.start_velocity, o.initial_tension
         friction, cable_damping = o.friction, o.cable_damping
         platform_inertia, start_rotation = o.platform_inertia, o.start_rotation
-        mass_centre = o.mass_centre
+        mass_centre = (0.0, 0.0, 0.0) if o.mass_centre is None else o.mass_centre
         super().__init__(spec, start_position, hand, control_dt, substeps, gravity)
         m = self.n_cables
         mech = spec.mechanism
