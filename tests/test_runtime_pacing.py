@@ -95,7 +95,7 @@ def test_a_stall_longer_than_a_period_skips_the_missed_slots():
     # next two slots pass with no period started in them
     dev = FakeDevice(spec, clock=clock, work=lambda k: 3.5e-3 if k == 10 else 0.3e-3)
     res = run_loop(dev, FakeController(spec), duration=0.04, realtime=True, clock=clock,
-                   sleep=clock.sleep, priority=None)
+                   sleep=clock.sleep, priority=None, skip_missed=True)
     t = res.timing
     assert t.overruns == 1 and t.skipped_periods == 2
     late = res.log["lateness"]
@@ -106,3 +106,24 @@ def test_a_stall_longer_than_a_period_skips_the_missed_slots():
     assert np.all(np.abs(late[12:]) < 2e-5)
     assert np.all(np.diff(wall[12:]) == pytest.approx(1e-3, abs=2e-5))
     assert wall[12] - wall[1] == pytest.approx((12 - 1 + 2) * 1e-3, abs=3e-5)
+
+
+def test_by_default_a_stall_is_caught_up_period_by_period():
+    import sys
+    from pathlib import Path
+
+    import cablehaptics as ch
+    from cablehaptics.runtime import run_loop
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _runtime_fakes import FakeClock, FakeController, FakeDevice
+
+    spec = ch.paper_device()
+    clock = FakeClock(tick=1e-6)
+    dev = FakeDevice(spec, clock=clock, work=lambda k: 3.5e-3 if k == 10 else 0.3e-3)
+    res = run_loop(dev, FakeController(spec), duration=0.04, realtime=True, clock=clock,
+                   sleep=clock.sleep, priority=None)
+    # 2.5 ms behind after step 10: steps 11, 12 and 13 run back to back, each still ending
+    # after its deadline (0.3 ms of work recovers 0.7 ms a period): four overruns, not one
+    assert res.timing.skipped_periods == 0 and res.timing.overruns == 4
+    assert res.log["lateness"][11] == pytest.approx(2.5e-3, abs=2e-5)

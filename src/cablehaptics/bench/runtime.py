@@ -15,8 +15,7 @@ Keys (``run(quick)``):
   ``time.sleep(dt - elapsed)`` pacing drifts from the schedule in 10 s.
 - ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (lateness
   p99 and max, overruns, skipped slots, compute median and p99), reported beside the 1 kHz run;
-  ``loop_skipped_periods``: schedule slots the 1 kHz loop skipped after stalls longer than a
-  period (it resumes on the next slot rather than running missed periods back to back).
+  ``loop_skipped_periods``: 0 (the default schedule catches up; ``skip_missed`` is off).
 - ``loop_overhead_us_median`` (and ``_supervised``): the loop's own cost per period, with a device
   and controller that do nothing (log packing, the supervisor's checks, bookkeeping).
 """

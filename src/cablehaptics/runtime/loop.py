@@ -13,10 +13,11 @@ One period k of :func:`run_loop` is::
 In simulation (``realtime=False``) the loop steps as fast as it can and is deterministic: nothing
 in it depends on the wall clock except the timing columns. In real time it paces to the wall
 clock with absolute deadlines (no drift): it sleeps until ``spin_time`` before the deadline, then
-spins on ``time.perf_counter``. After a stall longer than a period it resumes on the schedule's
-next slot (the missed slots are counted in ``TimingStats.skipped_periods``) rather than running
-the missed periods back to back. It tries ``SCHED_FIFO`` and ``mlockall`` where the process is
-permitted (and records whether they worked), and pauses the garbage collector during the run.
+spins on ``time.perf_counter``. With ``skip_missed``, after a stall longer than a period it
+resumes on the latest slot that has passed (the missed slots are counted in
+``TimingStats.skipped_periods``) rather than running the missed periods back to back. It tries
+``SCHED_FIFO`` and ``mlockall`` where the process is permitted (and records whether they
+worked), and pauses the garbage collector during the run.
 
 The log's standard columns (m cables), in record order:
 
@@ -313,6 +314,7 @@ def run_loop(
     clock: Callable[[], float] | None = None,
     sleep: Callable[[float], None] | None = None,
     fused: bool | None = None,
+    skip_missed: bool = False,
 ) -> RunResult:
     """Run the closed loop for ``duration`` seconds at ``rate``.
 
@@ -337,6 +339,10 @@ def run_loop(
             supervisor ramps the torques down, the log is flushed and the result returned.
         clock: Wall clock [s] (default ``time.perf_counter``); injectable for tests.
         sleep: Sleep function [s] (default ``time.sleep``); injectable for tests.
+        skip_missed: Real time only: after a stall longer than a period, resume on the latest
+            slot that has passed (the missed slots counted in ``TimingStats.skipped_periods``)
+            instead of running the missed periods back to back until the schedule has caught
+            up (the default, deadlines never move).
         fused: The fused simulation path (:mod:`cablehaptics.fused`): ``None`` (the default)
             uses it when it can (a simulated run, not real time, of a simulated device on a
             numba plant and an ``AdmittanceController``), ``False`` never, ``True`` requires
@@ -491,7 +497,7 @@ def run_loop(
                     overruns += 1
                     if supervisor is not None:
                         supervisor.on_overrun(t, end - deadline)
-                    if end > deadline + dt:
+                    if skip_missed and end > deadline + dt:
                         # more than a whole period behind (a stall): resume on the schedule's
                         # next slot instead of running the missed periods back to back, which
                         # would render them at the wrong rate; the slots are counted
