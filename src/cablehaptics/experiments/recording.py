@@ -267,7 +267,6 @@ def _fused_recording(
         rows = runner.run(steps - k) if runner.ready() else runner.run(0)
         n = len(rows)
         if n:
-            rows = rows.copy()
             if stop_rows is not None:
                 hits = np.flatnonzero(stop_rows(
                     rows[:, _K.C_T], rows[:, _K.C_POS : _K.C_POS + 3], rows[:, _K.C_DEPTH]

@@ -47,7 +47,6 @@ class FusedRunner:
         self.width = width
         self.chunk = chunk
         m = self._m
-        self._rec = np.empty((chunk, width))
         self._vel = np.zeros(3)
         self._last_l = np.full(m, math.nan)
         self._last_f = np.full(3, math.nan)
@@ -79,7 +78,8 @@ class FusedRunner:
     def run(self, n_max: int) -> np.ndarray:
         """Run up to ``n_max`` periods (at most ``chunk``); returns their log records, one row
         per period in the loop's columns, with the timing columns (wall time, lateness,
-        compute time) left for the caller. Fewer (or none) if the fast path ends first."""
+        compute time) left for the caller, in a new array the caller may keep. Fewer (or none)
+        if the fast path ends first."""
         dev = self.device
         n_max = dev.fusable_periods(min(n_max, self.chunk))
         sup = self.supervisor
@@ -94,11 +94,12 @@ class FusedRunner:
         self._vel[:] = model.velocity_floats
         noise, rng_state, left = dev.noise_blocks(n_max)
         steps0 = dev.steps
+        rec = np.empty((n_max, self.width))  # new each call: the caller may keep it
         n, remaining, used, _status = closed_loop_periods(
             self._kind, self._buf, self._io, self._m, n_max, steps0, dev.control_dt,
             left, noise, self._prm, self._scene, self._cstate, self._cout,
             self._vel, self._sup, self._facets, self._box, self._last_l, self._last_f,
-            self._commanded, self._rec,
+            self._commanded, rec,
         )
         commanded = tuple(self._commanded.tolist())
         dev.after_fused(n, commanded, remaining, len(noise), used, rng_state)
@@ -112,7 +113,7 @@ class FusedRunner:
                 )
             self.periods += n
         self.chunks += 1
-        return self._rec[:n]
+        return rec[:n]
 
 
 def fused_runner(

@@ -16,10 +16,15 @@ import struct
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from ..errors import CableHapticsError, DeviceError
 from .log import LogWriter
 
 __all__ = ["run_hybrid"]
+
+#: 0, 1, 2, ... (the record index within a chunk).
+_INDEX = np.arange(1 << 16, dtype=float)
 
 
 def run_hybrid(
@@ -72,12 +77,10 @@ def run_hybrid(
             if n:
                 c1 = clock()
                 mean = (c1 - c0) / n
-                base = c0 - t_start
-                for i in range(n):
-                    rec[i, 1] = base + i * mean
+                rec[:, 1] = (c0 - t_start) + mean * _INDEX[:n]
                 rec[:, 2] = nan
                 rec[:, 3] = mean
-                push_records(rec)
+                push_records(rec, copy=False)
                 computes[k : k + n] = _repeat(mean, n)
                 last = k + n - 1
                 k += n

@@ -117,7 +117,7 @@ class LogWriter:
         self._pending: list[bytes] = []
         #: Append packed bytes (hot path): ``writer.push(writer.pack(...))``.
         self.push = self._pending.append
-        self._memory: list[bytes] | None = [] if self.path is None else None
+        self._memory: list[Any] | None = [] if self.path is None else None
         self._events: list[dict[str, Any]] = []
         self._fd: int | None = None
         self._events_fh = None
@@ -164,8 +164,14 @@ class LogWriter:
             )
         self._pending.append(self._struct.pack(*values))
 
-    def push_records(self, records: Any) -> None:
-        """Append many records at once: a float array of shape (n, ``len(columns)``)."""
+    def push_records(self, records: Any, *, copy: bool = True) -> None:
+        """Append many records at once: a float array of shape (n, ``len(columns)``).
+
+        Args:
+            records: The records, one row each.
+            copy: Copy them now (``False``: the caller hands the array over and never writes
+                to it again; an in-memory log then keeps it without copying).
+        """
         n = len(records)
         if n == 0:
             return
@@ -173,7 +179,10 @@ class LogWriter:
             raise ConfigurationError(
                 "log.record", f"{records.shape[1]} values", f"{len(self.columns)} values"
             )
-        self._pending.append(np.ascontiguousarray(records, dtype="<f8").tobytes())
+        block = np.array(records, dtype="<f8", order="C", copy=True) if copy else (
+            np.ascontiguousarray(records, dtype="<f8")
+        )
+        self._pending.append(block)
         self.n_records += n - 1  # flush counts the block as one entry
 
     def maybe_flush(self, now: float | None = None) -> bool:
@@ -194,12 +203,26 @@ class LogWriter:
         self._last_flush = time.perf_counter() if now is None else now
         if not self._pending:
             return
+        if self._memory is not None:
+            # in memory: records packed one by one are joined, blocks of records (arrays from
+            # push_records) are kept as they are (no copy until to_runlog)
+            self.n_records += len(self._pending)
+            run: list[Any] = []
+            for item in self._pending:
+                if isinstance(item, bytes):
+                    run.append(item)
+                    continue
+                if run:
+                    self._memory.append(b"".join(run))
+                    run = []
+                self._memory.append(item)
+            if run:
+                self._memory.append(b"".join(run))
+            self._pending.clear()
+            return
         data = b"".join(self._pending)
         self.n_records += len(self._pending)
         self._pending.clear()
-        if self._memory is not None:
-            self._memory.append(data)
-            return
         if self._fd is None:
             raise ConfigurationError("log", str(self.path), "an open log (it was closed)")
         view = memoryview(data)
@@ -249,10 +272,11 @@ class LogWriter:
         self.flush()
         if self.path is not None:
             return load_log(self.path)
-        data = np.frombuffer(b"".join(self._memory or []), dtype="<f8")
+        parts = [np.frombuffer(x, dtype="<f8").ravel() for x in self._memory or []]
+        data = np.concatenate(parts) if parts else np.zeros(0)  # one copy, writable
         return RunLog(
             columns=list(self.columns),
-            data=data.reshape(-1, len(self.columns)).copy(),
+            data=data.reshape(-1, len(self.columns)),
             units=dict(self.units),
             metadata=dict(self.metadata),
             events=list(self._events),
