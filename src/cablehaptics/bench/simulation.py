@@ -34,7 +34,7 @@ __all__ = ["run"]
 _TIMING = ("wall_time", "compute_time", "lateness")
 
 
-def _closed_loop(plant: str, duration: float, fused: bool | None) -> tuple[float, Any]:
+def _closed_loop(plant: str, duration: float, fused: bool | None) -> tuple[float, Any, float]:
     from ..experiments.scenarios import build_session
     from ..runtime import run_loop
 
@@ -42,10 +42,12 @@ def _closed_loop(plant: str, duration: float, fused: bool | None) -> tuple[float
     run_loop(s.device, s.controller, duration=0.05, supervisor=s.supervisor, fused=fused)
     s = build_session("box_sphere", plant=plant)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     res = run_loop(s.device, s.controller, duration=duration, supervisor=s.supervisor,
                    fused=fused)
     wall = time.perf_counter() - t0
-    return res.n_steps * 1e-3 / wall, res
+    cpu = time.process_time() - c0
+    return res.n_steps * 1e-3 / wall, res, res.n_steps * 1e-3 / cpu
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -107,10 +109,12 @@ def run(quick: bool) -> dict[str, Any]:
     results: dict[str, Any] = {}
     for plant, duration in (("lumped", 10.0 if quick else 60.0), ("rigid", 5.0 if quick else 30.0)):
         key = f"sim_fused_{plant}_realtime_factor"
-        fused_factor, fused = _closed_loop(plant, duration, None)
-        base_factor, base = _closed_loop(plant, duration, False)
+        fused_factor, fused, fused_cpu = _closed_loop(plant, duration, None)
+        base_factor, base, base_cpu = _closed_loop(plant, duration, False)
         results[key] = fused_factor
         results[f"{key}_baseline"] = base_factor
+        results[f"sim_fused_{plant}_cpu_realtime_factor"] = fused_cpu
+        results[f"sim_fused_{plant}_cpu_realtime_factor_baseline"] = base_cpu
         results[f"sim_fused_{plant}_speedup"] = fused_factor / base_factor
         results[f"sim_fused_{plant}_periods"] = fused.fused_periods
         results[f"sim_fused_{plant}_identical"] = _same(fused, base)
