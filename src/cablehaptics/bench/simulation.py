@@ -13,7 +13,7 @@ timed after a warm-up run, the two paths in the same run:
 - ``sim_fused_rigid_*``: the same on the rigid-body plant (numba backend);
 - ``stability_map_10000_s``: wall time of a 10,000-cell Z-width map (``run_stability`` with a
   100 x 50 x 2 grid of 1.5 s wall strikes, a local process pool of 2 workers, figure and
-  metrics written); with ``quick`` a 20 x 10 x 2 grid (400 cells) is run and its time scaled
+  metrics written); with ``quick`` a 10 x 10 x 2 grid (200 cells) is run and its time scaled
   to 10,000 cells (``stability_map_cells`` says how many ran, ``stability_map_extrapolated``
   whether it was scaled); ``_baseline`` the same machinery on the per-period path
   (``fused=False``), on a smaller grid (``stability_map_cells_baseline``) scaled the same way;
@@ -78,8 +78,8 @@ def _map_seconds(n_k: int, n_c: int, fused: bool | None) -> tuple[float, int, in
 def _stability_map(quick: bool) -> dict[str, Any]:
     from ..experiments.stability import _strike_batch
 
-    wall, cells, stable = _map_seconds(*((20, 10) if quick else (100, 50)), None)
-    base_wall, base_cells, _ = _map_seconds(*((5, 4) if quick else (10, 10)), False)
+    wall, cells, stable = _map_seconds(*((10, 10) if quick else (100, 50)), None)
+    base_wall, base_cells, _ = _map_seconds(*((4, 3) if quick else (10, 10)), False)
     # CPU per cell on both paths, a few cells in this process (robust to a loaded machine)
     tasks = [{"plant": "lumped", "stiffness": k, "damping": c, "mass": 0.5, "duration": 1.5,
               "window": 0.25, "seed": 0, "model_damping": 4.0, "energy_tolerance": 0.01,
@@ -107,7 +107,7 @@ def _stability_map(quick: bool) -> dict[str, Any]:
 def run(quick: bool) -> dict[str, Any]:
     """Run the simulation benchmarks (see the module docstring for the keys)."""
     results: dict[str, Any] = {}
-    for plant, duration in (("lumped", 10.0 if quick else 60.0), ("rigid", 5.0 if quick else 30.0)):
+    for plant, duration in (("lumped", 5.0 if quick else 60.0), ("rigid", 3.0 if quick else 30.0)):
         key = f"sim_fused_{plant}_realtime_factor"
         fused_factor, fused, fused_cpu = _closed_loop(plant, duration, None)
         base_factor, base, base_cpu = _closed_loop(plant, duration, False)
