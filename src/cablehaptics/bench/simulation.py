@@ -13,7 +13,7 @@ timed after a warm-up run, the two paths in the same run:
 - ``sim_fused_rigid_*``: the same on the rigid-body plant (numba backend);
 - ``stability_map_10000_s``: wall time of a 10,000-cell Z-width map (``run_stability`` with a
   100 x 50 x 2 grid of 1.5 s wall strikes, a local process pool of 2 workers, figure and
-  metrics written); with ``quick`` a 20 x 10 x 2 grid (400 cells) is run and its time scaled
+  metrics written); with ``quick`` a 10 x 10 x 2 grid (200 cells) is run and its time scaled
   to 10,000 cells (``stability_map_cells`` says how many ran, ``stability_map_extrapolated``
   whether it was scaled); ``_baseline`` the same machinery on the per-period path
   (``fused=False``), on a smaller grid (``stability_map_cells_baseline``) scaled the same way;
@@ -34,7 +34,7 @@ __all__ = ["run"]
 _TIMING = ("wall_time", "compute_time", "lateness")
 
 
-def _closed_loop(plant: str, duration: float, fused: bool | None) -> tuple[float, Any]:
+def _closed_loop(plant: str, duration: float, fused: bool | None) -> tuple[float, Any, float]:
     from ..experiments.scenarios import build_session
     from ..runtime import run_loop
 
@@ -42,10 +42,12 @@ def _closed_loop(plant: str, duration: float, fused: bool | None) -> tuple[float
     run_loop(s.device, s.controller, duration=0.05, supervisor=s.supervisor, fused=fused)
     s = build_session("box_sphere", plant=plant)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     res = run_loop(s.device, s.controller, duration=duration, supervisor=s.supervisor,
                    fused=fused)
     wall = time.perf_counter() - t0
-    return res.n_steps * 1e-3 / wall, res
+    cpu = time.process_time() - c0
+    return res.n_steps * 1e-3 / wall, res, res.n_steps * 1e-3 / cpu
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -76,8 +78,8 @@ def _map_seconds(n_k: int, n_c: int, fused: bool | None) -> tuple[float, int, in
 def _stability_map(quick: bool) -> dict[str, Any]:
     from ..experiments.stability import _strike_batch
 
-    wall, cells, stable = _map_seconds(*((20, 10) if quick else (100, 50)), None)
-    base_wall, base_cells, _ = _map_seconds(*((5, 4) if quick else (10, 10)), False)
+    wall, cells, stable = _map_seconds(*((10, 10) if quick else (100, 50)), None)
+    base_wall, base_cells, _ = _map_seconds(*((4, 3) if quick else (10, 10)), False)
     # CPU per cell on both paths, a few cells in this process (robust to a loaded machine)
     tasks = [{"plant": "lumped", "stiffness": k, "damping": c, "mass": 0.5, "duration": 1.5,
               "window": 0.25, "seed": 0, "model_damping": 4.0, "energy_tolerance": 0.01,
@@ -105,12 +107,14 @@ def _stability_map(quick: bool) -> dict[str, Any]:
 def run(quick: bool) -> dict[str, Any]:
     """Run the simulation benchmarks (see the module docstring for the keys)."""
     results: dict[str, Any] = {}
-    for plant, duration in (("lumped", 10.0 if quick else 60.0), ("rigid", 5.0 if quick else 30.0)):
+    for plant, duration in (("lumped", 5.0 if quick else 60.0), ("rigid", 3.0 if quick else 30.0)):
         key = f"sim_fused_{plant}_realtime_factor"
-        fused_factor, fused = _closed_loop(plant, duration, None)
-        base_factor, base = _closed_loop(plant, duration, False)
+        fused_factor, fused, fused_cpu = _closed_loop(plant, duration, None)
+        base_factor, base, base_cpu = _closed_loop(plant, duration, False)
         results[key] = fused_factor
         results[f"{key}_baseline"] = base_factor
+        results[f"sim_fused_{plant}_cpu_realtime_factor"] = fused_cpu
+        results[f"sim_fused_{plant}_cpu_realtime_factor_baseline"] = base_cpu
         results[f"sim_fused_{plant}_speedup"] = fused_factor / base_factor
         results[f"sim_fused_{plant}_periods"] = fused.fused_periods
         results[f"sim_fused_{plant}_identical"] = _same(fused, base)
