@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomli_w
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import cablehaptics as ch
 from cablehaptics.calibration.data import read_measurements
@@ -448,3 +450,74 @@ def test_docs_list_every_device_field_with_its_default_and_range():
             lo_doc, hi_doc = (float(v) for v in cells[3].split(",")[0].split(".."))
             assert (lo_doc, hi_doc) == (pytest.approx(low), pytest.approx(high)), full
     assert "geometry.initial_lengths" in rows and "reel.encoder_signs" in rows
+
+
+# ------------------------------------------------------------------ properties (hypothesis)
+
+_LEAF = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(min_value=-(2**63), max_value=2**63 - 1),
+    st.booleans(),
+    st.text(max_size=5),
+    st.lists(st.floats(allow_nan=False, width=32), max_size=4),
+    st.dictionaries(st.text(min_size=1, max_size=4), st.integers(), max_size=2),
+)
+
+
+def _paths(d, prefix=()):
+    for k, v in d.items():
+        yield (*prefix, k)
+        if isinstance(v, dict):
+            yield from _paths(v, (*prefix, k))
+        elif isinstance(v, list):
+            for i, item in enumerate(v):
+                yield (*prefix, k, i)
+                if isinstance(item, list):
+                    for j in range(len(item)):
+                        yield (*prefix, k, i, j)
+
+
+_DEVICE_PATHS = sorted(_paths(device_dict()), key=str)
+_SCENE_PATHS = sorted(_paths(scene_dict()), key=str)
+_FIXTURES_OK = [HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+
+
+def _check_loader(tmp_path, base, path, value, load):
+    d = edit(base, list(path), value)
+    try:
+        text = toml(d)
+    except (TypeError, ValueError):  # not representable in TOML (e.g. a NaN key): nothing to test
+        return
+    f = tmp_path / "fuzz.toml"
+    f.write_bytes(text)
+    try:
+        load(f)
+    except ConfigurationError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and str(f) in msg
+        assert len(msg) < 600
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=_FIXTURES_OK)
+@given(path=st.sampled_from(_DEVICE_PATHS), value=_LEAF)
+def test_property_device_file_any_value_loads_or_one_configuration_error(tmp_path, path, value):
+    _check_loader(tmp_path, device_dict, path, value, ch.load_device)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=_FIXTURES_OK)
+@given(path=st.sampled_from(_SCENE_PATHS), value=_LEAF)
+def test_property_scene_file_any_value_loads_or_one_configuration_error(tmp_path, path, value):
+    _check_loader(tmp_path, scene_dict, path, value, ch.load_scene)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=_FIXTURES_OK)
+@given(data=st.binary(max_size=200), prefix=st.sampled_from([b"", b"\xef\xbb\xbf",
+                                                             b"[geometry]\n"]))
+def test_property_toml_bytes_never_escape_as_foreign_errors(tmp_path, data, prefix):
+    f = tmp_path / "bytes.toml"
+    f.write_bytes(prefix + data)
+    for load in (ch.load_device, ch.load_scene, ch.load_hand_script):
+        try:
+            load(f)
+        except ConfigurationError as exc:
+            assert "\n" not in str(exc)

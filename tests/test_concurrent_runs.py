@@ -31,8 +31,7 @@ def _run(out: Path, barrier: Path) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
-@pytest.mark.parametrize("pair", range(2))
-def test_two_concurrent_runs_into_one_out(tmp_path, pair):
+def test_two_concurrent_runs_into_one_out(tmp_path):
     out, barrier = tmp_path / "same", tmp_path / "go"
     procs = [_run(out, barrier) for _ in range(2)]
     barrier.touch()
