@@ -4,6 +4,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import cablehaptics as ch
@@ -59,3 +60,22 @@ def test_experiment_runs_on_the_given_device_and_says_so(tmp_path, capsys, name)
     metrics = json.loads((tmp_path / "exp" / "metrics.json").read_text())
     assert metrics["device"] == {"name": "box-8", "source": str(tmp_path / "box8.toml"),
                                  "n_cables": 8}
+
+
+def test_trajectory_explores_a_lab_scene_on_a_lab_device(tmp_path, capsys):
+    import json
+
+    spec = cube_device()
+    home = spec.home_position()
+    ball = ch.Scene([ch.Sphere(center=np.add(home, (0.15, 0.0, 0.0)), radius=0.08, stiffness=2e3,
+                               damping=20.0, name="ball")], name="lab_ball")
+    ball.to_toml(tmp_path / "ball.toml")
+    spec.to_toml(tmp_path / "box8.toml")
+    code = main(["experiment", "trajectory", "--quick", "--device", str(tmp_path / "box8.toml"),
+                 "--scene", str(tmp_path / "ball.toml"), "--out", str(tmp_path / "tr")])
+    assert code == 0, capsys.readouterr().err
+    metrics = json.loads((tmp_path / "tr" / "metrics.json").read_text())
+    assert metrics["device"]["name"] == "box-8" and metrics["device"]["scene"] == "lab_ball"
+    # The hand pressed into the lab's ball (about 2 cm against 2e3 N/m), and only that object.
+    assert set(metrics["max_penetration"]) == {"ball"}
+    assert 1e-3 < metrics["max_penetration"]["ball"] < 0.05

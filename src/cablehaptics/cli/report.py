@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def register(subparsers) -> None:
@@ -16,6 +17,10 @@ def register(subparsers) -> None:
     parser.add_argument("--device", default=None,
                         help="device TOML file to run on (default: the paper's device); it "
                         "needs initial_lengths (from calibrate --write-device)")
+    parser.add_argument("--scene", default=None,
+                        help="scene TOML file or built-in name for the experiment that renders "
+                        "a general scene (trajectory; the others build their own walls and "
+                        "floors at the device's home pose)")
     parser.add_argument("--quick", action="store_true", help="short runs and small grids")
     parser.add_argument("--plant", choices=["lumped", "rigid"], default="lumped")
     parser.add_argument("--dask", metavar="ADDRESS", default=None,
@@ -27,15 +32,22 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..device import load_device
+    from ..device import load_device, paper_device
+    from ..device.scene_fit import scene_fit_warnings
     from ..experiments import build_report, make_executor
     from ..experiments.executor import interruptible
+    from ..experiments.scenarios import resolve_scene
     from ..experiments.target import targeting
     from ..files import claim_output_dir
 
     spec = load_device(args.device) if args.device else None
+    scene = resolve_scene(args.scene) if args.scene else None
+    if scene is not None:
+        for text in scene_fit_warnings(scene, spec or paper_device()):
+            print(f"cablehaptics {args.command}: warning: {text}", file=sys.stderr)
     claim_output_dir(args.out, "report", force=args.force)
-    with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None),
+    with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None,
+                                     scene=scene),
           make_executor(args.dask) as executor):
         path = build_report(args.out, plant=args.plant, quick=args.quick, executor=executor,
                             rerun=args.rerun, progress=print)

@@ -10,8 +10,10 @@ combined with them (``dask=True``).
 
 The experiments place their scenes relative to the device's home pose (the walls of the
 stability map and the bounce floor under it, the corner's edge and the tones at it); the
-trajectory experiment's tour of the box and the sphere is written in the paper's frame, so on
-another device it can leave the workspace, which the run then reports.
+trajectory experiment's tour of the box and the sphere is written in the paper's frame: with
+another device or a scene (``--scene``, which only the trajectory experiment renders), the hand
+explores the scene's objects from the device's home pose instead
+(:func:`~cablehaptics.experiments.scenarios.exploration_script`, as ``cablehaptics run`` does).
 """
 
 from __future__ import annotations
@@ -24,8 +26,10 @@ from ..device.spec import DeviceSpec, paper_device
 from ..errors import ConfigurationError
 
 __all__ = [
+    "custom_target",
     "describe",
     "experiment_device",
+    "experiment_scene",
     "paper_description",
     "restore",
     "state",
@@ -34,6 +38,18 @@ __all__ = [
 
 _DEVICE: DeviceSpec | None = None
 _SOURCE: str | None = None
+_SCENE: Any = None  # a Scene for the experiments that render a general scene (trajectory)
+
+
+def experiment_scene() -> Any:
+    """The scene given with ``--scene`` (a :class:`~cablehaptics.environment.Scene`), or
+    ``None``: only the trajectory experiment renders a general scene; the others build theirs."""
+    return _SCENE
+
+
+def custom_target() -> bool:
+    """Whether a device or a scene other than the paper's was given."""
+    return _DEVICE is not None or _SCENE is not None
 
 
 def experiment_device() -> DeviceSpec:
@@ -43,10 +59,11 @@ def experiment_device() -> DeviceSpec:
 
 def describe() -> dict[str, Any]:
     """The device of the experiments, for metrics and the report: name, source, cables."""
-    if _DEVICE is None:
-        return paper_description()
-    return {"name": _DEVICE.name, "source": _SOURCE or "given in code",
-            "n_cables": _DEVICE.n_cables}
+    out = paper_description() if _DEVICE is None else {
+        "name": _DEVICE.name, "source": _SOURCE or "given in code", "n_cables": _DEVICE.n_cables}
+    if _SCENE is not None:
+        out["scene"] = _SCENE.name
+    return out
 
 
 def paper_description() -> dict[str, Any]:
@@ -56,40 +73,49 @@ def paper_description() -> dict[str, Any]:
             "n_cables": spec.n_cables}
 
 
-def state() -> tuple[dict[str, Any] | None, str | None]:
+def state() -> tuple[Any, ...]:
     """Picklable state for a worker process (see :func:`restore`)."""
-    return (None if _DEVICE is None else _DEVICE.to_dict()), _SOURCE
+    return ((None if _DEVICE is None else _DEVICE.to_dict()), _SOURCE,
+            (None if _SCENE is None else _SCENE.to_dict()))
 
 
-def restore(saved: tuple[dict[str, Any] | None, str | None]) -> None:
+def restore(saved: tuple[Any, ...]) -> None:
     """Set the state saved by :func:`state` (in a pool worker)."""
-    global _DEVICE, _SOURCE
-    data, source = saved
+    global _DEVICE, _SOURCE, _SCENE
+    data, source, scene = saved
     _DEVICE = None if data is None else DeviceSpec.from_dict(data, source=source)
     _SOURCE = source
+    if scene is None:
+        _SCENE = None
+    else:
+        from ..environment import Scene
+
+        _SCENE = Scene.from_dict(scene)
 
 
 @contextmanager
 def targeting(device: DeviceSpec | None, *, source: str | None = None,
-              dask: bool = False) -> Iterator[None]:
-    """Run the experiments of the block on ``device`` (``None``: the paper's).
+              dask: bool = False, scene: Any = None) -> Iterator[None]:
+    """Run the experiments of the block on ``device`` (``None``: the paper's), and the trajectory
+    experiment on ``scene`` (``None``: its box and sphere).
 
     Raises:
         ConfigurationError: If ``device`` needs initial lengths it does not have (the home pose),
             or it is combined with a Dask cluster.
     """
-    global _DEVICE, _SOURCE
-    if device is not None:
+    global _DEVICE, _SOURCE, _SCENE
+    if device is not None or scene is not None:
         if dask:
             raise ConfigurationError(
-                "--device", source or device.name,
+                "--device", source or (device.name if device is not None else "--scene"),
                 "the paper's device with --dask (remote workers cannot receive another device "
                 "yet; run locally)",
             )
+    if device is not None:
         device.home_position()  # needs initial lengths: says where to get them
-    saved = (_DEVICE, _SOURCE)
-    _DEVICE, _SOURCE = device, (source if device is not None else None)
+    saved = (_DEVICE, _SOURCE, _SCENE)
+    _DEVICE, _SOURCE, _SCENE = device, (source if device is not None else None), scene
     try:
         yield
     finally:
-        _DEVICE, _SOURCE = saved
+        _DEVICE, _SOURCE, _SCENE = saved

@@ -151,6 +151,14 @@ def run_trajectory(
     scale = 1.0
     path = _path(scale)
     scene = builtin_scene("box_sphere")
+    from .target import custom_target, experiment_device, experiment_scene
+
+    if custom_target():  # a lab's device or scene: explore its objects from its home pose
+        from .scenarios import exploration_script
+
+        scene = experiment_scene() or scene
+        times, points = exploration_script(scene, experiment_device().home_position())
+        path = [(float(t), tuple(float(v) for v in p)) for t, p in zip(times, points, strict=True)]
     duration = path[-1][0] + 0.3 * scale
     runs = {name: _tour(scene, path, plant, duration, options)
             for name, options in (("demanding", DEMANDING_CONTROLLER),
