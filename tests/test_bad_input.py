@@ -374,6 +374,8 @@ def test_advance_rejects_bad_dt(dt):
                          ch.paper_device().mechanism.attachments),
     lambda: ch.Mechanism(ch.paper_device().mechanism.anchors,
                          np.array(ch.paper_device().mechanism.attachments) + 0.5j),
+    lambda: ch.Mechanism(np.array(ch.paper_device().mechanism.anchors) * [1.0, 1.0, 1e300],
+                         ch.paper_device().mechanism.attachments),
     lambda: ch.ReelSpec(radius=1e-300),
     lambda: ch.ReelSpec(encoder_counts_per_turn=2**63 - 1),
     lambda: ch.CableSpec(max_stretch=1e6),

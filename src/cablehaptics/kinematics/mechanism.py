@@ -477,6 +477,8 @@ def _points(field: str, value: ArrayLike) -> NDArray[np.float64]:
         )
     if not np.all(np.isfinite(arr)):
         raise ConfigurationError(field, value, "finite coordinates [m]")
+    if np.max(np.abs(arr)) > 1e4:  # beyond any cable robot: a typo or a wrong unit
+        raise ConfigurationError(field, value, "coordinates within +-1e4 m (the plausible range)")
     return arr
 
 
