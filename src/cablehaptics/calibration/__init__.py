@@ -17,9 +17,12 @@ __all__ = [
     "CalibrationResult",
     "Gauge",
     "InitialEstimate",
+    "RigidAlignment",
     "StiffnessIdentification",
     "SyntheticCalibrationData",
+    "align_result",
     "calibrate",
+    "check_plausible",
     "cramer_rao_covariance",
     "identify_cable_stiffness",
     "initial_estimate",
@@ -27,6 +30,8 @@ __all__ = [
     "jacobian_condition_number",
     "minimum_poses",
     "outlier_poses",
+    "read_readings",
+    "rigid_fit",
     "run_calibration_study",
     "synthesize",
 ]
@@ -36,6 +41,11 @@ _LAZY = {
     "CalibrationProblem": "problem",
     "CalibrationResult": "result",
     "Gauge": "gauge",
+    "RigidAlignment": "alignment",
+    "align_result": "alignment",
+    "rigid_fit": "alignment",
+    "read_readings": "data",
+    "check_plausible": "plausibility",
     "InitialEstimate": "initial_estimate",
     "StiffnessIdentification": "stiffness_identification",
     "SyntheticCalibrationData": "synthetic",
@@ -79,9 +89,12 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 if TYPE_CHECKING:
+    from .alignment import RigidAlignment, align_result, rigid_fit
+    from .data import read_readings
     from .diagnostics import jacobian_condition_number, outlier_poses
     from .gauge import Gauge
     from .initial_estimate import InitialEstimate, initial_estimate, initial_positions
+    from .plausibility import check_plausible
     from .problem import CalibrationProblem, minimum_poses
     from .result import CalibrationResult
     from .solver import calibrate
