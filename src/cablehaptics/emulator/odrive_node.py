@@ -158,6 +158,11 @@ class OdriveNode:
         self._pending: list[CanFrame] = []
         self._id_base = node_id << 5
 
+    @property
+    def enabled(self) -> bool:
+        """Whether the axis is in closed loop (it produces the commanded torque)."""
+        return self.axis_state == AXIS_STATE_CLOSED_LOOP
+
     # -- the hub's interface --------------------------------------------------------------------
 
     def on_frame(self, frame: CanFrame) -> list[CanFrame]:
