@@ -501,3 +501,36 @@ def test_without_sync_a_period_ends_with_the_cyclic_estimates():
         assert emu("rig").split()[1] == "resets=0"  # and no NMT reset was sent
     finally:
         emu.close()
+
+
+def test_lost_heartbeat_and_an_axis_idled_behind_the_drivers_back(emulator):
+    import can
+
+    for nid in NODES:
+        emulator(f"inject {nid} clear")
+    d = OdriveDrives(_config(emulator.port, heartbeat_timeout=0.3), reel_radius=RADIUS)
+    with d:
+        d.enable()
+        assert d.cycle([0.0] * 4).fault is None
+        emulator(f"drop {arbitration_id(5, 0x01):#x} -1")  # node 5's heartbeats are lost
+        try:
+            fault = None
+            for _ in range(2000):
+                fault = d.cycle([0.0] * 4).fault
+                if fault:
+                    break
+            assert fault and "node 5: heartbeat lost" in fault
+        finally:
+            emulator(f"drop {arbitration_id(5, 0x01):#x} 0")
+        assert _until(lambda: d.cycle([0.0] * 4).fault is None)
+        # another bus client idles node 2 (no error): the driver reports it left closed loop
+        other = can.Bus(interface="socketcand", host="127.0.0.1", port=emulator.port,
+                        channel="can0")
+        try:
+            other.send(can.Message(arbitration_id=arbitration_id(2, 0x07),
+                                   data=struct.pack("<I", AXIS_STATE_IDLE),
+                                   is_extended_id=False))
+            assert _until(lambda: (d.cycle([0.0] * 4).fault or "").endswith(
+                "node 2: left closed loop (axis state 1)"))
+        finally:
+            other.shutdown()
