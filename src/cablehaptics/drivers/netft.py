@@ -33,7 +33,7 @@ the handle's expected weight load R^T w (so the weight is not removed twice); wi
 just -R^T w.
 
 Faults, reported in :class:`~cablehaptics.drivers.base.WrenchReading.fault` (the safety
-supervisor stops on any of them), in this priority:
+supervisor sees them through HardwareDevice), in this priority:
 
 - ``"stale"``: no record arrived for ``stale_time`` [s], or ``ft_sequence`` did not advance for
   ``stale_time`` while records kept arriving (a frozen sensor), or no record yet;
