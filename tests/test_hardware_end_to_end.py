@@ -230,3 +230,29 @@ def test_home_writes_offsets_that_a_later_session_uses(free, tmp_path, capsys):
     bad.write_text('[hardware]\nbackend = "simulated"\n')
     assert main(["home", "--hardware", str(bad), "--out", str(tmp_path / "x.toml")]) == 2
     assert not (tmp_path / "x.toml").exists()
+
+
+@pytest.fixture(scope="module")
+def odrive(tmp_path_factory):
+    """The emulator with ODrive (CANSimple) drives instead of CiA 402 ones."""
+    with EmulatorProcess(tmp_path_factory.mktemp("emu_odrive"), ["--drives", "odrive"]) as emu:
+        yield emu
+
+
+def test_the_odrive_backend_matches_the_simulated_device_too(odrive, tmp_path):
+    assert 'type = "odrive"' in odrive.hardware.read_text()
+    args = ["run", "--duration", "2", "--quiet"]
+    assert main([*args, "--hardware", str(odrive.hardware), "--out", str(tmp_path / "hw")]) == 0
+    assert main([*args, "--out", str(tmp_path / "sim")]) == 0
+    hw, sim = load_log(tmp_path / "hw"), load_log(tmp_path / "sim")
+    assert len(hw) == len(sim) == 2000 and hw.events == []
+    np.testing.assert_array_equal(hw.per_cable("length")[0], sim.per_cable("length")[0])
+    assert np.abs(hw.vector("p") - sim.vector("p")).max() < 0.5e-3
+
+
+def test_hardware_device_on_odrives_passes_the_conformance_suite(tmp_path):
+    spec = SimulatedDevice(paper_device()).spec
+    with EmulatorProcess(tmp_path, ["--drives", "odrive", "--hand", "none"]) as emu:
+        passed = run_conformance(lambda: open_device(emu.hardware), dt=1e-3, spec=spec,
+                                 probe=lambda dev: emu.status()["torques"])
+    assert len(passed) == 9

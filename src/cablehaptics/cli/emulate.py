@@ -25,6 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--hardware", type=Path, default=None, metavar="H.toml",
                    help="hardware file whose drives and sensor to emulate (ports, node ids, "
                         "counts per turn, directions); default: the emulator's defaults")
+    p.add_argument("--drives", choices=["cia402", "odrive"], default="cia402",
+                   help="drives to emulate when there is no --hardware file (default: cia402)")
     p.add_argument("--write-config", type=Path, default=None, metavar="H.toml",
                    help="write the hardware file that connects 'run --hardware' to this emulator")
     p.add_argument("--plant", choices=["lumped", "rigid"], default="lumped",
@@ -55,4 +57,4 @@ def _run(args: argparse.Namespace) -> int:
                         hand=args.hand, scene=args.scene, seed=args.seed, rate=args.rate,
                         write_config=args.write_config, can_port=args.can_port,
                         ft_port=args.ft_port, control_port=args.control_port,
-                        faults=args.fault)
+                        faults=args.fault, drives=args.drives)

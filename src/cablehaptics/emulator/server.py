@@ -144,11 +144,16 @@ class EmulatorConfig:
     rated_torque: float = 0.667
     drive_type: str = "cia402"
     sensor: Any = None
+    drives: Any = None  # the parsed OdriveConfig for drive_type "odrive"
 
     @classmethod
-    def default(cls, spec: Any) -> EmulatorConfig:
-        """The defaults for a device spec: its encoder resolution, one node per cable."""
+    def default(cls, spec: Any, drive_type: str = "cia402") -> EmulatorConfig:
+        """The defaults for a device spec: its encoder resolution, one node per cable, CiA 402
+        drives (or ODrives with ``drive_type = "odrive"``)."""
         from ..drivers.netft import NetFtConfig
+
+        if drive_type not in ("cia402", "odrive"):
+            raise ConfigurationError("--drives", drive_type, "'cia402' or 'odrive'")
 
         m = spec.n_cables
         direction = tuple((1, 1, -1, 1)[i % 4] for i in range(m))
@@ -156,9 +161,15 @@ class EmulatorConfig:
                              force_limit=float(spec.sensor.range))
         # 0x6076 such that the drives' default max torque, 3000 per mille, covers the spec's
         rated = math.ceil(float(spec.actuator.max_torque) * 1000.0 / 3.0) / 1000.0
-        return cls(node_ids=tuple(range(1, m + 1)), rated_torque=rated,
-                   counts_per_turn=(int(spec.reel.encoder_counts_per_turn),) * m,
-                   direction=direction, sensor=sensor)
+        cfg = cls(node_ids=tuple(range(1, m + 1)), rated_torque=rated,
+                  counts_per_turn=(int(spec.reel.encoder_counts_per_turn),) * m,
+                  direction=direction, sensor=sensor, drive_type=drive_type)
+        if drive_type == "odrive":
+            from ..drivers.odrive import OdriveConfig
+
+            cfg.drives = OdriveConfig(node_ids=cfg.node_ids, direction=direction,
+                                      reel_radius=float(spec.reel.radius))
+        return cfg
 
     @classmethod
     def from_hardware(cls, config: str | Path | Mapping[str, Any] | None, spec: Any
@@ -178,7 +189,10 @@ class EmulatorConfig:
         src = table.source
         drives = table.table("drives", required=True)
         sensor = table.table("sensor", required=True)
-        kind = drives.string("type", "cia402", choices=("cia402",))
+        kind = drives.data.get("type", "cia402")
+        if kind == "odrive":
+            return cls._from_odrive(table, drives, sensor, spec)
+        kind = drives.string("type", "cia402", choices=("cia402", "odrive"))
         m = spec.n_cables
         ids = drives.raw("node_ids", list(base.node_ids))
         if (not isinstance(ids, list) or len(ids) != m
@@ -206,6 +220,27 @@ class EmulatorConfig:
         return cls(host, port, channel, sensor_cfg.port, tuple(ids), tuple(cpt), tuple(sign),
                    rated, kind, sensor_cfg)
 
+    @classmethod
+    def _from_odrive(cls, table: Table, drives: Table, sensor: Table, spec: Any
+                     ) -> EmulatorConfig:
+        from ..drivers.netft import NetFtConfig
+        from ..drivers.odrive import OdriveConfig
+
+        src = table.source
+        odc = OdriveConfig.from_table(Table(dict(drives.data), drives.prefix, src),
+                                      reel_radius=float(spec.reel.radius))
+        if len(odc.node_ids) != spec.n_cables:
+            raise drives.error("node_ids", list(odc.node_ids), f"{spec.n_cables} node ids")
+        sensor_cfg = NetFtConfig.from_table(Table(dict(sensor.data), sensor.prefix, src))
+        host = odc.host or "127.0.0.1"
+        if sensor_cfg.host != host:
+            raise sensor.error("host", sensor_cfg.host, f"the drives' host {host!r}: one "
+                               "emulator serves both")
+        m = spec.n_cables
+        return cls(host, int(odc.port or DEFAULT_CAN_PORT), odc.channel, sensor_cfg.port,
+                   tuple(odc.node_ids), (int(spec.reel.encoder_counts_per_turn),) * m,
+                   tuple(odc.direction), 0.0, "odrive", sensor_cfg, odc)
+
 
 class Emulator:
     """The emulated rig behind the real protocols (see the module docstring).
@@ -231,9 +266,19 @@ class Emulator:
         radius = float(rig.spec.reel.radius)
         self.nodes = []
         for i, nid in enumerate(config.node_ids):
-            cfg = Cia402NodeConfig(config.counts_per_turn[i], radius, config.direction[i],
-                                   config.rated_torque)
-            node = Cia402Node(nid, rig, i, cfg)
+            node: Any
+            if config.drive_type == "odrive":
+                from .odrive_node import OdriveNode, OdriveNodeConfig
+
+                ocfg = OdriveNodeConfig.for_drive(
+                    config.drives, i, reel_radius=radius,
+                    counts_per_turn=config.counts_per_turn[i],
+                    torque_limit=float(rig.spec.actuator.max_torque))
+                node = OdriveNode(nid, rig, i, ocfg)
+            else:
+                cfg = Cia402NodeConfig(config.counts_per_turn[i], radius, config.direction[i],
+                                       config.rated_torque)
+                node = Cia402Node(nid, rig, i, cfg)
             self.nodes.append(node)
             self.hub.attach(node)
         self.ft = NetFtServer(rig, config.host, config.ft_port, config.sensor)
@@ -321,7 +366,7 @@ class Emulator:
             # the session starts at the first SYNC with every drive enabled and some torque
             # commanded: until then the handle is held at home (homing, enabling)
             if all(_enabled(n) for n in self.nodes) and any(
-                    n.value(0x6077) != 0 for n in self.nodes):
+                    _torque(n) != 0 for n in self.nodes):
                 self.stepping = True
             else:
                 return
@@ -381,9 +426,10 @@ class Emulator:
                 "resets": self.rig.resets,
                 "stepping": self.stepping,
                 "torques": [self.rig.torque(i) for i in range(self.rig.n_cables)],
-                "states": [n.state for n in self.nodes],
-                "emcy": [list(n.emcy_sent) for n in self.nodes],
-                "heartbeat_events": [n.heartbeat_events for n in self.nodes],
+                "states": [_state(n) for n in self.nodes],
+                "emcy": [list(getattr(n, "emcy_sent", ())) for n in self.nodes],
+                "heartbeat_events": [getattr(n, "heartbeat_events", 0) for n in self.nodes],
+                "axis_errors": [getattr(n, "axis_error", 0) for n in self.nodes],
                 "true_position": list(truth["true_position"]),
                 "tensions": list(truth["tensions"]),
                 "max_tension": self.max_tension,
@@ -439,9 +485,27 @@ class Emulator:
 
 
 def _enabled(node: Any) -> bool:
+    """Whether a drive node produces torque: CiA 402 Operation enabled, ODrive closed loop."""
     from .cia402_node import ENABLED
 
+    if hasattr(node, "axis_state"):
+        from ..drivers.odrive import AXIS_STATE_CLOSED_LOOP
+
+        return node.axis_state == AXIS_STATE_CLOSED_LOOP  # type: ignore[no-any-return]
     return getattr(node, "state", None) == ENABLED
+
+
+def _torque(node: Any) -> float:
+    """The torque a node applies (per mille for CiA 402, N m for ODrive; only != 0 matters)."""
+    if hasattr(node, "axis_state"):
+        return float(node.applied_torque)
+    return float(node.value(0x6077))
+
+
+def _state(node: Any) -> str:
+    if hasattr(node, "axis_state"):
+        return {1: "IDLE", 8: "CLOSED_LOOP_CONTROL"}.get(node.axis_state, str(node.axis_state))
+    return str(node.state)
 
 
 def _cable(params: Mapping[str, Any], m: int) -> int:
@@ -483,6 +547,17 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
             "heartbeat_ms": 50, "sync_timeout": 0.5,
         },
     }}
+    if cfg.drive_type == "odrive":
+        d = cfg.drives
+        data["hardware"]["drives"] = {
+            "type": "odrive", "interface": "socketcand", "host": cfg.host,
+            "port": emulator.hub.port, "channel": cfg.channel, "bitrate": 1_000_000,
+            "node_ids": list(cfg.node_ids), "direction": list(cfg.direction), "sync": True,
+            "sync_timeout": 0.5, "heartbeat_ms": float(d.heartbeat_ms),
+            # 4 ODrives at 1 kHz need 98 % of a real 1 Mbit/s bus (worst case): over the
+            # driver's 90 % default, accepted here for the emulated bus only
+            "max_bus_load": 0.99,
+        }
     text = ("# Written by `cablehaptics emulate --write-config`: connects `cablehaptics run "
             "--hardware` to the emulator.\n" + tomli_w.dumps(data))
     p = Path(path)
@@ -537,6 +612,7 @@ def run_emulator(
     faults: Sequence[str] = (),
     ready: Any = None,
     parent_watch: bool = True,
+    drives: str = "cia402",
 ) -> int:
     """Run the emulator until SIGTERM / SIGINT, a ``quit`` on the control port, or the parent's
     death (the body of ``cablehaptics emulate``). Its defaults play what ``cablehaptics run``'s
@@ -556,6 +632,7 @@ def run_emulator(
         ready: Called with the ports dict once everything listens (default: print one line
             ``ready can=P ft=P control=P`` on stdout).
         parent_watch: Exit when the parent process dies.
+        drives: The drives emulated without a hardware file: ``"cia402"`` or ``"odrive"``.
 
     Raises:
         ConfigurationError: On bad arguments or files (before anything listens).
@@ -570,7 +647,8 @@ def run_emulator(
     scheduled = [parse_fault(f) for f in faults]
     rig = EmulatedRig(device, plant=plant, hand=hand, scene=scene, seed=seed,
                       control_dt=1.0 / rate)
-    cfg = EmulatorConfig.from_hardware(hardware, rig.spec)
+    cfg = (EmulatorConfig.from_hardware(hardware, rig.spec) if hardware is not None
+           else EmulatorConfig.default(rig.spec, drives))
     if can_port is not None:
         cfg.can_port = int(can_port)
     if ft_port is not None:
