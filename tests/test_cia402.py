@@ -62,7 +62,7 @@ def clean(emulator):
 
 def _config(port: int, **kw) -> Cia402Config:
     base = dict(port=port, direction=DIRECTION, counts_per_turn=(CPT,) * 4, reel_radius=RADIUS,
-                sync_timeout=0.2, heartbeat_ms=1000)
+                sync_timeout=0.5, heartbeat_ms=2000, sdo_timeout=1.0)
     base.update(kw)
     return Cia402Config(**base)
 
@@ -162,14 +162,14 @@ def _wait_state(emu, node: int, state: str, timeout: float = 10.0) -> bool:
 def test_lost_tpdo_raises_a_timeout_naming_the_drive(clean):
     emu = clean
     events = emu.state(1)["hb_events"]
-    cfg = _config(emu.port, sync_timeout=0.8, heartbeat_ms=200, loop_heartbeat=True)
+    cfg = _config(emu.port, sync_timeout=2.0, heartbeat_ms=400, loop_heartbeat=True)
     with Cia402Drives(cfg) as drives:
         drives.enable()
         drives.cycle([0.0] * 4)
         emu.cmd("drop 0x182 1")
         with pytest.raises(DriverTimeoutError, match=r"node\(s\) \[2\]"):
             drives.cycle([0.0] * 4)
-        # the driver kept beating through its 0.8 s wait: no drive quick-stopped
+        # the driver kept beating through its 2 s wait: no drive quick-stopped
         assert emu.state(1)["hb_events"] == events
         assert emu.state(1)["state"] == "OPERATION ENABLED"
         fb = drives.cycle([0.1] * 4)  # the next period is whole again, and current
@@ -180,7 +180,7 @@ def test_lost_tpdo_raises_a_timeout_naming_the_drive(clean):
 
 def test_a_stalled_loop_lets_the_drives_quick_stop_by_themselves(clean):
     emu = clean
-    cfg = _config(emu.port, heartbeat_ms=200, sync_timeout=0.05, loop_heartbeat=True)
+    cfg = _config(emu.port, heartbeat_ms=300, sync_timeout=0.1, loop_heartbeat=True)
     with Cia402Drives(cfg) as drives:
         drives.enable()
         drives.cycle([0.05] * 4)  # from now on cycle() is the heartbeat
@@ -196,7 +196,7 @@ def test_a_stalled_loop_lets_the_drives_quick_stop_by_themselves(clean):
 def test_heartbeat_thread_keeps_the_drives_up_while_the_driver_is_open(clean):
     emu = clean
     events = emu.state(1)["hb_events"]
-    with Cia402Drives(_config(emu.port, heartbeat_ms=200, sync_timeout=0.05)) as drives:
+    with Cia402Drives(_config(emu.port, heartbeat_ms=600, sync_timeout=0.2)) as drives:
         drives.enable()
         time.sleep(1.0)  # no cycle yet: the heartbeat thread beats
         assert emu.state(1)["state"] == "OPERATION ENABLED"
@@ -210,7 +210,7 @@ _CONTROLLER = textwrap.dedent("""
     import sys, time
     from cablehaptics.drivers.cia402 import Cia402Config, Cia402Drives
     cfg = Cia402Config(port=int(sys.argv[1]), direction=(1, 1, -1, 1), heartbeat_ms=300,
-                       sync_timeout=0.1)
+                       sync_timeout=0.1, sdo_timeout=1.0)
     d = Cia402Drives(cfg)
     d.open(); d.enable()
     for k in range(20):

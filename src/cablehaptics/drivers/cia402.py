@@ -490,7 +490,7 @@ class Cia402Drives(ReelDriveDriver):
         self._hb_thread: threading.Thread | None = None
         self._hb_period = config.heartbeat_ms * 0.5e-3
         self._hb_due = 0.0
-        self.stats = {"cycles": 0, "timeouts": 0, "ignored": 0}
+        self.stats = {"cycles": 0, "timeouts": 0, "heartbeat_errors": 0}
         n = config.n_drives
         self._pos = [0] * n
         self._vel = [0] * n
@@ -578,6 +578,7 @@ class Cia402Drives(ReelDriveDriver):
         self._batch = getattr(self._bus, "_tcp_send", None) if cfg.interface == "socketcand" \
             else None
         net.nmt.send_command(0x01)  # start, all nodes
+        self._beat_now()  # a consumer starts monitoring at the first heartbeat it receives
 
     def _configure(self, node: Any) -> tuple[int, int]:
         """Check and configure one drive in pre-operational; returns (rated [mN m], max)."""
@@ -688,6 +689,7 @@ class Cia402Drives(ReelDriveDriver):
         """Bring every drive to Operation Enabled at zero torque (fault reset when needed)."""
         self._require_open()
         self._leave_cycling()
+        self._beat_now()  # every drive monitors the heartbeat before it can produce torque
         for node in self._nodes:
             self._write(node, 0x6071, 0, "<h", 0)
             self._set_state(node, "OPERATION ENABLED", DriverInitializationError)
@@ -869,13 +871,23 @@ class Cia402Drives(ReelDriveDriver):
                 try:
                     with lock:
                         bus.send(msg)
-                except Exception:
-                    return
+                except Exception:  # a hiccup must not end the heartbeat; close() stops it
+                    self.stats["heartbeat_errors"] += 1
 
         with lock:
             bus.send(msg)
         self._hb_thread = threading.Thread(target=beat, name="cia402-heartbeat", daemon=True)
         self._hb_thread.start()
+
+    def _beat_now(self) -> None:
+        if self._codec is None:
+            return
+        try:
+            with self._send_lock:
+                self._bus.send(self._codec.heartbeat)
+        except Exception as exc:
+            raise DriverIOError(f"cannot send the heartbeat ({exc})", device=self.name,
+                                address=self.address) from exc
 
     # ------------------------------------------------------------------ teardown
     def close(self) -> None:

@@ -852,7 +852,8 @@ def _command(words: list[str], nodes: dict[int, Cia402Node], hub: Any, rig: Any)
         i = int(words[1])
         return f"ok {rig.payout(i):.12g} {rig.payout_rate(i):.12g}"
     if cmd == "rig":
-        return f"ok steps={getattr(rig, 'steps', -1)} resets={rig.resets} t={rig.time():.6f}"
+        return (f"ok steps={getattr(rig, 'steps', -1)} resets={rig.resets} t={rig.time():.6f} "
+                f"hub_error={type(hub.error).__name__ if hub.error else '-'}")
     if cmd == "quit":
         return "ok"
     return f"error unknown command {cmd!r}"
