@@ -517,6 +517,11 @@ class Cia402Drives(ReelDriveDriver):
                              bitrate=cfg.bitrate, device=self.name)
         try:
             self._bring_up(can, canopen)
+        except DriverIOError as exc:  # a malformed answer during bring-up
+            self._disconnect()
+            raise DriverInitializationError(
+                f"bring-up failed: {exc}", device=self.name, address=self.address,
+                code=exc.code) from exc
         except DriverError:
             self._disconnect()
             raise
@@ -682,6 +687,12 @@ class Cia402Drives(ReelDriveDriver):
                 f"no SDO answer for the {op} of 0x{index:04X} sub {sub} ({exc})",
                 device=f"cia402 node {node.id}", address=self.address,
                 expected=f"an answer within {self.config.sdo_timeout:g} s",
+            ) from exc
+        except Exception as exc:  # a malformed answer trips canopen's parser (struct.error)
+            raise DriverIOError(
+                f"malformed SDO answer to the {op} of 0x{index:04X} sub {sub} "
+                f"({type(exc).__name__}: {exc})", device=f"cia402 node {node.id}",
+                address=self.address, expected="a CiA 301 SDO answer",
             ) from exc
 
     # ------------------------------------------------------------------ state machine
