@@ -169,3 +169,22 @@ def test_fuzzed_send_commands_parse_or_are_refused(tokens):
     frame = _parse_send([b"send", *tokens])
     if frame is not None:
         assert len(frame.data) <= 8 and 0 <= frame.cob_id <= 0x1FFFFFFF
+
+
+def test_a_failing_rig_takes_the_bus_down_loudly():
+    def broken_step():
+        raise RuntimeError("the plant diverged")
+
+    hub = SocketcandHub(on_sync=broken_step).start()
+    try:
+        bus = _bus(hub.port)
+        bus.send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))
+        with pytest.raises(OSError):  # the connection drops: python-can's send says so
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline:
+                bus.recv(0.1)
+                bus.send(can.Message(arbitration_id=0x080, data=b"", is_extended_id=False))
+        assert isinstance(hub.error, RuntimeError)
+        bus.shutdown()
+    finally:
+        hub.stop()

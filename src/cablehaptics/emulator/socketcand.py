@@ -23,6 +23,9 @@ of that period's RPDOs were applied when they arrived), then asks each node for 
 least every ``tick_interval`` for their timers (heartbeat producer and consumer). Node replies
 are not delivered to the other nodes.
 
+If a node or the step callback raises, the hub stops serving, keeps the exception in
+:attr:`SocketcandHub.error` and closes every connection (the controllers see the link drop).
+
 Frames are :class:`CanFrame` tuples (python-can is not needed on this side). Fault injection:
 :meth:`SocketcandHub.drop` loses the next ``n`` frames with a COB-ID, in either direction.
 
@@ -225,9 +228,11 @@ class SocketcandHub:
                 if now >= next_tick:
                     self._tick(now)
                     next_tick = now + self.tick_interval
-        except BaseException as exc:
+        except BaseException as exc:  # a node or the rig failed: the bus goes down, loudly
             self.error = exc
             self._running = False
+            for client in list(self._clients.values()):
+                self._close_client(client)  # clients see the link drop, not a silent bus
 
     def _accept(self) -> None:
         assert self._listener is not None and self._sel is not None
