@@ -273,7 +273,7 @@ class Emulator:
                 ocfg = OdriveNodeConfig.for_drive(
                     config.drives, i, reel_radius=radius,
                     counts_per_turn=config.counts_per_turn[i],
-                    torque_limit=float(rig.spec.actuator.max_torque))
+                    torque_limit=float(rig.spec.actuator.max_torque), watchdog_ms=250.0)
                 node = OdriveNode(nid, rig, i, ocfg)
             else:
                 cfg = Cia402NodeConfig(config.counts_per_turn[i], radius, config.direction[i],
@@ -544,7 +544,9 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
             "port": emulator.hub.port, "channel": cfg.channel, "bitrate": 1_000_000,
             "node_ids": list(cfg.node_ids), "counts_per_turn": list(cfg.counts_per_turn),
             "direction": list(cfg.direction), "rated_torque": cfg.rated_torque,
-            "heartbeat_ms": 50, "sync_timeout": 0.5,
+            # 250 ms: the emulator is not real time and a loaded machine stalls processes for
+            # tens of ms; a real rig uses about 50 ms (docs/hardware.md)
+            "heartbeat_ms": 250, "sync_timeout": 0.5,
         },
     }}
     if cfg.drive_type == "odrive":
