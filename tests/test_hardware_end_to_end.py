@@ -256,3 +256,12 @@ def test_hardware_device_on_odrives_passes_the_conformance_suite(tmp_path):
         passed = run_conformance(lambda: open_device(emu.hardware), dt=1e-3, spec=spec,
                                  probe=lambda dev: emu.status()["torques"])
     assert len(passed) == 9
+
+
+def test_demo_runs_on_the_hardware_backend(explore, tmp_path):
+    out = tmp_path / "demo"
+    assert main(["demo", "--hardware", str(explore.hardware), "--duration", "0.3", "--quiet",
+                 "--no-figures", "--out", str(out)]) == 0
+    log = load_log(out / "log")
+    assert len(log) == 300 and log.metadata["plant"] == "hardware"
+    assert (out / "summary.txt").read_text().startswith("steps: 300")
