@@ -265,3 +265,16 @@ def test_demo_runs_on_the_hardware_backend(explore, tmp_path):
     log = load_log(out / "log")
     assert len(log) == 300 and log.metadata["plant"] == "hardware"
     assert (out / "summary.txt").read_text().startswith("steps: 300")
+
+
+def test_faults_from_the_emulators_command_line_recur_in_every_session(tmp_path):
+    from cablehaptics.experiments.scenarios import build_session, run_session
+
+    with EmulatorProcess(tmp_path, ["--fault", "drive_fault@0.3:cable=2,code=0x4310"]) as emu:
+        for _ in range(2):
+            result = run_session(build_session("box_sphere", hardware=emu.hardware), None,
+                                 duration=0.6)
+            first = result.events[0]
+            assert first["name"] == "drive_fault" and 0.3 <= first["t"] < 0.35
+            assert "0x4310" in first["detail"]["fault"]
+            assert result.stopped_by == "drive_fault"
