@@ -77,7 +77,8 @@ def _edge_case(task: dict[str, Any]) -> dict[str, Any]:
     path = _path(task["scale"])
     hand = HandModel.following(path)
     start = path[0][1]
-    rig = build_session(scene, plant=task["plant"], hand=hand, start_position=start, seed=0)
+    rig = build_session(scene, plant=task["plant"], hand=hand, start_position=start, seed=0,
+                        controller_options=task.get("controller_options"))
     duration = path[-1][0] + 0.2 * task["scale"]
     rec = record_closed_loop(rig.device, rig.controller, duration, dt=rig.dt)
     jumps = force_direction_jumps(rec.contact_force)
@@ -108,7 +109,8 @@ def _edge_case(task: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_edges(
-    out_dir: str | Path, *, plant: str = "lumped", quick: bool = False, executor=None
+    out_dir: str | Path, *, plant: str = "lumped", quick: bool = False, executor=None,
+    controller_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Slide around the edge for each normal; draw Fig. 6 and write ``metrics.json``.
 
@@ -117,6 +119,7 @@ def run_edges(
         plant: ``"lumped"`` or ``"rigid"``.
         quick: Nearest-face and p = 2 only, at 0.6 times the duration.
         executor: Executor for the cases (``None``: a local process pool).
+        controller_options: Extra ``AdmittanceController`` keywords for every case.
 
     Returns:
         The metrics: ``cases`` (one dict per normal: ``edge_exponent`` (None = nearest face),
@@ -132,7 +135,8 @@ def run_edges(
     started = time.perf_counter()
     exponents = (None, 2.0) if quick else EDGE_EXPONENTS
     scale = 0.6 if quick else 1.0
-    tasks = [{"plant": plant, "edge_exponent": p, "scale": scale} for p in exponents]
+    tasks = [{"plant": plant, "edge_exponent": p, "scale": scale,
+              "controller_options": controller_options} for p in exponents]
     ex = executor if executor is not None else ProcessExecutor()
     try:
         results = ex.map(_edge_case, tasks)
