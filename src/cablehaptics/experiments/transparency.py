@@ -53,7 +53,8 @@ class FeltStiffness:
         felt: Force change over true displacement change between the two holds [N/m].
         rendered: The same over the displacement forward kinematics reported [N/m].
         ratio: felt / virtual.
-        stable: Whether the run stayed bounded, passive (energy >= -tolerance) and still.
+        stable: Whether the run stayed bounded, passive (energy >= -tolerance, felt > 0) and
+            still.
         min_energy: Least port energy counted from the first contact [J] (0 if never negative).
         min_tension: Least true cable tension over the whole run [N].
         max_fk_error: Largest |FK position - true position| over the run [m].
@@ -155,8 +156,10 @@ def measure_felt_stiffness(
     min_energy = float(min(0.0, (energy[c:] - energy[c]).min()))
     ripple = float(np.std(rec.true_position[second, 2]))
     fk_error = float(np.linalg.norm(rec.position - rec.true_position, axis=1).max())
+    # a wall that gives way backward as the push grows (felt < 0: over-compensation) returns the
+    # work of the push: not a passive rendering, however little energy it is
     stable = (min_energy >= -energy_tolerance and ripple <= ripple_tolerance
-              and float(rec.penetration.max()) < 0.05)
+              and float(rec.penetration.max()) < 0.05 and felt > 0.0)
     return FeltStiffness(
         stiffness, felt, rendered, felt / stiffness, bool(stable), min_energy,
         float(np.nanmin(rec.tensions)), fk_error, ripple,
