@@ -114,7 +114,7 @@ def test_kernel_forward_kinematics_is_the_mechanisms():
     """fk_stage against Mechanism.fk_floats_jacobian: position, residual, J and (J^T J)^-1."""
     spec = paper_device()
     mech = spec.mechanism
-    ctrl = AdmittanceController(spec, builtin_scene("free"), stretch_compensation=False)
+    ctrl = AdmittanceController(spec, builtin_scene("free"))
     prm, state, out = ctrl._prm, ctrl._state, ctrl._out
     rng = np.random.default_rng(5)
     home = spec.home_position()

@@ -261,9 +261,7 @@ def test_static_feedforward_enters_the_step(paper):
     home = paper.home_position()
     lengths = paper.mechanism.cable_lengths(home).tolist()
     plain = AdmittanceController(paper, builtin_scene("free"), feedforward="none")
-    # without the stretch compensation, which moves the FK position by the stretch (tested in
-    # test_stretch_compensation.py)
-    ff = AdmittanceController(paper, builtin_scene("free"), stretch_compensation=False)
+    ff = AdmittanceController(paper, builtin_scene("free"))
     for ctrl in (plain, ff):
         ctrl.reset(home)
     force = (3.0, -1.0, 2.0)

@@ -61,11 +61,7 @@ WINDOW = slice(200, 450)  # t in [0.2, 0.45] s: after the tracking transient, in
 @pytest.fixture(scope="module")
 def free_runs():
     scene = builtin_scene("free")
-    # The static feed-forward without the stretch compensation (issue 13): with it the platform
-    # drifts sideways at up to 6.1 mm/s in this push (2.6 without), the other bounds hold.
-    return {ff: _run(ff, FREE_FORCE, 0.45, scene, stretch_compensation=False)[0]
-            if ff == "static" else _run(ff, FREE_FORCE, 0.45, scene)[0]
-            for ff in ("static", "none")}
+    return {ff: _run(ff, FREE_FORCE, 0.45, scene)[0] for ff in ("static", "none")}
 
 
 def _analytic(scene, n):

@@ -81,12 +81,7 @@ def test_bounce_rejects_unknown_override(tmp_path):
 
 
 def test_edges_quick(tmp_path):
-    # Without the stretch compensation (issue 13): with it, on this quick (0.6x time) path the
-    # platform rounds the corner without the nearest-face flip (measured: no 90 degree jump, no
-    # sideways push); on the full-length path the flip is there (90 degrees) with 0.2 N of push
-    # instead of 4.5 N.
-    metrics = run_experiment("edges", tmp_path, quick=True, executor=SerialExecutor(),
-                             controller_options={"stretch_compensation": False})
+    metrics = run_experiment("edges", tmp_path, quick=True, executor=SerialExecutor())
     _check_common(tmp_path, metrics)
     cases = {c["edge_exponent"]: c for c in metrics["cases"]}
     nearest, weighted = cases[None], cases[2.0]

@@ -18,6 +18,7 @@ from cablehaptics.kinematics import (
 )
 
 TOLERANCE = 0.01  # [J], the Z-width map's passivity-observer tolerance
+ON = {"stretch_compensation": True}
 
 
 def _structure_z():
@@ -31,7 +32,7 @@ def _structure_z():
 
 def test_without_compensation_the_wall_is_felt_in_series_with_the_structure():
     # issue 13: 16.3 kN/m felt for a 50 kN/m wall; the series formula with K_z ~ 24 kN/m
-    r = measure_felt_stiffness(5.0e4, controller_options={"stretch_compensation": False})
+    r = measure_felt_stiffness(5.0e4)  # the default: no compensation
     assert r.stable
     assert r.rendered == pytest.approx(5.0e4, rel=0.02)  # the controller renders what it is asked
     assert r.felt == pytest.approx(series_stiffness(5.0e4, _structure_z()), rel=0.05)
@@ -39,8 +40,8 @@ def test_without_compensation_the_wall_is_felt_in_series_with_the_structure():
 
 
 @pytest.mark.parametrize("stiffness, least", [(1.0e5, 0.9), (2.0e5, 0.8)])
-def test_default_controller_is_felt_as_stiff_as_asked(stiffness, least):
-    r = measure_felt_stiffness(stiffness)
+def test_compensated_walls_are_felt_as_stiff_as_asked(stiffness, least):
+    r = measure_felt_stiffness(stiffness, controller_options=ON)
     assert r.stable and r.min_energy >= -TOLERANCE
     assert r.ratio >= least
     assert r.ratio <= 1.1  # not over-compensated either
@@ -48,20 +49,20 @@ def test_default_controller_is_felt_as_stiff_as_asked(stiffness, least):
 
 def test_ea_over_estimated_by_30_percent_still_felt_and_stable():
     # the controller's EA is 1.3 x the true one: under-compensation
-    r = measure_felt_stiffness(5.0e4, true_ea_factor=1.0 / 1.3)
+    r = measure_felt_stiffness(5.0e4, true_ea_factor=1.0 / 1.3, controller_options=ON)
     assert r.stable and r.ratio >= 0.6
 
 
 def test_ea_under_estimated_by_30_percent_stays_stable():
     # over-compensation: stiffer than asked, yet bounded, passive and still at 50 kN/m
-    r = measure_felt_stiffness(5.0e4, true_ea_factor=1.0 / 0.7)
+    r = measure_felt_stiffness(5.0e4, true_ea_factor=1.0 / 0.7, controller_options=ON)
     assert r.stable and r.min_energy >= -TOLERANCE
     assert r.ratio > 1.0
 
 
 def test_force_reversals_keep_forward_kinematics_within_1_mm():
-    on = measure_force_reversal(20.0)
-    off = measure_force_reversal(20.0, controller_options={"stretch_compensation": False})
+    on = measure_force_reversal(20.0, controller_options=ON)
+    off = measure_force_reversal(20.0)
     assert on.stable and off.stable
     assert on.max_fk_error < 1.0e-3 < off.max_fk_error
     assert on.min_tension >= 2.5
@@ -88,7 +89,8 @@ def test_kernel_length_correction_inverts_the_cable_model():
     spec = paper_device()
     mech = spec.mechanism
     t0 = np.array([8.0, 9.0, 10.0, 11.0])
-    ctrl = AdmittanceController(spec, builtin_scene("free"), initial_tensions=t0.tolist())
+    ctrl = AdmittanceController(spec, builtin_scene("free"), initial_tensions=t0.tolist(),
+                                stretch_compensation=True)
     ea = ctrl.stretch_ea
     assert ea == pytest.approx(1.02 * spec.cable_stiffness_ea)
     rho0 = np.array(spec.initial_lengths)
@@ -113,7 +115,7 @@ def test_kernel_length_correction_inverts_the_cable_model():
     p_proj = mech.forward_kinematics(got, guess=guess)
     assert np.linalg.norm(p_full - p_proj) < 1e-5
     assert np.linalg.norm(p_full - mech.forward_kinematics(encoder, guess=guess)) > 1e-4
-    off = AdmittanceController(spec, builtin_scene("free"), stretch_compensation=False)
+    off = AdmittanceController(spec, builtin_scene("free"))
     np.testing.assert_array_equal(
         np.array(K.stretch_lengths(tuple(encoder.tolist()), off._prm, off._state)), encoder)
 
@@ -121,10 +123,35 @@ def test_kernel_length_correction_inverts_the_cable_model():
 def test_configuration_errors():
     spec = paper_device()
     scene = builtin_scene("free")
-    assert not AdmittanceController(spec, scene, feedforward="none").stretch_compensation
+    assert not AdmittanceController(spec, scene).stretch_compensation  # off by default
     with pytest.raises(ConfigurationError, match="stretch_compensation"):
         AdmittanceController(spec, scene, feedforward="none", stretch_compensation=True)
     with pytest.raises(ConfigurationError, match="initial_tensions"):
-        AdmittanceController(spec, scene, initial_tensions=[1.0, 2.0])
+        AdmittanceController(spec, scene, initial_tensions=[1.0, 2.0], **ON)
     with pytest.raises(ConfigurationError, match="stretch_filter_hz"):
         AdmittanceController(spec, scene, stretch_filter_hz=0.0)
+
+
+def test_the_compensation_is_active_against_a_striking_stiff_hand():
+    """Why it is off by default: the Z-width strike (impedance hand, 0.25 m/s into a 50 kN/m
+    wall, then pressing) gives energy with it, none without."""
+    from cablehaptics.environment import Plane, Scene
+    from cablehaptics.experiments.metrics import port_energy
+    from cablehaptics.experiments.recording import record_closed_loop
+    from cablehaptics.experiments.scenarios import build_session
+    from cablehaptics.simulation import HandModel
+
+    start = paper_device().home_position()
+    wall_z = float(start[2]) - 0.02
+    least = {}
+    for on in (True, False):
+        wall = Plane((0, 0, wall_z), (0, 0, 1), stiffness=5e4, damping=50.0)
+        hand = HandModel.following([(0.0, (0, 0, 0)), (0.1, (0, 0, 0)), (0.4, (0, 0, -0.05))],
+                                   relative=True)
+        rig = build_session(Scene([wall], mass=0.5, damping=4.0), hand=hand,
+                            start_position=start, controller_options={"stretch_compensation": on})
+        rec = record_closed_loop(rig.device, rig.controller, 1.0, dt=1e-3)
+        energy = port_energy(rec.time, rec.hand_force, rec.true_velocity)
+        least[on] = float((energy[250:] - energy[250]).min())
+    assert least[False] > -TOLERANCE
+    assert least[True] < -10 * TOLERANCE

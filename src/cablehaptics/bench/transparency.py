@@ -2,10 +2,10 @@
 
 For each wall stiffness K_w of the grid, the press test of
 :func:`cablehaptics.experiments.transparency.measure_felt_stiffness` (a force hand pressing 10 N
-then 30 N into a floor) with the default controller and with the stretch compensation off, and
+then 30 N into a floor) with the stretch compensation on and with the defaults (off), and
 the series prediction 1 / (1 / K_w + 1 / K_z) from the structure stiffness along z at home. Keys:
-``felt_ratio.<K>`` (default controller, felt / virtual), ``felt_ratio_baseline.<K>``
-(compensation off), ``series_ratio.<K>`` (the prediction for the uncompensated device),
+``felt_ratio.<K>`` (compensation on, felt / virtual), ``felt_ratio_baseline.<K>``
+(the defaults, compensation off), ``series_ratio.<K>`` (the prediction for the uncompensated device),
 ``felt_stable.<K>``, and ``structure_stiffness_z`` [N/m]. These are simulated physics, not
 timings: the machine's load does not change them.
 """
@@ -39,8 +39,8 @@ def run(quick: bool) -> dict[str, Any]:
                            "felt_ratio_baseline": {}, "series_ratio": {}, "felt_stable": {}}
     for k in walls:
         key = f"{k:g}"
-        on = measure_felt_stiffness(k)
-        off = measure_felt_stiffness(k, controller_options={"stretch_compensation": False})
+        on = measure_felt_stiffness(k, controller_options={"stretch_compensation": True})
+        off = measure_felt_stiffness(k)
         out["felt_ratio"][key] = on.ratio
         out["felt_ratio_baseline"][key] = off.ratio
         out["series_ratio"][key] = series_stiffness(k, kz) / k

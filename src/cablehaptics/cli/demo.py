@@ -25,8 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="simulated plant (default: lumped)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--no-stretch-compensation", action="store_true",
-                   help="turn the controller's cable-stretch compensation off")
+    p.add_argument("--stretch-compensation", action="store_true",
+                   help="turn the controller's cable-stretch compensation on (off by default)")
     p.set_defaults(func=_run)
 
 
@@ -38,8 +38,8 @@ def _run(args: argparse.Namespace) -> int:
     try:
         summary = run_demo(args.out, duration=args.duration, plant=args.plant,
                            figures=not args.no_figures, progress=bar,
-                           controller_options=({"stretch_compensation": False}
-                                               if args.no_stretch_compensation else None))
+                           controller_options=({"stretch_compensation": True}
+                                               if args.stretch_compensation else None))
     finally:
         if bar is not None:
             bar.close()

@@ -23,8 +23,8 @@ def register(subparsers) -> None:
     parser.add_argument("--workers", type=int, default=None,
                         help="local worker processes (default: every core)")
     parser.add_argument("--out", required=True, help="output directory")
-    parser.add_argument("--no-stretch-compensation", action="store_true",
-                        help="controllers without the cable-stretch compensation")
+    parser.add_argument("--stretch-compensation", action="store_true",
+                        help="controllers with the cable-stretch compensation (off by default)")
     parser.set_defaults(func=_run)
 
 
@@ -32,7 +32,7 @@ def _run(args: argparse.Namespace) -> int:
     from ..experiments import make_executor, run_experiment
 
     with make_executor(args.dask, args.workers) as executor:
-        options = {"stretch_compensation": False} if args.no_stretch_compensation else None
+        options = {"stretch_compensation": True} if args.stretch_compensation else None
         metrics = run_experiment(args.name, args.out, plant=args.plant, quick=args.quick,
                                  executor=executor, controller_options=options)
     rows = metrics.get("summary", [])

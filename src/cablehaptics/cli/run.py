@@ -35,8 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/run"),
                    help="log directory, must not hold a log yet (default: runs/run)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--no-stretch-compensation", action="store_true",
-                   help="turn the controller's cable-stretch compensation off")
+    p.add_argument("--stretch-compensation", action="store_true",
+                   help="turn the controller's cable-stretch compensation on (off by default)")
     p.set_defaults(func=_run)
 
 
@@ -47,8 +47,8 @@ def _run(args: argparse.Namespace) -> int:
     hand = None if args.hand == "none" else args.hand
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
                             dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed,
-                            controller_options=({"stretch_compensation": False}
-                                                if args.no_stretch_compensation else None))
+                            controller_options=({"stretch_compensation": True}
+                                                if args.stretch_compensation else None))
     bar = None if args.quiet else ProgressBar(sys.stderr)
     try:
         result = run_session(session, args.out, duration=args.duration, realtime=args.realtime,

@@ -200,12 +200,14 @@ class AdmittanceController:
             nanometres (far below the 7.7 um encoder count) in one iteration.
         fk_max_iterations: Forward-kinematics iteration limit.
         stretch_compensation: Correct the encoder lengths for the cables' stretch before forward
-            kinematics (``docs/stretch.md``): each cable's tension is estimated as the force
-            feed-forward's t_ff (the measured force and the platform's weight, distributed),
+            kinematics (``docs/transparency.md``): each cable's tension is estimated from the
+            user's force and the platform's weight (the force feed-forward's distribution),
             low-passed at ``stretch_filter_hz``, and its length is scaled by 1 + t / EA_c from
             the free length the encoders imply (their initialisation at ``initial_tensions``).
-            ``None`` (the default) turns it on whenever the ``static`` feed-forward is on and the
-            spec has ``initial_lengths``; ``True`` requires both.
+            Needs the ``static`` feed-forward and ``spec.initial_lengths``. Off by default: it
+            makes walls felt as stiff as asked under a steady push (0.93 at 100 kN/m instead of
+            0.20), but a stiff hand striking a wall (the Z-width map's strike) turns it active
+            (the estimate's lag against the hand's stiffness; measured in the docs).
         stretch_filter_hz: Cut-off of the tension estimate's first-order low-pass [Hz].
         stretch_ea: EA_c [N] the compensation uses; ``None`` for ``spec.cable_stiffness_ea``
             times :data:`STRETCH_EA_MARGIN`. Under-estimating EA over-compensates, which is not
@@ -239,7 +241,7 @@ class AdmittanceController:
         max_torque: float | None = None,
         fk_tolerance: float = 1e-4,
         fk_max_iterations: int = 20,
-        stretch_compensation: bool | None = None,
+        stretch_compensation: bool = False,
         stretch_filter_hz: float = STRETCH_FILTER_HZ,
         stretch_ea: float | None = None,
         initial_tensions: Sequence[float] | None = None,
@@ -350,10 +352,8 @@ class AdmittanceController:
         spec = self._spec
         m = self._m
         rho0 = spec.initial_lengths
-        if enabled is None:
-            enabled = static and rho0 is not None
-        elif not isinstance(enabled, bool):
-            raise ConfigurationError("stretch_compensation", enabled, "True, False or None")
+        if not isinstance(enabled, bool):
+            raise ConfigurationError("stretch_compensation", enabled, "True or False")
         elif enabled and not static:
             raise ConfigurationError(
                 "stretch_compensation", enabled,
