@@ -5,8 +5,8 @@ For each wall stiffness K_w of the grid, the press test of
 then 30 N into a floor) with the stretch compensation on and with the defaults (off), and
 the series prediction 1 / (1 / K_w + 1 / K_z) from the structure stiffness along z at home. Keys:
 ``felt_ratio.<K>`` (compensation on, felt / virtual), ``felt_ratio_baseline.<K>``
-(the defaults, compensation off), ``series_ratio.<K>`` (the prediction for the uncompensated device),
-``felt_stable.<K>``, and ``structure_stiffness_z`` [N/m]. These are simulated physics, not
+(the defaults, compensation off), ``series_ratio.<K>`` (the prediction for the uncompensated
+device), ``felt_stable.<K>``, and ``structure_stiffness_z`` [N/m]. These are simulated physics, not
 timings: the machine's load does not change them.
 """
 
