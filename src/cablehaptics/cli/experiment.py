@@ -36,8 +36,8 @@ def register(subparsers) -> None:
     parser.add_argument("--out", required=True, help="output directory")
     parser.add_argument("--force", action="store_true",
                         help="write into a directory that holds another kind of output")
-    parser.add_argument("--no-stretch-compensation", action="store_true",
-                        help="controllers without the cable-stretch compensation")
+    parser.add_argument("--stretch-compensation", action="store_true",
+                        help="controllers with the cable-stretch compensation (off by default)")
     parser.set_defaults(func=_run)
 
 
@@ -62,7 +62,7 @@ def _run(args: argparse.Namespace) -> int:
     with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None,
                                      scene=scene),
           make_executor(args.dask, args.workers) as executor):
-        options = {"stretch_compensation": False} if args.no_stretch_compensation else None
+        options = {"stretch_compensation": True} if args.stretch_compensation else None
         metrics = run_experiment(args.name, args.out, plant=plant, quick=args.quick,
                                  executor=executor, controller_options=options)
     rows = metrics.get("summary", [])

@@ -40,8 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="hardware TOML file ([hardware] section): run on that device backend "
                         "instead of the simulated device (see docs/hardware.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--no-stretch-compensation", action="store_true",
-                   help="turn the controller's cable-stretch compensation off")
+    p.add_argument("--stretch-compensation", action="store_true",
+                   help="turn the controller's cable-stretch compensation on (off by default)")
     p.add_argument("--view", action="store_true",
                    help="show the run live in the browser (on 127.0.0.1; the 'viewer' extra); "
                         "with --hand live, drag the hand there yourself")
@@ -68,8 +68,8 @@ def _run(args: argparse.Namespace) -> int:
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
                             dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed,
                             hardware=args.hardware,
-                            controller_options=({"stretch_compensation": False}
-                                                if args.no_stretch_compensation else None))
+                            controller_options=({"stretch_compensation": True}
+                                                if args.stretch_compensation else None))
     from ..device.scene_fit import scene_fit_warnings
 
     for text in scene_fit_warnings(session.scene, session.spec):
