@@ -40,7 +40,9 @@ def test_figures_draw_the_logged_signals():
     tensions = plot_tensions(log)
     np.testing.assert_array_equal(tensions.axes[0].lines[2].get_ydata(), log["tension_3"])
     timing = plot_timing(log)
-    np.testing.assert_allclose(timing.axes[0].lines[0].get_ydata(), 1e6 * log["compute_time"])
+    # the first period (start-up) is marked apart: the line is every later period
+    np.testing.assert_allclose(timing.axes[0].lines[0].get_ydata(),
+                               1e6 * log["compute_time"][1:])
     assert set(standard_figures(log)) == {"trajectory", "forces", "tensions", "timing"}
 
 

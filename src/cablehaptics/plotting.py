@@ -14,12 +14,15 @@ import numpy as np
 
 __all__ = [
     "cable_colors",
+    "log_frequency_axis",
     "plot_forces",
     "plot_tensions",
     "plot_timing",
     "plot_trajectory",
+    "plot_workspace",
     "save_standard_figures",
     "standard_figures",
+    "unwrap_degrees",
 ]
 
 
@@ -39,6 +42,24 @@ def cable_colors(m: int) -> list[tuple[float, float, float]]:
     import colorsys
 
     return [colorsys.hsv_to_rgb(i / m, 0.75, 0.85) for i in range(m)]
+
+
+def unwrap_degrees(phase_deg: Any) -> np.ndarray:
+    """A phase curve [deg] without its 360-degree jumps (``numpy.unwrap`` in degrees), for Bode
+    plots: consecutive points never differ by more than 180 degrees."""
+    return np.degrees(np.unwrap(np.radians(np.asarray(phase_deg, dtype=float))))
+
+
+def log_frequency_axis(ax: Any) -> None:
+    """Clean log ticks on a frequency x axis: plain numbers at 1, 2, 5 x 10^k (no 10^k
+    exponents, no crowded minor labels), minor ticks unlabelled."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    ax.xaxis.set_minor_locator(LogLocator(base=10.0, subs=np.arange(2, 10) * 1.0))
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def _figure(width: float = 7.0, height: float = 4.5) -> Any:
@@ -148,15 +169,21 @@ def plot_tensions(log: Any) -> Any:
     fig = _figure(7.5, 5.0)
     axes = fig.subplots(2, 1, sharex=True)
     t = log.time
+    tau = log.per_cable("torque_command")
+    colors = cable_colors(tau.shape[1])
     if "tension_1" in log:
         ten = log.per_cable("tension")
         for i in range(ten.shape[1]):
-            axes[0].plot(t, ten[:, i], lw=0.8, label=f"cable {i + 1}")
-        axes[0].legend(loc="upper right", fontsize="small", ncol=ten.shape[1])
-    axes[0].set_ylabel("tension [N]")
-    tau = log.per_cable("torque_command")
+            axes[0].plot(t, ten[:, i], lw=0.8, color=colors[i], label=f"cable {i + 1}")
     for i in range(tau.shape[1]):
-        axes[1].plot(t, tau[:, i], lw=0.8)
+        axes[1].plot(t, tau[:, i], lw=0.8, color=colors[i],
+                     label=None if "tension_1" in log else f"cable {i + 1}")
+    # one legend for both panels, outside the data, in at most two rows
+    fig.legend(loc="outside right upper", fontsize="small", ncol=1 if tau.shape[1] <= 8 else 2,
+               title="cable", title_fontsize="small",
+               handles=axes[0 if "tension_1" in log else 1].get_lines(),
+               labels=[str(i + 1) for i in range(tau.shape[1])])
+    axes[0].set_ylabel("tension [N]")
     axes[1].set_ylabel("torque [N m]")
     axes[1].set_xlabel("t [s]")
     axes[0].set_title("Cable tensions and commanded motor torques", fontsize="medium")
@@ -173,9 +200,23 @@ def plot_timing(log: Any) -> Any:
         series.append(("lateness", "lateness [us]"))
     for row, (name, label) in enumerate(series):
         v = 1e6 * log[name]
-        axes[row, 0].plot(t, v, lw=0.5)
+        # the first period pays one-off costs (loading the compiled kernels, first reads): it
+        # is marked and left out of the axes' scale and of the statistics
+        rest = v[1:] if v.size > 1 else v
+        axes[row, 0].plot(t[1:], rest, lw=0.5)
         axes[row, 0].set_ylabel(label)
-        finite = v[np.isfinite(v)]
+        finite = rest[np.isfinite(rest)]
+        if name == "compute_time" and v.size > 1 and np.isfinite(v[0]):
+            top = float(np.percentile(finite, 99.9)) * 1.3 if finite.size else v[0]
+            if v[0] > top:
+                axes[row, 0].set_ylim(0.0, top)
+                axes[row, 0].annotate(
+                    f"first period {v[0] / 1e3:.1f} ms (start-up, off scale)",
+                    xy=(t[0], top), xytext=(0.02, 0.92), textcoords="axes fraction",
+                    fontsize="small", color="C3", va="top",
+                    arrowprops={"arrowstyle": "->", "color": "C3"})
+            axes[row, 0].plot([t[0]], [min(v[0], top)], marker="^", color="C3", ms=6,
+                              clip_on=False)
         if finite.size:
             axes[row, 1].hist(finite, bins=50, orientation="horizontal")
             p99 = float(np.percentile(finite, 99))
@@ -186,6 +227,46 @@ def plot_timing(log: Any) -> Any:
                         va="center", transform=axes[1, 0].transAxes)
         axes[1, 1].set_axis_off()
     axes[1, 0].set_xlabel("t [s]")
+    return fig
+
+
+def plot_workspace(spec: Any, wmap: Any) -> Any:
+    """The wrench-feasible workspace of a device: the feasible cells coloured by the condition
+    number of J, the anchors and the home pose, in the base frame [m].
+
+    Args:
+        spec: The :class:`~cablehaptics.device.DeviceSpec`.
+        wmap: Its :class:`~cablehaptics.kinematics.WorkspaceMap`.
+
+    Returns:
+        The figure: a 3D view and the three projections' feasible area.
+    """
+    fig = _figure(11.0, 4.2)
+    pts = wmap.points[wmap.feasible]
+    cond = wmap.condition_number[wmap.feasible]
+    anchors = np.asarray(spec.mechanism.anchors, dtype=float)
+    home = np.asarray(spec.home_position(), dtype=float)
+    ax = fig.add_subplot(1, 4, 1, projection="3d")
+    sc = ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], c=cond, s=4, cmap="viridis_r", alpha=0.6)
+    ax.scatter(*anchors.T, color="k", marker="^", s=25, label="anchors")
+    ax.scatter(*home, color="C3", s=30, label="home")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_box_aspect(tuple(np.ptp(np.vstack([anchors, pts]), axis=0) + 1e-9))
+    ax.legend(loc="upper left", fontsize="small")
+    names = "xyz"
+    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+        a = fig.add_subplot(1, 4, k + 2)
+        a.scatter(pts[:, i], pts[:, j], c=cond, s=3, cmap="viridis_r", alpha=0.3)
+        a.scatter(anchors[:, i], anchors[:, j], color="k", marker="^", s=20)
+        a.scatter(home[i], home[j], color="C3", s=25)
+        a.set_xlabel(f"{names[i]} [m]")
+        a.set_ylabel(f"{names[j]} [m]")
+        a.set_aspect("equal")
+    fig.colorbar(sc, ax=fig.axes, shrink=0.8, label="condition number of J")
+    fig.suptitle(f"Wrench-feasible workspace of {spec.name}: {wmap.volume * 1e3:.1f} L, "
+                 f"{int(np.count_nonzero(wmap.feasible))} cells of {wmap.resolution * 100:g} cm")
     return fig
 
 

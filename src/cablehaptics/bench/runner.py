@@ -25,7 +25,7 @@ from typing import Any
 __all__ = ["TARGETS", "BenchReport", "Target", "machine_info", "run_benchmarks"]
 
 #: Topic modules, in the order they run.
-TOPICS: tuple[str, ...] = ("kinematics", "control", "runtime", "calibration")
+TOPICS: tuple[str, ...] = ("kinematics", "control", "runtime", "calibration", "viewer")
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,10 @@ TARGETS: tuple[Target, ...] = (
     Target("calibration_s.30", 0.05, True, "calibration, n = 30 poses", "s"),
     Target("calibration_s.100000", 5.0, True, "calibration, n = 100,000 poses", "s"),
     Target("calibration_peak_mb_100000", 2048.0, True, "calibration memory, n = 100,000", "MB"),
+    Target("view_lateness_p99_ratio", 1.2, True, "real-time p99 lateness, view / no view", "x"),
+    Target("view_overrun_ratio", 1.2, True, "real-time overruns, view / no view", "x"),
+    Target("view_update_hz_server", 30.0, False, "live view frames rendered", "Hz"),
+    Target("view_update_hz_client", 30.0, False, "live view updates received by the page", "Hz"),
 )
 
 

@@ -12,8 +12,8 @@ last their whole duration) at 1 kHz in real time for 4 s (quick) or 20 s:
   runs without overruns give 1 (target <= 1.2);
 - ``view_update_hz_server``: frames the viewer rendered per second of the viewed run (each a
   new snapshot drawn and sent), ``view_update_hz_client``: websocket messages the page received
-  per second, ``view_page_fps``: the page's requestAnimationFrame rate (software WebGL here), all
-  measured over the viewed run (targets >= 30 Hz for the first two).
+  per second (playwright's websocket events), both over the viewed run (targets >= 30 Hz). The
+  browser runs in its own process, as a person's would; so does the viewer.
 
 The runs alternate (baseline, viewed; in full mode twice) and the medians are reported.
 """
@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 import statistics
-import tempfile
 import time
 from typing import Any
 
@@ -31,22 +30,31 @@ __all__ = ["run"]
 _ARGS = ["--headless", "--no-sandbox", "--use-gl=angle", "--use-angle=swiftshader",
          "--enable-unsafe-swiftshader", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run"]
-_COUNT_MESSAGES = """
-window.__ch_messages = 0;
-window.__ch_frames = 0;
-(function () {
-  const Native = window.WebSocket;
-  function Counted(...args) {
-    const ws = new Native(...args);
-    ws.addEventListener('message', () => { window.__ch_messages += 1; });
-    return ws;
-  }
-  Counted.prototype = Native.prototype;
-  Object.assign(Counted, Native);
-  window.WebSocket = Counted;
-  const tick = () => { window.__ch_frames += 1; requestAnimationFrame(tick); };
-  requestAnimationFrame(tick);
-})();
+#: The browser side, in its own process (as a person's browser would be): open the page, say
+#: "ready", then count the websocket messages the page receives for the given time.
+_BROWSER = """
+import json, sys, tempfile, time
+from playwright.sync_api import sync_playwright
+url, duration, args = sys.argv[1], float(sys.argv[2]), sys.argv[3:]
+frames = []
+with sync_playwright() as p:
+    ctx = p.chromium.launch_persistent_context(
+        tempfile.mkdtemp(prefix="cablehaptics-bench-"), executable_path="/usr/bin/chromium",
+        headless=True, args=args, viewport={"width": 1024, "height": 700})
+    page = ctx.new_page()
+    page.on("websocket", lambda ws: ws.on("framereceived", lambda _f: frames.append(
+        time.monotonic())))
+    page.goto(url, timeout=120000)
+    page.wait_for_selector("canvas", timeout=120000)
+    page.wait_for_timeout(1000)
+    print("ready", flush=True)
+    t0 = time.monotonic()
+    n0 = len(frames)
+    while time.monotonic() - t0 < duration:
+        page.wait_for_timeout(100)
+    wall = time.monotonic() - t0
+    print(json.dumps({"messages_hz": (len(frames) - n0) / wall}), flush=True)
+    ctx.close()
 """
 
 
@@ -68,37 +76,37 @@ def _baseline(duration: float) -> dict[str, float]:
 
 
 def _viewed(duration: float) -> dict[str, float]:
-    from playwright.sync_api import sync_playwright
+    import json
+    import os
+    import subprocess
+    import sys
 
     from ..experiments.scenarios import run_session
     from ..viewer import attach_view
 
     session, target = _session()
     viewer, link = attach_view(session, target=target)
+    browser = subprocess.Popen([sys.executable, "-c", _BROWSER, viewer.url, str(duration),
+                                *_ARGS], stdout=subprocess.PIPE, text=True,
+                               env=dict(os.environ))
     try:
-        with sync_playwright() as p:
-            ctx = p.chromium.launch_persistent_context(
-                tempfile.mkdtemp(prefix="cablehaptics-bench-"),
-                executable_path="/usr/bin/chromium", headless=True, args=_ARGS,
-                viewport={"width": 1024, "height": 700})
-            page = ctx.new_page()
-            page.add_init_script(_COUNT_MESSAGES)
-            page.goto(viewer.url, timeout=120000)
-            page.wait_for_selector("canvas", timeout=120000)
-            m0 = page.evaluate("[window.__ch_messages, window.__ch_frames]")
-            f0 = viewer.channel.frames()
-            w0 = time.monotonic()
-            t = run_session(session, None, duration=duration, realtime=True,
-                            observer=link).timing
-            wall = time.monotonic() - w0
-            f1 = viewer.channel.frames()
-            m1 = page.evaluate("[window.__ch_messages, window.__ch_frames]")
-            ctx.close()
+        line = browser.stdout.readline() if browser.stdout else ""
+        if line.strip() != "ready":
+            raise RuntimeError(f"the benchmark's browser did not start: {line!r}")
+        f0 = viewer.channel.frames()
+        w0 = time.monotonic()
+        t = run_session(session, None, duration=duration, realtime=True, observer=link).timing
+        wall = time.monotonic() - w0
+        f1 = viewer.channel.frames()
+        out, _ = browser.communicate(timeout=120)
+        client = json.loads(out.strip().splitlines()[-1])
     finally:
+        if browser.poll() is None:
+            browser.kill()
+            browser.wait()
         viewer.close()
     return {"lat": t.lateness_us_p99, "over": t.overrun_fraction,
-            "server_hz": (f1 - f0) / wall, "client_hz": (m1[0] - m0[0]) / wall,
-            "fps": (m1[1] - m0[1]) / wall}
+            "server_hz": (f1 - f0) / wall, "client_hz": client["messages_hz"]}
 
 
 def run(quick: bool = False) -> dict[str, Any]:
@@ -126,6 +134,5 @@ def run(quick: bool = False) -> dict[str, Any]:
         "view_overrun_ratio": (over_v + 1e-4) / (over_b + 1e-4),
         "view_update_hz_server": med(viewed, "server_hz"),
         "view_update_hz_client": med(viewed, "client_hz"),
-        "view_page_fps": med(viewed, "fps"),
         "view_duration_s": duration,
     }

@@ -40,6 +40,10 @@ def register(subparsers: Any) -> None:
         metavar="M",
         help="grid cell size [m] of the workspace map (default 0.05)",
     )
+    parser.add_argument("--plot", metavar="FILE", default=None,
+                        help="also draw the wrench-feasible workspace (coloured by the condition "
+                             "number, with the anchors and the home pose) into FILE (.png, .pdf, "
+                             ".svg)")
     parser.set_defaults(func=run)
 
 
@@ -55,7 +59,33 @@ def run(args: argparse.Namespace) -> int:
         resolution=args.resolution,
     )
     print(format_report(spec, summary, args.config or "built-in paper device"))
+    if args.plot:
+        _plot(spec, force_set, args.resolution, args.plot)
     return 0
+
+
+def _plot(spec: DeviceSpec, force_set: Any, resolution: float, path: str) -> None:
+    """Draw the workspace figure into ``path`` (written whole, or not at all)."""
+    import os
+    from pathlib import Path
+
+    from ..errors import ConfigurationError
+    from ..kinematics import workspace_map
+    from ..plotting import plot_workspace
+
+    out = Path(path)
+    suffix = out.suffix.lower().lstrip(".")
+    if suffix not in ("png", "pdf", "svg"):
+        raise ConfigurationError("--plot", path, "a file name ending in .png, .pdf or .svg")
+    if not out.parent.is_dir():
+        raise ConfigurationError("--plot", path, "a file in an existing directory")
+    wmap = workspace_map(spec.mechanism, force_set, min_tension=spec.actuator.min_tension,
+                         max_tension=spec.max_tension, resolution=resolution)
+    fig = plot_workspace(spec, wmap)
+    tmp = out.with_name(f".{out.name}.partial")
+    fig.savefig(tmp, dpi=110, format=suffix)
+    os.replace(tmp, out)
+    print(f"workspace figure: {out}")
 
 
 def format_report(spec: DeviceSpec, summary: WorkspaceSummary, source: str) -> str:

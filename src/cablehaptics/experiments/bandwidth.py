@@ -147,6 +147,8 @@ def run_bandwidth(
 
     base = find(False, "none")
 
+    from ..plotting import log_frequency_axis, unwrap_degrees
+
     fig = figure(7.5, 6.0)
     ax_g, ax_p = fig.subplots(2, 1, sharex=True)
     for k, case in enumerate(cases):
@@ -155,15 +157,19 @@ def run_bandwidth(
         color = f"C{k // 2}"
         ax_g.semilogx(case["frequencies_hz"], case["gain_db"], style, ms=3, color=color,
                       label=label)
-        ax_p.semilogx(case["frequencies_hz"], case["phase_deg"], style, ms=3, color=color)
+        ax_p.semilogx(case["frequencies_hz"], unwrap_degrees(case["phase_deg"]), style, ms=3,
+                      color=color)
     for level in (-3.0, 3.0):
         ax_g.axhline(level, color="k", ls=":", lw=0.8)
     ax_g.axvline(10.0, color="0.6", ls="-.", lw=0.8)
     ax_g.set_ylabel("tracking gain [dB]")
     ax_g.set_title(f"Velocity command tracking, platform / command ({plant} plant)")
     ax_g.legend(fontsize=7, ncol=2)
-    ax_p.set_ylabel("phase [deg]")
+    ax_p.set_ylabel("phase [deg] (unwrapped)")
     ax_p.set_xlabel("frequency [Hz]")
+    for ax in (ax_g, ax_p):
+        log_frequency_axis(ax)
+        ax.grid(True, which="major", lw=0.4, alpha=0.5)
     fig.savefig(out / "bode.png", dpi=110)
 
     def widen(hand: bool, ff: str) -> float | None:

@@ -27,10 +27,19 @@ def check_plant(plant: str) -> str:
 
 
 def spec_parameters(spec: DeviceSpec) -> dict[str, Any]:
-    """The device parameters a report shows, as plain data."""
+    """The device parameters a report shows, as plain data, every name with its unit
+    (``"mass [kg]"``; ``[-]`` for counts and ratios)."""
+    from ..device.spec import _SECTIONS
+
     data = spec.to_dict()
     data.pop("geometry", None)
-    data["anchors_m"] = np.round(spec.mechanism.anchors, 4).tolist()
+    for key, _kind, fields in _SECTIONS:
+        part = data.get(key)
+        if isinstance(part, dict):
+            units = dict(fields)
+            data[key] = {f"{name} [{units.get(name) or '-'}]": value
+                         for name, value in part.items()}
+    data["anchors [m]"] = np.round(spec.mechanism.anchors, 4).tolist()
     return data
 
 
