@@ -20,8 +20,6 @@ import math
 import time
 from typing import Any
 
-import numpy as np
-
 from ..errors import CableHapticsError, ConfigurationError
 from .live_hand import LiveTarget
 from .snapshot import FEEDFORWARD_MODES, SnapshotChannel, control_index
@@ -199,7 +197,7 @@ class LoopLink:
         e[11] = self._requests
         self.channel.write_record(record, e)
 
-    def _apply(self, t: float, ctl: np.ndarray) -> None:
+    def _apply(self, t: float, ctl: Any) -> None:
         tgt = self.target
         if tgt is not None and ctl[_TSET] > 0.5:
             goal = (ctl[_TX], ctl[_TY], ctl[_TZ])
@@ -257,7 +255,7 @@ class LoopLink:
             sup.events.extend(events)
             sup.counts.update(counts)
 
-    def _retune(self, ctl: np.ndarray) -> None:
+    def _retune(self, ctl: Any) -> None:
         if self.controller is None:
             return
         ff_index = int(ctl[_FF])
@@ -287,7 +285,7 @@ class LoopLink:
         ff = ctl.feedforward
         e[10] = float(FEEDFORWARD_MODES.index(ff)) if ff in FEEDFORWARD_MODES else -1.0
 
-    def _fault(self, t: float, ctl: np.ndarray) -> None:
+    def _fault(self, t: float, ctl: Any) -> None:
         device = self.device
         schedule = getattr(device, "schedule_fault", None)
         if schedule is None:

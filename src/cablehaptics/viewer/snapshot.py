@@ -25,6 +25,7 @@ state, so the parent can wait for it.
 
 from __future__ import annotations
 
+import struct
 import time
 from collections.abc import Sequence
 from multiprocessing import shared_memory
@@ -133,6 +134,10 @@ class SnapshotChannel:
         self._ctl0 = self._ext0 + _EXTRA
         # the record region as bytes, for one memoryview copy of a packed log record
         self._rec_bytes = self._shm.buf[8 * _HEADER : 8 * (_HEADER + self.n_columns)]
+        # the hot paths use a float64 memoryview and precompiled structs (no numpy per call)
+        self._d = self._shm.buf.cast("d")
+        self._extras = struct.Struct(f"<{_EXTRA}d")
+        self._ctrl = struct.Struct(f"<{_CTRL}d")
         self._writes = 0
 
     @property
@@ -166,16 +171,13 @@ class SnapshotChannel:
         """Loop side: publish one packed log record (``8 n_columns`` bytes of float64) and the
         :data:`EXTRA_FIELDS` values after ``writes`` and ``wall_time`` (``len(EXTRA_FIELDS) - 2``
         floats). Never blocks."""
-        a = self._a
-        seq = a[_H_SNAP_SEQ] + 1.0
-        a[_H_SNAP_SEQ] = seq  # odd: writing
+        d = self._d
+        seq = d[_H_SNAP_SEQ] + 1.0
+        d[_H_SNAP_SEQ] = seq  # odd: writing
         self._rec_bytes[:] = record
         self._writes += 1
-        e = self._ext0
-        a[e] = self._writes
-        a[e + 1] = time.time()
-        a[e + 2 : e + _EXTRA] = extras
-        a[_H_SNAP_SEQ] = seq + 1.0  # even: done
+        self._extras.pack_into(self._shm.buf, 8 * self._ext0, self._writes, time.time(), *extras)
+        d[_H_SNAP_SEQ] = seq + 1.0  # even: done
 
     def write_values(self, values: Sequence[float], extras: Sequence[float]) -> None:
         """Like :meth:`write_record`, from the column values instead of packed bytes."""
@@ -234,18 +236,20 @@ class SnapshotChannel:
             a[c + _C["requests"]] += 1.0
         a[_H_CTRL_SEQ] = seq + 1.0
 
-    def read_control(self, tries: int = 3) -> np.ndarray | None:
-        """Loop side: a consistent copy of the control block (float64 array in
+    def read_control(self, tries: int = 3) -> tuple[float, ...] | None:
+        """Loop side: a consistent copy of the control block (floats in
         :data:`CONTROL_FIELDS` order), or ``None`` if it was being written in ``tries`` attempts
         (the loop then simply tries again next time)."""
-        a = self._a
-        c = self._ctl0
+        d = self._d
+        unpack = self._ctrl.unpack_from
+        buf = self._shm.buf
+        off = 8 * self._ctl0
         for _ in range(tries):
-            s1 = a[_H_CTRL_SEQ]
+            s1 = d[_H_CTRL_SEQ]
             if s1 % 2.0:
                 continue
-            data = a[c : c + _CTRL].copy()
-            if a[_H_CTRL_SEQ] == s1:
+            data = unpack(buf, off)
+            if d[_H_CTRL_SEQ] == s1:
                 return data
         return None
 
@@ -254,13 +258,14 @@ class SnapshotChannel:
         for _ in range(100000):
             data = self.read_control()
             if data is not None:
-                return dict(zip(CONTROL_FIELDS, data.tolist(), strict=True))
+                return dict(zip(CONTROL_FIELDS, data, strict=True))
         raise ConfigurationError("control", "busy", "a control block not written forever")
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
         """Detach (and, in the process that created it, remove the block)."""
         self._rec_bytes.release()
+        self._d.release()
         self._a = None  # type: ignore[assignment]
         try:
             self._shm.close()
