@@ -189,6 +189,9 @@ def run_viewed(args: Any, stream: Any) -> Any:
     viewer, link = attach_view(session, target=target, log_dir=args.out,
                                title=f"run: {session.scene.name}")
     print(f"live view: {viewer.url}", file=stream, flush=True)
+    if not realtime:
+        print("note: without --realtime the simulation runs faster than real time",
+              file=stream, flush=True)
     bar = None if args.quiet else ProgressBar(stream)
     try:
         return run_session(session, args.out, duration=duration, realtime=realtime,

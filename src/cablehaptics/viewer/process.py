@@ -17,7 +17,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -98,7 +97,6 @@ class ViewerProcess:
         self._meta_path = Path(path)
         warning = host_warning(host)
         if warning:
-            warnings.warn(warning, stacklevel=2)
             print(warning, file=sys.stderr)
         env = dict(os.environ)
         src = str(Path(__file__).resolve().parents[2])
