@@ -362,3 +362,11 @@ def test_run_loop_observer_shifts_the_realtime_deadline_by_the_pause():
                  observer=Pauser(), clock=clock, sleep=sleep, priority=None,
                  handle_sigint=False)
     assert r.timing.overruns == 0
+
+
+def test_only_loopback_hosts_pass_without_a_warning():
+    from cablehaptics.viewer.process import host_warning
+
+    for host in ("127.0.0.1", "localhost", "::1"):
+        assert host_warning(host) is None
+    assert "0.0.0.0" in host_warning("0.0.0.0")
