@@ -28,7 +28,7 @@ __all__ = ["TARGETS", "BenchReport", "Target", "machine_info", "run_benchmarks"]
 #: Topic modules, in the order they run.
 TOPICS: tuple[str, ...] = (
     "kinematics", "control", "runtime", "calibration", "simulation", "startup", "hardware",
-    "environment", "transparency",
+    "environment", "transparency", "viewer",
 )
 
 
@@ -92,6 +92,10 @@ TARGETS: tuple[Target, ...] = (
     Target("mesh_query_us_median.20480", 3.0, True, "mesh query in the step, 20k triangles", "us"),
     Target("mesh_query_us_median.100000", 3.0, True, "mesh query in the step, 100k tri.", "us"),
     Target("felt_ratio.200000", 0.8, False, "felt / virtual stiffness, 200 kN/m wall", ""),
+    Target("view_lateness_p99_ratio", 1.2, True, "real-time p99 lateness, view / no view", "x"),
+    Target("view_overrun_ratio", 1.2, True, "real-time overruns, view / no view", "x"),
+    Target("view_update_hz_server", 30.0, False, "live view frames rendered", "Hz"),
+    Target("view_update_hz_client", 30.0, False, "live view updates received by the page", "Hz"),
 )
 
 
