@@ -14,10 +14,19 @@ Keys (targets in :mod:`cablehaptics.bench.runner`):
   every triangle at once (vectorised plane projection and edge clamps) [us per query]. (trimesh's
   ``closest_point`` needs rtree, not a dependency here.)
 - ``mesh_build_s.<k>``: loading check, pseudonormals and tree for the mesh [s].
+- ``env_control_step_us_median``, ``env_control_step_us_p99``: one whole
+  :meth:`AdmittanceController.step` (paper device, default feed-forward) in a proxy-rendered scene
+  with a 20480-triangle mesh (an icosphere, 5 cm) resting on a table with friction and a movable
+  0.2 kg box with friction, along a path that slides 2 mm inside the mesh over its top and then
+  pushes the box 4 cm along the table, each step timed with ``time.perf_counter_ns``;
+  ``..._baseline``: the same path and controller on the paper's box-and-sphere scene with the
+  penalty law (what the step cost before). ``env_control_contact_fraction``: the share of steps
+  with a contact.
 """
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from typing import Any
@@ -152,6 +161,62 @@ def _numpy_distance(tri: np.ndarray, p: np.ndarray) -> float:
     return float(np.sqrt(best.min()))
 
 
+def _step_path(n: int) -> np.ndarray:
+    """The control-step path (module docstring): over the mesh's top, then into the box."""
+    c = np.array([0.50, 0.73, 0.67])
+    m = n // 2
+    th = np.linspace(np.radians(160), np.radians(20), m)
+    # from 1 cm outside the mesh to 2 mm inside it, then round its top
+    r = np.maximum(0.048, 0.06 - 0.012 * np.arange(m) / (0.1 * m))
+    arc = c + r[:, None] * np.column_stack([np.cos(th), np.zeros(m), np.sin(th)])
+    start = arc[-1]
+    touch = np.array([0.57 - 0.002, 0.73, 0.65])
+    k = n - m
+    s = np.linspace(0.0, 1.0, k)[:, None]
+    via = np.where(s < 0.4, start + (s / 0.4) * (touch - start), touch + (s - 0.4) / 0.6 * (
+        np.array([0.04, 0.0, 0.0])))
+    return np.vstack([arc, via])
+
+
+def _time_steps(scene: Scene, path: np.ndarray) -> tuple[list[float], float]:
+    from ..control import AdmittanceController
+    from ..device import paper_device
+
+    spec = paper_device()
+    ctrl = AdmittanceController(spec, scene)
+    lengths = [spec.mechanism.cable_lengths(p).tolist() for p in path]
+    rates = [0.0] * spec.mechanism.n_cables
+    force = (0.0, 0.0, -2.0)
+    ctrl.reset(path[0])
+    for rho in lengths[:50]:  # warm up (compiles on first use)
+        ctrl.step(rho, rates, force)
+    ctrl.reset(path[0])
+    clock = time.perf_counter_ns
+    times = []
+    contacts = 0
+    step = ctrl.step
+    for rho in lengths:
+        t0 = clock()
+        out = step(rho, rates, force)
+        times.append((clock() - t0) / 1e3)
+        contacts += out.in_contact
+    return times, contacts / len(lengths)
+
+
+def control_scene() -> Scene:
+    """The control-step benchmark's scene: a 20k-triangle mesh, a table, a movable box."""
+    from ..environment import Body, Box, Plane
+
+    v, f = icosphere(5, 0.05)
+    mesh = Mesh(v, f, position=(0.50, 0.73, 0.67), static_friction=0.4, dynamic_friction=0.3,
+                name="mesh")
+    table = Plane((0.5, 0.73, 0.62), (0, 0, 1), static_friction=0.3, dynamic_friction=0.2,
+                  name="table")
+    crate = Box((0.60, 0.73, 0.65), (0.06, 0.06, 0.06), damping=50.0, static_friction=0.4,
+                dynamic_friction=0.3, name="crate").with_body(Body(0.2))
+    return Scene([table, mesh, crate], rendering="proxy")
+
+
 def run(quick: bool) -> dict[str, Any]:
     """Measure the environment's keys (module docstring); ``quick`` shortens the paths."""
     out: dict[str, Any] = {"numba": HAVE_NUMBA}
@@ -165,4 +230,15 @@ def run(quick: bool) -> dict[str, Any]:
         mesh = Mesh(v, f, name=f"mesh{name}")
         out[f"mesh_build_s.{name}"] = time.perf_counter() - t0
         out.update(_mesh_case(name, mesh, ring, n))
+    from ..environment import builtin_scene
+
+    path = _step_path(2000 if quick else 10000)
+    gc.collect()
+    times, fraction = _time_steps(control_scene(), path)
+    base, _ = _time_steps(builtin_scene("box_sphere"), path)
+    out["env_control_step_us_median"] = float(np.median(times))
+    out["env_control_step_us_p99"] = float(np.percentile(times, 99))
+    out["env_control_step_us_median_baseline"] = float(np.median(base))
+    out["env_control_step_us_p99_baseline"] = float(np.percentile(base, 99))
+    out["env_control_contact_fraction"] = fraction
     return out

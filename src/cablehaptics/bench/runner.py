@@ -70,6 +70,9 @@ TARGETS: tuple[Target, ...] = (
     Target("calibration_peak_mb_100000", 2048.0, True, "calibration memory, n = 100,000", "MB"),
     Target("mesh_query_us_median.20480", 3.0, True, "mesh query in the step, 20k triangles", "us"),
     Target("mesh_query_us_median.100000", 3.0, True, "mesh query in the step, 100k tri.", "us"),
+    Target("env_control_step_us_median", 10.0, True, "step: 20k mesh, movable box, friction",
+           "us"),
+    Target("env_control_step_us_p99", 20.0, True, "step: 20k mesh, movable box, p99", "us"),
 )
 
 

@@ -143,16 +143,18 @@ def mesh_closest(data, base, n_nodes, n_tri, cache, x, y, z):
     if cache >= 0 and cache < n_tri:
         best, bx, by, bz, best_region = _triangle_d2(data, tris + TRI * cache, x, y, z)
         best_tri = cache
-    stack = np.empty(_STACK, np.int64)
-    dist = np.empty(_STACK, np.float64)
-    stack[0] = 0
-    dist[0] = _box_d2(data, base, x, y, z)
+    # One scratch array: node indices (as floats) in the first half, their box distances in
+    # the second.
+    stack = np.empty(2 * _STACK, np.float64)
+    dist = _STACK
+    stack[0] = 0.0
+    stack[dist] = _box_d2(data, base, x, y, z)
     sp = 1
     while sp > 0:
         sp -= 1
-        if dist[sp] >= best:
+        if stack[dist + sp] >= best:
             continue
-        o = base + NODE * stack[sp]
+        o = base + NODE * int(stack[sp])
         b = data[o + 7]
         a = int(data[o + 6])
         if b < 0.0:
@@ -172,24 +174,23 @@ def mesh_closest(data, base, n_nodes, n_tri, cache, x, y, z):
         da = _box_d2(data, base + NODE * a, x, y, z)
         dc = _box_d2(data, base + NODE * c, x, y, z)
         # Push the farther child first, so that the nearer one is visited first.
-        if da <= dc:
-            if dc < best:
-                stack[sp] = c
-                dist[sp] = dc
-                sp += 1
-            if da < best:
-                stack[sp] = a
-                dist[sp] = da
-                sp += 1
-        else:
-            if da < best:
-                stack[sp] = a
-                dist[sp] = da
-                sp += 1
-            if dc < best:
-                stack[sp] = c
-                dist[sp] = dc
-                sp += 1
+        near = a
+        far = c
+        dn = da
+        df = dc
+        if dc < da:
+            near = c
+            far = a
+            dn = dc
+            df = da
+        if df < best:
+            stack[sp] = far
+            stack[dist + sp] = df
+            sp += 1
+        if dn < best:
+            stack[sp] = near
+            stack[dist + sp] = dn
+            sp += 1
     return best, bx, by, bz, best_region, best_tri
 
 

@@ -396,8 +396,9 @@ def proxy_step(data, n, gx, gy, gz):
     The god-object step (Zilles and Salisbury 1995; Ruspini et al. 1997): the proxy x moves to the
     point nearest g allowed by the constraint planes of the surfaces it touches (at most three);
     the segment to it is cast against every object, and where it enters one, the proxy stops
-    :data:`SKIN` short and that surface's plane joins the constraints; repeated until the proxy
-    reaches its target. It never enters an object, so thin plates cannot be pushed through.
+    :data:`SKIN` short and that surface's plane joins the constraints; repeated (at most
+    :data:`ITERATIONS` times) until the proxy reaches its target. It never enters an object, so
+    thin plates cannot be pushed through.
 
     Friction (per object, of the first constraint plane): with the frictionless target T, the
     goal's depth d_n = |T - g| (the normal force is K_c d_n) and the slide s = |T - x| (the
@@ -463,12 +464,12 @@ def proxy_step(data, n, gx, gy, gz):
             break
         t, obj, nx, ny, nz = _cast(data, n, x, y, z, tx, ty, tz)
         if t > 1.0:
+            # Reached its target. (On a curved surface the tangent-plane move leaves it a
+            # little off the surface; the next step's cast brings it back: one move per step.)
             x = tx
             y = ty
             z = tz
-            if count == 0 or applied:
-                break
-            continue
+            break
         cosine = -(dx * nx + dy * ny + dz * nz) / length
         s = max(t - SKIN / (length * max(cosine, 1e-3)), 0.0)
         x += s * dx
@@ -664,6 +665,7 @@ def integrate_bodies(data, n, dt):
         o = obj * ROW
         m = data[b + B_MASS]
         npts = int(data[b + B_NPTS])
+        contacts = np.empty(8 * npts)
         for k in range(12):
             data[o + PREV + k] = data[o + POSE + k]
         for _s in range(steps):
@@ -687,7 +689,6 @@ def integrate_bodies(data, n, dt):
             cy = data[o + POSE + 1]
             cz = data[o + POSE + 2]
             # Normal forces of the contacts (kept for the friction impulses below).
-            contacts = np.empty(8 * npts)
             nc = 0
             for p in range(npts):
                 q = b + B_PTS + 4 * p
