@@ -68,8 +68,10 @@ def test_jitted_and_pure_python_world_agree():
     jitted = _trace()
     counts = [r[13] for r in jitted["rows"][:-1]]
     assert max(counts) >= 1 and min(counts) == 0  # contacts and free space
+    # The proxy rests 0.1 um off the surface, where a normal (p - c) / |p - c| carries the
+    # round-off of p and c (1e-16 m) divided by 1e-7 m: components agree to ~1e-9, times c_w.
     for a, b in zip(jitted["rows"], pure["rows"], strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-11)
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-6)
 
 
 if __name__ == "__main__":

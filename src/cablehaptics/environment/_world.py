@@ -426,6 +426,7 @@ def proxy_step(data, n, gx, gy, gz):
     planes = np.empty(15)
     hits = np.empty(15)
     nhits = 0
+    count = 0
     first = True  # friction not yet applied this step
     applied = False  # friction limited this step's target
     for _it in range(ITERATIONS):
@@ -490,8 +491,12 @@ def proxy_step(data, n, gx, gy, gz):
     data[e + E_PROXY] = x
     data[e + E_PROXY + 1] = y
     data[e + E_PROXY + 2] = z
-    # The contact: the final constraint planes.
-    count = _gather(data, n, x, y, z, planes, hits, nhits)
+    # The contact: the planes of the last constraint gathering, and the surfaces hit since.
+    for h in range(nhits):
+        count = _add_plane(
+            planes, count, hits[5 * h], hits[5 * h + 1], hits[5 * h + 2], hits[5 * h + 3],
+            int(hits[5 * h + 4]),
+        )
     fx = x - gx
     fy = y - gy
     fz = z - gz

@@ -323,7 +323,7 @@ class Mesh(Shape):
         """A mesh from an STL, OBJ or PLY file (see :func:`load_mesh`); options as the class."""
         vertices, faces = load_mesh(path)
         options.setdefault("name", Path(path).stem)
-        return cls(vertices, faces, source=str(path), **options)
+        return cls(vertices, faces, source=str(Path(path).resolve()), **options)
 
     @property
     def vertices(self) -> NDArray[np.float64]:
@@ -357,6 +357,16 @@ class Mesh(Shape):
     def tree(self) -> MeshTree:
         """The AABB tree and triangle records."""
         return self._tree
+
+    @property
+    def center(self) -> tuple[float, float, float]:
+        """Centre of the mesh's bounding box, base frame [m]."""
+        return self.bounding_sphere[0]
+
+    @property
+    def source(self) -> str | None:
+        """The absolute path of the file it came from, or ``None``."""
+        return self._source
 
     @property
     def bounding_sphere(self) -> tuple[tuple[float, float, float], float]:
@@ -430,8 +440,7 @@ class Mesh(Shape):
             vertices, faces = load_mesh(path)
         except ConfigurationError as exc:
             raise ConfigurationError(t.name("file"), file, exc.expected, source=t.source) from None
-        mesh = cls(vertices, faces, source=file, **options, **common)
-        return mesh
+        return cls(vertices, faces, source=str(path.resolve()), **options, **common)
 
     def to_dict(self) -> dict[str, Any]:
         if self._source is None:

@@ -374,10 +374,20 @@ class Scene:
         }
 
     def to_toml(self, path: str | Path) -> None:
-        """Write the scene as a TOML file, loadable by :func:`load_scene`."""
+        """Write the scene as a TOML file, loadable by :func:`load_scene`.
+
+        Mesh files are written relative to the new file, as scene files hold them.
+        """
+        import os
+
         import tomli_w
 
-        Path(path).write_text(tomli_w.dumps(self.to_dict()))
+        data = self.to_dict()
+        where = Path(path).resolve().parent
+        for obj in data["objects"]:
+            if obj.get("type") == "mesh":
+                obj["file"] = Path(os.path.relpath(obj["file"], where)).as_posix()
+        Path(path).write_text(tomli_w.dumps(data))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> Scene:
