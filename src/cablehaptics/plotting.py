@@ -90,6 +90,11 @@ def _draw_shape(ax: Any, obj: Any) -> None:
             color="0.5",
             lw=0.4,
         )
+    elif kind == "Mesh":
+        r = np.asarray(obj.rotation_matrix, dtype=float)
+        v = obj.vertices @ r.T + np.asarray(obj.position, dtype=float)
+        ax.plot_trisurf(v[:, 0], v[:, 1], v[:, 2], triangles=obj.faces, color="0.6", alpha=0.3,
+                        lw=0.1)
     elif kind == "Plane":
         q = np.asarray(obj.point, dtype=float)
         n = np.asarray(obj.unit_normal, dtype=float)

@@ -350,6 +350,11 @@ class Mesh(Shape):
         return self._rotation
 
     @property
+    def rotation_matrix(self) -> tuple[tuple[float, float, float], ...]:
+        """R of the mesh's frame (rows): p_base = R p + position."""
+        return self._rot
+
+    @property
     def scale(self) -> float | tuple[float, ...]:
         return self._scale
 
