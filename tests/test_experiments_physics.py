@@ -116,7 +116,9 @@ def test_trajectory_quick(tmp_path):
     assert not any(metrics["sustained_oscillation"].values())
     proxy = metrics["proxy_rendering"]
     assert set(proxy["max_penetration"]) == {"box", "sphere"}
-    assert all(0.0 < d < 0.05 for d in proxy["max_penetration"].values())
+    # The proxy holds the handle like the penalty law does (a lost proxy would let it sink).
+    for name, depth in proxy["max_penetration"].items():
+        assert 0.0 < depth <= 2.0 * metrics["max_penetration"][name] + 1e-3, name
     assert not any(proxy["sustained_oscillation"].values())
 
 
