@@ -96,6 +96,9 @@ TARGETS: tuple[Target, ...] = (
     Target("view_overrun_ratio", 1.2, True, "real-time overruns, view / no view", "x"),
     Target("view_update_hz_server", 30.0, False, "live view frames rendered", "Hz"),
     Target("view_update_hz_client", 30.0, False, "live view updates received by the page", "Hz"),
+    Target("env_control_step_us_median", 10.0, True, "step: 20k mesh, movable box, friction",
+           "us"),
+    Target("env_control_step_us_p99", 20.0, True, "step: 20k mesh, movable box, p99", "us"),
 )
 
 
