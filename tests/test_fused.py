@@ -156,3 +156,22 @@ def test_recordings_are_identical_on_both_paths(wall):
     for name in ref.extra:
         np.testing.assert_array_equal(ref.extra[name], fused.extra[name], err_msg=name)
     assert len(ref) == len(fused) > 100
+
+
+@pytest.mark.parametrize("scene", ["push_box", "paddle"])
+def test_a_failed_command_test_reruns_the_period_from_the_same_world(scene):
+    # A workspace box the exploring hand leaves: the command test fails inside a fused chunk,
+    # after the control step has moved the proxy (and the pushed box, or the paddle's remap);
+    # the period is run again by the reference code, which must start from the same world.
+    def run(fused):
+        probe = build_session(scene, plant="lumped")
+        p0 = probe.start_position
+        s = build_session(scene, plant="lumped", supervisor_options={
+            "workspace_box": (p0 - 0.06, p0 + 0.06)})
+        return run_loop(s.device, s.controller, duration=3.0, supervisor=s.supervisor,
+                        fused=fused)
+
+    ref, fused = run(False), run(None)
+    assert fused.fused_periods > 0
+    assert any(e["name"] == "workspace_exit" for e in fused.events)
+    _assert_same(ref, fused)

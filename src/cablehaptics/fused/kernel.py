@@ -17,7 +17,8 @@
    ``rigid_run``: clipping, sub-steps, hand, encoders, sensor, ground truth).
 
 It stops *before* a period whose supervisor test fails or whose control step fails, leaving
-that period untouched (the controller's position state is restored after a failed command test)
+that period untouched (the controller's state and the world's are restored after a failed
+command test)
 so that the caller runs it period by period with the reference code; it reports how far it got.
 """
 
@@ -40,8 +41,6 @@ from ..control._kernels import (
     O_VEL,
     OK,
     P_GRAVITY,
-    S_PX,
-    S_X,
     control_step,
 )
 from ..simulation.kernels.period import (
@@ -140,6 +139,8 @@ def closed_loop_periods(
     tau = O_CABLES + 2 * m
     lengths = np.empty(m)
     rates = np.empty(m)
+    c_save = np.empty(cstate.shape[0])
+    s_save = np.empty(scene.shape[0])
     blocks = 0
     c_len = C_CABLES
     c_rate = c_len + m
@@ -175,13 +176,9 @@ def closed_loop_periods(
                     ok = False  # the encoder_frozen count would start (reference path)
             if not ok:
                 return k, remaining, blocks, STOPPED_INPUTS
-        # 3. the control step
-        x0 = cstate[S_X]
-        y0 = cstate[S_X + 1]
-        z0 = cstate[S_X + 2]
-        px0 = cstate[S_PX]
-        py0 = cstate[S_PX + 1]
-        pz0 = cstate[S_PX + 2]
+        # 3. the control step (its whole state and the world's kept, for a failed command test)
+        c_save[:] = cstate
+        s_save[:] = scene
         status = control_step(
             lengths, rates, fx, fy, fz, vel[0], vel[1], vel[2], prm, scene, cstate, cout
         )
@@ -204,12 +201,10 @@ def closed_loop_periods(
                                 and box[2] <= z <= box[5]):
                 ok = False
             if not ok:
-                cstate[S_X] = x0
-                cstate[S_X + 1] = y0
-                cstate[S_X + 2] = z0
-                cstate[S_PX] = px0
-                cstate[S_PX + 1] = py0
-                cstate[S_PX + 2] = pz0
+                # the reference code runs this period again from the same state: the
+                # controller's (position, filters) and the world's (proxy, moving bodies)
+                cstate[:] = c_save
+                scene[:] = s_save
                 return k, remaining, blocks, STOPPED_COMMAND
             for i in range(m):
                 last_l[i] = lengths[i]
