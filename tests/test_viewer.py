@@ -247,7 +247,11 @@ def test_fault_request_injects_on_the_simulated_device_and_the_supervisor_holds(
         fault=1.0, fault_kind=FAULTS.index("sensor_nan"), fault_duration=0.1)
     assert [f.name for f in s.device.faults] == ["sensor_nan"]
     assert any(e["name"] == "sensor_nan" for e in result.events)
-    assert result.log["supervisor_mode"][-1] == 2  # hold
+    modes = result.log["supervisor_mode"]
+    assert (modes == 2).any()  # hold
+    # a dropout ends once the readings are good again for the supervisor's recovery time
+    recovered = any(e["name"] == "sensor_recovered" for e in result.events)
+    assert modes[-1] == (0 if recovered else 2)
 
 
 def test_parameter_request_retunes_the_controller_and_reset_rearms():

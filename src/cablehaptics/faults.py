@@ -107,7 +107,7 @@ FAULTS: dict[str, Fault] = {
               "stale stream, saturation)"),
         Fault(DRIVE_FAULT, "stop", "the device reports a drive fault (EMCY, lost feedback)"),
         Fault(ENCODER_FROZEN, "stop", "a cable's length stayed bit-identical for follow_steps "
-              "periods while the controller drove it at over follow_speed"),
+              "periods while the controller wound it in at over follow_speed"),
         Fault(OPERATOR_STOP, "stop", "Ctrl-C (SIGINT) or request_stop()"),
         Fault(ENCODER_FREEZE, "stop", "injected only: detected as encoder_frozen",
               "cable `cable`'s encoder reads its last length before at_time, rate 0",

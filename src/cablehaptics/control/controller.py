@@ -464,6 +464,12 @@ class AdmittanceController:
         return self._feedforward
 
     @property
+    def force_feedforward(self) -> bool:
+        """Whether the static force feed-forward is on (``ControlOutput.feedforward_tensions``
+        is then filled): the velocity loop then tracks its cable-velocity commands closely."""
+        return self._static_ff
+
+    @property
     def pretension(self) -> float:
         """The force feed-forward's reference tension t_ref [N] (settable between steps, within
         [t_min, t_max]: the internal tension the cables hold; EA identification steps it)."""

@@ -224,7 +224,9 @@ def measure_force_reversal(
         Plane((0.0, 0.0, z), (0.0, 0.0, -1.0), stiffness=stiffness, damping=50.0,
               name="ceiling"),
     ]
-    scene = Scene(plates, mass=0.5, damping=4.0, name="plates")
+    # The paper's penalty law: the two plates share one plane (a proxy could not sit between
+    # two opposite constraints on it).
+    scene = Scene(plates, mass=0.5, damping=4.0, name="plates", rendering="penalty")
     ramp, hold = 0.1, 0.25
     times, values, t = [0.0], [0.0], 0.0
     for f in (-force, force, -force):

@@ -108,7 +108,7 @@ def closed_loop_periods(
         box: The optional box's lower and upper corners (6), read if ``sup[SUP_BOX]``.
         last_l, last_f: The supervisor's last lengths (m) [m] and force (3) [N], updated.
         last_d: The desired cable velocities of the last period (m) [m/s] (zeros if none),
-            updated: a length unchanged while the last period drove its cable faster than
+            updated: a length unchanged while the last period wound its cable in faster than
             ``sup[SUP_FOLLOW]`` starts the supervisor's ``encoder_frozen`` count, which only the
             reference path keeps, so such a period is left to it.
         commanded: The torques commanded in the last period (m) [N m], updated.
@@ -172,7 +172,7 @@ def closed_loop_periods(
             for i in range(m):
                 if not (-jump <= lengths[i] - last_l[i] <= jump and -vmax <= rates[i] < inf):
                     ok = False
-                if lengths[i] == last_l[i] and (last_d[i] > vfollow or last_d[i] < -vfollow):
+                if lengths[i] == last_l[i] and last_d[i] < -vfollow:
                     ok = False  # the encoder_frozen count would start (reference path)
             if not ok:
                 return k, remaining, blocks, STOPPED_INPUTS

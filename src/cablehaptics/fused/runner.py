@@ -51,6 +51,9 @@ class FusedRunner:
         self._last_l = np.full(m, math.nan)
         self._last_f = np.full(3, math.nan)
         self._last_d = np.zeros(m)
+        # the supervisor compares the encoders with the commands only under the force
+        # feed-forward (SafetySupervisor's encoder_frozen check)
+        self._tracking = bool(getattr(controller, "force_feedforward", False))
         self._commanded = np.zeros(m)
         self._sup = np.zeros(SUP_SIZE)
         self._facets = np.zeros((0, 4))
@@ -60,7 +63,8 @@ class FusedRunner:
             self._sup[:] = [
                 1.0, 1.0 if p["stale"] else 0.0, p["force_limit"], p["jump"],
                 p["max_cable_speed"], p["slack_residual"], p["tau_min"], p["tau_max"],
-                0.0 if p["box"] is None else 1.0, p["follow_speed"],
+                0.0 if p["box"] is None else 1.0,
+                p["follow_speed"] if self._tracking else math.inf,
             ]
             self._facets = np.array(p["facets"], dtype=float).reshape(-1, 4)
             if p["box"] is not None:
@@ -112,7 +116,8 @@ class FusedRunner:
             if sup is not None:
                 sup.record_fast_steps(
                     n, (steps0 + n - 1) * dev.control_dt, tuple(self._last_l.tolist()),
-                    tuple(self._last_f.tolist()), commanded, tuple(self._last_d.tolist()),
+                    tuple(self._last_f.tolist()), commanded,
+                    tuple(self._last_d.tolist()) if self._tracking else None,
                 )
             self.periods += n
         self.chunks += 1

@@ -50,8 +50,12 @@ event                 detected when                                             
                       a drive (EMCY, lost feedback, bus error)
 ``encoder_frozen``    a cable's length reading stays bit-identical for               stop
                       ``follow_steps`` periods in which the controller asked it to
-                      move faster than ``follow_speed`` (a live encoder changes by
-                      several counts a period at that speed)
+                      wind in faster than ``follow_speed`` (a live encoder changes by
+                      several counts a period at that speed; a frozen one makes the
+                      velocity loop pull ever harder). Pay-out demands do not count:
+                      a reel held by its friction does not follow them at once (the
+                      paper's law at start-up), and a frozen encoder there only
+                      lowers the torque
 ``operator_stop``     Ctrl-C (SIGINT) or :meth:`request_stop`                        stop
 ===================== ============================================================ ==========
 
@@ -123,7 +127,7 @@ class SafetySupervisor:
         overrun_limit: Consecutive overruns that stop the loop.
         ramp_time: Duration of the ramps of the ``ramp`` and ``stop`` behaviours [s].
         max_events_per_kind: Most events logged per kind in a run (later ones are counted).
-        follow_speed: Desired cable speed above which an unchanged length reading counts
+        follow_speed: Desired wind-in speed above which an unchanged length reading counts
             toward ``encoder_frozen`` [m/s] (2.6 counts a period at 1 kHz on the paper device).
         follow_steps: Such periods (not necessarily consecutive, reset by any change of the
             reading) that make the encoder frozen. In the box-and-sphere demo a live encoder
@@ -426,13 +430,13 @@ class SafetySupervisor:
         ):
             torques = output.torques
             self._last_torques = torques
-            self._desired = getattr(output, "desired_cable_velocities", None)
+            self._desired = _tracked(output)
             return torques  # type: ignore[no-any-return]
         return self._command_full(t, output)
 
     def _command_full(self, t: float, output: Any | None) -> tuple[float, ...]:
         active = self._active
-        self._desired = (getattr(output, "desired_cable_velocities", None)
+        self._desired = (_tracked(output)
                          if output is not None and self.mode == NORMAL else None)
         if output is not None:
             torques = output.torques
@@ -559,8 +563,7 @@ class SafetySupervisor:
             self._same_force = 0
             self._last_force = force
         self._last_torques = torques
-        if desired is not None:  # the last step's, which the encoder_frozen check compares with
-            self._desired = desired
+        self._desired = desired  # the last step's, which the encoder_frozen check compares with
 
     # ------------------------------------------------------------------ internals
     def _recover_step(self) -> None:
@@ -691,10 +694,22 @@ def _fast_path_functions(
     return namespace["inputs_ok"], namespace["command_ok"]
 
 
+def _tracked(output: Any) -> Sequence[float] | None:
+    """The desired cable velocities the ``encoder_frozen`` check compares the encoders with, or
+    ``None``: only a controller with the force feed-forward (``feedforward_tensions`` filled)
+    tracks them closely. The paper's law lets a reel stand still under its friction for
+    seconds while it asks for motion (2 s in the box-and-sphere demo), so without the
+    feed-forward the check is off and a frozen encoder is left to the slack check."""
+    if getattr(output, "feedforward_tensions", None):
+        return output.desired_cable_velocities  # type: ignore[no-any-return]
+    return None
+
+
 def _follow_function(m: int) -> Callable[..., int]:
     """Compile ``follow(L, P, D, counts, sums, v_min, n, dist, started)`` for m cables: per
-    cable, a length ``L[i]`` equal to the previous ``P[i]`` while ``|D[i]| > v_min`` adds one to
-    ``counts[i]`` and ``|D[i]|`` to ``sums[i]`` (and appends i to ``started`` on the first), a
+    cable, a length ``L[i]`` equal to the previous ``P[i]`` while ``D[i] < -v_min`` (winding in)
+    adds one to ``counts[i]`` and ``|D[i]|`` to ``sums[i]`` (and appends i to ``started`` on the
+    first), a
     changed length resets both; returns the first cable whose count reached n or sum reached
     dist, else -1 (unrolled: about 0.5 us for four cables)."""
     lines = ["def follow(L, P, D, c, s, v_min, n, dist, started):", "    try:",
@@ -705,9 +720,9 @@ def _follow_function(m: int) -> Callable[..., int]:
     for i in range(m):
         lines += [f"    if l{i} != p{i}:", f"        if c[{i}]:",
                   f"            c[{i}] = 0", f"            s[{i}] = 0.0",
-                  f"    elif d{i} > v_min or d{i} < -v_min:",
+                  f"    elif d{i} < -v_min:",
                   f"        if not c[{i}]:", f"            started.append({i})",
-                  f"        c[{i}] += 1", f"        s[{i}] += d{i} if d{i} > 0.0 else -d{i}",
+                  f"        c[{i}] += 1", f"        s[{i}] -= d{i}",
                   f"        if (c[{i}] >= n or s[{i}] >= dist) and hit < 0:",
                   f"            hit = {i}"]
     lines.append("    return hit")
