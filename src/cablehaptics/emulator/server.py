@@ -544,9 +544,10 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
             "port": emulator.hub.port, "channel": cfg.channel, "bitrate": 1_000_000,
             "node_ids": list(cfg.node_ids), "counts_per_turn": list(cfg.counts_per_turn),
             "direction": list(cfg.direction), "rated_torque": cfg.rated_torque,
-            # 250 ms: the emulator is not real time and a loaded machine stalls processes for
-            # tens of ms; a real rig uses about 50 ms (docs/hardware.md)
-            "heartbeat_ms": 250, "sync_timeout": 0.5,
+            # 500 ms: the emulator is not real time and a loaded machine stalls processes for
+            # tens, at times a hundred and more, of ms; a real rig uses about 50 ms
+            # (docs/hardware.md)
+            "heartbeat_ms": 500, "sync_timeout": 0.5,
         },
     }}
     if cfg.drive_type == "odrive":
