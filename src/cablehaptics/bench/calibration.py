@@ -12,9 +12,10 @@ Measured on synthetic data of the paper's device (0.5 mm noise, quantisation, st
   (solve only, which favours the baseline); only at n = 30, since at n = 1,000 each Jacobian
   costs 3,010 residual evaluations and each step a dense SVD of a 4,000 x 3,010 matrix.
 - ``calibration_s_baseline_lbfgsb``: L-BFGS-B on the cost with finite-difference gradients, n = 30.
-- ``calibration_peak_mb_100000``: peak resident memory [MB] (``ru_maxrss``) of a fresh
-  subprocess that generates the n = 100,000 data and calibrates it (interpreter and data
-  included).
+- ``calibration_peak_mb_100000``: peak resident memory [MB] (``VmHWM`` of
+  ``/proc/self/status``; ``ru_maxrss`` would include the benchmark process's image, which Linux
+  keeps across the child's exec) of a fresh subprocess that generates the n = 100,000 data and
+  calibrates it (interpreter and data included).
 """
 
 from __future__ import annotations
@@ -55,7 +56,8 @@ def _peak_memory_mb(n: int) -> float:
         "from cablehaptics.device import paper_device\n"
         f"d = synthesize(paper_device(), {n}, seed=1, noise_std=5e-4)\n"
         "calibrate(d.measurements, d.attachments, visits=d.visits)\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "print(next(int(line.split()[1]) for line in open('/proc/self/status')\n"
+        "           if line.startswith('VmHWM:')))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1]) / 1024.0  # Linux reports KiB

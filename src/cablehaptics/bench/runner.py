@@ -233,7 +233,7 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
-        if isinstance(v, dict) and key.split(".")[0] in {"calibration_s", "calibration_s_baseline"}:
+        if isinstance(v, dict) and all(isinstance(x, int | float | bool) for x in v.values()):
             out[key] = v  # keep the map as the issue names it ...
             out.update(_flatten(v, key + "."))  # ... and its entries addressable for targets
         else:

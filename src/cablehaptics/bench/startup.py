@@ -2,7 +2,9 @@
 
 Each command runs in a fresh interpreter (``python -m cablehaptics.cli.main ...``), as the
 ``cablehaptics`` script runs it, and is timed from start to exit with ``time.perf_counter``
-around ``subprocess.run``; the peak resident memory is the child's own ``ru_maxrss``.
+around ``subprocess.run``; the peak resident memory is the child's own (``VmHWM``; its
+``ru_maxrss`` would include the forking benchmark process's image, which Linux keeps across
+exec).
 
 Keys:
 
@@ -33,13 +35,21 @@ __all__ = ["run"]
 
 #: Runs a command in-process and reports its own peak memory on stderr (KiB on Linux).
 _WRAPPER = (
-    "import resource, sys\n"
+    "import sys\n"
+    "def _peak_kib():\n"
+    "    # VmHWM: this program's own peak resident memory. ru_maxrss would also count the\n"
+    "    # image of the benchmark process that forked it (Linux keeps it across exec).\n"
+    "    for line in open('/proc/self/status'):\n"
+    "        if line.startswith('VmHWM:'):\n"
+    "            return int(line.split()[1])\n"
+    "    import resource\n"
+    "    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
     "from cablehaptics.cli.main import main\n"
     "try:\n"
     "    rc = main(sys.argv[1:])\n"
     "except SystemExit as exc:\n"
     "    rc = exc.code or 0\n"
-    "sys.stderr.write(f\"MAXRSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}\\n\")\n"
+    "sys.stderr.write(f\"MAXRSS {_peak_kib()}\\n\")\n"
     "sys.exit(rc)\n"
 )
 

@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--only",
         action="append",
-        choices=["kinematics", "control", "runtime", "calibration", "hardware"],
+        choices=_topics(),
         help="run only this topic (repeatable)",
     )
     p.set_defaults(func=_run)
@@ -43,3 +43,10 @@ def _run(args: argparse.Namespace) -> int:
     print(report.markdown())
     print(f"wrote {args.json} and {markdown}")
     return 1 if report.errors else 0
+
+
+def _topics() -> list[str]:
+    """The benchmark topics (the runner imports no topic module, so this stays light)."""
+    from ..bench.runner import TOPICS
+
+    return list(TOPICS)
