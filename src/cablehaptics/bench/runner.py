@@ -68,7 +68,7 @@ TARGETS: tuple[Target, ...] = (
     Target("jacobian_one_us_median", 2.0, True, "jacobian, one pose, public call, median", "us"),
     Target("lengths_1e6_s", 0.2, True, "cable lengths, 1e6 points batched", "s"),
     Target("control_step_us_median", 10.0, True, "whole control step, median", "us"),
-    Target("control_step_us_p99", 20.0, True, "whole control step, p99", "us"),
+    Target("control_step_us_p99", 5.0, True, "whole control step, p99", "us"),
     Target("sim_lumped_realtime_factor", 100.0, False, "closed loop, lumped plant", "x real time"),
     Target("sim_rigid_realtime_factor", 20.0, False, "closed loop, rigid plant", "x real time"),
     Target("loop_lateness_us_p99", 20.0, True, "real-time loop at 1 kHz, p99 lateness", "us"),
