@@ -42,27 +42,15 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..device import load_device, paper_device
     from ..device.backends import simulated_plant
-    from ..device.scene_fit import scene_fit_warnings
+    from ..experiments import run_experiment
+    from ..experiments.target import experiment_run
 
     plant = simulated_plant(args.hardware, args.plant)
-    from ..experiments import make_executor, run_experiment
-    from ..experiments.executor import interruptible
-    from ..experiments.scenarios import resolve_scene
-    from ..experiments.target import targeting
-    from ..files import claim_output_dir
-
-    spec = load_device(args.device) if args.device else None
-    scene = resolve_scene(args.scene) if args.scene else None
-    if scene is not None:
-        for text in scene_fit_warnings(scene, spec or paper_device()):
-            print(f"cablehaptics {args.command}: warning: {text}", file=sys.stderr)
-    claim_output_dir(args.out, "experiment", force=args.force)
-    with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None,
-                                     scene=scene),
-          make_executor(args.dask, args.workers) as executor):
-        options = {"stretch_compensation": True} if args.stretch_compensation else None
+    options = {"stretch_compensation": True} if args.stretch_compensation else None
+    with experiment_run(args.out, "experiment", device=args.device, scene=args.scene,
+                        dask=args.dask, workers=args.workers, force=args.force,
+                        warn=lambda text: _warn(args, text)) as executor:
         metrics = run_experiment(args.name, args.out, plant=plant, quick=args.quick,
                                  executor=executor, controller_options=options)
     rows = metrics.get("summary", [])
@@ -73,3 +61,7 @@ def _run(args: argparse.Namespace) -> int:
     print(EXPERIMENT_PATH)
     print(f"wrote {args.out}/metrics.json")
     return 0
+
+
+def _warn(args: argparse.Namespace, text: str) -> None:
+    print(f"cablehaptics {args.command}: warning: {text}", file=sys.stderr)

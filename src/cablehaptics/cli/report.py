@@ -35,26 +35,15 @@ def register(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..device import load_device, paper_device
     from ..device.backends import simulated_plant
-    from ..device.scene_fit import scene_fit_warnings
+    from ..experiments import build_report
+    from ..experiments.target import experiment_run
 
     plant = simulated_plant(args.hardware, args.plant)
-    from ..experiments import build_report, make_executor
-    from ..experiments.executor import interruptible
-    from ..experiments.scenarios import resolve_scene
-    from ..experiments.target import targeting
-    from ..files import claim_output_dir
-
-    spec = load_device(args.device) if args.device else None
-    scene = resolve_scene(args.scene) if args.scene else None
-    if scene is not None:
-        for text in scene_fit_warnings(scene, spec or paper_device()):
-            print(f"cablehaptics {args.command}: warning: {text}", file=sys.stderr)
-    claim_output_dir(args.out, "report", force=args.force)
-    with (interruptible(), targeting(spec, source=args.device, dask=args.dask is not None,
-                                     scene=scene),
-          make_executor(args.dask) as executor):
+    with experiment_run(args.out, "report", device=args.device, scene=args.scene,
+                        dask=args.dask, force=args.force,
+                        warn=lambda text: print(f"cablehaptics {args.command}: warning: {text}",
+                                                file=sys.stderr)) as executor:
         path = build_report(args.out, plant=plant, quick=args.quick, executor=executor,
                             rerun=args.rerun, progress=print)
     from ..fused import EXPERIMENT_PATH

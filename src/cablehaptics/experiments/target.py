@@ -128,3 +128,54 @@ def targeting(device: DeviceSpec | None, *, source: str | None = None,
         yield
     finally:
         _DEVICE, _SOURCE, _SCENE = saved
+
+
+@contextmanager
+def experiment_run(
+    out: Any,
+    kind: str,
+    *,
+    device: str | None = None,
+    scene: str | None = None,
+    dask: str | None = None,
+    workers: int | None = None,
+    force: bool = False,
+    warn: Any = None,
+) -> Iterator[Any]:
+    """Everything around a run of experiments (``cablehaptics experiment`` and ``report``).
+
+    Loads the device file and the scene, passes the scene's workspace warnings to ``warn``,
+    claims ``out`` for outputs of ``kind``, and yields an executor (a local process pool, or the
+    Dask scheduler at ``dask``) inside :func:`~.executor.interruptible` and :func:`targeting`,
+    so that Ctrl-C stops the workers and every experiment runs on that device.
+
+    Args:
+        out: Output directory.
+        kind: The kind of output (``"experiment"``, ``"report"``) that may live in ``out``.
+        device: A device TOML file, or ``None`` for the paper's device.
+        scene: A scene TOML file or built-in name for the trajectory experiment, or ``None``.
+        dask: A Dask scheduler address, or ``None``.
+        workers: Local worker processes (``None``: every core).
+        force: Write into a directory that holds another kind of output.
+        warn: Called with each warning's text, or ``None``.
+
+    Raises:
+        ConfigurationError: On a bad device or scene file, an output directory of another kind,
+            or a device or scene combined with Dask.
+    """
+    from ..device import load_device
+    from ..device.scene_fit import scene_fit_warnings
+    from ..files import claim_output_dir
+    from .executor import interruptible, make_executor
+    from .scenarios import resolve_scene
+
+    spec = load_device(device) if device else None
+    the_scene = resolve_scene(scene) if scene else None
+    if the_scene is not None and warn is not None:
+        for text in scene_fit_warnings(the_scene, spec or paper_device()):
+            warn(text)
+    claim_output_dir(out, kind, force=force)
+    with (interruptible(), targeting(spec, source=device, dask=dask is not None,
+                                     scene=the_scene),
+          make_executor(dask, workers) as executor):
+        yield executor
