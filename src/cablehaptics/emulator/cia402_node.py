@@ -783,8 +783,8 @@ def main(argv: list[str] | None = None) -> int:
     on ``quit``, at the end of stdin, and when its parent dies.
     """
     import argparse
-    import sys
 
+    from .console import serve_commands
     from .socketcand import SocketcandHub
 
     p = argparse.ArgumentParser(prog="python -m cablehaptics.emulator.cia402_node")
@@ -814,22 +814,7 @@ def main(argv: list[str] | None = None) -> int:
         hub.attach(nodes[nid])
     hub.start()
     print(f"port {hub.port}", flush=True)
-    try:
-        for line in sys.stdin:
-            words = line.split()
-            if not words:
-                continue
-            try:
-                with hub.lock:
-                    answer = _command(words, nodes, hub, rig)
-            except (ValueError, KeyError, IndexError) as exc:
-                answer = f"error {exc}"
-            print(answer, flush=True)
-            if words[0] == "quit":
-                break
-    finally:
-        hub.stop()
-    return 0
+    return serve_commands(hub, lambda words: _command(words, nodes, hub, rig))
 
 
 def _command(words: list[str], nodes: dict[int, Cia402Node], hub: Any, rig: Any) -> str:
@@ -839,24 +824,16 @@ def _command(words: list[str], nodes: dict[int, Cia402Node], hub: Any, rig: Any)
         return (f"ok {n.state.replace(' ', '_')} nmt={n.nmt_state:#x} sw={n.statusword:#06x} "
                 f"emcy={','.join(f'{c:#06x}' for c in n.emcy_sent) or '-'} "
                 f"hb_events={n.heartbeat_events}")
-    if cmd == "inject":
-        params = dict(w.split("=", 1) for w in words[3:])
-        nodes[int(words[1])].inject(words[2], **{k: int(v, 0) for k, v in params.items()})
-        return "ok"
-    if cmd == "drop":
-        hub.drop(int(words[1], 0), int(words[2]))
-        return "ok"
-    if cmd == "torque":
-        return f"ok {rig.torque(int(words[1])):.9g}"
     if cmd == "payout":
         i = int(words[1])
         return f"ok {rig.payout(i):.12g} {rig.payout_rate(i):.12g}"
     if cmd == "rig":
         return (f"ok steps={getattr(rig, 'steps', -1)} resets={rig.resets} t={rig.time():.6f} "
                 f"hub_error={type(hub.error).__name__ if hub.error else '-'}")
-    if cmd == "quit":
-        return "ok"
-    return f"error unknown command {cmd!r}"
+    from .console import common_command
+
+    shared = common_command(words, nodes, hub, rig)
+    return shared if shared is not None else f"error unknown command {cmd!r}"
 
 
 def _die_with_parent() -> None:

@@ -352,9 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     dies.
     """
     import argparse
-    import sys
 
     from .cia402_node import ReelRig
+    from .console import serve_commands
     from .socketcand import SocketcandHub
 
     p = argparse.ArgumentParser(prog="python -m cablehaptics.emulator.odrive_node")
@@ -381,22 +381,7 @@ def main(argv: list[str] | None = None) -> int:
         hub.attach(nodes[nid])
     hub.start()
     print(f"port {hub.port}", flush=True)
-    try:
-        for line in sys.stdin:
-            words = line.split()
-            if not words:
-                continue
-            try:
-                with hub.lock:
-                    answer = _command(words, nodes, hub, rig)
-            except (ValueError, KeyError, IndexError) as exc:
-                answer = f"error {exc}"
-            print(answer, flush=True)
-            if words[0] == "quit":
-                break
-    finally:
-        hub.stop()
-    return 0
+    return serve_commands(hub, lambda words: _command(words, nodes, hub, rig))
 
 
 def _command(words: list[str], nodes: dict[int, OdriveNode], hub: Any, rig: Any) -> str:
@@ -406,22 +391,14 @@ def _command(words: list[str], nodes: dict[int, OdriveNode], hub: Any, rig: Any)
         return (f"ok state={n.axis_state} error={n.axis_error:#010x} "
                 f"torque={n.applied_torque:.9g} watchdog={n.watchdog_events} "
                 f"bad={n.bad_frames}")
-    if cmd == "inject":
-        params = dict(w.split("=", 1) for w in words[3:])
-        nodes[int(words[1])].inject(words[2], **{k: int(v, 0) for k, v in params.items()})
-        return "ok"
-    if cmd == "drop":
-        hub.drop(int(words[1], 0), int(words[2]))
-        return "ok"
-    if cmd == "torque":
-        return f"ok {rig.torque(int(words[1])):.9g}"
     if cmd == "payout":
         return f"ok {rig.payout(int(words[1])):.12g}"
     if cmd == "rig":
         return f"ok steps={rig.steps} resets={rig.resets} t={rig.time():.6f}"
-    if cmd == "quit":
-        return "ok"
-    return f"error unknown command {cmd!r}"
+    from .console import common_command
+
+    shared = common_command(words, nodes, hub, rig)
+    return shared if shared is not None else f"error unknown command {cmd!r}"
 
 
 def _die_with_parent() -> None:
