@@ -796,7 +796,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rated-torque", type=float, default=0.5)
     p.add_argument("--rig", choices=("reels", "emulated"), default="reels")
     args = p.parse_args(argv)
-    _die_with_parent()
+    from .._lifecycle import die_with_parent
+
+    die_with_parent()
     ids = [int(v) for v in args.nodes.split(",") if v]
     signs = [int(v) for v in args.direction.split(",") if v] or [1] * len(ids)
     if args.rig == "emulated":
@@ -834,18 +836,6 @@ def _command(words: list[str], nodes: dict[int, Cia402Node], hub: Any, rig: Any)
 
     shared = common_command(words, nodes, hub, rig)
     return shared if shared is not None else f"error unknown command {cmd!r}"
-
-
-def _die_with_parent() -> None:
-    """Linux: get SIGTERM when the parent process dies (no orphaned emulators)."""
-    try:
-        import ctypes
-        import signal
-
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 if __name__ == "__main__":

@@ -39,12 +39,12 @@ import signal
 import socket
 import sys
 import threading
-import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._lifecycle import die_with_parent
 from ..config import Table
 from ..errors import ConfigurationError
 
@@ -572,31 +572,6 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
         raise ConfigurationError("--write-config", str(p),
                                  f"a writable path ({exc.strerror})") from None
     return p
-
-
-def die_with_parent(poll: float = 0.2) -> None:
-    """Make this process exit when its parent dies: PR_SET_PDEATHSIG (SIGTERM) on Linux through
-    ctypes, plus a daemon thread polling ``os.getppid()`` (other systems, and a parent that died
-    before the prctl)."""
-    parent = os.getppid()
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:
-        os._exit(0)
-
-    def watch() -> None:
-        while True:
-            time.sleep(poll)
-            if os.getppid() != parent:
-                os._exit(0)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def run_emulator(

@@ -20,7 +20,6 @@ from __future__ import annotations
 import os
 import sys
 import threading
-import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -212,35 +211,18 @@ def _worker_init(parent_pid: int, target: Any = None) -> None:
     """
     import signal
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
+    from .._lifecycle import die_with_parent
 
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        except (OSError, AttributeError):  # pragma: no cover - no libc prctl
-            pass
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(1)
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
-                     name="cablehaptics-parent-watchdog").start()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent_pid, signum=signal.SIGKILL, poll=_WATCHDOG_PERIOD, exit_code=1)
     if target is not None:  # the device the experiments run on (fork or spawn alike)
         from .target import restore
 
         restore(target)
 
 
-_PR_SET_PDEATHSIG = 1
 #: How often a worker's watchdog checks that its parent is alive [s].
 _WATCHDOG_PERIOD = 0.5
-
-
-def _watch_parent(parent_pid: int) -> None:
-    while True:
-        time.sleep(_WATCHDOG_PERIOD)
-        if os.getppid() != parent_pid:
-            os._exit(1)
 
 
 def _stop_pool(pool: ProcessPoolExecutor) -> None:

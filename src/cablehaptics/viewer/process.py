@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from .._lifecycle import set_parent_death_signal
 from ..errors import CableHapticsError, ConfigurationError, DriverNotAvailableError
 from .snapshot import SnapshotChannel
 
@@ -29,7 +30,6 @@ __all__ = ["LOOPBACK", "ViewerProcess", "check_viewer_installed", "host_warning"
 
 #: The viewer's default address: this machine only.
 LOOPBACK = "127.0.0.1"
-_PR_SET_PDEATHSIG = 1
 
 
 def check_viewer_installed() -> None:
@@ -48,22 +48,6 @@ def host_warning(host: str) -> str | None:
         return None
     return (f"warning: the viewer listens on {host}: anyone who can reach this address can see "
             "the device and move the hand")
-
-
-def set_parent_death_signal(signum: int = 15) -> bool:
-    """Ask the kernel to send ``signum`` to this process when its parent dies (Linux); returns
-    whether it worked."""
-    try:
-        import ctypes
-        import ctypes.util
-
-        name = ctypes.util.find_library("c")
-        if not name:
-            return False
-        libc = ctypes.CDLL(name, use_errno=True)
-        return libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
 
 
 class ViewerProcess:
