@@ -49,8 +49,14 @@ def test_help_imports_no_heavy_library():
 def test_every_public_name_resolves_and_is_listed():
     for name in cablehaptics.__all__:
         assert getattr(cablehaptics, name) is not None, name
-    assert sorted(dir(cablehaptics)) == sorted(set(dir(cablehaptics)))
+    assert len(cablehaptics.__all__) == len(set(cablehaptics.__all__))  # no name twice
+    assert set(cablehaptics._LAZY) <= set(cablehaptics.__all__)  # every lazy name is public
     assert set(cablehaptics.__all__) <= set(dir(cablehaptics))
+    for package in ("calibration", "experiments"):  # the lazy subpackages, likewise
+        module = getattr(__import__(f"cablehaptics.{package}"), package)
+        assert set(module._LAZY) <= set(module.__all__) | {"EXPERIMENTS"}
+        for name in module.__all__:
+            assert getattr(module, name) is not None, f"{package}.{name}"
 
 
 def test_unknown_attribute_is_an_attribute_error():

@@ -514,11 +514,12 @@ def test_lost_heartbeat_and_an_axis_idled_behind_the_drivers_back(emulator):
         assert d.cycle([0.0] * 4).fault is None
         emulator(f"drop {arbitration_id(5, 0x01):#x} -1")  # node 5's heartbeats are lost
         try:
+            # cycle until the 0.3 s heartbeat timeout has surely passed (however fast a cycle
+            # is: a fixed count of cycles could end before it)
             fault = None
-            for _ in range(2000):
+            give_up = time.monotonic() + 5.0
+            while not fault and time.monotonic() < give_up:
                 fault = d.cycle([0.0] * 4).fault
-                if fault:
-                    break
             assert fault and "node 5: heartbeat lost" in fault
         finally:
             emulator(f"drop {arbitration_id(5, 0x01):#x} 0")
