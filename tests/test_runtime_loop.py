@@ -1,5 +1,6 @@
 """The control loop with test doubles: signals, determinism, real-time bookkeeping, stops, crash."""
 
+import json
 import math
 import os
 import signal
@@ -242,16 +243,33 @@ _CHILD = textwrap.dedent(
 
 
 def test_sigkilled_run_leaves_a_loadable_log(tmp_path):
+    """SIGKILL in the middle of a real-time run leaves every flushed record whole and loadable.
+
+    The kill comes once the child has flushed at least 500 records (the file is polled, so a
+    loaded machine only makes the test wait longer; the flush interval itself is tested with
+    simulated time in test_runtime_log.py).
+    """
     log_dir = tmp_path / "killed"
     code = _CHILD.format(tests=str(Path(__file__).parent), log=str(log_dir))
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE)
+    signals = log_dir / "signals.f64"
     try:
         assert proc.stdout.readline().strip() == b"started"
-        deadline = time.monotonic() + 30
-        while not (log_dir / "header.json").exists() and time.monotonic() < deadline:
-            time.sleep(0.002)
-        time.sleep(1.0)
-        killed = time.time()
+        deadline = time.monotonic() + 60
+        record_size = None
+        while time.monotonic() < deadline:
+            if record_size is None and (log_dir / "header.json").exists():
+                try:
+                    header = json.loads((log_dir / "header.json").read_text())
+                    record_size = int(header["record_size"])
+                except (ValueError, KeyError):
+                    pass  # the header is written atomically; read it again
+            if record_size and signals.exists() and signals.stat().st_size >= 500 * record_size:
+                break
+            time.sleep(0.01)
+        else:
+            pytest.fail("the child flushed fewer than 500 records in 60 s")
+        flushed = signals.stat().st_size // record_size
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
@@ -259,13 +277,11 @@ def test_sigkilled_run_leaves_a_loadable_log(tmp_path):
             proc.kill()
     log = load_log(log_dir)
     assert log.timing is None  # it did not end cleanly
-    # The signals file was last written (flushed) at most ~0.1 s before the kill.
-    last_flush = (log_dir / "signals.f64").stat().st_mtime
-    assert killed - last_flush < 0.1
-    # ... and what it holds up to that flush is whole: a 1 kHz real-time run of ~1 s.
+    # Everything flushed before the kill is there and whole: a 1 kHz run, period after period.
+    assert len(log) >= flushed >= 500
     np.testing.assert_allclose(np.diff(log["t"]), 1e-3, atol=1e-12)
     assert np.all(np.diff(log["wall_time"]) > 0)
-    assert len(log) > 500
+    assert len(log) == signals.stat().st_size // record_size  # every whole record is loaded
 
 
 def test_progress_is_reported_and_the_bar_ends_its_line(spec):
