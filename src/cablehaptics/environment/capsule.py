@@ -9,13 +9,10 @@ axis point (smooth everywhere; on the axis itself, where it is undefined, +x of 
 from __future__ import annotations
 
 import math
-from typing import Any
-
-from numpy.typing import ArrayLike
 
 from .._jit import maybe_jit
 from .cylinder import cylinder_entry
-from .shape import Shape, _number, _vector, frame_of_axis, pose_contact
+from .shape import AxialShape
 
 __all__ = ["CAPSULE", "Capsule", "capsule_contact", "capsule_query"]
 
@@ -78,7 +75,7 @@ def capsule_query(data, q, op, x, y, z, ex, ey, ez):
     return t, nx, ny, nz
 
 
-class Capsule(Shape):
+class Capsule(AxialShape):
     """A solid capsule (a cylinder of ``length`` between the centres of two end balls).
 
     Args:
@@ -94,81 +91,13 @@ class Capsule(Shape):
 
     kind = "capsule"
     code = CAPSULE
-
-    def __init__(
-        self,
-        center: ArrayLike,
-        radius: float,
-        length: float,
-        axis: ArrayLike = (0.0, 0.0, 1.0),
-        stiffness: float = 2.0e4,
-        damping: float = 100.0,
-        name: str = "capsule",
-        static_friction: float = 0.0,
-        dynamic_friction: float | None = None,
-    ) -> None:
-        super().__init__(stiffness, damping, name, static_friction, dynamic_friction)
-        self._center = _vector("center", center, "m")
-        self._radius = _number("radius", radius, "m", positive=True)
-        self._length = _number("length", length, "m", positive=False)
-        self._frame = frame_of_axis(axis)
-        self._axis = tuple(row[2] for row in self._frame)
-
-    @property
-    def center(self) -> tuple[float, float, float]:
-        """Middle of the axis segment, base frame [m]."""
-        return self._center
-
-    @property
-    def radius(self) -> float:
-        """Radius [m]."""
-        return self._radius
-
-    @property
-    def length(self) -> float:
-        """Length of the axis segment [m]."""
-        return self._length
-
-    @property
-    def axis(self) -> tuple[float, float, float]:
-        """Unit axis direction, base frame."""
-        return self._axis
+    _contact = staticmethod(capsule_contact)
+    _length_positive = False
 
     @property
     def bounding_sphere(self) -> tuple[tuple[float, float, float], float]:
         return self._center, self._radius + 0.5 * self._length
 
-    def contact_floats(self, x: float, y: float, z: float) -> tuple[float, float, float, float]:
-        """``(g, nx, ny, nz)`` at P = (x, y, z) [m, base frame]; see the module docstring."""
-        return pose_contact(
-            (self._center, self._frame), capsule_contact, x, y, z, self._radius,
-            0.5 * self._length,
-        )
-
-    @classmethod
-    def from_table(cls, t: Any, common: dict[str, Any]) -> Capsule:
-        return cls(
-            t.vector("center", unit="m", limit=1e3),
-            t.number("radius", unit="m", minimum=0.0, exclusive_minimum=True, maximum=1e3),
-            t.number("length", unit="m", minimum=0.0, maximum=1e3),
-            t.vector("axis", (0.0, 0.0, 1.0), limit=1e3),
-            **common,
-        )
-
-    def _kernel_row(self, posed: bool) -> tuple:
-        h = 0.5 * self._length
-        return [self._radius, h], (self._center, self._frame), (0.0, 0.0, 0.0), self._radius + h
-
     def _contact_points(self) -> list[tuple[float, float, float, float]]:
         h = 0.5 * self._length
         return [(0.0, 0.0, -h, self._radius), (0.0, 0.0, h, self._radius)]
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "type": self.kind,
-            **self._common_dict(),
-            "center": list(self._center),
-            "radius": self._radius,
-            "length": self._length,
-            "axis": list(self._axis),
-        }

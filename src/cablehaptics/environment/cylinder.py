@@ -13,12 +13,9 @@ face's normal (on the axis, where the radial direction is undefined, +x of the f
 from __future__ import annotations
 
 import math
-from typing import Any
-
-from numpy.typing import ArrayLike
 
 from .._jit import maybe_jit
-from .shape import Shape, _number, _vector, frame_of_axis, pose_contact
+from .shape import AxialShape
 
 __all__ = ["CYLINDER", "Cylinder", "cylinder_contact", "cylinder_entry", "cylinder_query"]
 
@@ -111,7 +108,7 @@ def cylinder_query(data, q, op, x, y, z, ex, ey, ez):
     return t, 0.0, 0.0, (1.0 if pz >= 0.0 else -1.0)
 
 
-class Cylinder(Shape):
+class Cylinder(AxialShape):
     """A solid capped cylinder.
 
     Args:
@@ -127,86 +124,14 @@ class Cylinder(Shape):
 
     kind = "cylinder"
     code = CYLINDER
-
-    def __init__(
-        self,
-        center: ArrayLike,
-        radius: float,
-        length: float,
-        axis: ArrayLike = (0.0, 0.0, 1.0),
-        stiffness: float = 2.0e4,
-        damping: float = 100.0,
-        name: str = "cylinder",
-        static_friction: float = 0.0,
-        dynamic_friction: float | None = None,
-    ) -> None:
-        super().__init__(stiffness, damping, name, static_friction, dynamic_friction)
-        self._center = _vector("center", center, "m")
-        self._radius = _number("radius", radius, "m", positive=True)
-        self._length = _number("length", length, "m", positive=True)
-        self._frame = frame_of_axis(axis)
-        self._axis = tuple(row[2] for row in self._frame)
-
-    @property
-    def center(self) -> tuple[float, float, float]:
-        """Centre, base frame [m]."""
-        return self._center
-
-    @property
-    def radius(self) -> float:
-        """Radius [m]."""
-        return self._radius
-
-    @property
-    def length(self) -> float:
-        """Full length along the axis [m]."""
-        return self._length
-
-    @property
-    def axis(self) -> tuple[float, float, float]:
-        """Unit axis direction, base frame."""
-        return self._axis
+    _contact = staticmethod(cylinder_contact)
 
     @property
     def bounding_sphere(self) -> tuple[tuple[float, float, float], float]:
         return self._center, math.hypot(self._radius, 0.5 * self._length)
-
-    def contact_floats(self, x: float, y: float, z: float) -> tuple[float, float, float, float]:
-        """``(g, nx, ny, nz)`` at P = (x, y, z) [m, base frame]; see the module docstring."""
-        return pose_contact(
-            (self._center, self._frame), cylinder_contact, x, y, z, self._radius,
-            0.5 * self._length,
-        )
-
-    @classmethod
-    def from_table(cls, t: Any, common: dict[str, Any]) -> Cylinder:
-        return cls(
-            t.vector("center", unit="m", limit=1e3),
-            t.number("radius", unit="m", minimum=0.0, exclusive_minimum=True, maximum=1e3),
-            t.number("length", unit="m", minimum=0.0, exclusive_minimum=True, maximum=1e3),
-            t.vector("axis", (0.0, 0.0, 1.0), limit=1e3),
-            **common,
-        )
-
-    def _kernel_row(self, posed: bool) -> tuple:
-        h = 0.5 * self._length
-        return (
-            [self._radius, h], (self._center, self._frame), (0.0, 0.0, 0.0),
-            math.hypot(self._radius, h),
-        )
 
     def _contact_points(self) -> list[tuple[float, float, float, float]]:
         r = self._radius
         h = 0.5 * self._length
         ring = [(r * math.cos(k * math.pi / 4), r * math.sin(k * math.pi / 4)) for k in range(8)]
         return [(px, py, s * h, 0.0) for s in (-1.0, 1.0) for px, py in ring]
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "type": self.kind,
-            **self._common_dict(),
-            "center": list(self._center),
-            "radius": self._radius,
-            "length": self._length,
-            "axis": list(self._axis),
-        }

@@ -74,7 +74,8 @@ class Shape(ABC):
         ConfigurationError: If the stiffness or damping is out of range, or the name is not a
             string.
 
-    Every concrete subclass that sets ``kind`` and defines :meth:`from_table` is registered in
+    Every concrete subclass that sets ``kind`` and defines (or inherits) its own
+    :meth:`from_table` is registered in
     :attr:`registry` under it: the scene reader finds it there (``type = kind``) and calls its
     :meth:`from_table`.
     """
@@ -88,7 +89,7 @@ class Shape(ABC):
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
-        if "kind" in cls.__dict__ and "from_table" in cls.__dict__:
+        if "kind" in cls.__dict__ and cls.from_table.__func__ is not Shape.from_table.__func__:
             Shape.registry[cls.kind] = cls
 
     def __init__(
@@ -433,3 +434,106 @@ def pose_contact(pose: Pose, contact: Callable[..., tuple], x: float, y: float, 
         rot[1][0] * nx + rot[1][1] * ny + rot[1][2] * nz,
         rot[2][0] * nx + rot[2][1] * ny + rot[2][2] * nz,
     )
+
+
+class AxialShape(Shape):
+    """Base of the solids around an axis segment (:class:`Cylinder`, :class:`Capsule`).
+
+    The shape's own frame has its origin at ``center`` and its z axis along ``axis``; the
+    subclass gives the own-frame contact kernel ``_contact(x, y, z, r, h)`` -> ``(g, nx, ny,
+    nz)`` (h half the length), the bounding sphere's radius, and whether a zero length is allowed
+    (``_length_positive``).
+
+    Args:
+        center: Middle of the axis, base frame [m], shape (3,).
+        radius: Radius [m], > 0.
+        length: Length along the axis [m] (see the subclass).
+        axis: Direction of the axis, base frame (any non-zero length); default +z.
+        stiffness, damping, name, static_friction, dynamic_friction: As for :class:`Shape`.
+
+    Raises:
+        ConfigurationError: If a vector is malformed or a size is out of range.
+    """
+
+    #: Whether the length must be > 0 (else >= 0).
+    _length_positive: ClassVar[bool] = True
+    #: The own-frame contact kernel, ``(x, y, z, r, h) -> (g, nx, ny, nz)``.
+    _contact: ClassVar[Callable[..., tuple]]
+
+    def __init__(
+        self,
+        center: ArrayLike,
+        radius: float,
+        length: float,
+        axis: ArrayLike = (0.0, 0.0, 1.0),
+        stiffness: float = 2.0e4,
+        damping: float = 100.0,
+        name: str | None = None,
+        static_friction: float = 0.0,
+        dynamic_friction: float | None = None,
+    ) -> None:
+        super().__init__(
+            stiffness, damping, self.kind if name is None else name, static_friction,
+            dynamic_friction,
+        )
+        self._center = _vector("center", center, "m")
+        self._radius = _number("radius", radius, "m", positive=True)
+        self._length = _number("length", length, "m", positive=self._length_positive)
+        self._frame = frame_of_axis(axis)
+        self._axis = tuple(row[2] for row in self._frame)
+
+    @property
+    def center(self) -> tuple[float, float, float]:
+        """Middle of the axis, base frame [m]."""
+        return self._center
+
+    @property
+    def radius(self) -> float:
+        """Radius [m]."""
+        return self._radius
+
+    @property
+    def length(self) -> float:
+        """Length along the axis [m] (of the axis segment, for a capsule)."""
+        return self._length
+
+    @property
+    def axis(self) -> tuple[float, float, float]:
+        """Unit axis direction, base frame."""
+        return self._axis
+
+    def contact_floats(self, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+        """``(g, nx, ny, nz)`` at P = (x, y, z) [m, base frame]; see the module docstring."""
+        return pose_contact(
+            (self._center, self._frame), type(self)._contact, x, y, z, self._radius,
+            0.5 * self._length,
+        )
+
+    @classmethod
+    def from_table(cls, t: Table, common: dict[str, Any]) -> AxialShape:
+        return cls(
+            t.vector("center", unit="m", limit=1e3),
+            t.number("radius", unit="m", minimum=0.0, exclusive_minimum=True, maximum=1e3),
+            t.number(
+                "length", unit="m", minimum=0.0, exclusive_minimum=cls._length_positive,
+                maximum=1e3,
+            ),
+            t.vector("axis", (0.0, 0.0, 1.0), limit=1e3),
+            **common,
+        )
+
+    def _kernel_row(self, posed: bool) -> tuple:
+        return (
+            [self._radius, 0.5 * self._length], (self._center, self._frame), (0.0, 0.0, 0.0),
+            self.bounding_sphere[1],
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "type": self.kind,
+            **self._common_dict(),
+            "center": list(self._center),
+            "radius": self._radius,
+            "length": self._length,
+            "axis": list(self._axis),
+        }
