@@ -602,18 +602,22 @@ def push_bodies(data, n, fx, fy, fz, px, py, pz):
         if b < 0:
             continue
         # Minus the force on the user, at the proxy.
-        sx = -share[3 * k]
-        sy = -share[3 * k + 1]
-        sz = -share[3 * k + 2]
-        data[b + B_FORCE] += sx
-        data[b + B_FORCE + 1] += sy
-        data[b + B_FORCE + 2] += sz
-        cx = px - data[o + POSE]
-        cy = py - data[o + POSE + 1]
-        cz = pz - data[o + POSE + 2]
-        data[b + B_TORQUE] += cy * sz - cz * sy
-        data[b + B_TORQUE + 1] += cz * sx - cx * sz
-        data[b + B_TORQUE + 2] += cx * sy - cy * sx
+        _push_body(data, o, b, -share[3 * k], -share[3 * k + 1], -share[3 * k + 2], px, py, pz)
+
+
+@maybe_jit
+def _push_body(data, o, b, sx, sy, sz, x, y, z):
+    """Add the force (sx, sy, sz) [N, base frame] at (x, y, z) [m] to body b (object row o):
+    to its force, and its moment about the object's origin to its torque [N m]."""
+    data[b + B_FORCE] += sx
+    data[b + B_FORCE + 1] += sy
+    data[b + B_FORCE + 2] += sz
+    cx = x - data[o + POSE]
+    cy = y - data[o + POSE + 1]
+    cz = z - data[o + POSE + 2]
+    data[b + B_TORQUE] += cy * sz - cz * sy
+    data[b + B_TORQUE + 1] += cz * sx - cx * sz
+    data[b + B_TORQUE + 2] += cx * sy - cy * sx
 
 
 @maybe_jit
@@ -846,18 +850,7 @@ def penalty_bodies(data, n, x, y, z):
         if not g < 0.0:
             continue
         k = data[o + STIFFNESS] * g  # minus eq. (25)
-        sx = k * nx
-        sy = k * ny
-        sz = k * nz
-        data[b + B_FORCE] += sx
-        data[b + B_FORCE + 1] += sy
-        data[b + B_FORCE + 2] += sz
-        cx = x - data[o + POSE]
-        cy = y - data[o + POSE + 1]
-        cz = z - data[o + POSE + 2]
-        data[b + B_TORQUE] += cy * sz - cz * sy
-        data[b + B_TORQUE + 1] += cz * sx - cx * sz
-        data[b + B_TORQUE + 2] += cx * sy - cy * sx
+        _push_body(data, o, b, k * nx, k * ny, k * nz, x, y, z)
 
 
 @maybe_jit
