@@ -29,6 +29,7 @@ __all__ = [
     "SENSOR_SATURATED",
     "SENSOR_STALE",
     "TORQUE_IGNORED",
+    "TORQUE_NOT_FOLLOWED",
     "TORQUE_SATURATION",
     "TORQUE_SATURATION_SUSTAINED",
     "WORKSPACE_EXIT",
@@ -50,6 +51,7 @@ SENSOR_FAULT = "sensor_fault"
 DRIVE_FAULT = "drive_fault"
 ENCODER_FROZEN = "encoder_frozen"
 OPERATOR_STOP = "operator_stop"
+TORQUE_NOT_FOLLOWED = "torque_not_followed"
 #: Injected only (a simulated or emulated device's fault; the supervisor sees its effect, which
 #: it reports as ``encoder_frozen``).
 ENCODER_FREEZE = "encoder_freeze"
@@ -108,13 +110,17 @@ FAULTS: dict[str, Fault] = {
         Fault(DRIVE_FAULT, "stop", "the device reports a drive fault (EMCY, lost feedback)"),
         Fault(ENCODER_FROZEN, "stop", "a cable's length stayed bit-identical for follow_steps "
               "periods while the controller wound it in at over follow_speed"),
+        Fault(TORQUE_NOT_FOLLOWED, "stop", "the device reports a drive whose own torque "
+              "report (CiA 402 torque actual 0x6077) does not follow its commands; the device "
+              "has quick-stopped every drive"),
         Fault(OPERATOR_STOP, "stop", "Ctrl-C (SIGINT) or request_stop()"),
         Fault(ENCODER_FREEZE, "stop", "injected only: detected as encoder_frozen",
               "cable `cable`'s encoder reads its last length before at_time, rate 0",
               ("cable",)),
-        Fault(TORQUE_IGNORED, "stop", "injected only: the cable stops following its command, "
-              "detected as encoder_frozen", "cable `cable`'s motor keeps its last torque "
-              "before at_time", ("cable",)),
+        Fault(TORQUE_IGNORED, "stop", "injected only: on hardware detected as "
+              "torque_not_followed from the drive's torque report; on a device without one, "
+              "when it stalls its cable, as encoder_frozen",
+              "cable `cable`'s motor keeps its last torque before at_time", ("cable",)),
     )
 }
 

@@ -103,12 +103,20 @@ class DriveFeedback:
         payout_rate: Its rate [m/s], positive pays out.
         fault: ``None``, or a text naming the drive and its fault (e.g. the EMCY code).
         statuswords: The drives' raw status words (0x6041), when the protocol has them.
+        torque_commanded: The winding torque each drive was sent this period, as the drive
+            received it (after the protocol's rounding and clamping) [N m], positive pulls;
+            empty when the drives report no torque.
+        torque_actual: The winding torque each drive reports it produces (CiA 402 torque
+            actual 0x6077, ODrive torque estimate) [N m], positive pulls; empty when not
+            mapped. A drive that does not follow its commands shows here.
     """
 
     payout: tuple[float, ...]
     payout_rate: tuple[float, ...]
     fault: str | None
     statuswords: tuple[int, ...] = ()
+    torque_commanded: tuple[float, ...] = ()
+    torque_actual: tuple[float, ...] = ()
 
 
 class ReelDriveDriver(ABC):

@@ -9,7 +9,14 @@ object per period), single-threaded, SYNC-driven:
 1. RPDO1 of every drive: target torque 0x6071 (INTEGER16, per mille of the rated torque 0x6076);
 2. SYNC (COB-ID 0x080): the drives apply the torques and sample their encoders;
 3. TPDO1 of every drive: position actual 0x6064 (INTEGER32, counts) and velocity actual 0x606C
-   (INTEGER32, counts/s); optionally TPDO2: statusword 0x6041 (``statusword_pdo = true``).
+   (INTEGER32, counts/s), or with ``torque_actual = "tpdo1"`` position and torque actual 0x6077
+   (INTEGER16, per mille of 0x6076; 6 bytes, no drive velocity); optionally TPDO2: statusword
+   0x6041 (``statusword_pdo = true``) and/or torque actual 0x6077 (``torque_actual = "tpdo2"``).
+
+The torque actual value is the drive's own measure of the torque it produces; the feedback
+carries it beside the torque sent (after quantisation and clamping), and
+:class:`~cablehaptics.drivers.hardware_device.HardwareDevice` stops every drive when one does
+not follow its commands (a drive stuck at its last torque).
 
 :meth:`Cia402Drives.open` writes this mapping by SDO (the CiA 301 way: PDO invalid, mapping
 count 0, entries, count, PDO valid, transmission type 1 = every SYNC), reads every entry back and
@@ -92,6 +99,9 @@ _MAP_TORQUE = 0x60710010  # 0x6071 sub 0, 16 bits
 _MAP_POSITION = 0x60640020
 _MAP_VELOCITY = 0x606C0020
 _MAP_STATUSWORD = 0x60410010
+_MAP_TORQUE_ACTUAL = 0x60770010  # 0x6077 sub 0, 16 bits
+#: Where the torque actual value 0x6077 is mapped.
+TORQUE_ACTUAL_CHOICES = ("tpdo1", "tpdo2", "off")
 _INVALID = 0x80000000
 _CST = 10
 _STATE_MASKS = (  # (mask, value, name) of the statusword, CiA 402 table
@@ -145,6 +155,11 @@ class Cia402Config:
         sdo_timeout: Longest wait for one SDO answer [s].
         max_bus_load: Worst-case bus load refused above (fraction).
         statusword_pdo: Also map the statusword into TPDO2 (more bus load).
+        torque_actual: Where the torque actual value 0x6077 is mapped: ``"tpdo1"`` (with the
+            position, in place of the velocity: 6 bytes, the device takes its rates from
+            position differences), ``"tpdo2"`` (a second TPDO, more bus load) or ``"off"``.
+            From a TOML table the default is ``"tpdo1"`` with ``velocity = "encoder"``, else
+            ``"tpdo2"`` if the bus load allows it, else ``"off"``.
         loop_heartbeat: From the first :meth:`Cia402Drives.cycle` on, only ``cycle()`` sends
             the heartbeat, so the drives also stop when the control loop stalls for longer
             than ``heartbeat_ms`` (not only when the process dies or the link is lost). The
@@ -171,9 +186,13 @@ class Cia402Config:
     statusword_pdo: bool = False
     loop_heartbeat: bool = False
     source: str | None = None
+    torque_actual: str = "off"
 
     def __post_init__(self) -> None:
         n = len(self.node_ids)
+        if self.torque_actual not in TORQUE_ACTUAL_CHOICES:
+            raise ConfigurationError("hardware.drives.torque_actual", self.torque_actual,
+                                     f"one of {list(TORQUE_ACTUAL_CHOICES)}", source=self.source)
         for key in ("counts_per_turn", "direction"):
             if len(getattr(self, key)) != n:
                 raise ConfigurationError(f"hardware.drives.{key}", getattr(self, key),
@@ -189,7 +208,8 @@ class Cia402Config:
 
     @classmethod
     def from_table(
-        cls, table: Any, *, reel_radius: float | None = None, rate: float | None = None
+        cls, table: Any, *, reel_radius: float | None = None, rate: float | None = None,
+        velocity: str | None = None,
     ) -> Cia402Config:
         """Parse a ``[hardware.drives]`` table (a :class:`cablehaptics.config.Table`).
 
@@ -197,6 +217,8 @@ class Cia402Config:
             table: The table.
             reel_radius: Drum radius from the device spec [m], when the table has none.
             rate: Control rate [Hz] from the session, when the table has none.
+            velocity: The device's ``velocity`` (``"drive"`` needs 0x606C in TPDO1), which
+                sets the default of ``torque_actual``.
 
         Raises:
             ConfigurationError: Naming the file and the field.
@@ -249,15 +271,30 @@ class Cia402Config:
         loop_hb = table.raw("loop_heartbeat", False)
         if not isinstance(loop_hb, bool):
             raise table.error("loop_heartbeat", loop_hb, "true or false")
+        explicit = table.has("torque_actual")
+        where = table.string("torque_actual", "auto",
+                             choices=(*TORQUE_ACTUAL_CHOICES, "auto"))
+        if where == "tpdo1" and velocity == "drive":
+            raise table.error("torque_actual", where,
+                              "'tpdo2' or 'off' with velocity = 'drive' (TPDO1 then carries "
+                              "position and velocity), or velocity = 'encoder' in [hardware]")
         table.finish()
-        return cls(
+        config = cls(
             interface=interface, host=host, port=port, channel=channel, bitrate=bitrate,
             node_ids=tuple(ids), counts_per_turn=tuple(cpt), direction=tuple(direction),
             rated_torque=rated, reel_radius=radius, rate=the_rate, heartbeat_ms=hb,
             controller_id=ctrl, sync_timeout=sync_timeout, sdo_timeout=sdo_timeout,
             max_bus_load=max_load, statusword_pdo=sw, loop_heartbeat=loop_hb,
-            source=table.source,
+            source=table.source, torque_actual="off" if where == "auto" else where,
         )
+        if not explicit or where == "auto":
+            if velocity == "encoder":
+                config = replace(config, torque_actual="tpdo1")
+            else:
+                second = replace(config, torque_actual="tpdo2")
+                if cia402_bus_load(second).worst_case <= max_load:
+                    config = second
+        return config
 
 
 def _int_list(table: Any, key: str, default: Any) -> list[int] | None:
@@ -288,10 +325,15 @@ def cia402_schedule(config: Cia402Config) -> list[FrameSpec]:
     frames = [
         FrameSpec("RPDO1 target torque 0x6071", 2, n, rate),
         FrameSpec("SYNC", 0, 1, rate),
-        FrameSpec("TPDO1 position 0x6064 + velocity 0x606C", 8, n, rate),
     ]
-    if config.statusword_pdo:
-        frames.append(FrameSpec("TPDO2 statusword 0x6041", 2, n, rate))
+    if config.torque_actual == "tpdo1":
+        frames.append(FrameSpec("TPDO1 position 0x6064 + torque actual 0x6077", 6, n, rate))
+    else:
+        frames.append(FrameSpec("TPDO1 position 0x6064 + velocity 0x606C", 8, n, rate))
+    second = (["statusword 0x6041"] if config.statusword_pdo else []) + (
+        ["torque actual 0x6077"] if config.torque_actual == "tpdo2" else [])
+    if second:
+        frames.append(FrameSpec("TPDO2 " + " + ".join(second), 2 * len(second), n, rate))
     frames.append(FrameSpec("controller heartbeat", 1, 1, 2000.0 / config.heartbeat_ms))
     return frames
 
@@ -321,6 +363,9 @@ def _check_bus_load(config: Cia402Config) -> BusLoad:
               "a higher bit rate", "CAN FD"]
     if config.statusword_pdo:
         advice.insert(0, "fewer mapped objects (statusword_pdo = false)")
+    if config.torque_actual == "tpdo2":
+        advice.insert(0, "torque actual in TPDO1 (velocity = 'encoder' in [hardware]; the "
+                         "drive's torque check stays on)")
     raise DriverInitializationError(
         f"bus load {100 * load.worst_case:.1f}% worst case ({100 * load.nominal:.1f}% nominal) "
         f"for {n} drives at {config.rate:g} Hz on {config.bitrate} bit/s is over the limit "
@@ -343,6 +388,8 @@ class _Codec:
         self.to_permille = [-config.direction[i] * 1000.0 / (rated_mNm[i] * 1e-3)
                             for i in range(n)]
         self.limit = [min(int(v), 32767) for v in max_permille]
+        self.from_permille = [1.0 / v for v in self.to_permille]  # per mille -> N m
+        self._no_rates = (math.nan,) * n  # TPDO1 without 0x606C: rates from positions
         self.scale = [config.direction[i] * 2.0 * math.pi * config.reel_radius
                       / config.counts_per_turn[i] for i in range(n)]
         self.rpdo = [can.Message(arbitration_id=_RPDO1 + nid, data=bytearray(2),
@@ -354,30 +401,49 @@ class _Codec:
         self.slot: dict[int, tuple[int, int]] = {}
         for i, nid in enumerate(config.node_ids):
             self.slot[_TPDO1 + nid] = (0, i)
-            if config.statusword_pdo:
-                self.slot[_TPDO2 + nid] = (1, i)
             self.slot[0x080 + nid] = (2, i)
             self.slot[0x700 + nid] = (3, i)
         self.statusword = config.statusword_pdo
-        self.expected = n * (2 if config.statusword_pdo else 1)
+        where = config.torque_actual
+        self.torque_in_1 = where == "tpdo1"
+        self.torque_in_2 = where == "tpdo2"
+        self.tpdo2 = self.statusword or self.torque_in_2
+        self.len1 = 6 if self.torque_in_1 else 8
+        self.len2 = 2 * (int(self.statusword) + int(self.torque_in_2))
+        self.what1 = ("position 0x6064 + torque actual 0x6077" if self.torque_in_1
+                      else "position 0x6064 + velocity 0x606C")
+        self.what2 = " + ".join((["statusword 0x6041"] if self.statusword else [])
+                                + (["torque actual 0x6077"] if self.torque_in_2 else []))
+        self.tq = [0] * n  # torque actual [per mille], raw
+        self.sent = [0] * n  # target torque sent [per mille], after rounding and clamping
+        self.torque_mapped = where != "off"
+        if self.tpdo2:
+            for i, nid in enumerate(config.node_ids):
+                self.slot[_TPDO2 + nid] = (1, i)
+        self.expected = n * (2 if self.tpdo2 else 1)
         self._rpdo_prefix = [f"< send {_RPDO1 + nid:03X} 2 " for nid in config.node_ids]
         self._sync_text = "< send 080 0  >"
         self._heartbeat_text = f"< send {0x700 + config.controller_id:03X} 1 5 >"
         self._pack = struct.Struct("<h").pack_into
-        self._unpack = struct.Struct("<ii").unpack_from
+        self._unpack = struct.Struct("<ih" if config.torque_actual == "tpdo1"
+                                     else "<ii").unpack_from
+        self._h = struct.Struct("<h").unpack_from
 
     def encode(self, torques: Sequence[float]) -> None:
         """Pack the winding torques [N m] into the RPDO frames (per mille, clamped)."""
         if len(torques) != self.n:
             raise ValueError(f"{len(torques)} torques for {self.n} drives")
         pack = self._pack
+        sent = self.sent
         for i, msg in enumerate(self.rpdo):
             v = torques[i] * self.to_permille[i]
             if not -1e9 < v < 1e9:  # also NaN
                 raise ValueError(f"torque of drive {i} = {torques[i]!r} is not finite")
             p = round(v)
             lim = self.limit[i]
-            pack(msg.data, 0, lim if p > lim else -lim if p < -lim else p)
+            p = lim if p > lim else -lim if p < -lim else p
+            sent[i] = p
+            pack(msg.data, 0, p)
 
     def socketcand_text(self, heartbeat: bool) -> str:
         """The period's RPDOs, SYNC (and heartbeat) as one socketcand command string, for one
@@ -406,18 +472,24 @@ class _Codec:
         kind, i = slot
         data = msg.data
         if kind == 0:
-            if len(data) != 8:
-                raise _bad_frame(self.ids[i], msg.arbitration_id, data, "8 bytes (TPDO1: "
-                                 "position 0x6064 + velocity 0x606C)")
-            pos[i], vel[i] = self._unpack(data, 0)
+            if len(data) != self.len1:
+                raise _bad_frame(self.ids[i], msg.arbitration_id, data,
+                                 f"{self.len1} bytes (TPDO1: {self.what1})")
+            if self.torque_in_1:
+                pos[i], self.tq[i] = self._unpack(data, 0)
+            else:
+                pos[i], vel[i] = self._unpack(data, 0)
             new = not seen[i] & 1
             seen[i] |= 1
             return int(new)
         if kind == 1:
-            if len(data) != 2:
+            if len(data) != self.len2:
                 raise _bad_frame(self.ids[i], msg.arbitration_id, data,
-                                 "2 bytes (TPDO2: statusword 0x6041)")
-            sw[i] = data[0] | data[1] << 8
+                                 f"{self.len2} bytes (TPDO2: {self.what2})")
+            if self.statusword:
+                sw[i] = data[0] | data[1] << 8
+            if self.torque_in_2:
+                self.tq[i] = self._h(data, self.len2 - 2)[0]
             new = not seen[i] & 2
             seen[i] |= 2
             return int(new)
@@ -446,7 +518,13 @@ class _Codec:
                     fault = f"cia402 node {self.ids[i]}: statusword 0x{word:04X} ({state})"
                     break
         mul = operator.mul
-        return DriveFeedback(tuple(map(mul, pos, scale)), tuple(map(mul, vel, scale)), fault,
+        rates = self._no_rates if self.torque_in_1 else tuple(map(mul, vel, scale))
+        if self.torque_mapped:
+            per = self.from_permille
+            return DriveFeedback(tuple(map(mul, pos, scale)), rates, fault,
+                                 tuple(sw) if self.statusword else (),
+                                 tuple(map(mul, self.sent, per)), tuple(map(mul, self.tq, per)))
+        return DriveFeedback(tuple(map(mul, pos, scale)), rates, fault,
                              tuple(sw) if self.statusword else ())
 
 
@@ -608,9 +686,12 @@ class Cia402Drives(ReelDriveDriver):
                 expected="the drive's rated torque in [hardware.drives] rated_torque")
         max_torque = self._read(node, 0x6072, 0, "<H")
         rpdos = {0: (_RPDO1 + nid, [_MAP_TORQUE])}
-        tpdos = {0: (_TPDO1 + nid, [_MAP_POSITION, _MAP_VELOCITY])}
-        if cfg.statusword_pdo:
-            tpdos[1] = (_TPDO2 + nid, [_MAP_STATUSWORD])
+        first = _MAP_TORQUE_ACTUAL if cfg.torque_actual == "tpdo1" else _MAP_VELOCITY
+        tpdos = {0: (_TPDO1 + nid, [_MAP_POSITION, first])}
+        second = ([_MAP_STATUSWORD] if cfg.statusword_pdo else []) + (
+            [_MAP_TORQUE_ACTUAL] if cfg.torque_actual == "tpdo2" else [])
+        if second:
+            tpdos[1] = (_TPDO2 + nid, second)
         for comm, mapping, table in ((0x1400, 0x1600, rpdos), (0x1800, 0x1A00, tpdos)):
             for k in range(4):
                 if k in table:
@@ -842,7 +923,7 @@ class Cia402Drives(ReelDriveDriver):
         if got < codec.expected:
             self.stats["timeouts"] += 1
             self._stale = True
-            want = 3 if codec.statusword else 1
+            want = 3 if codec.tpdo2 else 1
             missing = [nid for nid, s in zip(codec.ids, seen, strict=True) if s != want]
             raise DriverTimeoutError(
                 f"no TPDO from node(s) {missing} after the SYNC", device=self.name,

@@ -12,6 +12,10 @@
     velocity = "drive"          # cable rates from the drives' velocity ("drive") or from the
                                 # difference of successive positions ("encoder")
     ramp_time = 0.2             # deactivation: ramp to the least tension over this [s]
+    torque_tolerance = 0.04     # [N m] a drive whose reported torque differs from both its
+    torque_periods = 3          # last two commands by more, this many periods running, is
+                                # stuck: every drive is quick-stopped (when the drives report
+                                # their torque: CiA 402 torque actual 0x6077)
     home = "activation"         # encoder offsets taken at activation with the handle held at
                                 # home, or the path of a home file written by `cablehaptics home`
     initial_lengths = [...]     # rho_i0 at home [m]; default: the device file's
@@ -52,7 +56,8 @@ class HardwareConfig:
 
     Attributes:
         realtime, sensor_lockstep, sensor_timeout [s], velocity, ramp_time [s], home,
-        initial_lengths [m] or ``None``: the device's own keys.
+        initial_lengths [m] or ``None``, torque_tolerance [N m] (``None``: 2 % of the
+        device's largest torque), torque_periods: the device's own keys.
         sensor_type, drive_type: The driver names.
         sensor, drives: The drivers' parsed configurations.
         source: The file, or ``None``.
@@ -70,6 +75,8 @@ class HardwareConfig:
     sensor: Any
     drives: Any
     source: str | None = None
+    torque_tolerance: float | None = None
+    torque_periods: int = 3
 
     @classmethod
     def from_table(cls, table: Table, *, reel_radius: float = 0.02, rate: float = 1000.0
@@ -92,6 +99,10 @@ class HardwareConfig:
                                exclusive_minimum=True)
         velocity = table.string("velocity", "drive", choices=("drive", "encoder"))
         ramp = table.number("ramp_time", 0.2, unit="s", minimum=0)
+        tolerance = (table.number("torque_tolerance", 0.04, unit="N m", minimum=0.0,
+                                  exclusive_minimum=True)
+                     if table.has("torque_tolerance") else None)
+        periods = table.integer("torque_periods", 3, minimum=1)
         home = table.string("home", "activation")
         rho0 = None
         if table.has("initial_lengths"):
@@ -107,10 +118,11 @@ class HardwareConfig:
         drive_type = drives_t.data.get("type", "cia402")
         sensor_cfg = _driver_config(sensor_t, sensor_type, SENSOR_TYPES)
         drive_cfg = _driver_config(drives_t, drive_type, DRIVE_TYPES,
-                                   reel_radius=reel_radius, rate=rate)
+                                   reel_radius=reel_radius, rate=rate, velocity=velocity)
         table.finish()
         return cls(realtime, lockstep, timeout, velocity, ramp, home, rho0, sensor_type,
-                   drive_type, sensor_cfg, drive_cfg, table.source)
+                   drive_type, sensor_cfg, drive_cfg, table.source,
+                   torque_tolerance=tolerance, torque_periods=periods)
 
     def build_drivers(self) -> tuple[Any, Any]:
         """New (unopened) sensor and drive drivers of this configuration."""

@@ -28,6 +28,16 @@ without torque would let the others pull the handle away), makes the lengths and
 is latched (later periods no longer exchange with the drives), and
 :meth:`fault` names it (``"sensor ..."`` or ``"drive ..."``); the supervisor asks it whenever a
 reading is not finite and takes ``sensor_fault`` (hold) or ``drive_fault`` (stop).
+
+**A drive that does not follow its torque commands** (stuck at its last torque): when the drives
+report the torque they produce (:attr:`~cablehaptics.drivers.base.DriveFeedback.torque_actual`,
+CiA 402 torque actual 0x6077), every period compares it with the torque the drive was sent this
+period and the period before (one period of current-loop lag is allowed). A drive whose report
+differs from both by more than ``torque_tolerance`` for ``torque_periods`` periods running is a
+drive fault like an EMCY: every drive is quick-stopped at once (the quick stop cuts the stuck
+power stage; a ramp would leave it pulling), readings NaN, and :meth:`fault` says
+``"drive ... does not follow its torque command"``, which the supervisor logs as
+``torque_not_followed`` and stops.
 """
 
 from __future__ import annotations
@@ -66,6 +76,10 @@ class HardwareDevice(Device):
         velocity: ``"drive"`` (the drives' velocity) or ``"encoder"`` (position difference /
             dt).
         ramp_time: Deactivation ramp to tau_min [s].
+        torque_tolerance: Largest difference between a drive's reported torque and its
+            command that counts as following it [N m]; ``None``: 2 % of the device's largest
+            torque (0.04 N m, 2 N of tension on the paper device).
+        torque_periods: Periods running over the tolerance that make a drive stuck.
 
     Raises:
         ConfigurationError: On a bad option.
@@ -87,6 +101,8 @@ class HardwareDevice(Device):
         sensor_timeout: float = 0.005,
         velocity: str = "drive",
         ramp_time: float = 0.2,
+        torque_tolerance: float | None = None,
+        torque_periods: int = 3,
     ) -> None:
         from dataclasses import replace
 
@@ -132,6 +148,19 @@ class HardwareDevice(Device):
         self._base: tuple[float, ...] | None = None
         self._wait_newer = getattr(sensor, "wait_newer", None) if sensor_lockstep else None
         self.errors: list[str] = []
+        if torque_tolerance is None:
+            torque_tolerance = 0.02 * float(spec.actuator.max_torque)
+        self.torque_tolerance = finite_number("torque_tolerance", torque_tolerance, "N m",
+                                              positive=True)
+        if isinstance(torque_periods, bool) or not isinstance(torque_periods, int) or (
+                torque_periods < 1):
+            raise ConfigurationError("torque_periods", torque_periods, "an integer >= 1")
+        self.torque_periods = torque_periods
+        self._torque_over = [0] * m
+        self._torque_prev: tuple[float, ...] = self._zero
+        #: The torque check's record: ``checked`` periods, ``largest_residual`` [N m] (the
+        #: largest difference between a reported torque and the nearer of its two commands).
+        self.torque_check: dict[str, float] = {"checked": 0, "largest_residual": 0.0}
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -159,7 +188,8 @@ class HardwareDevice(Device):
         dev = cls(spec, sensor, drives, dt=dt, initial_lengths=rho0, offsets=offsets,
                   realtime=cfg.realtime, sensor_lockstep=cfg.sensor_lockstep,
                   sensor_timeout=cfg.sensor_timeout, velocity=cfg.velocity,
-                  ramp_time=cfg.ramp_time)
+                  ramp_time=cfg.ramp_time, torque_tolerance=cfg.torque_tolerance,
+                  torque_periods=cfg.torque_periods)
         dev.source = cfg.source
         dev.activate_on_first_use = True
         if not defer_connect:
@@ -197,7 +227,15 @@ class HardwareDevice(Device):
                 "drives": f"{self.drives.name} {self.drives.address}",
                 "initial_lengths": list(self._rho0),
                 "offsets": None if self._offsets is None else list(self._offsets),
+                "torque_check": (f"torque_tolerance {self.torque_tolerance:g} N m over "
+                                 f"{self.torque_periods} periods"
+                                 if self._reports_torque() else "off (no torque feedback)"),
                 "config": self.source}
+
+    def _reports_torque(self) -> bool:
+        config = getattr(self.drives, "config", None)
+        return getattr(config, "torque_actual", "off") != "off"
+
 
     # ------------------------------------------------------------------ lifecycle
     def configure(self) -> None:
@@ -263,6 +301,8 @@ class HardwareDevice(Device):
             self._offsets = tuple(fb.payout)
         self._base = None
         self._payout = tuple(fb.payout)
+        self._torque_over = [0] * self._m
+        self._torque_prev = self._zero
         self._take(fb)
         self._rates = self._zero if self.velocity == "encoder" else self._rates
         self._read_sensor()
@@ -288,6 +328,8 @@ class HardwareDevice(Device):
                     tau = tuple(a + (self._tau_min - a) * f for a in start)
                     self._sent = tau
                     self._take(self.drives.cycle(tau))
+                    if self._drive_fault is not None:  # a drive stopped following: cut all
+                        raise DriverError(self._drive_fault, device=self.drives.name)
                     if pace:
                         t_next += self.dt
                         delay = t_next - time.perf_counter()
@@ -322,6 +364,13 @@ class HardwareDevice(Device):
     # ------------------------------------------------------------------ the cycle
     def _take(self, fb: DriveFeedback) -> None:
         payout = fb.payout
+        actual = fb.torque_actual
+        if actual:
+            sent = fb.torque_commanded
+            if actual != sent or any(self._torque_over):
+                self._check_torques(actual, sent)
+            self._torque_prev = sent
+            self.torque_check["checked"] += 1
         if fb.fault is not None and self._drive_fault is None:
             self._drive_fault = f"drive {fb.fault}"
         if self._drive_fault is not None:
@@ -340,6 +389,27 @@ class HardwareDevice(Device):
             self._rates = tuple([(a - b) * inv for a, b in zip(payout, self._payout,
                                                                 strict=True)])
         self._payout = tuple(payout)
+
+    def _check_torques(self, actual: Sequence[float], sent: Sequence[float]) -> None:
+        """Count, per drive, the periods whose reported torque differs from both its last
+        two commands by more than the tolerance; latch a drive fault at torque_periods."""
+        tol = self.torque_tolerance
+        prev = self._torque_prev
+        over = self._torque_over
+        record = self.torque_check
+        for i, a in enumerate(actual):
+            r = min(abs(a - sent[i]), abs(a - prev[i]))
+            if r > record["largest_residual"]:
+                record["largest_residual"] = r
+            if r > tol:
+                over[i] += 1
+                if over[i] >= self.torque_periods and self._drive_fault is None:
+                    self._drive_fault = (
+                        f"drive {i} ({self.drives.name}) does not follow its torque command: "
+                        f"it reports {a:.4f} N m, commanded {sent[i]:.4f} N m, for "
+                        f"{over[i]} periods (tolerance {tol:g} N m); every drive quick-stopped")
+            else:
+                over[i] = 0
 
     def _read_sensor(self) -> None:
         reading = None

@@ -238,13 +238,14 @@ class OdriveConfig:
 
     @classmethod
     def from_table(cls, table: Table | Mapping[str, Any], *, reel_radius: float | None = None,
-                   rate: float | None = None) -> OdriveConfig:
+                   rate: float | None = None, velocity: str | None = None) -> OdriveConfig:
         """Parse ``[hardware.drives]``; unknown keys are rejected.
 
         Args:
             table: The table.
             reel_radius: Drum radius from the device spec [m], when the table has none.
             rate: Control rate [Hz] from the session, when the table has none.
+            velocity: The device's ``velocity`` setting (unused: the estimates carry both).
 
         Raises:
             ConfigurationError: Naming the file, the field, the value and what was expected.

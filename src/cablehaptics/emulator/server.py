@@ -20,7 +20,8 @@ then on every SYNC steps it.
 
 Control protocol (one JSON object per line, one answer per line):
 ``{"cmd": "status"}`` -> rig time, steps, resets, torques held, drive states, the true
-position and tensions, the largest true tension of the session;
+position and tensions, the largest true tension of the session, the rig time of the session's
+last injected fault and the largest true tension since it;
 ``{"cmd": "inject", "fault": NAME, ...params}`` (see :data:`FAULTS`);
 ``{"cmd": "schedule", "fault": NAME, "at": T, ...params}`` (in every later session, at session
 time T); ``{"cmd": "unschedule"}`` (no more scheduled faults, drive and sensor faults cleared);
@@ -290,6 +291,10 @@ class Emulator:
         self.syncs = 0
         self.steps = 0
         self.max_tension = 0.0
+        #: Rig time of the session's last injected fault [s] (``None``: none yet), and the
+        #: largest true tension from then on [N] (the hazard a fault check bounds).
+        self.fault_time: float | None = None
+        self.max_tension_after_fault = 0.0
         self._dropped: set[int] = set()
         self.stopped = threading.Event()
 
@@ -355,6 +360,8 @@ class Emulator:
             self.rig.reset()
             self.stepping = False
             self.max_tension = 0.0
+            self.fault_time = None
+            self.max_tension_after_fault = 0.0
             for f in self.faults:
                 f.done = False
             self.ft.publish()
@@ -380,6 +387,8 @@ class Emulator:
         top = max(tensions)
         if top > self.max_tension:
             self.max_tension = top
+        if self.fault_time is not None and top > self.max_tension_after_fault:
+            self.max_tension_after_fault = top
         self.ft.publish()
 
     # ------------------------------------------------------------------ faults and status
@@ -392,6 +401,9 @@ class Emulator:
         if name not in FAULTS:
             raise ConfigurationError("fault", name, f"one of {list(FAULTS)}")
         with self.hub.lock:
+            if name != "clear":
+                self.fault_time = self.rig.time()
+                self.max_tension_after_fault = max(self.rig.truth()["tensions"])
             if name == "cable_cut":
                 self.rig.inject("cable_cut", cable=_cable(params, self.rig.n_cables))
             elif name in ("drive_fault", "torque_ignored", "encoder_freeze"):
@@ -433,6 +445,8 @@ class Emulator:
                 "true_position": list(truth["true_position"]),
                 "tensions": list(truth["tensions"]),
                 "max_tension": self.max_tension,
+                "fault_time": self.fault_time,
+                "max_tension_after_fault": self.max_tension_after_fault,
                 "clients": self.hub.n_clients,
             }
 

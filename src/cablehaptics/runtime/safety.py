@@ -56,6 +56,10 @@ event                 detected when                                             
                       a reel held by its friction does not follow them at once (the
                       paper's law at start-up), and a frozen encoder there only
                       lowers the torque
+``torque_not_followed`` a reading is not finite and the device's ``fault()`` says a    stop
+                      drive does not follow its torque command (its own torque report
+                      differs from the command; the device has quick-stopped every
+                      drive, which cuts the stuck power stage)
 ``operator_stop``     Ctrl-C (SIGINT) or :meth:`request_stop`                        stop
 ===================== ============================================================ ==========
 
@@ -88,6 +92,9 @@ __all__ = ["FAULTS", "MODE_NAMES", "Fault", "SafetySupervisor"]
 #: Marker in the active set while a dropout hold waits for good readings (keeps the fast paths,
 #: which skip the checks when nothing is active, off meanwhile).
 _RECOVERING = "(recovering from a sensor dropout)"
+#: What a device's drive fault text says when a drive does not follow its torque commands
+#: (:class:`cablehaptics.drivers.hardware_device.HardwareDevice`).
+_NOT_FOLLOWED = "does not follow its torque command"
 
 NORMAL = 0
 RAMP = 1
@@ -590,7 +597,12 @@ class SafetySupervisor:
         text = ask() if ask is not None else None
         if not text:
             return False
-        name = "sensor_fault" if text.startswith("sensor") else "drive_fault"
+        if text.startswith("sensor"):
+            name = "sensor_fault"
+        elif _NOT_FOLLOWED in text:
+            name = "torque_not_followed"
+        else:
+            name = "drive_fault"
         self._onset(name, {"fault": text})
         return True
 

@@ -1,0 +1,294 @@
+"""A motor stuck at its last torque (the emulator's ``torque_ignored``: the drive's power stage
+keeps the torque it holds and ignores new target torques), detected from the drive's own torque
+report (CiA 402 torque actual 0x6077, mapped into TPDO1 by SDO and read back) and stopped by the
+device's quick stop of every drive.
+
+End to end: the controller and the drivers in this process, ``cablehaptics emulate`` in another
+one on 127.0.0.1. Truth: the emulator's true cable tensions and the torque its drives really
+apply (its status), and the frame layouts of CiA 301 (a standard CAN frame's worst-case bits).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+
+pytest.importorskip("can")
+pytest.importorskip("canopen")
+
+import can  # noqa: E402
+
+from cablehaptics.config import Table  # noqa: E402
+from cablehaptics.device import paper_device  # noqa: E402
+from cablehaptics.drivers.base import DriveFeedback, ReelDriveDriver  # noqa: E402
+from cablehaptics.drivers.cia402 import (  # noqa: E402
+    Cia402Config,
+    _Codec,
+    cia402_bus_load,
+    cia402_schedule,
+)
+from cablehaptics.emulator.server import EmulatorProcess  # noqa: E402
+from cablehaptics.errors import ConfigurationError, DriverIOError  # noqa: E402
+
+SPEC = paper_device()
+DT = 1e-3
+
+#: The stuck-motor matrix tested here end to end: (cable, time the motor sticks [s]) over the
+#: box-and-sphere exploration (free motion, the box, the sphere, pulling back).
+MATRIX = [(0, 0.6), (1, 1.2), (2, 1.9), (3, 2.6)]
+
+
+@pytest.fixture(scope="module")
+def emu(tmp_path_factory):
+    """An emulator with `cablehaptics run`'s defaults (box_sphere exploration, lumped, seed 0);
+    its hardware file maps the torque actual value (velocity = "encoder": TPDO1 = position +
+    torque actual)."""
+    with EmulatorProcess(tmp_path_factory.mktemp("emu_stuck")) as e:
+        yield e
+
+
+def run_stuck(emu, cable, at, *, duration=None, hardware=None, **session_options):
+    """One session with cable ``cable``'s drive stuck from ``at`` [s]; returns the result, the
+    emulator's status after it and the session (its device is closed by then)."""
+    from cablehaptics.experiments.scenarios import build_session, run_session
+
+    emu.request(cmd="unschedule")
+    if cable is not None:
+        emu.request(cmd="schedule", fault="torque_ignored", at=at, cable=cable)
+    try:
+        session = build_session("box_sphere", hardware=hardware or emu.hardware,
+                                **session_options)
+        result = run_session(session, None, duration=duration or at + 0.25)
+        return result, emu.status(), session
+    finally:
+        emu.request(cmd="unschedule")
+
+
+@pytest.mark.parametrize(("cable", "at"), MATRIX)
+def test_a_stuck_motor_is_stopped_within_a_few_periods(emu, cable, at):
+    result, st, session = run_stuck(emu, cable, at)
+    first = result.events[0]
+    assert first["name"] == "torque_not_followed", [e["detail"] for e in result.events[:2]]
+    assert f"drive {cable} " in first["detail"]["fault"]
+    assert result.stopped_by == "torque_not_followed"
+    # the drive's report differs from the command once the controller's command moves away
+    # from the stuck torque by the tolerance (2 N of tension); then 3 periods
+    latency = first["t"] - at
+    assert 0 < latency < 0.1
+    # safe state: every drive quick-stopped, the stuck power stage included (the emulator's
+    # drives really apply no torque any more)
+    assert st["torques"] == [0.0] * 4
+    assert set(st["states"]) == {"QUICK STOP ACTIVE"}
+    # the hazard: no cable came near the maximum tension after the fault
+    assert st["fault_time"] == pytest.approx(at, abs=1.5e-3)
+    assert st["max_tension_after_fault"] < 0.8 * SPEC.max_tension
+    assert session.device.torque_check["checked"] >= round(at / DT)
+
+
+def test_without_the_torque_report_the_stuck_motor_keeps_pulling(emu, tmp_path):
+    """The hazard the check removes: the same fault with ``torque_actual = "off"`` is not
+    stopped by the supervisor (the motor stalls nothing) and the stuck drive keeps its torque
+    until the deactivation disables it."""
+    text = emu.hardware.read_text()
+    assert "[hardware.drives]" in text and "torque_actual" not in text
+    off = tmp_path / "off.toml"
+    off.write_text(text.replace("[hardware.drives]\n", '[hardware.drives]\ntorque_actual = "off"\n'))
+    result, st, session = run_stuck(emu, 1, 1.2, hardware=off)
+    assert "torque_not_followed" not in [e["name"] for e in result.events]
+    assert session.device.torque_check["checked"] == 0
+    assert result.stopped_by is None  # the session ran to its end with the motor stuck
+    assert set(st["states"]) == {"SWITCH ON DISABLED"}  # cut only by the final disable
+
+
+def test_no_false_alarm_on_the_healthy_sessions(emu):
+    """The box-and-sphere session with the default controller and with the paper's law
+    (``feedforward = "none"``): the drives' torque reports equal the commands in every
+    period."""
+    for options in ({}, {"controller_options": {"feedforward": "none"}}):
+        result, st, session = run_stuck(emu, None, 0.0, duration=1.5, **options)
+        assert result.events == [] and result.stopped_by is None, result.events[:2]
+        check = session.device.torque_check
+        assert check["checked"] >= 1500 and check["largest_residual"] == 0.0
+        assert session.device.describe()["torque_check"].startswith("torque_tolerance")
+
+
+# ---------------------------------------------------------------------------- no I/O
+def _worst_bits(n_bytes: int) -> int:
+    """Worst-case bits of a standard (11-bit id) CAN data frame with n data bytes: 34 + 8 n
+    bits under stuffing (SOF to CRC), one stuff bit per 4 of them after the first at worst,
+    plus 13 unstuffed (CRC delimiter 1, ACK 2, EOF 7, intermission 3)."""
+    stuffed = 34 + 8 * n_bytes
+    return stuffed + (stuffed - 1) // 4 + 13
+
+
+@pytest.mark.parametrize(("where", "tpdo1", "tpdo2"),
+                         [("off", 8, 0), ("tpdo1", 6, 0), ("tpdo2", 8, 2)])
+def test_bus_load_of_each_torque_actual_mapping(where, tpdo1, tpdo2):
+    cfg = Cia402Config(torque_actual=where, rate=1000.0)
+    names = [f.name for f in cia402_schedule(cfg)]
+    assert sum("0x6077" in n for n in names) == (where != "off")
+    bits = 4 * _worst_bits(2) + _worst_bits(0) + 4 * _worst_bits(tpdo1)
+    if tpdo2:
+        bits += 4 * _worst_bits(tpdo2)
+    beat = _worst_bits(1) * 2000.0 / cfg.heartbeat_ms
+    expected = (bits * 1000.0 + beat) / cfg.bitrate
+    assert cia402_bus_load(cfg).worst_case == pytest.approx(expected, rel=1e-9)
+
+
+def _table(velocity, **keys):
+    data = {"type": "cia402", "rated_torque": 0.5, **keys}
+    return Cia402Config.from_table(Table(data, "hardware.drives", "h.toml"), rate=keys.pop(
+        "_rate", 1000.0), velocity=velocity)
+
+
+def test_torque_actual_default_follows_the_velocity_source_and_the_bus_load():
+    assert _table("encoder").torque_actual == "tpdo1"  # 6-byte TPDO1: less load than today
+    assert cia402_bus_load(_table("encoder")).worst_case < cia402_bus_load(
+        Cia402Config()).worst_case
+    # the drive's velocity fills TPDO1; a TPDO2 fits at 500 Hz, not at 1 kHz with 4 drives
+    assert _table("drive").torque_actual == "off"
+    assert Cia402Config.from_table(Table({"type": "cia402", "rated_torque": 0.5},
+                                         "hardware.drives", "h.toml"),
+                                   rate=500.0, velocity="drive").torque_actual == "tpdo2"
+    assert _table("encoder", torque_actual="off").torque_actual == "off"
+    with pytest.raises(ConfigurationError, match=r"h\.toml.*torque_actual.*velocity = 'encoder'"):
+        _table("drive", torque_actual="tpdo1")
+    with pytest.raises(ConfigurationError, match="torque_actual"):
+        _table("encoder", torque_actual="tpdo3")
+
+
+@pytest.mark.parametrize("where", ["tpdo1", "tpdo2"])
+def test_codec_decodes_the_torque_actual_and_refuses_a_wrong_length(where):
+    cfg = Cia402Config(torque_actual=where, direction=(1, -1, 1, -1),
+                       counts_per_turn=(16384,) * 4)
+    codec = _Codec(cfg, [500] * 4, [3000] * 4, can)
+    torques = [0.1, -0.2, 0.4, 0.25]  # [N m], winding
+    codec.encode(torques)
+    sent = [struct.unpack("<h", bytes(m.data))[0] for m in codec.rpdo]
+    # per mille of 0.5 N m, sign: a positive drive torque pays out with direction +1
+    assert sent == [round(-d * t / 0.5 * 1000) for d, t in zip(cfg.direction, torques,
+                                                               strict=True)]
+    pos, vel, sw, seen = [0] * 4, [0] * 4, [0] * 4, [0] * 4
+    got = 0
+    for i, nid in enumerate(cfg.node_ids):
+        actual = sent[i] + (50 if i == 2 else 0)  # drive 2 produces 50 per mille more
+        if where == "tpdo1":
+            got += codec.decode(can.Message(arbitration_id=0x180 + nid,
+                                            data=struct.pack("<ih", 100 * nid, actual)),
+                                pos, vel, sw, seen)
+        else:
+            got += codec.decode(can.Message(arbitration_id=0x180 + nid,
+                                            data=struct.pack("<ii", 100 * nid, 7)),
+                                pos, vel, sw, seen)
+            got += codec.decode(can.Message(arbitration_id=0x280 + nid,
+                                            data=struct.pack("<h", actual)), pos, vel, sw, seen)
+    assert got == codec.expected
+    fb = codec.feedback(pos, vel, sw)
+    assert fb.torque_commanded == pytest.approx(torques, abs=0.5e-3 * 0.5)
+    assert fb.torque_actual[2] == pytest.approx(fb.torque_commanded[2] + 50 * 0.5e-3 * 1)
+    for i in (0, 1, 3):
+        assert fb.torque_actual[i] == fb.torque_commanded[i]
+    if where == "tpdo1":
+        assert all(math.isnan(v) for v in fb.payout_rate)  # no 0x606C mapped
+        bad = can.Message(arbitration_id=0x181, data=struct.pack("<ii", 1, 2))
+    else:
+        bad = can.Message(arbitration_id=0x281, data=b"\x01\x02\x03")
+    with pytest.raises(DriverIOError, match="0x6077"):
+        codec.decode(bad, pos, vel, sw, seen)
+
+
+# ---------------------------------------------------------------------------- the rule
+class _ScriptedDrives(ReelDriveDriver):
+    """Drives whose torque report is scripted (the HardwareDevice's rule, without a bus: the
+    protocol path is the end-to-end tests' above)."""
+
+    name, address, n_drives = "scripted", "nowhere", 4
+
+    def __init__(self, report):
+        self.report, self.quick_stops, self.k = report, 0, 0
+        self.config = Cia402Config(torque_actual="tpdo1")
+
+    def open(self):
+        pass
+
+    def enable(self):
+        pass
+
+    def cycle(self, torques):
+        actual = self.report(self.k, tuple(torques))
+        self.k += 1
+        return DriveFeedback((0.0,) * 4, (0.0,) * 4, None, (), tuple(torques), actual)
+
+    def quick_stop(self):
+        self.quick_stops += 1
+
+    def disable(self):
+        pass
+
+    def close(self):
+        pass
+
+
+class _Sensor:
+    name, address = "sensor", "nowhere"
+
+    def open(self):
+        pass
+
+    def bias(self):
+        pass
+
+    def read(self):
+        from cablehaptics.drivers.base import WrenchReading
+
+        return WrenchReading((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0, None)
+
+    def close(self):
+        pass
+
+
+def _device(report, steps):
+    from cablehaptics.drivers.hardware_device import HardwareDevice
+
+    drives = _ScriptedDrives(report)
+    dev = HardwareDevice(SPEC, _Sensor(), drives, dt=DT, realtime=False, velocity="encoder")
+    dev.configure()
+    dev.activate()
+    for k in range(steps):
+        tau = 0.1 + (0.5 if k >= 5 else 0.0)  # a step of 0.5 N m at period 5
+        dev.command_torques([tau] * 4)
+        dev.advance(DT)
+    return dev, drives
+
+
+def test_one_period_of_drive_lag_is_followed_two_are_not():
+    last = {}
+
+    def lag(n):
+        def report(k, torques):
+            hist = last.setdefault(n, [])
+            hist.append(torques)
+            return hist[max(0, len(hist) - 1 - n)]
+        return report
+
+    dev, drives = _device(lag(1), 20)
+    assert dev.fault() is None and drives.quick_stops == 0
+    assert dev.torque_check["largest_residual"] == 0.0
+    dev, drives = _device(lag(4), 20)  # reports 4 periods late: 3 periods off after the step
+    assert dev.fault() is not None and "does not follow its torque command" in dev.fault()
+    assert drives.quick_stops == 1
+    assert all(math.isnan(v) for v in dev.read_cable_lengths())
+
+
+def test_a_difference_within_the_tolerance_or_shorter_than_the_periods_is_no_fault():
+    tol = 0.02 * SPEC.actuator.max_torque
+    dev, _ = _device(lambda k, t: tuple(v + 0.9 * tol for v in t), 20)
+    assert dev.fault() is None
+    # two periods over the tolerance, then back: the count restarts
+    dev, _ = _device(lambda k, t: tuple(v + (2 * tol if k in (8, 9, 12, 13) else 0)
+                                        for v in t), 20)
+    assert dev.fault() is None
+    dev, _ = _device(lambda k, t: tuple(v + (2 * tol if 8 <= k <= 10 else 0) for v in t), 20)
+    assert "drive 0 " in (dev.fault() or "")
