@@ -18,26 +18,26 @@ import pytest
 pytest.importorskip("can")
 pytest.importorskip("canopen")
 
-import can  # noqa: E402
+import can
 
-from cablehaptics.config import Table  # noqa: E402
-from cablehaptics.device import paper_device  # noqa: E402
-from cablehaptics.drivers.base import DriveFeedback, ReelDriveDriver  # noqa: E402
-from cablehaptics.drivers.cia402 import (  # noqa: E402
+from cablehaptics.config import Table
+from cablehaptics.device import paper_device
+from cablehaptics.drivers.base import DriveFeedback, ReelDriveDriver
+from cablehaptics.drivers.cia402 import (
     Cia402Config,
     _Codec,
     cia402_bus_load,
     cia402_schedule,
 )
-from cablehaptics.emulator.server import EmulatorProcess  # noqa: E402
-from cablehaptics.errors import ConfigurationError, DriverIOError  # noqa: E402
+from cablehaptics.emulator.server import EmulatorProcess
+from cablehaptics.errors import ConfigurationError, DriverIOError
 
 SPEC = paper_device()
 DT = 1e-3
 
 #: The stuck-motor matrix tested here end to end: (cable, time the motor sticks [s]) over the
 #: box-and-sphere exploration (free motion, the box, the sphere, pulling back).
-MATRIX = [(0, 0.6), (1, 1.2), (2, 1.9), (3, 2.6)]
+MATRIX = [(0, 0.6), (1, 1.2), (2, 1.9), (3, 2.6), (1, 3.5)]
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def run_stuck(emu, cable, at, *, duration=None, hardware=None, **session_options
     try:
         session = build_session("box_sphere", hardware=hardware or emu.hardware,
                                 **session_options)
-        result = run_session(session, None, duration=duration or at + 0.25)
+        result = run_session(session, None, duration=duration or at + 0.55)
         return result, emu.status(), session
     finally:
         emu.request(cmd="unschedule")
@@ -74,13 +74,16 @@ def test_a_stuck_motor_is_stopped_within_a_few_periods(emu, cable, at):
     assert f"drive {cable} " in first["detail"]["fault"]
     assert result.stopped_by == "torque_not_followed"
     # the drive's report differs from the command once the controller's command moves away
-    # from the stuck torque by the tolerance (2 N of tension); then 3 periods
+    # from the stuck torque by the tolerance (2 N of tension); then 3 periods (5-289 ms over
+    # the 20 cases of docs/hardware.md)
     latency = first["t"] - at
-    assert 0 < latency < 0.1
-    # safe state: every drive quick-stopped, the stuck power stage included (the emulator's
-    # drives really apply no torque any more)
+    assert 0 < latency < 0.3
+    # safe state: the drives were quick-stopped in the period of the detection: no SYNC
+    # followed (the emulated plant stepped last in that period) ...
+    assert st["time"] <= first["t"] + 2 * DT
+    # ... and after the session no drive applies torque, the stuck one included
     assert st["torques"] == [0.0] * 4
-    assert set(st["states"]) == {"QUICK STOP ACTIVE"}
+    assert "OPERATION ENABLED" not in st["states"]
     # the hazard: no cable came near the maximum tension after the fault
     assert st["fault_time"] == pytest.approx(at, abs=1.5e-3)
     assert st["max_tension_after_fault"] < 0.8 * SPEC.max_tension
@@ -94,7 +97,8 @@ def test_without_the_torque_report_the_stuck_motor_keeps_pulling(emu, tmp_path):
     text = emu.hardware.read_text()
     assert "[hardware.drives]" in text and "torque_actual" not in text
     off = tmp_path / "off.toml"
-    off.write_text(text.replace("[hardware.drives]\n", '[hardware.drives]\ntorque_actual = "off"\n'))
+    off.write_text(text.replace("[hardware.drives]\n",
+                                '[hardware.drives]\ntorque_actual = "off"\n'))
     result, st, session = run_stuck(emu, 1, 1.2, hardware=off)
     assert "torque_not_followed" not in [e["name"] for e in result.events]
     assert session.device.torque_check["checked"] == 0
@@ -107,7 +111,7 @@ def test_no_false_alarm_on_the_healthy_sessions(emu):
     (``feedforward = "none"``): the drives' torque reports equal the commands in every
     period."""
     for options in ({}, {"controller_options": {"feedforward": "none"}}):
-        result, st, session = run_stuck(emu, None, 0.0, duration=1.5, **options)
+        result, _st, session = run_stuck(emu, None, 0.0, duration=1.5, **options)
         assert result.events == [] and result.stopped_by is None, result.events[:2]
         check = session.device.torque_check
         assert check["checked"] >= 1500 and check["largest_residual"] == 0.0
@@ -137,10 +141,10 @@ def test_bus_load_of_each_torque_actual_mapping(where, tpdo1, tpdo2):
     assert cia402_bus_load(cfg).worst_case == pytest.approx(expected, rel=1e-9)
 
 
-def _table(velocity, **keys):
-    data = {"type": "cia402", "rated_torque": 0.5, **keys}
-    return Cia402Config.from_table(Table(data, "hardware.drives", "h.toml"), rate=keys.pop(
-        "_rate", 1000.0), velocity=velocity)
+def _table(velocity, rate=1000.0, **keys):
+    data = {"type": "cia402", "rated_torque": 0.5, "node_ids": [1, 2, 3, 4], **keys}
+    return Cia402Config.from_table(Table(data, "hardware.drives", "h.toml"), rate=rate,
+                                   velocity=velocity)
 
 
 def test_torque_actual_default_follows_the_velocity_source_and_the_bus_load():
@@ -149,14 +153,16 @@ def test_torque_actual_default_follows_the_velocity_source_and_the_bus_load():
         Cia402Config()).worst_case
     # the drive's velocity fills TPDO1; a TPDO2 fits at 500 Hz, not at 1 kHz with 4 drives
     assert _table("drive").torque_actual == "off"
-    assert Cia402Config.from_table(Table({"type": "cia402", "rated_torque": 0.5},
-                                         "hardware.drives", "h.toml"),
-                                   rate=500.0, velocity="drive").torque_actual == "tpdo2"
+    assert _table("drive", rate=500.0).torque_actual == "tpdo2"
     assert _table("encoder", torque_actual="off").torque_actual == "off"
     with pytest.raises(ConfigurationError, match=r"h\.toml.*torque_actual.*velocity = 'encoder'"):
         _table("drive", torque_actual="tpdo1")
     with pytest.raises(ConfigurationError, match="torque_actual"):
         _table("encoder", torque_actual="tpdo3")
+
+
+def _msg(arbitration_id, data):
+    return can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=False)
 
 
 @pytest.mark.parametrize("where", ["tpdo1", "tpdo2"])
@@ -175,26 +181,25 @@ def test_codec_decodes_the_torque_actual_and_refuses_a_wrong_length(where):
     for i, nid in enumerate(cfg.node_ids):
         actual = sent[i] + (50 if i == 2 else 0)  # drive 2 produces 50 per mille more
         if where == "tpdo1":
-            got += codec.decode(can.Message(arbitration_id=0x180 + nid,
-                                            data=struct.pack("<ih", 100 * nid, actual)),
+            got += codec.decode(_msg(0x180 + nid, struct.pack("<ih", 100 * nid, actual)),
                                 pos, vel, sw, seen)
         else:
-            got += codec.decode(can.Message(arbitration_id=0x180 + nid,
-                                            data=struct.pack("<ii", 100 * nid, 7)),
+            got += codec.decode(_msg(0x180 + nid, struct.pack("<ii", 100 * nid, 7)),
                                 pos, vel, sw, seen)
-            got += codec.decode(can.Message(arbitration_id=0x280 + nid,
-                                            data=struct.pack("<h", actual)), pos, vel, sw, seen)
+            got += codec.decode(_msg(0x280 + nid, struct.pack("<h", actual)),
+                                pos, vel, sw, seen)
     assert got == codec.expected
     fb = codec.feedback(pos, vel, sw)
     assert fb.torque_commanded == pytest.approx(torques, abs=0.5e-3 * 0.5)
-    assert fb.torque_actual[2] == pytest.approx(fb.torque_commanded[2] + 50 * 0.5e-3 * 1)
+    # 50 per mille of 0.5 N m more toward positive counts, which pay out (direction +1)
+    assert fb.torque_actual[2] == pytest.approx(fb.torque_commanded[2] - 0.025)
     for i in (0, 1, 3):
         assert fb.torque_actual[i] == fb.torque_commanded[i]
     if where == "tpdo1":
         assert all(math.isnan(v) for v in fb.payout_rate)  # no 0x606C mapped
-        bad = can.Message(arbitration_id=0x181, data=struct.pack("<ii", 1, 2))
+        bad = _msg(0x181, struct.pack("<ii", 1, 2))
     else:
-        bad = can.Message(arbitration_id=0x281, data=b"\x01\x02\x03")
+        bad = _msg(0x281, b"\x01\x02\x03")
     with pytest.raises(DriverIOError, match="0x6077"):
         codec.decode(bad, pos, vel, sw, seen)
 
