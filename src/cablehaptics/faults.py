@@ -19,6 +19,7 @@ __all__ = [
     "ENCODER_FROZEN",
     "ENCODER_JUMP",
     "FAULTS",
+    "FORCE_IMBALANCE",
     "INJECTABLE_FAULTS",
     "LOOP_OVERRUN",
     "LOOP_OVERRUN_SUSTAINED",
@@ -52,6 +53,7 @@ DRIVE_FAULT = "drive_fault"
 ENCODER_FROZEN = "encoder_frozen"
 OPERATOR_STOP = "operator_stop"
 TORQUE_NOT_FOLLOWED = "torque_not_followed"
+FORCE_IMBALANCE = "force_imbalance"
 #: Injected only (a simulated or emulated device's fault; the supervisor sees its effect, which
 #: it reports as ``encoder_frozen``).
 ENCODER_FREEZE = "encoder_freeze"
@@ -113,6 +115,8 @@ FAULTS: dict[str, Fault] = {
         Fault(TORQUE_NOT_FOLLOWED, "stop", "the device reports a drive whose own torque "
               "report (CiA 402 torque actual 0x6077) does not follow its commands; the device "
               "has quick-stopped every drive"),
+        Fault(FORCE_IMBALANCE, "stop", "the momentum of the platform and reels disagreed with "
+              "the commanded torques, sensor force and weight by more than momentum_limit"),
         Fault(OPERATOR_STOP, "stop", "Ctrl-C (SIGINT) or request_stop()"),
         Fault(ENCODER_FREEZE, "stop", "injected only: detected as encoder_frozen",
               "cable `cable`'s encoder reads its last length before at_time, rate 0",

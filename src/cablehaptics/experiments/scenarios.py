@@ -317,6 +317,9 @@ def run_session(
         meta["hardware"] = getattr(device, "describe", dict)()
         if session.supervisor.device_fault is None:
             session.supervisor.device_fault = device.fault
+        # a motor off its command (stuck): the momentum check, cutting every drive when it fires
+        if hasattr(session.supervisor, "enable_momentum_check"):
+            session.supervisor.enable_momentum_check(getattr(device, "quick_stop", None))
     try:
         return run_loop(
             device,

@@ -60,6 +60,13 @@ event                 detected when                                             
                       drive does not follow its torque command (its own torque report
                       differs from the command; the device has quick-stopped every
                       drive, which cuts the stuck power stage)
+``force_imbalance``   (``momentum_check`` on; hardware sessions) the platform's and   stop
+                      reels' momentum disagrees with the commanded torques, the
+                      sensor force and the weight by more than ``momentum_limit``
+                      averaged over ``momentum_window`` (:class:`MomentumObserver`): a
+                      motor that does not produce its command (stuck at its last
+                      torque). The device's ``quick_stop`` (when wired) cuts every
+                      drive at once
 ``operator_stop``     Ctrl-C (SIGINT) or :meth:`request_stop`                        stop
 ===================== ============================================================ ==========
 
@@ -87,7 +94,7 @@ from ..device.spec import DeviceSpec
 from ..errors import ConfigurationError
 from ..faults import FAULTS, Fault
 
-__all__ = ["FAULTS", "MODE_NAMES", "Fault", "SafetySupervisor"]
+__all__ = ["FAULTS", "MODE_NAMES", "Fault", "MomentumObserver", "SafetySupervisor"]
 
 #: Marker in the active set while a dropout hold waits for good readings (keeps the fast paths,
 #: which skip the checks when nothing is active, off meanwhile).
@@ -144,6 +151,16 @@ class SafetySupervisor:
             counts (a live encoder reaches at most 34 counts in the demo, lumped or rigid).
             The stop ramp of an ``encoder_frozen`` starts from the torques sent before the
             reading froze (later ones were computed from the frozen length).
+        momentum_check: Run the ``force_imbalance`` check (:class:`MomentumObserver`) in the
+            normal and ramp modes. It needs every period's readings, so the fused
+            simulation path is off while it is on; ``run_session`` turns it on for a device
+            that is not simulated (:meth:`enable_momentum_check`).
+        momentum_limit: Unexplained force, averaged over the window, that makes a
+            ``force_imbalance`` [N] (a motor off its command by this much tension).
+        momentum_window: The observer's averaging window [s].
+        momentum_smoothing: The moving average of the observer's momentum [s] (the cable
+            modes and slack moments, where the encoders' momentum differs from the
+            platform's, average out).
 
     Attributes:
         mode: Current behaviour (0 normal, 1 ramp, 2 hold, 3 stop).
@@ -175,6 +192,10 @@ class SafetySupervisor:
         follow_speed: float = 0.02,
         follow_steps: int = 8,
         follow_distance: float | None = None,
+        momentum_check: bool = False,
+        momentum_limit: float = 3.0,
+        momentum_window: float = 0.1,
+        momentum_smoothing: float = 0.04,
     ) -> None:
         _check_positive("dt", dt)
         _check_non_negative("workspace_margin", workspace_margin)
@@ -244,6 +265,22 @@ class SafetySupervisor:
             self.n_cables, self._facets, self._box
         )
         self.event_sink: Callable[[dict[str, Any]], None] | None = None
+        _check_positive("momentum_limit", momentum_limit)
+        _check_positive("momentum_window", momentum_window)
+        _check_positive("momentum_smoothing", momentum_smoothing)
+        self.momentum_limit = float(momentum_limit)
+        self.momentum_window = float(momentum_window)
+        self.momentum_smoothing = float(momentum_smoothing)
+        #: The force_imbalance check's observer, or ``None`` while the check is off.
+        self.observer: MomentumObserver | None = None
+        #: Called once when ``force_imbalance`` stops the loop: the device's quick stop of
+        #: every drive (a stuck motor would keep pulling through a ramp), or ``None``.
+        self.device_quick_stop: Callable[[], None] | None = None
+        if not isinstance(momentum_check, bool):
+            raise ConfigurationError("momentum_check", momentum_check, "true or false")
+        if momentum_check:
+            self.observer = MomentumObserver(spec, dt=dt, window=momentum_window,
+                                             smoothing=momentum_smoothing)
         #: The device's ``fault()`` (a hardware device's latched sensor or drive fault text),
         #: asked whenever a reading is not finite; ``None``: not asked.
         self.device_fault: Callable[[], str | None] | None = None
@@ -279,6 +316,18 @@ class SafetySupervisor:
         self._follow_sums = [0.0] * self.n_cables
         self._follow_from: dict[int, tuple[float, ...]] = {}
         self._follow_started: list[int] = []
+        self._obs_rates: Sequence[float] | None = None
+        self._obs_force: Sequence[float] | None = None
+        if getattr(self, "observer", None) is not None:
+            self.observer.reset()  # type: ignore[union-attr]
+
+    def enable_momentum_check(self, quick_stop: Callable[[], None] | None = None) -> None:
+        """Turn the ``force_imbalance`` check on (see ``momentum_check``); ``quick_stop`` is
+        what cuts every drive when it fires (the device's :meth:`quick_stop`)."""
+        if self.observer is None:
+            self.observer = MomentumObserver(self.spec, dt=self.dt, window=self.momentum_window,
+                                             smoothing=self.momentum_smoothing)
+        self.device_quick_stop = quick_stop
 
     @property
     def mode_name(self) -> str:
@@ -306,6 +355,9 @@ class SafetySupervisor:
         """
         last = self._last_lengths
         desired = self._desired
+        if self.observer is not None:
+            self._obs_rates = velocities
+            self._obs_force = force
         if desired is not None and last is not None and self.mode == NORMAL:
             # encoder_frozen: a length that does not change while the cable was driven
             started = self._follow_started
@@ -438,8 +490,32 @@ class SafetySupervisor:
             torques = output.torques
             self._last_torques = torques
             self._desired = _tracked(output)
+            if self.observer is not None:
+                self._observe(t, output, torques)
             return torques  # type: ignore[no-any-return]
-        return self._command_full(t, output)
+        torques = self._command_full(t, output)
+        if self.observer is not None:
+            self._observe(t, output, torques)
+        return torques
+
+    def _observe(self, t: float, output: Any | None, torques: Sequence[float]) -> None:
+        """One period of the force_imbalance check (normal and ramp modes: a hold is a
+        sensor fault, whose force the check would take for a motor's)."""
+        obs = self.observer
+        rates, force = self._obs_rates, self._obs_force
+        if output is None or rates is None or force is None or self.mode >= HOLD:
+            obs.reset()  # type: ignore[union-attr]
+            return
+        residual = obs.update(output.position, rates, force, torques)  # type: ignore[union-attr]
+        if residual > self.momentum_limit:
+            self._t = t
+            vec = obs.residual  # type: ignore[union-attr]
+            self._onset("force_imbalance", {
+                "residual": list(vec), "magnitude": residual, "limit": self.momentum_limit,
+                "cable": obs.likely_cable(), "window": self.momentum_window})  # type: ignore[union-attr]
+            if self.stop_reason == "force_imbalance" and self.device_quick_stop is not None:
+                quick_stop, self.device_quick_stop = self.device_quick_stop, None
+                quick_stop()
 
     def _command_full(self, t: float, output: Any | None) -> tuple[float, ...]:
         active = self._active
@@ -527,7 +603,7 @@ class SafetySupervisor:
         return (
             self.mode == NORMAL and not self._active and not self._slack_count
             and not self._saturated and self._last_lengths is not None and not self.finished
-            and not any(self._follow_counts)
+            and not any(self._follow_counts) and self.observer is None
         )
 
     def fast_path_parameters(self) -> dict[str, Any]:
@@ -646,6 +722,163 @@ class SafetySupervisor:
             self.stop_reason = reason
         else:
             self._ramp_to = self._hold
+
+
+class MomentumObserver:
+    """The translational momentum of the platform and the reels against the forces the
+    commands, the sensor and the weight explain: what a motor that does not produce its
+    commanded torque shows, whatever the cable tensions are.
+
+    The platform P (mass m_p, without the handle above the sensor) obeys
+    ``m_p p_ddot = -sum_i t_i u_i + (m_p + m_h) g + f_s`` (``u_i`` the unit vector from the
+    effective anchor i to P, ``f_s`` the sensor force, which already excludes the handle's
+    inertia, ``m_h`` the handle mass, ``g`` = (0, 0, -9.81) m/s^2) and each reel
+    ``(I / r^2) rho_ddot_i = t_i - (tau_i + b rho_dot_i / r + tau_c sign(rho_dot_i)) / r``
+    (``rho_dot`` positive pays out, ``tau`` positive winds in). The tensions cancel in the sum
+    ``P = m_p p_dot + sum_i u_i (I / r^2) rho_dot_i`` (elastic cables included), so
+
+        dP/dt = -sum_i u_i (tau_i + b rho_dot_i / r + tau_c sign(rho_dot_i)) / r
+                + (m_p + m_h) g + f_s.
+
+    The residual is the change of P over the window minus the integral of the right-hand
+    side, over the window length [N]: zero for motors that produce their torques (up to the
+    slow turning of the u_i and the sensor's lag), and ``-u_j (tau_j - tau_cmd_j) / r`` for a
+    motor j off its command. Integrating (no acceleration is formed) averages the encoders'
+    quantisation out. Coulomb friction counts when a cable moves faster than one encoder count
+    a period. Frames: base frame; p from the controller's forward kinematics.
+
+    Args:
+        spec: The device (anchors, platform and handle masses, reel radius, inertia, friction).
+        dt: Control period [s].
+        window: Averaging window [s].
+        smoothing: Moving average of the momentum before the difference over the window [s].
+    """
+
+    def __init__(self, spec: DeviceSpec, *, dt: float, window: float = 0.1,
+                 smoothing: float = 0.04) -> None:
+        self.m = spec.n_cables
+        self.dt = float(dt)
+        self.anchors = [tuple(float(v) for v in a) for a in spec.mechanism.effective_anchors]
+        r = float(spec.reel.radius)
+        self._mp = float(spec.platform.mass)
+        self._ci = float(spec.reel.rotor_inertia) / (r * r)  # reflected mass [kg]
+        self._inv_r = 1.0 / r
+        self._b = float(spec.reel.viscous_friction) / r  # [N m s / m]
+        self._tc = float(spec.reel.coulomb_friction)
+        self._gz = -9.81 * (self._mp + float(spec.sensor.handle_mass))
+        self._still = float(spec.reel.length_per_count) / self.dt  # [m/s]
+        self.n = max(1, round(window / self.dt))
+        self.smooth = max(1, round(smoothing / self.dt))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history (a new window fills from the next update)."""
+        self._ring: list[tuple[float, float, float]] = []
+        self._k = 0
+        self._p: Sequence[float] | None = None
+        self._c = [0.0, 0.0, 0.0]  # integral of the explained force [N s]
+        self._f: tuple[float, float, float] | None = None  # last period's explained force
+        self._u: list[tuple[float, float, float]] = []
+        self._recent: list[tuple[float, float, float]] = []  # the last `smooth` q
+        self._j = 0
+        self._sum = [0.0, 0.0, 0.0]
+        self.residual = (0.0, 0.0, 0.0)
+        self.magnitude = 0.0
+
+    def update(self, position: Sequence[float], rates: Sequence[float],
+               force: Sequence[float], torques: Sequence[float]) -> float:
+        """Take one period: FK position [m], cable rates [m/s], sensor force [N] (base frame)
+        and the torques sent this period [N m]; returns the residual's magnitude [N] (0 until
+        the window is full)."""
+        px, py, pz = position
+        us = []
+        for ax, ay, az in self.anchors:
+            dx, dy, dz = px - ax, py - ay, pz - az
+            inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+            us.append((dx * inv, dy * inv, dz * inv))
+        c = self._c
+        last_p = self._p
+        self._p = position
+        if last_p is not None and self._f is not None:
+            f = self._f
+            dt = self.dt
+            c[0] += f[0] * dt
+            c[1] += f[1] * dt
+            c[2] += f[2] * dt
+            inv_dt = self._mp / dt
+            mx = (px - last_p[0]) * inv_dt
+            my = (py - last_p[1]) * inv_dt
+            mz = (pz - last_p[2]) * inv_dt
+            ci = self._ci
+            for (ux, uy, uz), v in zip(us, rates, strict=True):
+                w = ci * v
+                mx += ux * w
+                my += uy * w
+                mz += uz * w
+            q = (mx - c[0], my - c[1], mz - c[2])
+            self._push(q)
+        # the force explained over the coming period (these torques are held over it)
+        fx, fy, fz = force
+        gz = self._gz
+        fz += gz
+        inv_r, b, tc, still = self._inv_r, self._b, self._tc, self._still
+        for (ux, uy, uz), tau, v in zip(us, torques, rates, strict=True):
+            k = tau + b * v
+            if v > still:
+                k += tc
+            elif v < -still:
+                k -= tc
+            k *= inv_r
+            fx -= ux * k
+            fy -= uy * k
+            fz -= uz * k
+        self._f = (fx, fy, fz)
+        self._u = us
+        return self.magnitude
+
+    def _push(self, q: tuple[float, float, float]) -> None:
+        """Smooth q, append it to the window, update the residual once the window is full."""
+        # moving average of q over `smooth` periods: the cable modes (the encoders see the
+        # reels, not the platform, so the FK momentum oscillates against the reels') cancel
+        recent, sm = self._recent, self._sum
+        if len(recent) < self.smooth:
+            recent.append(q)
+            sm[0] += q[0]
+            sm[1] += q[1]
+            sm[2] += q[2]
+            if len(recent) < self.smooth:
+                return
+        else:
+            old_q = recent[self._j]
+            recent[self._j] = q
+            self._j = (self._j + 1) % self.smooth
+            sm[0] += q[0] - old_q[0]
+            sm[1] += q[1] - old_q[1]
+            sm[2] += q[2] - old_q[2]
+        inv_s = 1.0 / self.smooth
+        q = (sm[0] * inv_s, sm[1] * inv_s, sm[2] * inv_s)
+        ring = self._ring
+        n = self.n
+        if len(ring) <= n:
+            ring.append(q)
+        else:
+            ring[self._k] = q
+        self._k = (self._k + 1) % (n + 1)
+        if len(ring) == n + 1:
+            old = ring[self._k]  # the entry n periods back
+            s = 1.0 / (n * self.dt)
+            rx, ry, rz = (q[0] - old[0]) * s, (q[1] - old[1]) * s, (q[2] - old[2]) * s
+            self.residual = (rx, ry, rz)
+            self.magnitude = math.sqrt(rx * rx + ry * ry + rz * rz)
+
+    def likely_cable(self) -> int:
+        """The cable whose direction the residual is most along (a motor j off its command
+        leaves ``-u_j`` times its tension error), or -1 before any residual."""
+        rx, ry, rz = self.residual
+        if not self._u or not (rx or ry or rz):
+            return -1
+        dots = [abs(ux * rx + uy * ry + uz * rz) for ux, uy, uz in self._u]
+        return max(range(len(dots)), key=dots.__getitem__)
 
 
 def _fast_path_functions(
