@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import struct
 
+import numpy as np
 import pytest
 
 pytest.importorskip("can")
@@ -90,20 +91,43 @@ def test_a_stuck_motor_is_stopped_within_a_few_periods(emu, cable, at):
     assert session.device.torque_check["checked"] >= round(at / DT)
 
 
-def test_without_the_torque_report_the_stuck_motor_keeps_pulling(emu, tmp_path):
-    """The hazard the check removes: the same fault with ``torque_actual = "off"`` is not
-    stopped by the supervisor (the motor stalls nothing) and the stuck drive keeps its torque
-    until the deactivation disables it."""
+def _no_torque_report(emu, tmp_path):
     text = emu.hardware.read_text()
     assert "[hardware.drives]" in text and "torque_actual" not in text
     off = tmp_path / "off.toml"
     off.write_text(text.replace("[hardware.drives]\n",
                                 '[hardware.drives]\ntorque_actual = "off"\n'))
-    result, st, session = run_stuck(emu, 1, 1.2, hardware=off)
-    assert "torque_not_followed" not in [e["name"] for e in result.events]
+    return off
+
+
+@pytest.mark.parametrize(("cable", "at"), [(1, 1.2), (3, 3.5)])
+def test_without_the_torque_report_the_momentum_check_stops_it(emu, tmp_path, cable, at):
+    """Drives that report no torque (``torque_actual = "off"``, as ODrives here): the
+    supervisor's momentum observer sees the stuck motor through the drivers and the device's
+    quick stop cuts every drive."""
+    result, st, session = run_stuck(emu, cable, at, hardware=_no_torque_report(emu, tmp_path),
+                                    duration=at + 1.2)
     assert session.device.torque_check["checked"] == 0
-    assert result.stopped_by is None  # the session ran to its end with the motor stuck
-    assert set(st["states"]) == {"SWITCH ON DISABLED"}  # cut only by the final disable
+    first = result.events[0]
+    assert first["name"] == "force_imbalance", [e["detail"] for e in result.events[:2]]
+    assert first["detail"]["cable"] == cable
+    assert at < first["t"] < at + 1.0
+    assert result.stopped_by == "force_imbalance"
+    assert st["time"] <= first["t"] + 2 * DT  # quick-stopped in the detection's period
+    assert st["torques"] == [0.0] * 4
+    assert st["max_tension_after_fault"] < 0.8 * SPEC.max_tension
+
+
+def test_without_either_check_the_stuck_motor_keeps_pulling(emu, tmp_path):
+    """The hazard the checks remove: no torque report and the momentum check disarmed; the
+    session runs to its end with the motor stuck, and only the final disable cuts it."""
+    result, st, _session = run_stuck(emu, 1, 1.2, hardware=_no_torque_report(emu, tmp_path),
+                                     supervisor_options={"momentum_limit": 1e9})
+    assert not {"torque_not_followed", "force_imbalance"} & {e["name"] for e in result.events}
+    assert result.stopped_by is None
+    # stepped to the end and through the deactivation ramp (0.2 s), the motor still stuck
+    assert st["time"] == pytest.approx(1.2 + 0.55 + 0.2, abs=2e-3)
+    assert set(st["states"]) == {"SWITCH ON DISABLED"}
 
 
 def test_no_false_alarm_on_the_healthy_sessions(emu):
@@ -297,3 +321,152 @@ def test_a_difference_within_the_tolerance_or_shorter_than_the_periods_is_no_fau
     assert dev.fault() is None
     dev, _ = _device(lambda k, t: tuple(v + (2 * tol if 8 <= k <= 10 else 0) for v in t), 20)
     assert "drive 0 " in (dev.fault() or "")
+
+
+# ---------------------------------------------------------------------------- the observer
+def _static_pose():
+    """A pose at rest at home with torques in equilibrium with the weight and a sensor force
+    (``-sum u_i tau_i / r + (m_p + m_h) g + f = 0``), all torques positive."""
+    p = SPEC.home_position()
+    a = np.asarray(SPEC.mechanism.effective_anchors)
+    u = (p - a) / np.linalg.norm(p - a, axis=1, keepdims=True)
+    f = np.array([1.5, -2.0, 0.5])
+    need = SPEC.reel.radius * (np.array([0.0, 0.0, -9.81 * (SPEC.platform.mass
+                                                              + SPEC.sensor.handle_mass)]) + f)
+    A = u.T  # 3 x m: sum_i u_i tau_i
+    tau = np.linalg.lstsq(A, need, rcond=None)[0]
+    null = np.linalg.svd(A)[2][-1]
+    null = null if null.sum() > 0 else -null
+    assert np.all(null > 0)  # a fully constrained pose: a positive internal tension exists
+    tau = tau + null * max(0.0, 0.3 - tau.min()) / null.min()
+    assert np.allclose(A @ tau, need) and tau.min() > 0.29
+    return tuple(p), u, tuple(f), tau
+
+
+def test_observer_is_zero_at_rest_in_equilibrium_and_shows_a_motor_off_its_command():
+    """Exact statics: the residual is 0 while the torques balance the weight and the sensor
+    force, and ``u_j delta / r`` (magnitude delta / r, along cable j) when motor j is commanded
+    delta more and nothing moves (the motor did not produce it)."""
+    from cablehaptics.runtime.safety import MomentumObserver
+
+    p, u, f, tau = _static_pose()
+    obs = MomentumObserver(SPEC, dt=DT)
+    n = obs.n + obs.smooth + 5
+    rates = (0.0,) * 4
+    for _ in range(n):
+        obs.update(p, rates, f, tuple(tau))
+    assert obs.magnitude < 1e-9
+    delta, j = 0.1, 2  # [N m] on cable 2: 5 N of tension
+    for _ in range(n):
+        obs.update(p, rates, f, tuple(tau + delta * (np.arange(4) == j)))
+    assert obs.magnitude == pytest.approx(delta / SPEC.reel.radius, rel=1e-9)
+    assert np.allclose(obs.residual, u[j] * delta / SPEC.reel.radius, rtol=1e-9)
+    assert obs.likely_cable() == j
+    obs.reset()
+    assert obs.magnitude == 0.0 and obs.update(p, rates, f, tuple(tau)) == 0.0
+
+
+def _sim(fault=None, plant="lumped", duration=None, **options):
+    from cablehaptics.experiments.scenarios import build_session, run_session
+
+    s = build_session("box_sphere", plant=plant,
+                      supervisor_options={"momentum_check": True},
+                      controller_options=options or None)
+    if fault is not None:
+        s.device.schedule_fault("torque_ignored", fault[1], cable=fault[0])
+    return s, run_session(s, None, duration=duration)
+
+
+@pytest.mark.parametrize(("plant", "options"), [("lumped", {}), ("rigid", {}),
+                                                ("lumped", {"feedforward": "none"})])
+def test_momentum_check_gives_no_false_alarm_on_the_demo(plant, options):
+    _s, r = _sim(plant=plant, **options)
+    assert r.events == [] and r.stopped_by is None
+
+
+@pytest.mark.parametrize(("plant", "cable", "at"), [("lumped", 2, 1.9), ("rigid", 0, 3.5)])
+def test_momentum_check_stops_a_stuck_motor_on_the_simulated_device(plant, cable, at):
+    _s, r = _sim(fault=(cable, at), plant=plant, duration=at + 1.0)
+    first = r.events[0]
+    assert first["name"] == "force_imbalance" and first["detail"]["cable"] == cable
+    assert at < first["t"] < at + 0.5
+    k0, k1 = round(at / DT), round(first["t"] / DT)
+    assert r.log.per_cable("tension")[k0:k1 + 1].max() < 0.8 * SPEC.max_tension
+    # the residual measured the stuck motor's torque error (truth: the plant's applied torque)
+    err = np.abs(r.log.per_cable("torque_command")[k0:k1 + 1, cable]
+                 - r.log.per_cable("torque_applied")[k0:k1 + 1, cable]) / SPEC.reel.radius
+    assert err.max() >= first["detail"]["magnitude"] - 1.0
+
+
+def test_the_momentum_check_cuts_the_drives_through_the_quick_stop_hook():
+    from cablehaptics.experiments.scenarios import build_session, run_session
+
+    s = build_session("box_sphere")
+    calls = []
+    s.supervisor.enable_momentum_check(lambda: calls.append(s.device.time()))
+    assert not s.supervisor.fast_path_ready  # every period goes through the checks
+    s.device.schedule_fault("torque_ignored", 1.2, cable=3)
+    r = run_session(s, None, duration=1.6)
+    assert r.stopped_by == "force_imbalance" and len(calls) == 1
+    assert calls[0] == pytest.approx(r.events[0]["t"] + DT, abs=1.5 * DT)
+    with pytest.raises(ConfigurationError, match="momentum_limit"):
+        build_session("box_sphere", supervisor_options={"momentum_limit": -1.0})
+
+
+class _Observed:
+    """A controller that feeds a MomentumObserver with what the supervisor would see."""
+
+    def __init__(self, controller, observer, out):
+        self._c, self._o, self._out = controller, observer, out
+
+    def step(self, lengths, rates, force, *args, **kwargs):
+        res = self._c.step(lengths, rates, force, *args, **kwargs)
+        self._out.append(self._o.update(res.position, rates, force, res.torques))
+        return res
+
+    def __getattr__(self, name):
+        return getattr(self._c, name)
+
+
+@pytest.fixture
+def observed_experiments(monkeypatch):
+    """Every experiment's closed loop, period by period, with a MomentumObserver beside it;
+    yields the list of each run's residual magnitudes [N]."""
+    import cablehaptics.experiments.bounce as bounce
+    import cablehaptics.experiments.recording as recording
+    from cablehaptics.runtime.safety import MomentumObserver
+
+    runs: list[list[float]] = []
+    original = recording.record_closed_loop
+
+    def record(device, controller, *args, **kwargs):
+        kwargs["fused"] = False
+        runs.append([])
+        obs = MomentumObserver(device.spec, dt=kwargs.get("dt", DT))
+        return original(device, _Observed(controller, obs, runs[-1]), *args, **kwargs)
+
+    monkeypatch.setattr(recording, "record_closed_loop", record)
+    monkeypatch.setattr(bounce, "record_closed_loop", record)
+    return runs
+
+
+def test_no_false_alarm_on_the_experiments_motions(observed_experiments, tmp_path):
+    """The trajectory tour, the bounce, a force reversal, the Z-width strikes of the stiffest
+    wall (unstable: it rings) with its press test: the residual stays under the default limit
+    (3 N) with a margin (measured: 1 N at most, docs/hardware.md)."""
+    from cablehaptics.experiments.bounce import run_bounce
+    from cablehaptics.experiments.executor import SerialExecutor
+    from cablehaptics.experiments.stability import run_stability
+    from cablehaptics.experiments.trajectory import run_trajectory
+    from cablehaptics.experiments.transparency import measure_force_reversal
+    from cablehaptics.runtime.safety import SafetySupervisor
+
+    limit = SafetySupervisor(SPEC).momentum_limit
+    run_trajectory(tmp_path / "t", quick=True)
+    run_bounce(tmp_path / "b", quick=True)
+    measure_force_reversal()
+    run_stability(tmp_path / "z", quick=True, fused=False, executor=SerialExecutor(),
+                  grid={"stiffness": [5e5], "damping": [0.0], "mass": [0.5]})
+    assert len(observed_experiments) >= 5
+    worst = max(max(r) for r in observed_experiments if r)
+    assert worst < 0.6 * limit, worst
