@@ -569,6 +569,8 @@ class Cia402Drives(ReelDriveDriver):
         self._hb_period = config.heartbeat_ms * 0.5e-3
         self._hb_due = 0.0
         self.stats = {"cycles": 0, "timeouts": 0, "heartbeat_errors": 0}
+        self.last_cycle_time = 0.0  # [s], see cycle()
+        self.last_wait_time = 0.0
         n = config.n_drives
         self._pos = [0] * n
         self._vel = [0] * n
@@ -862,6 +864,8 @@ class Cia402Drives(ReelDriveDriver):
             DriverTimeoutError: A drive's TPDO did not arrive within ``sync_timeout``.
             DriverIOError: An EMCY, a malformed TPDO, a rebooted drive, or a bus failure.
         """
+        clock = time.perf_counter
+        t_start = clock()
         codec = self._codec
         if codec is None or not self._enabled:
             raise DriverIOError("cycle() before enable()", device=self.name,
@@ -878,6 +882,7 @@ class Cia402Drives(ReelDriveDriver):
         seen = self._seen
         pos, vel, sw = self._pos, self._vel, self._sw
         now = time.monotonic()
+        waited = 0.0
         try:
             if self._stale:  # after a timeout: late TPDOs of that period must not count here
                 while (old := bus.recv(0.0)) is not None:
@@ -909,7 +914,9 @@ class Cia402Drives(ReelDriveDriver):
                 wait = self._hb_due - now if self._loop_hb else left
                 if wait > left:
                     wait = left
+                t_wait = clock()
                 msg = bus.recv(wait if wait > 0.0 else 0.0)
+                waited += clock() - t_wait
                 if msg is None:
                     if left <= 0.0:
                         break
@@ -930,7 +937,11 @@ class Cia402Drives(ReelDriveDriver):
                 address=self.address,
                 expected=f"every drive's feedback within {self.config.sync_timeout * 1e3:g} ms")
         self.stats["cycles"] += 1
-        return codec.feedback(pos, vel, sw)
+        fb = codec.feedback(pos, vel, sw)
+        #: The last cycle's wall time [s] and the part of it spent in the bus's receive (waiting
+        #: for the drives' frames, and the transport's own parsing of them).
+        self.last_cycle_time, self.last_wait_time = clock() - t_start, waited
+        return fb
 
     def _enter_cycling(self) -> None:
         net = self._network

@@ -144,6 +144,7 @@ class HardwareDevice(Device):
         self._drive_fault: str | None = None
         self._sensor_fault: str | None = None
         self._wait = 0.0
+        self.sensor_time = 0.0
         self._tau_min = float(spec.min_torque)
         self._base: tuple[float, ...] | None = None
         self._wait_newer = getattr(sensor, "wait_newer", None) if sensor_lockstep else None
@@ -512,8 +513,13 @@ class HardwareDevice(Device):
             if self._drive_fault is not None:
                 self._lengths = self._rates = (_NAN,) * self._m
                 self.quick_stop()
+        t1 = time.perf_counter()
         self._read_sensor()
-        self._wait = time.perf_counter() - t0
+        t2 = time.perf_counter()
+        self._wait = t2 - t0
+        #: The last period's wall time taking the sensor's record [s] (with
+        #: ``sensor_lockstep``, mostly the wait for the record sent after the SYNC).
+        self.sensor_time = t2 - t1
         self._steps += 1
 
     def time(self) -> float:

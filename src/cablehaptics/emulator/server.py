@@ -25,6 +25,7 @@ last injected fault and the largest true tension since it;
 ``{"cmd": "inject", "fault": NAME, ...params}`` (see :data:`FAULTS`);
 ``{"cmd": "schedule", "fault": NAME, "at": T, ...params}`` (in every later session, at session
 time T); ``{"cmd": "unschedule"}`` (no more scheduled faults, drive and sensor faults cleared);
+``{"cmd": "step_times"}`` (the wall time of each physics step of the session [s]);
 ``{"cmd": "quit"}``.
 
 :class:`EmulatorProcess` starts ``cablehaptics emulate`` in a child process on free ports (tests,
@@ -40,6 +41,7 @@ import signal
 import socket
 import sys
 import threading
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -295,6 +297,9 @@ class Emulator:
         #: largest true tension from then on [N] (the hazard a fault check bounds).
         self.fault_time: float | None = None
         self.max_tension_after_fault = 0.0
+        #: Wall time of each physics step of the session (rig step, truth, sensor record) [s],
+        #: the emulator's own share of a period's round trip (``{"cmd": "step_times"}``).
+        self.step_times: list[float] = []
         self._dropped: set[int] = set()
         self.stopped = threading.Event()
 
@@ -362,6 +367,7 @@ class Emulator:
             self.max_tension = 0.0
             self.fault_time = None
             self.max_tension_after_fault = 0.0
+            self.step_times = []
             for f in self.faults:
                 f.done = False
             self.ft.publish()
@@ -381,6 +387,7 @@ class Emulator:
             if not f.done and self.rig.time() >= f.at - 1e-12:
                 f.done = True
                 self.inject(f.name, **f.params)
+        t0 = time.perf_counter()
         self.rig.step()
         self.steps += 1
         tensions = self.rig.truth()["tensions"]
@@ -390,6 +397,8 @@ class Emulator:
         if self.fault_time is not None and top > self.max_tension_after_fault:
             self.max_tension_after_fault = top
         self.ft.publish()
+        if len(self.step_times) < 1_000_000:  # bounded (17 min at 1 kHz)
+            self.step_times.append(time.perf_counter() - t0)
 
     # ------------------------------------------------------------------ faults and status
     def inject(self, name: str, **params: Any) -> None:
@@ -469,6 +478,9 @@ class Emulator:
                     cmd = req.pop("cmd")
                     if cmd == "status":
                         answer: dict[str, Any] = {"ok": True, **self.status()}
+                    elif cmd == "step_times":
+                        with self.hub.lock:
+                            answer = {"ok": True, "step_times": list(self.step_times)}
                     elif cmd == "inject":
                         self.inject(req.pop("fault"), **req)
                         answer = {"ok": True}
