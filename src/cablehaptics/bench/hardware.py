@@ -20,6 +20,23 @@ Keys (``run(quick)``):
   the controller waits for); ``sim_loop_lateness_us_p99``, ``sim_loop_overruns``,
   ``sim_loop_compute_us_median``: the same session paced on the simulated device, in the same
   run.
+- The overruns of the loop against the emulator, attributed. Each period's work splits into
+  the drivers' own code (``HardwareDevice.advance`` minus the two waits below: encoding,
+  decoding, the device layer), the wait on the wire (the CiA 402 driver's time in the bus's
+  receive, for the drives' frames and the transport's parsing of them, plus the wait for the
+  sensor's record), and the rest (controller, supervisor, log); the emulator's own physics
+  step per period is reported beside (``hw_emulator_step_us_median``, ``..._p99``: part of
+  the wait). Medians over the overrun periods: ``hw_overrun_work_us_median``,
+  ``hw_overrun_driver_code_us_median``, ``hw_overrun_wire_wait_us_median``,
+  ``hw_overrun_rest_us_median``; over all periods ``hw_driver_code_us_median``,
+  ``hw_wire_wait_us_median``. Then the loop's schedule is replayed with the measured wake-up
+  jitter and each period's work less one part (a period starts at its slot or when the one
+  before ended, whichever is later; it overruns when start lateness + work > the period):
+  ``hw_overruns_without_driver_code`` (the drivers' code taking no time),
+  ``hw_overruns_without_wire_wait`` (an instant wire and emulator) and
+  ``hw_overruns_from_driver_code`` = ``hw_loop_overruns`` minus the first: the overruns the
+  drivers' own code adds (the target is none). ``hw_overruns_replayed`` is the replay of the
+  measured work (equals ``hw_loop_overruns`` when the replay is faithful).
 """
 
 from __future__ import annotations
@@ -44,7 +61,9 @@ class _InstantDrives:
         from ..drivers.base import DriveFeedback
 
         self.n_drives = n
-        self._fb = DriveFeedback(tuple(1e-3 * i for i in range(n)), (0.01,) * n, None)
+        # with the drives' torque report, so that the device's torque check is in the cost
+        self._fb = DriveFeedback(tuple(1e-3 * i for i in range(n)), (0.01,) * n, None, (),
+                                 (0.2, 0.3, 0.4, 0.5), (0.2, 0.3, 0.4, 0.5))
 
     def open(self) -> None:
         pass
@@ -114,17 +133,100 @@ def _device_layer_us(periods: int) -> float:
     return statistics.median(runs)
 
 
-def _loop(hardware: Any, duration: float) -> dict[str, float]:
+def _loop(hardware: Any, duration: float, parts: list | None = None) -> dict[str, Any]:
     from ..experiments.scenarios import build_session, run_session
 
     # watched, never stopped on overruns: the statistics cover the whole duration
     session = build_session("box_sphere", hardware=hardware,
                             supervisor_options={"overrun_limit": 10 ** 9})
+    device = session.device
+    if parts is not None:  # each period: advance's wall time, the drives' wait, the sensor's
+        advance = device.advance
+        drives = device.drives
+        clock = time.perf_counter
+
+        def timed_advance(dt: float) -> None:
+            t0 = clock()
+            advance(dt)
+            parts.append((clock() - t0, getattr(drives, "last_wait_time", 0.0),
+                          device.sensor_time))
+
+        device.advance = timed_advance
     res = run_session(session, None, duration=duration, realtime=True)
     t = res.timing
-    return {"lateness_us_p99": t.lateness_us_p99, "overruns": float(t.overruns),
-            "overrun_fraction": t.overrun_fraction, "compute_us_median": t.compute_us_median,
-            "steps": float(res.n_steps), "stopped_by": res.stopped_by}
+    out: dict[str, Any] = {
+        "lateness_us_p99": t.lateness_us_p99, "overruns": float(t.overruns),
+        "overrun_fraction": t.overrun_fraction, "compute_us_median": t.compute_us_median,
+        "steps": float(res.n_steps), "stopped_by": res.stopped_by}
+    if parts is not None:
+        out["lateness"] = res.log["lateness"]
+        out["compute"] = res.log["compute_time"]
+    return out
+
+
+def _replay(late: Any, measured: Any, work: Any, dt: float) -> int:
+    """Overruns of the loop's fixed-rate schedule if the periods' works were ``work`` [s],
+    given the measured start latenesses and works [s] (their wake-up jitter is kept): period
+    k overruns when its start lateness plus its work exceeds dt; the next one starts at its
+    slot plus its jitter, or when this one ended. The first period (which sets the schedule)
+    is not counted."""
+    import numpy as np
+
+    late = np.asarray(late, dtype=float)
+    measured = np.asarray(measured, dtype=float)
+    work = np.asarray(work, dtype=float)
+    n = len(late)
+    # each wake-up's jitter beyond the lag the period before left
+    behind = np.maximum(0.0, late[:-1] + measured[:-1] - dt)
+    jitter = np.maximum(0.0, late[1:] - behind)
+    count, lag = 0, 0.0
+    for k in range(1, n):
+        start = lag + jitter[k - 1]
+        if start + work[k] > dt:
+            count += 1
+        lag = max(0.0, start + work[k] - dt)
+    return count
+
+
+def _attribute(hw: dict[str, Any], parts: list, step_times: list[float], dt: float
+               ) -> dict[str, float]:
+    """The overruns of the hardware loop split into the drivers' code, the wire and the rest
+    (see the module docstring)."""
+    import numpy as np
+
+    late = np.asarray(hw["lateness"], dtype=float)
+    work = np.asarray(hw["compute"], dtype=float)
+    n = min(len(late), len(work), len(parts))
+    late, work = late[:n], work[:n]
+    adv = np.array([p[0] for p in parts[:n]])
+    wire = np.array([p[1] + p[2] for p in parts[:n]])
+    code = np.maximum(0.0, adv - wire)
+    rest = work - adv
+    over = np.nonzero(late[1:] + work[1:] > dt)[0] + 1
+    us = 1e6
+
+    def med(x: Any) -> float:
+        return float(np.median(x)) * us if len(x) else math.nan
+
+    replayed = _replay(late, work, work, dt)
+    without_code = _replay(late, work, work - code, dt)
+    without_wire = _replay(late, work, work - wire, dt)
+    steps = np.asarray(step_times, dtype=float)
+    return {
+        "hw_overruns_replayed": float(replayed),
+        "hw_overruns_without_driver_code": float(without_code),
+        "hw_overruns_without_wire_wait": float(without_wire),
+        "hw_overruns_from_driver_code": float(hw["overruns"]) - float(without_code),
+        "hw_overrun_work_us_median": med(work[over]),
+        "hw_overrun_driver_code_us_median": med(code[over]),
+        "hw_overrun_wire_wait_us_median": med(wire[over]),
+        "hw_overrun_rest_us_median": med(rest[over]),
+        "hw_driver_code_us_median": med(code),
+        "hw_wire_wait_us_median": med(wire),
+        "hw_emulator_step_us_median": med(steps),
+        "hw_emulator_step_us_p99": float(np.percentile(steps, 99)) * us if len(steps)
+        else math.nan,
+    }
 
 
 def run(quick: bool = True) -> dict[str, Any]:
@@ -150,7 +252,10 @@ def run(quick: bool = True) -> dict[str, Any]:
 
         with tempfile.TemporaryDirectory() as tmp, EmulatorProcess(tmp) as emu:
             _loop(emu.hardware, 0.2)  # start-up (imports, caches) excluded
-            hw = _loop(emu.hardware, duration)
+            parts: list = []
+            hw = _loop(emu.hardware, duration, parts)
+            steps = emu.request(cmd="step_times")["step_times"]
+        out.update(_attribute(hw, parts, steps, 1e-3))
     except Exception as exc:  # the report says why instead of losing the other numbers
         out["hw_loop_error"] = f"{type(exc).__name__}: {exc}"
         hw = {"lateness_us_p99": math.nan, "overruns": math.nan, "overrun_fraction": math.nan,

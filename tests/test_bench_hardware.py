@@ -1,0 +1,42 @@
+"""The hardware benchmark's overrun attribution: the replay of the loop's fixed-rate schedule
+against a brute-force simulation of that schedule (no timing measured here)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cablehaptics.bench.hardware import _replay
+
+DT = 1e-3
+
+
+def _loop(work, jitter):
+    """Brute force: period k's slot is k dt; it wakes at max(slot, previous end) + jitter and
+    works ``work[k]``; it overruns when it ends after the next slot. Returns the start
+    latenesses and the overruns (the first period not counted)."""
+    end, late, over = 0.0, [], 0
+    for k, (w, j) in enumerate(zip(work, jitter, strict=True)):
+        start = max(k * DT, end) + j
+        late.append(start - k * DT)
+        end = start + w
+        if k and end > (k + 1) * DT:
+            over += 1
+    return np.array(late), over
+
+
+def test_replay_reproduces_the_schedule_and_its_counterfactuals():
+    rng = np.random.default_rng(3)
+    n = 4000
+    # mostly short periods with bursts of long ones (a loaded machine, a slow wire)
+    wire = np.where(rng.random(n) < 0.05, rng.uniform(0.5e-3, 3e-3, n), rng.uniform(0, 3e-4, n))
+    code = rng.uniform(2e-5, 6e-5, n)
+    rest = rng.uniform(2e-5, 8e-5, n)
+    jitter = rng.exponential(2e-5, n)
+    work = wire + code + rest
+    late, over = _loop(work, jitter)
+    assert over > 100
+    assert _replay(late, work, work, DT) == over
+    for less in (code, wire, code + wire):
+        _late, truth = _loop(work - less, jitter)
+        assert _replay(late, work, work - less, DT) == truth
+    assert _replay(late, work, work - wire, DT) < over
