@@ -470,3 +470,40 @@ def test_no_false_alarm_on_the_experiments_motions(observed_experiments, tmp_pat
     assert len(observed_experiments) >= 5
     worst = max(max(r) for r in observed_experiments if r)
     assert worst < 0.6 * limit, worst
+
+
+def _matrix() -> None:  # pragma: no cover - the measurement of docs/hardware.md
+    """Print the stuck-motor matrix of docs/hardware.md (each cable stuck at five times):
+    emulator with and without the drives' torque report, simulated lumped and rigid."""
+    import tempfile
+    from pathlib import Path
+
+    from cablehaptics.experiments.scenarios import build_session, run_session
+
+    cases = [(c, t) for t in (0.6, 1.2, 1.9, 2.6, 3.5) for c in range(4)]
+    with EmulatorProcess(Path(tempfile.mkdtemp())) as emu:
+        for label, hardware in (("emulator, torque report", None),
+                                ("emulator, observer", _no_torque_report(
+                                    emu, Path(tempfile.mkdtemp())))):
+            for c, at in cases:
+                r, st, _s = run_stuck(emu, c, at, hardware=hardware, duration=at + 1.5)
+                stop = next((e for e in r.events if e["action"] != "log"), None)
+                print(label, c, at, stop and stop["name"],
+                      stop and round((stop["t"] - at) * 1e3), st["max_tension_after_fault"])
+    for plant in ("lumped", "rigid"):
+        for c, at in cases:
+            s = build_session("box_sphere", plant=plant,
+                              supervisor_options={"momentum_check": True})
+            s.device.schedule_fault("torque_ignored", at, cable=c)
+            r = run_session(s, None, duration=at + 1.5)
+            stop = next((e for e in r.events if e["action"] != "log" and e["t"] >= at), None)
+            k0 = round(at / DT)
+            k1 = round(stop["t"] / DT) + 1 if stop else None
+            print("simulated", plant, c, at, stop and stop["name"],
+                  stop and stop["detail"].get("cable"),
+                  stop and round((stop["t"] - at) * 1e3),
+                  float(r.log.per_cable("tension")[k0:k1].max()))
+
+
+if __name__ == "__main__":
+    _matrix()
