@@ -767,6 +767,8 @@ class MomentumObserver:
         self._tc = float(spec.reel.coulomb_friction)
         self._gz = -9.81 * (self._mp + float(spec.sensor.handle_mass))
         self._still = float(spec.reel.length_per_count) / self.dt  # [m/s]
+        self._kernel = _momentum_function(self.anchors, self._ci, self._inv_r, self._b,
+                                          self._tc, self._still, self._gz)
         self.n = max(1, round(window / self.dt))
         self.smooth = max(1, round(smoothing / self.dt))
         self.reset()
@@ -778,7 +780,6 @@ class MomentumObserver:
         self._p: Sequence[float] | None = None
         self._c = [0.0, 0.0, 0.0]  # integral of the explained force [N s]
         self._f: tuple[float, float, float] | None = None  # last period's explained force
-        self._u: list[tuple[float, float, float]] = []
         self._recent: list[tuple[float, float, float]] = []  # the last `smooth` q
         self._j = 0
         self._sum = [0.0, 0.0, 0.0]
@@ -791,49 +792,20 @@ class MomentumObserver:
         and the torques sent this period [N m]; returns the residual's magnitude [N] (0 until
         the window is full)."""
         px, py, pz = position
-        us = []
-        for ax, ay, az in self.anchors:
-            dx, dy, dz = px - ax, py - ay, pz - az
-            inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-            us.append((dx * inv, dy * inv, dz * inv))
-        c = self._c
+        rx, ry, rz, fx, fy, fz = self._kernel(px, py, pz, rates, force, torques)
         last_p = self._p
         self._p = position
         if last_p is not None and self._f is not None:
             f = self._f
+            c = self._c
             dt = self.dt
             c[0] += f[0] * dt
             c[1] += f[1] * dt
             c[2] += f[2] * dt
-            inv_dt = self._mp / dt
-            mx = (px - last_p[0]) * inv_dt
-            my = (py - last_p[1]) * inv_dt
-            mz = (pz - last_p[2]) * inv_dt
-            ci = self._ci
-            for (ux, uy, uz), v in zip(us, rates, strict=True):
-                w = ci * v
-                mx += ux * w
-                my += uy * w
-                mz += uz * w
-            q = (mx - c[0], my - c[1], mz - c[2])
-            self._push(q)
-        # the force explained over the coming period (these torques are held over it)
-        fx, fy, fz = force
-        gz = self._gz
-        fz += gz
-        inv_r, b, tc, still = self._inv_r, self._b, self._tc, self._still
-        for (ux, uy, uz), tau, v in zip(us, torques, rates, strict=True):
-            k = tau + b * v
-            if v > still:
-                k += tc
-            elif v < -still:
-                k -= tc
-            k *= inv_r
-            fx -= ux * k
-            fy -= uy * k
-            fz -= uz * k
-        self._f = (fx, fy, fz)
-        self._u = us
+            s = self._mp / dt
+            self._push(((px - last_p[0]) * s + rx - c[0], (py - last_p[1]) * s + ry - c[1],
+                        (pz - last_p[2]) * s + rz - c[2]))
+        self._f = (fx, fy, fz)  # the force explained over the coming period
         return self.magnitude
 
     def _push(self, q: tuple[float, float, float]) -> None:
@@ -873,12 +845,51 @@ class MomentumObserver:
 
     def likely_cable(self) -> int:
         """The cable whose direction the residual is most along (a motor j off its command
-        leaves ``-u_j`` times its tension error), or -1 before any residual."""
+        leaves ``u_j`` times its tension error), or -1 before any residual."""
         rx, ry, rz = self.residual
-        if not self._u or not (rx or ry or rz):
+        if self._p is None or not (rx or ry or rz):
             return -1
-        dots = [abs(ux * rx + uy * ry + uz * rz) for ux, uy, uz in self._u]
+        px, py, pz = self._p
+        dots = []
+        for ax, ay, az in self.anchors:
+            dx, dy, dz = px - ax, py - ay, pz - az
+            dots.append(abs(dx * rx + dy * ry + dz * rz) / math.sqrt(dx * dx + dy * dy + dz * dz))
         return max(range(len(dots)), key=dots.__getitem__)
+
+
+def _momentum_function(anchors: Sequence[tuple[float, float, float]], ci: float, inv_r: float,
+                       b: float, tc: float, still: float, gz: float) -> Callable[..., tuple]:
+    """Compile ``kernel(px, py, pz, V, F, T)`` for the anchors: with ``u_i`` the unit vector
+    from anchor i to p, the reels' momentum ``sum_i u_i ci V_i`` [N s] and the explained force
+    ``F + (0, 0, gz) - sum_i u_i (T_i + b V_i +- tc) inv_r`` [N] (Coulomb friction when
+    ``|V_i| > still``), as six floats. Unrolled with literal constants (generated code: a few
+    times cheaper than the loop)."""
+    m = len(anchors)
+    lines = ["def kernel(px, py, pz, V, F, T):", "    try:",
+             f"        {', '.join(f'v{i}' for i in range(m))}, = V",
+             f"        {', '.join(f't{i}' for i in range(m))}, = T",
+             "        fx, fy, fz = F",
+             "    except (TypeError, ValueError):",
+             "        nan = float('nan')",
+             "        return nan, nan, nan, nan, nan, nan",
+             "    rx = ry = rz = 0.0", f"    fz += {gz!r}"]
+    for i, (ax, ay, az) in enumerate(anchors):
+        lines += [
+            f"    dx, dy, dz = px - {ax!r}, py - {ay!r}, pz - {az!r}",
+            "    inv = 1.0 / sqrt(dx * dx + dy * dy + dz * dz)",
+            "    ux, uy, uz = dx * inv, dy * inv, dz * inv",
+            f"    w = {ci!r} * v{i}",
+            "    rx += ux * w", "    ry += uy * w", "    rz += uz * w",
+            f"    k = t{i} + {b!r} * v{i}",
+            f"    if v{i} > {still!r}:", f"        k += {tc!r}",
+            f"    elif v{i} < {-still!r}:", f"        k -= {tc!r}",
+            f"    k *= {inv_r!r}",
+            "    fx -= ux * k", "    fy -= uy * k", "    fz -= uz * k"]
+    lines.append("    return rx, ry, rz, fx, fy, fz")
+    namespace: dict[str, Any] = {"sqrt": math.sqrt}
+    exec(compile("\n".join(lines) + "\n", "<cablehaptics.runtime.safety.momentum>", "exec"),
+         namespace)
+    return namespace["kernel"]  # type: ignore[no-any-return]
 
 
 def _fast_path_functions(
