@@ -318,6 +318,7 @@ class SafetySupervisor:
         self._follow_started: list[int] = []
         self._obs_rates: Sequence[float] | None = None
         self._obs_force: Sequence[float] | None = None
+        self._quick_stopped = False
         if getattr(self, "observer", None) is not None:
             self.observer.reset()  # type: ignore[union-attr]
 
@@ -513,9 +514,10 @@ class SafetySupervisor:
             self._onset("force_imbalance", {
                 "residual": list(vec), "magnitude": residual, "limit": self.momentum_limit,
                 "cable": obs.likely_cable(), "window": self.momentum_window})  # type: ignore[union-attr]
-            if self.stop_reason == "force_imbalance" and self.device_quick_stop is not None:
-                quick_stop, self.device_quick_stop = self.device_quick_stop, None
-                quick_stop()
+            if (self.stop_reason == "force_imbalance" and self.device_quick_stop is not None
+                    and not self._quick_stopped):
+                self._quick_stopped = True
+                self.device_quick_stop()
 
     def _command_full(self, t: float, output: Any | None) -> tuple[float, ...]:
         active = self._active
