@@ -121,9 +121,9 @@ FAULTS: dict[str, Fault] = {
         Fault(ENCODER_FREEZE, "stop", "injected only: detected as encoder_frozen",
               "cable `cable`'s encoder reads its last length before at_time, rate 0",
               ("cable",)),
-        Fault(TORQUE_IGNORED, "stop", "injected only: on hardware detected as "
-              "torque_not_followed from the drive's torque report; on a device without one, "
-              "when it stalls its cable, as encoder_frozen",
+        Fault(TORQUE_IGNORED, "stop", "injected only: detected as torque_not_followed from "
+              "the drive's torque report (CiA 402), or as force_imbalance by the momentum "
+              "check (hardware sessions; opt-in on the simulated device)",
               "cable `cable`'s motor keeps its last torque before at_time", ("cable",)),
     )
 }
