@@ -8,8 +8,9 @@ Keys (``run(quick)``):
   4 TPDOs (``cia402.benchmark_codec``), parsing and converting one RDT record
   (``netft.measure_decode_cost``), and :class:`~cablehaptics.drivers.hardware_device.
   HardwareDevice`'s own per-period work (command check, lengths from payouts, the sensor
-  reading) measured with drivers that return at once. Its parts: ``cia402_codec_us``,
-  ``netft_us``, ``device_layer_us``.
+  reading, the check of the drives' torque reports) measured with drivers that return at once.
+  Its parts: ``cia402_codec_us``, ``netft_us``, ``device_layer_us``;
+  ``cia402_codec_torque_actual_us`` is the codec with the torque actual value in TPDO1.
 - ``driver_cost_socketcand_us_median``: the same plus what the socketcand transport adds (the
   frames' text out, python-can's parsing of the 4 frames in); a SocketCAN or PCAN interface has
   its own per-frame cost instead.
@@ -240,6 +241,9 @@ def run(quick: bool = True) -> dict[str, Any]:
     netft = measure_decode_cost(periods)["total"] * 1e6
     layer = _device_layer_us(periods)
     out["cia402_codec_us"] = codec["codec_us"]
+    # the emulator's and a rig's mapping with velocity = "encoder": TPDO1 with torque actual
+    out["cia402_codec_torque_actual_us"] = benchmark_codec(4, periods,
+                                                           torque_actual="tpdo1")["codec_us"]
     out["netft_us"] = netft
     out["device_layer_us"] = layer
     out["driver_cost_us_median"] = codec["codec_us"] + netft + layer

@@ -1086,7 +1086,8 @@ def _quiet_canopen_fallback_warnings() -> None:
         log.addFilter(_DropFallbackWarnings())
 
 
-def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5) -> dict:
+def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5,
+                    torque_actual: str = "off") -> dict:
     """Cost of the cyclic path's own code per period, without waiting on the wire.
 
     Times, for ``n_drives`` drives, encoding the torques into the pre-built RPDO frames and
@@ -1095,6 +1096,8 @@ def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5)
     driver's one-string text of the period's frames (``socketcand_send_text_us``) and
     python-can's parsing of the ``n_drives`` received frames (``socketcand_recv_parse_us``).
     A SocketCAN or PCAN interface has its own, different per-frame cost instead.
+    ``torque_actual = "tpdo1"`` times the 6-byte TPDO1 with the torque actual value (and the
+    feedback's torque tuples) instead.
 
     Returns:
         ``codec_us``, ``socketcand_send_text_us``, ``socketcand_recv_parse_us``: medians over
@@ -1105,9 +1108,11 @@ def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5)
 
     cfg = Cia402Config(node_ids=tuple(range(1, n_drives + 1)),
                        counts_per_turn=(16384,) * n_drives,
-                       direction=tuple(1 if i % 2 else -1 for i in range(n_drives)))
+                       direction=tuple(1 if i % 2 else -1 for i in range(n_drives)),
+                       torque_actual=torque_actual)
     codec = _Codec(cfg, [500] * n_drives, [3000] * n_drives, can)
-    rx = [can.Message(arbitration_id=_TPDO1 + nid, data=struct.pack("<ii", 1000 * nid, -nid),
+    layout = "<ih" if torque_actual == "tpdo1" else "<ii"
+    rx = [can.Message(arbitration_id=_TPDO1 + nid, data=struct.pack(layout, 1000 * nid, -nid),
                       is_extended_id=False) for nid in cfg.node_ids]
     torques = [0.1 * (i + 1) for i in range(n_drives)]
     pos, vel, sw, seen = [0] * n_drives, [0] * n_drives, [0] * n_drives, [0] * n_drives
