@@ -20,10 +20,12 @@ then on every SYNC steps it.
 
 Control protocol (one JSON object per line, one answer per line):
 ``{"cmd": "status"}`` -> rig time, steps, resets, torques held, drive states, the true
-position and tensions, the largest true tension of the session;
+position and tensions, the largest true tension of the session, the rig time of the session's
+last injected fault and the largest true tension since it;
 ``{"cmd": "inject", "fault": NAME, ...params}`` (see :data:`FAULTS`);
 ``{"cmd": "schedule", "fault": NAME, "at": T, ...params}`` (in every later session, at session
 time T); ``{"cmd": "unschedule"}`` (no more scheduled faults, drive and sensor faults cleared);
+``{"cmd": "step_times"}`` (the wall time of each physics step of the session [s]);
 ``{"cmd": "quit"}``.
 
 :class:`EmulatorProcess` starts ``cablehaptics emulate`` in a child process on free ports (tests,
@@ -39,6 +41,7 @@ import signal
 import socket
 import sys
 import threading
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -290,6 +293,13 @@ class Emulator:
         self.syncs = 0
         self.steps = 0
         self.max_tension = 0.0
+        #: Rig time of the session's last injected fault [s] (``None``: none yet), and the
+        #: largest true tension from then on [N] (the hazard a fault check bounds).
+        self.fault_time: float | None = None
+        self.max_tension_after_fault = 0.0
+        #: Wall time of each physics step of the session (rig step, truth, sensor record) [s],
+        #: the emulator's own share of a period's round trip (``{"cmd": "step_times"}``).
+        self.step_times: list[float] = []
         self._dropped: set[int] = set()
         self.stopped = threading.Event()
 
@@ -355,6 +365,9 @@ class Emulator:
             self.rig.reset()
             self.stepping = False
             self.max_tension = 0.0
+            self.fault_time = None
+            self.max_tension_after_fault = 0.0
+            self.step_times = []
             for f in self.faults:
                 f.done = False
             self.ft.publish()
@@ -374,13 +387,18 @@ class Emulator:
             if not f.done and self.rig.time() >= f.at - 1e-12:
                 f.done = True
                 self.inject(f.name, **f.params)
+        t0 = time.perf_counter()
         self.rig.step()
         self.steps += 1
         tensions = self.rig.truth()["tensions"]
         top = max(tensions)
         if top > self.max_tension:
             self.max_tension = top
+        if self.fault_time is not None and top > self.max_tension_after_fault:
+            self.max_tension_after_fault = top
         self.ft.publish()
+        if len(self.step_times) < 1_000_000:  # bounded (17 min at 1 kHz)
+            self.step_times.append(time.perf_counter() - t0)
 
     # ------------------------------------------------------------------ faults and status
     def inject(self, name: str, **params: Any) -> None:
@@ -392,6 +410,9 @@ class Emulator:
         if name not in FAULTS:
             raise ConfigurationError("fault", name, f"one of {list(FAULTS)}")
         with self.hub.lock:
+            if name != "clear":
+                self.fault_time = self.rig.time()
+                self.max_tension_after_fault = max(self.rig.truth()["tensions"])
             if name == "cable_cut":
                 self.rig.inject("cable_cut", cable=_cable(params, self.rig.n_cables))
             elif name in ("drive_fault", "torque_ignored", "encoder_freeze"):
@@ -433,6 +454,8 @@ class Emulator:
                 "true_position": list(truth["true_position"]),
                 "tensions": list(truth["tensions"]),
                 "max_tension": self.max_tension,
+                "fault_time": self.fault_time,
+                "max_tension_after_fault": self.max_tension_after_fault,
                 "clients": self.hub.n_clients,
             }
 
@@ -455,6 +478,9 @@ class Emulator:
                     cmd = req.pop("cmd")
                     if cmd == "status":
                         answer: dict[str, Any] = {"ok": True, **self.status()}
+                    elif cmd == "step_times":
+                        with self.hub.lock:
+                            answer = {"ok": True, "step_times": list(self.step_times)}
                     elif cmd == "inject":
                         self.inject(req.pop("fault"), **req)
                         answer = {"ok": True}
