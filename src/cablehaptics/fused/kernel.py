@@ -13,8 +13,9 @@
 4. the supervisor's command fast-path test (``SafetySupervisor.command``);
 5. the log record (the loop's columns, timing columns left to the caller);
 6. the device's period: the commanded torques and end time into ``io``, the sensor's next noise
-   block when one is used up, and the plant's own period kernel (``lumped_run`` or
-   ``rigid_run``: clipping, sub-steps, hand, encoders, sensor, ground truth).
+   block when one is used up, and the plant's own period kernel (``lumped_period`` or
+   ``rigid_period``, what ``lumped_run``/``rigid_run`` call: clipping, sub-steps, hand,
+   encoders, sensor, ground truth).
 
 It stops *before* a period whose supervisor test fails or whose control step fails, leaving
 that period untouched (the controller's state and the world's are restored after a failed
@@ -49,9 +50,10 @@ from ..simulation.kernels.period import (
     IO_END_TIME,
     IO_REPORT,
     IO_SENSOR,
+    unpack_buffer,
 )
-from ..simulation.plants.lumped import lumped_run
-from ..simulation.plants.rigid_body import rigid_run
+from ..simulation.plants.lumped import lumped_period
+from ..simulation.plants.rigid_body import rigid_period
 from ..simulation.sensor import NOISE_BLOCK, SENSOR_NEXT, SENSOR_NOISE
 
 __all__ = [
@@ -150,6 +152,8 @@ def closed_loop_periods(
     c_sent = c_tau + m
     c_mode = c_sent + m
     c_diag = c_mode + 1
+    # the plant's arrays, unpacked once (``lumped_run``/``rigid_run`` do it every call)
+    p_state, p_cables, p_params, p_inputs, p_outputs, p_m, p_nsub = unpack_buffer(buf)
     for k in range(n_max):
         steps = steps0 + k
         for i in range(m):
@@ -259,9 +263,9 @@ def closed_loop_periods(
             blocks += 1
         remaining -= 1
         if kind == 0:
-            lumped_run(buf, io)
+            lumped_period(p_state, p_cables, p_params, p_inputs, p_outputs, io, p_m, p_nsub)
         else:
-            rigid_run(buf, io)
+            rigid_period(p_state, p_cables, p_params, p_inputs, p_outputs, io, p_m, p_nsub)
         vel[0] = cout[O_VEL]
         vel[1] = cout[O_VEL + 1]
         vel[2] = cout[O_VEL + 2]

@@ -26,6 +26,7 @@ __all__ = [
     "kernel_scalars",
     "load_translation",
     "lowpass_step",
+    "reel_step",
     "reels_step",
     "store_translation",
 ]
@@ -173,11 +174,26 @@ def reels_step(state, th0, om0, drives, d0, torques, inertia, viscous, coulomb, 
     """
     work = 0.0
     for i in range(m):
-        omega = reel_velocity_step(state[om0 + i], drives[d0 + i], inertia, viscous, coulomb, dt)
-        state[om0 + i] = omega
-        state[th0 + i] += dt * omega
-        work -= torques[i] * omega * dt
+        work -= torques[i] * reel_step(state, th0 + i, om0 + i, drives[d0 + i], inertia, viscous,
+                                       coulomb, dt) * dt
     return work
+
+
+@maybe_jit
+def reel_step(state, th, om, drive, inertia, viscous, coulomb, dt):
+    """Advance one reel by one physics step in place (implicit friction, then the angle with the
+    new rate: symplectic Euler); returns its new rate theta_dot [rad/s] (the motor's work over
+    the step is -tau theta_dot dt).
+
+    Args:
+        state: Array holding the reel's theta at ``th`` [rad] and theta_dot at ``om`` [rad/s].
+        drive: Q_cable - tau of the reel [N m] (:func:`drum_drive`).
+        inertia, viscous, coulomb, dt: As :func:`reels_step`.
+    """
+    omega = reel_velocity_step(state[om], drive, inertia, viscous, coulomb, dt)
+    state[om] = omega
+    state[th] += dt * omega
+    return omega
 
 
 @maybe_jit

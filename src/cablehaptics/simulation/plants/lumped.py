@@ -65,7 +65,7 @@ from ..kernels.substep import (
     handle_readout,
     kernel_scalars,
     load_translation,
-    reels_step,
+    reel_step,
     store_translation,
 )
 from ..sensor import lowpass_coefficient
@@ -117,6 +117,10 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
         fx = 0.0
         fy = 0.0
         fz = fgz
+        work_k = 0.0
+        # per cable: its tension from the state at the step's start, then its reel's step (a
+        # reel's update reads only its own cable's drive, so it runs in the same pass: the
+        # floats of a tensions-then-reels order, in one loop)
         for i in range(m):
             base = i * _CB
             tension = 0.0
@@ -132,7 +136,11 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
                     fy -= tension * uy
                     fz -= tension * uz
             outputs[i] = tension
-            outputs[d0 + i] = drum_drive(tension, el, radius, ea, inputs[i])
+            drive = drum_drive(tension, el, radius, ea, inputs[i])
+            outputs[d0 + i] = drive
+            work_k -= inputs[i] * reel_step(
+                state, th0 + i, om0 + i, drive, inertia, viscous, coulomb, dt
+            ) * dt
         gx, gy, gz = hand_spring_force(
             mode, s, inputs, m, kx, ky, kz, bx_, by_, bz_, px, py, pz, vx, vy, vz
         )
@@ -146,7 +154,7 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
         px += dt * vx
         py += dt * vy
         pz += dt * vz
-        work += reels_step(state, th0, om0, outputs, d0, inputs, inertia, viscous, coulomb, dt, m)
+        work += work_k
         # the hand's force on the handle and the sensor's low-pass
         hfx, hfy, hfz, sx, sy, sz = handle_readout(
             gx, gy, gz, ax, ay, az, hmass, mhandle, sx, sy, sz, alpha
