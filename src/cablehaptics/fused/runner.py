@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from .._jit import HAVE_NUMBA
-from .kernel import SUP_SIZE, closed_loop_periods, record_width
+from ..simulation.sensor import NOISE_BLOCK
+from .kernel import DONE, SUP_SIZE, closed_loop_periods, record_width
 
 __all__ = ["FusedRunner", "fused_runner"]
 
@@ -71,6 +72,10 @@ class FusedRunner:
                 self._box[:] = p["box"]
         self.periods = 0
         self.chunks = 0
+        # periods the next call may run: the whole chunk while the fast path holds, a sensor
+        # noise block's worth after a stop (a run of stops, each followed by a reference
+        # period, then draws and rewinds little noise), doubling again on every full call
+        self._span = chunk
 
     def ready(self) -> bool:
         """Whether the next period may run fused (the supervisor's fast path is armed and no
@@ -80,16 +85,22 @@ class FusedRunner:
             return False
         return self.device.fusable_periods(1) > 0
 
-    def run(self, n_max: int) -> np.ndarray:
+    def run(self, n_max: int, out: np.ndarray | None = None) -> np.ndarray:
         """Run up to ``n_max`` periods (at most ``chunk``); returns their log records, one row
         per period in the loop's columns, with the timing columns (wall time, lateness,
-        compute time) left for the caller, in a new array the caller may keep. Fewer (or none)
-        if the fast path ends first."""
+        compute time) left for the caller. Fewer (or none) if the fast path ends first.
+
+        Args:
+            n_max: Most periods to run.
+            out: Where the records go: a C-contiguous float array of at least ``n_max`` rows
+                of ``width`` columns (the records are its first rows, returned as a view);
+                ``None``: a new array the caller may keep.
+        """
         dev = self.device
-        n_max = dev.fusable_periods(min(n_max, self.chunk))
+        n_max = dev.fusable_periods(min(n_max, self.chunk, self._span))
         sup = self.supervisor
         if n_max <= 0 or (sup is not None and not sup.fast_path_ready):
-            return self._rec[:0]
+            return np.empty((0, self.width))
         if sup is not None:
             p = sup.fast_path_parameters()
             self._last_l[:] = p["last_lengths"]
@@ -101,8 +112,11 @@ class FusedRunner:
         self._vel[:] = model.velocity_floats
         noise, rng_state, left = dev.noise_blocks(n_max)
         steps0 = dev.steps
-        rec = np.empty((n_max, self.width))  # new each call: the caller may keep it
-        n, remaining, used, _status = closed_loop_periods(
+        if out is None:
+            rec = np.empty((n_max, self.width))  # new each call: the caller may keep it
+        else:
+            rec = out[:n_max]
+        n, remaining, used, status = closed_loop_periods(
             self._kind, self._buf, self._io, self._m, n_max, steps0, dev.control_dt,
             left, noise, self._prm, self._scene, self._cstate, self._cout,
             self._vel, self._sup, self._facets, self._box, self._last_l, self._last_f,
@@ -121,6 +135,7 @@ class FusedRunner:
                 )
             self.periods += n
         self.chunks += 1
+        self._span = min(self.chunk, 2 * n_max) if status == DONE else NOISE_BLOCK
         return rec[:n]
 
 

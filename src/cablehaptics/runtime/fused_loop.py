@@ -67,12 +67,18 @@ def run_hybrid(
     nan = math.nan
     last_flush = t_start
     stopped_by: str | None = None
+    # an in-memory log keeps every record: the kernel writes them straight into one table of
+    # the run's rows (the reference periods' rows too), which the log keeps as it is (no
+    # per-chunk arrays, no copy into one at the end); a log on disk gets a new array per chunk
+    # (the writer holds it until its next flush)
+    table = np.empty((n_steps, runner.width)) if writer.path is None else None
+    unpack_row = np.frombuffer
     k = 0
     last = 0
     while k < n_steps:
         if not sigint.requested and ready():
             c0 = clock()
-            rec = run(n_steps - k)
+            rec = run(n_steps - k, None if table is None else table[k:])
             n = len(rec)
             if n:
                 c1 = clock()
@@ -118,12 +124,17 @@ def run_hybrid(
         comp = end - now
         try:
             o = out
-            push(pack(t, now - t_start, nan, comp, *o.position, *o.model_velocity,
-                      *o.sensor_force, *o.gravity_force, *o.contact_force, *o.total_force,
-                      o.in_contact, o.penetration, o.fk_residual, o.fk_iterations,
-                      *lengths, *velocities, *o.desired_cable_velocities,
-                      *o.torques_unsaturated, *o.torques, *torques,
-                      supervisor.mode if supervisor is not None else 0, *d))
+            record = pack(t, now - t_start, nan, comp, *o.position, *o.model_velocity,
+                          *o.sensor_force, *o.gravity_force, *o.contact_force, *o.total_force,
+                          o.in_contact, o.penetration, o.fk_residual, o.fk_iterations,
+                          *lengths, *velocities, *o.desired_cable_velocities,
+                          *o.torques_unsaturated, *o.torques, *torques,
+                          supervisor.mode if supervisor is not None else 0, *d)
+            if table is None:
+                push(record)
+            else:
+                table[k] = unpack_row(record, dtype="<f8")
+                push_records(table[k : k + 1], copy=False)
         except struct.error as exc:
             raise DeviceError(
                 f"step {k}: a diagnostics value or reading changed size ({exc}); expected "

@@ -397,8 +397,10 @@ class LogWriter:
         self.flush()
         if self.path is not None:
             return load_log(self.path)
-        parts = [np.frombuffer(x, dtype="<f8").ravel() for x in self._memory or []]
-        data = np.concatenate(parts) if parts else np.zeros(0)  # one copy, writable
+        data = _rows_end_to_end(self._memory or [])  # blocks of one table: no copy
+        if data is None:
+            parts = [np.frombuffer(x, dtype="<f8").ravel() for x in self._memory or []]
+            data = np.concatenate(parts) if parts else np.zeros(0)  # one copy, writable
         return RunLog(
             columns=list(self.columns),
             data=data.reshape(-1, len(self.columns)),
@@ -414,6 +416,25 @@ class LogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _rows_end_to_end(items: list[Any]) -> np.ndarray | None:
+    """The records of ``items`` as one flat writable float64 view without a copy, if they are
+    blocks of rows of one C-contiguous table laid end to end in order (the fused loop's
+    in-memory table), else ``None``."""
+    if not items or not all(isinstance(x, np.ndarray) for x in items):
+        return None
+    base = items[0].base
+    if not (isinstance(base, np.ndarray) and base.dtype == np.float64
+            and base.flags.c_contiguous and base.flags.writeable):
+        return None
+    at = items[0].ctypes.data
+    for x in items:
+        if x.base is not base or x.ctypes.data != at or not x.flags.c_contiguous:
+            return None
+        at += x.nbytes
+    start = (items[0].ctypes.data - base.ctypes.data) // 8
+    return base.reshape(-1)[start : start + (at - items[0].ctypes.data) // 8]
 
 
 @dataclass
