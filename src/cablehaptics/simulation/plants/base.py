@@ -541,9 +541,14 @@ def start_tensions(
         ConfigurationError: If no such tensions exist, that is, the pose is outside the wrench-
             feasible workspace.
     """
+    w = np.ascontiguousarray(mechanism.structure_matrix(position), dtype=float)
+    f_ext = np.asarray(external_force, dtype=float)
+    key = (w.shape, w.tobytes(), f_ext.tobytes(), float(min_tension))
+    known = _START_TENSIONS.get(key)
+    if known is not None:  # the same programme solved before (a sweep's every run)
+        return known.copy()
     from scipy.optimize import linprog
 
-    w = mechanism.structure_matrix(position)
     m = w.shape[1]
     res = linprog(
         np.ones(m),
@@ -559,4 +564,14 @@ def start_tensions(
             f"a pose where cables pulling at least {min_tension:g} N can hold the platform "
             "(inside the workspace)",
         )
-    return np.asarray(res.x, dtype=float)
+    tensions = np.array(res.x, dtype=float)
+    if len(_START_TENSIONS) >= 64:
+        _START_TENSIONS.clear()
+    _START_TENSIONS[key] = tensions.copy()
+    return tensions
+
+
+#: Solutions of :func:`start_tensions` by their exact inputs (the structure matrix's, the
+#: external force's and the least tension's bits): the programme is deterministic, so a run
+#: that starts where another did (the cells of a sweep) reuses its tensions, the same floats.
+_START_TENSIONS: dict[tuple[Any, ...], np.ndarray] = {}
