@@ -181,8 +181,9 @@ def closed_loop_periods(
             if not ok:
                 return k, remaining, blocks, STOPPED_INPUTS
         # 3. the control step (its whole state and the world's kept, for a failed command test)
-        c_save[:] = cstate
-        s_save[:] = scene
+        if supervised:
+            c_save[:] = cstate
+            s_save[:] = scene
         status = control_step(
             lengths, rates, fx, fy, fz, vel[0], vel[1], vel[2], prm, scene, cstate, cout
         )

@@ -27,7 +27,8 @@ class FusedRunner:
     """Runs chunks of periods of one device, controller and supervisor in compiled code.
 
     Build it with :func:`fused_runner`. Attributes: ``periods`` (periods run fused so far),
-    ``chunks`` (kernel calls).
+    ``chunks`` (kernel calls), ``stopped`` (whether the last call stopped before a period the
+    fast path cannot take).
     """
 
     def __init__(
@@ -76,6 +77,9 @@ class FusedRunner:
         # noise block's worth after a stop (a run of stops, each followed by a reference
         # period, then draws and rewinds little noise), doubling again on every full call
         self._span = chunk
+        #: Whether the last :meth:`run` stopped before a period the fast path cannot take (it
+        #: is the next one: the reference code runs it).
+        self.stopped = False
 
     def ready(self) -> bool:
         """Whether the next period may run fused (the supervisor's fast path is armed and no
@@ -135,7 +139,8 @@ class FusedRunner:
                 )
             self.periods += n
         self.chunks += 1
-        self._span = min(self.chunk, 2 * n_max) if status == DONE else NOISE_BLOCK
+        self.stopped = status != DONE
+        self._span = NOISE_BLOCK if self.stopped else min(self.chunk, 2 * n_max)
         return rec[:n]
 
 

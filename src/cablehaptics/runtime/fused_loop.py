@@ -95,7 +95,10 @@ def run_hybrid(
                     writer.flush(c1)
                     if progress is not None:
                         progress(k * dt, duration)
-                continue
+                if not runner.stopped or k >= n_steps:
+                    continue
+                # the chunk stopped before period k: the reference code runs it (calling the
+                # runner again first would only stop there again)
         # one period by the reference code of run_loop (simulation: no pacing)
         now = clock()
         t = dev_time()
