@@ -10,6 +10,14 @@ timed after a warm-up run, the two paths in the same run:
   per-period ``Device`` path); ``sim_fused_lumped_speedup`` their ratio;
   ``sim_fused_lumped_identical`` whether the two logs are the same floats (timing columns
   aside);
+- every factor is the median over ``sim_fused_<plant>_repeats`` timed runs of each path,
+  alternated (a shared machine's load hits both alike); ``_cpu_realtime_factor`` the same on
+  the process's CPU time (``time.process_time``);
+- ``sim_fused_<plant>_kernel_us_per_period``: CPU time per period spent inside the fused
+  kernel's calls (the control step, the plant's period, the supervisor's tests, the record),
+  ``sim_fused_<plant>_outside_us_per_period`` the rest of the whole call (Python between the
+  chunks, the reference periods, the log and timing set-up and summary), both medians over
+  separate instrumented runs (not the timed ones);
 - ``sim_fused_rigid_*``: the same on the rigid-body plant (numba backend);
 - ``stability_map_10000_s``: wall time of a 10,000-cell Z-width map (``run_stability`` with a
   100 x 50 x 2 grid of 1.5 s wall strikes, a local process pool of 2 workers, figure and
@@ -19,7 +27,10 @@ timed after a warm-up run, the two paths in the same run:
   (``fused=False``), on a smaller grid (``stability_map_cells_baseline``) scaled the same way;
   ``stability_map_cpu_ms_per_cell`` (and ``_per_period_path``) the CPU time of one cell, and
   ``stability_map_10000_cpu_s_per_worker`` the map's CPU time per worker it implies (what the
-  wall time would be on two otherwise idle cores, pool start-up aside).
+  wall time would be on two otherwise idle cores, pool start-up aside);
+  ``stability_map_cpu_ms_per_cell_in_kernel`` the part of a cell's CPU time inside the fused
+  kernel's calls (the rest is the cell's Python: set-up of the two sessions, the press test's
+  per-period stop predicate, the classification).
 """
 
 from __future__ import annotations
@@ -35,11 +46,11 @@ _TIMING = ("wall_time", "compute_time", "lateness")
 
 
 def _closed_loop(plant: str, duration: float, fused: bool | None) -> tuple[float, Any, float]:
+    """One timed ``run_loop`` call (a fresh session, not timed, before it): the real-time
+    factors on wall and CPU time and the result."""
     from ..experiments.scenarios import build_session
     from ..runtime import run_loop
 
-    s = build_session("box_sphere", plant=plant)
-    run_loop(s.device, s.controller, duration=0.05, supervisor=s.supervisor, fused=fused)
     s = build_session("box_sphere", plant=plant)
     t0 = time.perf_counter()
     c0 = time.process_time()
@@ -48,6 +59,67 @@ def _closed_loop(plant: str, duration: float, fused: bool | None) -> tuple[float
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
     return res.n_steps * 1e-3 / wall, res, res.n_steps * 1e-3 / cpu
+
+
+def _kernel_share(plant: str, duration: float) -> tuple[float, float]:
+    """CPU time per period [us] inside the fused kernel's calls and outside them (the rest of
+    the whole ``run_loop`` call), in one instrumented run."""
+    from ..experiments.scenarios import build_session
+    from ..fused import runner as fused_runner_module
+    from ..runtime import run_loop
+
+    kernel = fused_runner_module.closed_loop_periods
+    spent = [0.0]
+
+    def timed(*args: Any) -> Any:
+        c0 = time.process_time()
+        out = kernel(*args)
+        spent[0] += time.process_time() - c0
+        return out
+
+    s = build_session("box_sphere", plant=plant)
+    fused_runner_module.closed_loop_periods = timed  # type: ignore[assignment]
+    try:
+        c0 = time.process_time()
+        res = run_loop(s.device, s.controller, duration=duration, supervisor=s.supervisor)
+        total = time.process_time() - c0
+    finally:
+        fused_runner_module.closed_loop_periods = kernel  # type: ignore[assignment]
+    n = res.n_steps
+    return 1e6 * spent[0] / n, 1e6 * (total - spent[0]) / n
+
+
+def _fused_against_per_period(plant: str, duration: float, repeats: int) -> dict[str, Any]:
+    """The ``sim_fused_<plant>_*`` keys: both paths alternated ``repeats`` times, medians."""
+    import statistics
+
+    for fused in (None, False):  # warm-up: kernels loaded, first-call costs paid
+        _closed_loop(plant, 0.05, fused)
+    walls: dict[Any, list[float]] = {None: [], False: []}
+    cpus: dict[Any, list[float]] = {None: [], False: []}
+    last: dict[Any, Any] = {}
+    for _ in range(repeats):
+        for fused in (None, False):
+            wall, res, cpu = _closed_loop(plant, duration, fused)
+            walls[fused].append(wall)
+            cpus[fused].append(cpu)
+            last[fused] = res
+    shares = [_kernel_share(plant, duration) for _ in range(max(1, repeats // 2))]
+    key = f"sim_fused_{plant}"
+    fused_factor = statistics.median(walls[None])
+    base_factor = statistics.median(walls[False])
+    return {
+        f"{key}_realtime_factor": fused_factor,
+        f"{key}_realtime_factor_baseline": base_factor,
+        f"{key}_cpu_realtime_factor": statistics.median(cpus[None]),
+        f"{key}_cpu_realtime_factor_baseline": statistics.median(cpus[False]),
+        f"{key}_speedup": fused_factor / base_factor,
+        f"{key}_repeats": repeats,
+        f"{key}_periods": last[None].fused_periods,
+        f"{key}_identical": _same(last[None], last[False]),
+        f"{key}_kernel_us_per_period": statistics.median(k for k, _ in shares),
+        f"{key}_outside_us_per_period": statistics.median(o for _, o in shares),
+    }
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -84,13 +156,35 @@ def _stability_map(quick: bool) -> dict[str, Any]:
     tasks = [{"plant": "lumped", "stiffness": k, "damping": c, "mass": 0.5, "duration": 1.5,
               "window": 0.25, "seed": 0, "model_damping": 4.0, "energy_tolerance": 0.01,
               "oscillation_tolerance": 2.0e-5} for k in (1.0e4, 1.0e5) for c in (20.0, 100.0)]
+    import statistics
+
+    from ..fused import runner as fused_runner_module
+
     cpu = {}
     for fused in (None, False):
         batch = [{**t, "fused": fused} for t in tasks]
         _strike_batch(batch[:1])
+        per_cell = []
+        for _ in range(3 if fused is None else 1):
+            c0 = time.process_time()
+            _strike_batch(batch)
+            per_cell.append((time.process_time() - c0) / len(batch))
+        cpu[fused] = statistics.median(per_cell)
+    # the fused kernel's share of a cell's CPU time (one more, instrumented, batch)
+    kernel = fused_runner_module.closed_loop_periods
+    spent = [0.0]
+
+    def timed(*args: Any) -> Any:
         c0 = time.process_time()
-        _strike_batch(batch)
-        cpu[fused] = (time.process_time() - c0) / len(batch)
+        out = kernel(*args)
+        spent[0] += time.process_time() - c0
+        return out
+
+    fused_runner_module.closed_loop_periods = timed  # type: ignore[assignment]
+    try:
+        _strike_batch([{**t, "fused": None} for t in tasks])
+    finally:
+        fused_runner_module.closed_loop_periods = kernel  # type: ignore[assignment]
     return {
         "stability_map_10000_s": wall * 10000 / cells,
         "stability_map_10000_s_baseline": base_wall * 10000 / base_cells,
@@ -99,6 +193,7 @@ def _stability_map(quick: bool) -> dict[str, Any]:
         "stability_map_extrapolated": cells != 10000,
         "stability_map_10000_cpu_s_per_worker": cpu[None] * 10000 / 2,
         "stability_map_cpu_ms_per_cell": 1e3 * cpu[None],
+        "stability_map_cpu_ms_per_cell_in_kernel": 1e3 * spent[0] / len(tasks),
         "stability_map_cpu_ms_per_cell_per_period_path": 1e3 * cpu[False],
         "stability_map_stable_cells": stable,
     }
@@ -107,16 +202,8 @@ def _stability_map(quick: bool) -> dict[str, Any]:
 def run(quick: bool) -> dict[str, Any]:
     """Run the simulation benchmarks (see the module docstring for the keys)."""
     results: dict[str, Any] = {}
-    for plant, duration in (("lumped", 5.0 if quick else 60.0), ("rigid", 3.0 if quick else 30.0)):
-        key = f"sim_fused_{plant}_realtime_factor"
-        fused_factor, fused, fused_cpu = _closed_loop(plant, duration, None)
-        base_factor, base, base_cpu = _closed_loop(plant, duration, False)
-        results[key] = fused_factor
-        results[f"{key}_baseline"] = base_factor
-        results[f"sim_fused_{plant}_cpu_realtime_factor"] = fused_cpu
-        results[f"sim_fused_{plant}_cpu_realtime_factor_baseline"] = base_cpu
-        results[f"sim_fused_{plant}_speedup"] = fused_factor / base_factor
-        results[f"sim_fused_{plant}_periods"] = fused.fused_periods
-        results[f"sim_fused_{plant}_identical"] = _same(fused, base)
+    for plant, duration, repeats in (("lumped", 5.0, 5) if quick else ("lumped", 20.0, 9),
+                                     ("rigid", 3.0, 3) if quick else ("rigid", 10.0, 7)):
+        results.update(_fused_against_per_period(plant, duration, repeats))
     results.update(_stability_map(quick))
     return results
