@@ -258,3 +258,23 @@ def test_zwidth_cells_batched_or_not_fused_or_not_are_the_same():
     for a, b, c in zip(alone, batched, per_period, strict=True):
         _same_cell(a, b)
         _same_cell(a, c)
+
+
+def test_a_recording_with_a_scheduled_fault_gives_way_and_resumes():
+    """A recording whose device has a fault scheduled: the fused runner is not ready for the
+    periods the fault touches (they run by the reference code), then takes over again."""
+    from cablehaptics.experiments.recording import record_closed_loop
+
+    recs = []
+    for fused in (False, None):
+        s = build_session("box_sphere", plant="lumped")
+        s.device.schedule_fault("sensor_saturated", 0.2, duration=0.05)
+        s.device.schedule_fault("encoder_jump", 0.3, cable=1, size=0.002)
+        recs.append(record_closed_loop(s.device, s.controller, 0.5, dt=s.dt, fused=fused))
+    ref, fused = recs
+    assert len(ref) == len(fused) == 500
+    for name in ("time", "position", "true_position", "sensor_force", "torques", "tensions",
+                 "hand_force"):
+        np.testing.assert_array_equal(getattr(ref, name), getattr(fused, name), err_msg=name)
+    # the saturated readings were recorded, and the reading's jump at 0.3 s
+    assert np.abs(ref.sensor_force[201:249]).max() > np.abs(ref.sensor_force[:200]).max()
