@@ -25,6 +25,8 @@ timed after a warm-up run, the two paths in the same run:
   to 10,000 cells (``stability_map_cells`` says how many ran, ``stability_map_extrapolated``
   whether it was scaled); ``_baseline`` the same machinery on the per-period path
   (``fused=False``), on a smaller grid (``stability_map_cells_baseline``) scaled the same way;
+  a scaled time is ``stability_map_fixed_s`` (the wall time of a 2-cell map: the pool's
+  start-up, the figure, the metrics, paid once by a map of any size) plus the rest scaled;
   ``stability_map_cpu_ms_per_cell`` (and ``_per_period_path``) the CPU time of one cell, and
   ``stability_map_10000_cpu_s_per_worker`` the map's CPU time per worker it implies (what the
   wall time would be on two otherwise idle cores, pool start-up aside);
@@ -152,6 +154,14 @@ def _stability_map(quick: bool) -> dict[str, Any]:
 
     wall, cells, stable = _map_seconds(*((10, 10) if quick else (100, 50)), None)
     base_wall, base_cells, _ = _map_seconds(*((4, 3) if quick else (10, 10)), False)
+    # what a map pays once whatever its size (the pool's start-up, the figure, the metrics),
+    # from a 2-cell map: a smaller map is scaled to 10,000 cells without scaling this part
+    fixed, _, _ = _map_seconds(1, 1, None)
+
+    def scaled(seconds: float, n: int) -> float:
+        if n == 10000:
+            return seconds
+        return fixed + max(0.0, seconds - fixed) * 10000 / n
     # CPU per cell on both paths, a few cells in this process (robust to a loaded machine)
     tasks = [{"plant": "lumped", "stiffness": k, "damping": c, "mass": 0.5, "duration": 1.5,
               "window": 0.25, "seed": 0, "model_damping": 4.0, "energy_tolerance": 0.01,
@@ -186,8 +196,9 @@ def _stability_map(quick: bool) -> dict[str, Any]:
     finally:
         fused_runner_module.closed_loop_periods = kernel  # type: ignore[assignment]
     return {
-        "stability_map_10000_s": wall * 10000 / cells,
-        "stability_map_10000_s_baseline": base_wall * 10000 / base_cells,
+        "stability_map_10000_s": scaled(wall, cells),
+        "stability_map_10000_s_baseline": scaled(base_wall, base_cells),
+        "stability_map_fixed_s": fixed,
         "stability_map_cells": cells,
         "stability_map_cells_baseline": base_cells,
         "stability_map_extrapolated": cells != 10000,
