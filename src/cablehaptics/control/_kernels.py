@@ -19,10 +19,12 @@ Cable-stretch compensation (:func:`stretch_lengths`, :func:`stretch_update`) kee
 after the blocks above, so that the fixed indices do not move: in ``prm`` from
 ``T0 = P_ANCHORS + 3 m`` (:func:`stretch_base`): the on flag, 1 / EA_c [1/N], the low-pass
 coefficient, the tracking torque floor's flag and gain (in units of K_p), the m free-length
-offsets c_i [m], then the handle mass m_h [kg]; in ``state`` from ``U0 = S_UNITS + 3 m``: the m
-low-passed tension estimates [N], the m corrected lengths [m] forward kinematics solves for, a
-flag (1 once a step has completed since the reset, :func:`torque_floor`), then m floats of
-scratch.
+offsets c_i [m], then the handle mass m_h [kg], the dead band [N], the guard's flag and its
+energy tolerance [J]; in ``state`` from ``U0 = S_UNITS + 3 m``: the m low-passed tension
+estimates [N], the m corrected lengths [m] forward kinematics solves for, a flag (1 once a step
+has completed since the reset, :func:`torque_floor`), m floats of scratch, then the passivity
+observer's and guard's ``GUARD_SIZE`` floats (``G_*``, :func:`stretch_observe`). All of it is
+in ``state``, which the fused path saves and restores whole for a rollback.
 """
 
 from __future__ import annotations
@@ -79,6 +81,17 @@ O_CABLES = 16
 
 OK = 0
 FK_FAILED = 1
+# The stretch compensation's observer and guard state, ``state[G0:G0 + GUARD_SIZE]`` with
+# G0 = U0 + 3 m + 1 (after the estimate's scratch): the observed energy [J], the last observed
+# handle position [m] and sensor force [N], a started flag, the last contact count, and the
+# guard's last step fraction beta.
+G_ENERGY = 0
+G_POS = 1
+G_FORCE = 4
+G_STARTED = 7
+G_COUNT = 8
+G_BETA = 9
+GUARD_SIZE = 10
 
 
 @maybe_jit
@@ -258,20 +271,32 @@ def stretch_lengths(lengths, prm, state):
 
 
 @maybe_jit
-def stretch_update(prm, state, fsx, fsy, fsz, ax, ay, az):
-    """Low-pass the tension estimate toward this step's static tensions [N].
+def stretch_update(prm, state, out, fsx, fsy, fsz, ax, ay, az, vx, vy, vz):
+    """Move the tension estimate toward this step's static tensions [N], within the guard.
 
     The target is the tensions that balance the user's force and the platform's weight: what the
     cables carry while the user presses. That is the force feed-forward's distribution
     (:func:`static_tensions`, closest to t_ref within the bounds) of h = f_s + m_h a + M g: the
     sensor reading f_s less the handle's inertia it reads (-m_h a, m_h = ``prm[T0 + 5 + m]``,
     ``sensor.handle_mass``, a the model's acceleration (ax, ay, az) [m/s^2], base frame), with no
-    inertial share of the platform. The filter is first order, t <- t + alpha (t_target - t),
-    alpha = 1 - exp(-2 pi f_c dt). Fast changes are left out on purpose: within a 20 ms contact
-    the platform lags the drums through the cables (the platform-on-cables mode, ~55 Hz), and
-    compensating that part shows the controller the lagging platform, a delayed spring that
-    gives energy (measured: a bouncing ball 80 % too high with the inertial share compensated).
-    The target is computed into the scratch ``state[U0 + 2 m + 1:U0 + 3 m + 1]``.
+    inertial share of the platform. The filter is first order, t <- t + beta (t_target - t),
+    beta = alpha = 1 - exp(-2 pi f_c dt). Fast changes are left out on purpose: within a 20 ms
+    contact the platform lags the drums through the cables (the platform-on-cables mode,
+    ~55 Hz), and compensating that part shows the controller the lagging platform, a delayed
+    spring that gives energy (measured: a bouncing ball 80 % too high with the inertial share
+    compensated). The target is computed into the scratch ``state[U0 + 2 m + 1:U0 + 3 m + 1]``.
+
+    The guard (``prm[T0 + 7 + m]``, docs/transparency.md). A step of the estimate moves forward
+    kinematics' position by beta s, s = (J^T J)^-1 J^T dd with dd_i = (l_i - c_i) (t_target_i -
+    t_i) / EA_c [m]; the wall then pushes the handle back by about as much, so the step's work on
+    the user is beta f_s . s [J]: with a wall stiffer than the structure, a lagging estimate
+    that rises under a high force and falls under a low one gives that energy away. The budget
+    is the energy the observer (:func:`stretch_observe`) finds in the device less what a passive
+    wall may give back of it (the model's kinetic energy m_p |x_dot|^2 / 2 [J], x_dot = (vx, vy,
+    vz) [m/s], and the wall's spring energy |f_c| depth / 2), plus a tolerance ``prm[T0 + 8 +
+    m]`` [J]; a step that takes energy is cut to the budget (held while there is none), a step
+    that gives energy back is the filter's. In a steady press no energy moves and the estimate
+    settles fully: the static felt stiffness is the unguarded one.
     """
     m = int(prm[P_M])
     t0, u0 = stretch_base(m)
@@ -291,8 +316,88 @@ def stretch_update(prm, state, fsx, fsy, fsz, ax, ay, az):
         0.0, 0.0, 0.0, state, scratch,
     )
     alpha = prm[t0 + 2]
+    inv_ea = prm[t0 + 1]
+    # s: the shift of forward kinematics' position that the whole step to the target makes
+    gx = gy = gz = 0.0
     for i in range(m):
-        state[u0 + i] += alpha * (state[scratch + i] - state[u0 + i])
+        dd = (state[u0 + m + i] - prm[t0 + 5 + i]) * (state[scratch + i] - state[u0 + i]) * inv_ea
+        u = S_UNITS + 3 * i
+        gx += state[u] * dd
+        gy += state[u + 1] * dd
+        gz += state[u + 2] * dd
+    sx = _inv_row(state, 0, gx, gy, gz)
+    sy = _inv_row(state, 1, gx, gy, gz)
+    sz = _inv_row(state, 2, gx, gy, gz)
+    # the observer's handle position: forward kinematics' (with the estimate before the step)
+    # plus s, i.e. with the unfiltered estimate
+    e = stretch_observe(
+        prm, state, out[O_POS] + sx, out[O_POS + 1] + sy, out[O_POS + 2] + sz, fsx, fsy, fsz,
+        vx, vy, vz, out[O_COUNT],
+    )
+    beta = alpha
+    if prm[t0 + 7 + m] != 0.0:
+        fcx = out[O_CONTACT]
+        fcy = out[O_CONTACT + 1]
+        fcz = out[O_CONTACT + 2]
+        budget = (
+            e + prm[t0 + 8 + m] - 0.5 * prm[P_MASS] * (vx * vx + vy * vy + vz * vz)
+            - 0.5 * math.sqrt(fcx * fcx + fcy * fcy + fcz * fcz) * out[O_DEPTH]
+        )
+        work = fsx * sx + fsy * sy + fsz * sz
+        if work > 0.0 and alpha * work > budget:
+            beta = max(budget, 0.0) / work
+    state[stretch_base(m)[1] + 3 * m + 1 + G_BETA] = beta
+    for i in range(m):
+        state[u0 + i] += beta * (state[scratch + i] - state[u0 + i])
+
+
+@maybe_jit
+def _inv_row(state, r, gx, gy, gz):
+    """Row r of the symmetric (J^T J)^-1 (``state[S_INV:S_INV + 6]``) times (gx, gy, gz)."""
+    c = S_INV
+    if r == 0:
+        return state[c] * gx + state[c + 1] * gy + state[c + 2] * gz
+    if r == 1:
+        return state[c + 1] * gx + state[c + 3] * gy + state[c + 4] * gz
+    return state[c + 2] * gx + state[c + 4] * gy + state[c + 5] * gz
+
+
+@maybe_jit
+def stretch_observe(prm, state, px, py, pz, fsx, fsy, fsz, vx, vy, vz, count):
+    """The passivity observer of the stretch compensation: the energy into the device [J].
+
+    E = sum over periods of f_s . (p_k - p_(k-1)) (trapezoid: f_s the mean sensor force over the
+    period [N]), p = (px, py, pz) the handle position [m] (base frame) that forward kinematics
+    gives with the UNFILTERED tension estimate: the filtered position would hide exactly the
+    loop area that the lagging estimate generates. The stretch share of p is a static function
+    of f_s, so its share of E is an exact differential (sum f C df = C f^2 / 2), without the
+    growth of the sensor noise that differentiating it would bring. At a contact onset (the
+    scene's contact count ``count`` rising from 0), E is lowered to the model's kinetic energy
+    m_p |x_dot|^2 / 2, x_dot = (vx, vy, vz) [m/s]: what a passive wall may give back of the
+    energy it is handed, so that the energy the free-space damping absorbed does not pay for the
+    wall. The state is ``state[G0:G0 + GUARD_SIZE]``, G0 = U0 + 3 m + 1 (the ``G_*`` offsets).
+    """
+    m = int(prm[P_M])
+    g = stretch_base(m)[1] + 3 * m + 1
+    e = state[g + G_ENERGY]
+    if state[g + G_STARTED] != 0.0:
+        e += 0.5 * (
+            (fsx + state[g + G_FORCE]) * (px - state[g + G_POS])
+            + (fsy + state[g + G_FORCE + 1]) * (py - state[g + G_POS + 1])
+            + (fsz + state[g + G_FORCE + 2]) * (pz - state[g + G_POS + 2])
+        )
+    if count > 0.0 and state[g + G_COUNT] == 0.0:
+        e = min(e, 0.5 * prm[P_MASS] * (vx * vx + vy * vy + vz * vz))
+    state[g + G_COUNT] = count
+    state[g + G_STARTED] = 1.0
+    state[g + G_POS] = px
+    state[g + G_POS + 1] = py
+    state[g + G_POS + 2] = pz
+    state[g + G_FORCE] = fsx
+    state[g + G_FORCE + 1] = fsy
+    state[g + G_FORCE + 2] = fsz
+    state[g + G_ENERGY] = e
+    return e
 
 
 @maybe_jit
@@ -530,6 +635,10 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
     raw = O_CABLES + m
     torques = O_CABLES + 2 * m
     tensions = O_CABLES + 3 * m
+    stretch_update(
+        prm, state, out, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt, vx, vy,
+        vz,
+    )
     for i in range(m):
         u = S_UNITS + 3 * i
         out[desired + i] = state[u] * vx + state[u + 1] * vy + state[u + 2] * vz
@@ -554,7 +663,6 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
         lo = min(torque_floor(rates, prm, state, out, i, prm[P_TAU_MIN]), hi)
         t = out[raw + i]
         out[torques + i] = (hi if t > hi else t) if t > lo else lo
-    stretch_update(prm, state, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt)
     state[stretch_base(m)[1] + 2 * m] = 1.0  # a last position exists (torque_floor)
     state[S_PX] = state[S_X]
     state[S_PX + 1] = state[S_X + 1]

@@ -248,6 +248,8 @@ class AdmittanceController:
         stretch_ea: float | None = None,
         initial_tensions: Sequence[float] | None = None,
         tracking_floor: bool | None = None,
+        stretch_guard: bool = True,
+        stretch_guard_tolerance: float = 0.005,
     ) -> None:
         if not isinstance(spec, DeviceSpec):
             raise ConfigurationError("spec", spec, "a DeviceSpec")
@@ -298,10 +300,11 @@ class AdmittanceController:
         self._tracking_floor = tracking_floor
         stretch[3:3] = [2.0 if tracking_floor else 0.0,
                         FLOOR_GAIN]
+        stretch += self._guard_parameters(stretch_guard, stretch_guard_tolerance)
         self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch)
         # The controller's own copy: the world step keeps the proxy and moving objects in it.
         self._scene_data = _copy(scene.packed)
-        self._state = float_buffer([0.0] * (K.S_UNITS + 6 * m + 1))
+        self._state = float_buffer([0.0] * (K.S_UNITS + 6 * m + 1 + K.GUARD_SIZE))
         self._reset_stretch()
         self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
         self._snapshot = self._out.tolist if HAVE_NUMBA else self._out.copy
@@ -396,12 +399,21 @@ class AdmittanceController:
         return [1.0 if enabled else 0.0, 1.0 / ea_c, alpha, *offsets, spec.sensor.handle_mass,
                 STRETCH_DEAD_BAND]
 
+    def _guard_parameters(self, enabled, tolerance) -> list[float]:
+        """The passivity guard's ``prm`` tail (:func:`._kernels.stretch_update`)."""
+        if not isinstance(enabled, bool):
+            raise ConfigurationError("stretch_guard", enabled, "True or False")
+        tol = _scalar("stretch_guard_tolerance", tolerance, "J", positive=False)
+        self._stretch_guard = enabled
+        return [1.0 if enabled else 0.0, tol]
+
     def _reset_stretch(self) -> None:
         """Start the tension estimate at the encoder-initialisation tensions."""
         m = self._m
         u0 = K.S_UNITS + 3 * m
         self._state[u0 : u0 + m] = self._t0
         self._state[u0 + 2 * m] = 0.0
+        self._state[u0 + 3 * m + 1 :] = [0.0] * K.GUARD_SIZE
 
     # ------------------------------------------------------------------ parameters and state
     @property
@@ -413,6 +425,19 @@ class AdmittanceController:
     def stretch_ea(self) -> float:
         """EA_c [N] the stretch compensation uses."""
         return self._stretch_ea
+
+    @property
+    def stretch_guard(self) -> bool:
+        """Whether the stretch compensation's passivity guard is on."""
+        return self._stretch_guard
+
+    @property
+    def observed_energy(self) -> float:
+        """The stretch compensation's passivity observer: the energy that flowed into the device
+        over the handle since the reset (lowered at each contact onset to the model's kinetic
+        energy) [J], from the sensor force and the handle position with the unfiltered stretch
+        estimate (:func:`._kernels.stretch_observe`); 0 with the compensation off."""
+        return float(self._state[K.S_UNITS + 6 * self._m + 1 + K.G_ENERGY])
 
     @property
     def tension_estimate(self) -> NDArray[np.float64]:
