@@ -225,6 +225,16 @@ class AdmittanceController:
             (:func:`._kernels.torque_floor`); ``False`` is the paper's fixed floor tau_min;
             ``None`` (the default) turns it on with the ``static`` feed-forward, so that
             ``feedforward="none"`` is the paper's law exactly.
+        stretch_guard: With the compensation, cut every update of the tension estimate that
+            would take more energy from the device than its passivity observer
+            (:attr:`observed_energy`) finds there, less what a passive wall may give back
+            (:func:`._kernels.stretch_update`). Measured (docs/transparency.md): the strike's
+            energy given back falls from 0.8-1.8 J to 0.02-0.09 J (still above the 10 mJ
+            tolerance) and the static felt stiffness is unchanged, but the estimate can stall
+            where no energy flows (force reversals: forward kinematics 2.2 mm off instead of
+            0.5 mm), so it is off by default.
+        stretch_guard_tolerance: Energy [J] the guard lets the compensation take beyond the
+            observed budget.
 
     Raises:
         ConfigurationError: If a parameter is out of range.
@@ -248,7 +258,7 @@ class AdmittanceController:
         stretch_ea: float | None = None,
         initial_tensions: Sequence[float] | None = None,
         tracking_floor: bool | None = None,
-        stretch_guard: bool = True,
+        stretch_guard: bool = False,
         stretch_guard_tolerance: float = 0.005,
     ) -> None:
         if not isinstance(spec, DeviceSpec):
