@@ -228,11 +228,10 @@ class AdmittanceController:
         stretch_guard: With the compensation, cut every update of the tension estimate that
             would take more energy from the device than its passivity observer
             (:attr:`observed_energy`) finds there, less what a passive wall may give back
-            (:func:`._kernels.stretch_update`). Measured (docs/transparency.md): the strike's
-            energy given back falls from 0.8-1.8 J to 0.02-0.09 J (still above the 10 mJ
-            tolerance) and the static felt stiffness is unchanged, but the estimate can stall
-            where no energy flows (force reversals: forward kinematics 2.2 mm off instead of
-            0.5 mm), so it is off by default.
+            (:func:`._kernels.stretch_update`). It cuts the energy a striking hand gets back
+            many times over and leaves the static felt stiffness as it is, but the estimate can
+            stall where no energy flows (force reversals), so it is off by default; the
+            measurements are in docs/transparency.md.
         stretch_guard_tolerance: Energy [J] the guard lets the compensation take beyond the
             observed budget.
 
