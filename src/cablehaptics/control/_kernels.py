@@ -288,15 +288,18 @@ def stretch_update(prm, state, out, fsx, fsy, fsz, ax, ay, az, vx, vy, vz):
 
     The guard (``prm[T0 + 7 + m]``, docs/transparency.md). A step of the estimate moves forward
     kinematics' position by beta s, s = (J^T J)^-1 J^T dd with dd_i = (l_i - c_i) (t_target_i -
-    t_i) / EA_c [m]; the wall then pushes the handle back by about as much, so the step's work on
-    the user is beta f_s . s [J]: with a wall stiffer than the structure, a lagging estimate
-    that rises under a high force and falls under a low one gives that energy away. The budget
-    is the energy the observer (:func:`stretch_observe`) finds in the device less what a passive
-    wall may give back of it (the model's kinetic energy m_p |x_dot|^2 / 2 [J], x_dot = (vx, vy,
-    vz) [m/s], and the wall's spring energy |f_c| depth / 2), plus a tolerance ``prm[T0 + 8 +
-    m]`` [J]; a step that takes energy is cut to the budget (held while there is none), a step
-    that gives energy back is the filter's. In a steady press no energy moves and the estimate
-    settles fully: the static felt stiffness is the unguarded one.
+    t_i) / EA_c [m]; the wall then pushes the handle back by about as much, so closing the whole
+    lag costs the user's side f_s . s [J]: with a wall stiffer than the structure, a lagging
+    estimate that rises under a high force and falls under a low one gives that energy away.
+    The budget is the energy the observer (:func:`stretch_observe`) finds in the device less
+    what a passive wall may give back of it (the model's kinetic energy m_p |x_dot|^2 / 2 [J],
+    x_dot = (vx, vy, vz) [m/s], and the wall's spring energy |f_c| depth / 2), plus a tolerance
+    ``prm[T0 + 8 + m]`` [J]. The filter's step is taken while the budget covers closing the
+    whole lag at the present force, and scaled by budget / (f_s . s) otherwise (held while
+    there is none): under a fast strike the estimate waits, and catches up once the force has
+    settled, when that costs little. A step that gives energy back is the filter's. In a
+    steady press no energy moves and the estimate settles fully: the static felt stiffness is
+    the unguarded one.
     """
     m = int(prm[P_M])
     t0, u0 = stretch_base(m)
@@ -344,8 +347,8 @@ def stretch_update(prm, state, out, fsx, fsy, fsz, ax, ay, az, vx, vy, vz):
             - 0.5 * math.sqrt(fcx * fcx + fcy * fcy + fcz * fcz) * out[O_DEPTH]
         )
         work = fsx * sx + fsy * sy + fsz * sz
-        if work > 0.0 and alpha * work > budget:
-            beta = max(budget, 0.0) / work
+        if work > 0.0 and work > budget:
+            beta = alpha * max(budget, 0.0) / work
     state[stretch_base(m)[1] + 3 * m + 1 + G_BETA] = beta
     for i in range(m):
         state[u0 + i] += beta * (state[scratch + i] - state[u0 + i])
