@@ -19,6 +19,7 @@ about 24 kN/m at home on the paper device), which this test reproduces.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, replace
 from typing import Any
@@ -72,6 +73,15 @@ class FeltStiffness:
     ripple: float
 
 
+@functools.cache
+def _paper_device():
+    """The paper's device, read once (a Z-width map runs the press test in every cell; the
+    spec is frozen and nothing here changes it)."""
+    from ..device.spec import paper_device
+
+    return paper_device()
+
+
 def scaled_ea_spec(spec, factor: float):
     """The spec with the cables' EA multiplied by ``factor`` (max_stretch divided by it)."""
     return replace(spec, cable=replace(spec.cable, max_stretch=spec.cable.max_stretch / factor))
@@ -104,12 +114,11 @@ def measure_felt_stiffness(
         ripple_tolerance: Largest RMS height ripple in the last hold counted as still [m].
         seed: Sensor noise seed.
     """
-    from ..device.spec import paper_device
     from ..environment import Plane, Scene
     from ..simulation import HandModel, SimulatedDevice
     from .recording import record_closed_loop
 
-    nominal = paper_device()
+    nominal = _paper_device()
     start = nominal.home_position()
     floor_z = float(start[2]) - _GAP
     wall = Plane((0.0, 0.0, floor_z), (0.0, 0.0, 1.0), stiffness=stiffness, damping=damping,
@@ -134,10 +143,11 @@ def measure_felt_stiffness(
         ctrl = AdmittanceController(spec, scene, **(controller_options or {}))
         ctrl.reset(start)
 
-        def stop(t: float, out) -> bool:
-            return out.penetration > 0.05 or abs(out.position[2] - floor_z) > 0.2
+        def stop(t: np.ndarray, position: np.ndarray, penetration: np.ndarray) -> np.ndarray:
+            far = np.abs(position[:, 2] - floor_z) > 0.2
+            return (penetration > 0.05) | far  # type: ignore[no-any-return]
 
-        rec = record_closed_loop(device, ctrl, t4, dt=1e-3, stop=stop)
+        rec = record_closed_loop(device, ctrl, t4, dt=1e-3, stop_rows=stop)
     except (CableHapticsError, FloatingPointError, OverflowError, ValueError):
         return failed
     n = len(rec)
