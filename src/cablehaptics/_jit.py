@@ -19,29 +19,64 @@ package that defines kernels (uses ``@maybe_jit``) and, when the fingerprint dif
 stored in ``cablehaptics/__pycache__/kernels.sha256``, removes every cached kernel of the package
 first: after any edit each kernel recompiles once, and none ever runs stale. The parity tests
 (``tests/test_control_kernels.py``, the simulation's) compare the jitted with the pure-Python path.
+
+numba is imported on first need (the first :func:`maybe_jit`, :func:`float_buffer` or
+``HAVE_NUMBA``), not with this module: a command that only loads a device or prints a summary
+never pays numba's start-up (its import and its initialisation on the first kernel). For one-off
+calls in such commands, :func:`plain_kernels` gives a kernel module's functions as plain Python
+without importing numba at all (the same source, so the same arithmetic).
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
+import threading
 from collections.abc import Callable, Iterable
 from pathlib import Path
+from types import ModuleType
 from typing import Any, TypeVar
 
-__all__ = ["HAVE_NUMBA", "float_buffer", "maybe_jit"]
+__all__ = ["HAVE_NUMBA", "float_buffer", "maybe_jit", "plain_kernels"]  # noqa: F822 (PEP 562)
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-try:  # pragma: no cover - depends on the environment
-    if os.environ.get("CABLEHAPTICS_NO_NUMBA"):
-        raise ImportError("disabled by CABLEHAPTICS_NO_NUMBA")
-    import numba as _numba
+#: numba once imported (``None`` without it); valid once ``_LOADED`` is set.
+_numba: Any = None
+_LOADED = False
+_LOCK = threading.RLock()
+#: ``_PLAINING.module``: while :func:`plain_kernels` runs a module in this thread, its name (its
+#: kernels stay plain; the same module imported by another thread meanwhile is compiled).
+_PLAINING = threading.local()
+_PLAIN: dict[str, ModuleType] = {}
 
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - depends on the environment
-    _numba = None
-    HAVE_NUMBA = False
+
+def _load_numba() -> Any:
+    """numba, imported (and the kernel cache checked) on the first call; ``None`` without it."""
+    global _numba, _LOADED
+    if _LOADED:
+        return _numba
+    with _LOCK:
+        if not _LOADED:
+            try:  # pragma: no cover - depends on the environment
+                if os.environ.get("CABLEHAPTICS_NO_NUMBA"):
+                    raise ImportError("disabled by CABLEHAPTICS_NO_NUMBA")
+                import numba
+
+                _invalidate_stale_kernels(Path(__file__).resolve().parent)
+                _numba = numba
+            except ImportError:  # pragma: no cover - depends on the environment
+                _numba = None
+            _LOADED = True
+    return _numba
+
+
+def __getattr__(name: str) -> Any:
+    # ``HAVE_NUMBA`` (PEP 562): whether numba is there, found out (by importing it) when asked.
+    if name == "HAVE_NUMBA":
+        return _load_numba() is not None
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 _STAMP = "kernels.sha256"
@@ -74,15 +109,45 @@ def _invalidate_stale_kernels(package: Path) -> None:
         return
 
 
-if HAVE_NUMBA:  # pragma: no branch
-    _invalidate_stale_kernels(Path(__file__).resolve().parent)
-
-
 def maybe_jit(func: F) -> F:
     """Compile ``func`` with ``numba.njit(cache=True)`` when numba is available."""
-    if _numba is None:
+    plain = getattr(_PLAINING, "module", None)
+    if plain is not None and getattr(func, "__module__", None) == plain:
         return func
-    return _numba.njit(cache=True, fastmath=False)(func)  # type: ignore[return-value]
+    numba = _load_numba()
+    if numba is None:
+        return func
+    return numba.njit(cache=True, fastmath=False)(func)  # type: ignore[return-value]
+
+
+def plain_kernels(module: str) -> ModuleType:
+    """A kernel module's functions as plain Python, without importing numba.
+
+    The module's source is run once more, as a separate module object (not in ``sys.modules``),
+    with its own ``@maybe_jit`` kernels left undecorated; kernels it imports from other modules
+    are not affected. For one-off calls, where loading the compiled kernels (and numba) costs far
+    more than running them once in Python. The plain functions run on lists of floats (or
+    arrays) and give the compiled kernels' results (the parity tests compare them).
+
+    Args:
+        module: The kernel module's full name, e.g. ``"cablehaptics.kinematics._kernels"``.
+    """
+    with _LOCK:
+        cached = _PLAIN.get(module)
+        if cached is not None:
+            return cached
+        spec = importlib.util.find_spec(module)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"no module named {module!r}")
+        twin = importlib.util.module_from_spec(spec)
+        previous = getattr(_PLAINING, "module", None)
+        _PLAINING.module = module
+        try:
+            spec.loader.exec_module(twin)
+        finally:
+            _PLAINING.module = previous
+        _PLAIN[module] = twin
+        return twin
 
 
 def float_buffer(values: Iterable[float]) -> Any:
@@ -92,7 +157,7 @@ def float_buffer(values: Iterable[float]) -> Any:
     of the kernels runs on lists.
     """
     data = [float(v) for v in values]
-    if _numba is None:
+    if _load_numba() is None:
         return data
     import numpy as np
 

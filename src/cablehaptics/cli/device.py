@@ -106,7 +106,8 @@ def format_report(spec: DeviceSpec, summary: WorkspaceSummary, source: str) -> s
             f"  {i + 1:>5}   {_vec(mech.anchors[i]):<28} {_vec(mech.attachments[i]):<33} {length}"
         )
     if rho0 is not None:
-        lines.append(f"home position (from rho_i0): {_vec(spec.home_position())} m")
+        home = mech.solve_forward_kinematics(rho0, compiled=False).position  # = home_position()
+        lines.append(f"home position (from rho_i0): {_vec(home)} m")
     fs = summary.force_set
     lines += [
         f"tensions: {summary.min_tension:g} .. {summary.max_tension:g} N",
@@ -132,10 +133,16 @@ def _stiffness_lines(spec: DeviceSpec, summary: WorkspaceSummary) -> list[str]:
     from ..kinematics import directional_stiffness, holding_tensions, structure_stiffness
 
     at_home = spec.initial_lengths is not None
-    p = spec.home_position() if at_home else np.asarray(summary.center, dtype=float)
+    # One pose: the plain-Python forward kinematics and the numpy tension solve, so that this
+    # command imports neither numba nor scipy.
+    p = (
+        spec.mechanism.solve_forward_kinematics(spec.initial_lengths, compiled=False).position
+        if at_home else np.asarray(summary.center, dtype=float)
+    )
     weight = (spec.platform.mass + spec.sensor.handle_mass) * 9.81
     try:
-        t = holding_tensions(spec.mechanism, p, (0.0, 0.0, -weight), spec.actuator.min_tension)
+        t = holding_tensions(spec.mechanism, p, (0.0, 0.0, -weight), spec.actuator.min_tension,
+                             method="vertices")
     except ConfigurationError:
         return ["structure stiffness: the weight cannot be held at " + _vec(p) + " m"]
     k = structure_stiffness(spec.mechanism, p, t, spec.cable_stiffness_ea)

@@ -348,8 +348,10 @@ class DeviceSpec:
             return
         from ..errors import KinematicsError
 
-        try:
-            self.mechanism.forward_kinematics(self.initial_lengths, max_residual=tolerance)
+        try:  # one solve: plain Python, so that loading a device never starts numba
+            self.mechanism.solve_forward_kinematics(
+                self.initial_lengths, max_residual=tolerance, compiled=False
+            )
             return
         except KinematicsError as exc:
             residual = exc.residual

@@ -32,24 +32,65 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._jit import HAVE_NUMBA, float_buffer
 from ..errors import ConfigurationError, KinematicsError
-from ._kernels import (
-    FK_OK,
-    FK_SINGULAR,
-    POSE_ON_ANCHOR,
-    gauss_newton_fk,
-    pose_forward_kinematics,
-    pose_jacobian,
-    pose_lengths,
-)
-
-if HAVE_NUMBA:  # pragma: no branch - depends on the environment
-    from numba.core.errors import TypingError as _NumbaTypingError
-else:  # pragma: no cover - depends on the environment
-    _NumbaTypingError = TypeError
 
 __all__ = ["ForwardKinematicsResult", "Mechanism"]
+
+# The kernels of :mod:`._kernels`, and numba with them, are imported on the first call that runs
+# one, not with this module: loading a device or summarising its workspace (numpy only) then
+# never pays numba's start-up. :func:`_load_kernels` binds these names to the kernels (and the
+# Mechanism's float buffers are made on first use, see ``Mechanism.__getattr__``), so after the
+# first call the methods see the kernels themselves, with no indirection left.
+_KERNELS = ("gauss_newton_fk", "pose_forward_kinematics", "pose_jacobian", "pose_lengths")
+_CONSTANTS = ("FK_OK", "FK_SINGULAR", "POSE_ON_ANCHOR")
+#: The per-instance float buffers of the kernels, made on first use.
+_BUFFERS = ("_b_flat", "_pinv_flat", "_squares")
+# Placeholders, rebound by _load_kernels before any use (every use follows a kernel call or a
+# buffer's first use, which loads the kernels).
+HAVE_NUMBA = False
+FK_OK = FK_SINGULAR = POSE_ON_ANCHOR = -(2**31)
+_NumbaTypingError: type[Exception] = TypeError
+_loaded = False
+
+
+def _load_kernels() -> None:
+    """Import the kernels (numba too, when installed) and bind them in this module."""
+    global _loaded
+    if _loaded:
+        return
+    namespace = globals()
+    from .. import _jit
+    from . import _kernels
+
+    have = _jit.HAVE_NUMBA
+    if have:  # pragma: no branch - depends on the environment
+        from numba.core.errors import TypingError
+
+        namespace["_NumbaTypingError"] = TypingError
+    else:  # pragma: no cover - depends on the environment
+        namespace["_NumbaTypingError"] = TypeError
+    namespace["float_buffer"] = _jit.float_buffer
+    for name in _KERNELS + _CONSTANTS:
+        namespace[name] = getattr(_kernels, name)
+    namespace["HAVE_NUMBA"] = have
+    _loaded = True
+
+
+def _first_use(name: str) -> Any:
+    def call(*args: Any) -> Any:
+        _load_kernels()
+        return globals()[name](*args)
+
+    call.__name__ = call.__qualname__ = name
+    call.__doc__ = f"Loads the kernels, then calls :func:`._kernels.{name}` (first call only)."
+    return call
+
+
+gauss_newton_fk = _first_use("gauss_newton_fk")
+pose_forward_kinematics = _first_use("pose_forward_kinematics")
+pose_jacobian = _first_use("pose_jacobian")
+pose_lengths = _first_use("pose_lengths")
+float_buffer = _first_use("float_buffer")
 
 #: Relative tolerance on the tetrahedral volume below which effective anchors count as coplanar.
 _COPLANAR_RTOL = 1e-6
@@ -119,13 +160,25 @@ class Mechanism:
         self._attachments.setflags(write=False)
         # Plain-float copies for the per-step code path.
         self._b_rows = [(float(bx), float(by), float(bz)) for bx, by, bz in b]
-        # b_0, b_1, ... flat, for the forward-kinematics kernel.
-        self._b_flat = float_buffer(b.ravel())
         self._center = tuple(float(v) for v in a.mean(axis=0))
         self._linear = _LinearInitialiser(b)
-        # The one-pose public calls run whole in a kernel (no small-array numpy calls): the
-        # linear initialiser's pseudo-inverse and |b_i|^2 flat for it.
         self._m = a.shape[0]
+        # The kernels' float buffers (_BUFFERS) are made on first use, by __getattr__.
+
+    def __getattr__(self, name: str) -> Any:
+        # Called only for attributes not found: the kernels' float buffers, made (and the
+        # kernels imported) by the first kernel call, then ordinary attributes.
+        if name not in _BUFFERS or "_linear" not in self.__dict__:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        self._make_buffers()
+        return self.__dict__[name]
+
+    def _make_buffers(self) -> None:
+        _load_kernels()
+        # b_0, b_1, ... flat, for the forward-kinematics kernel; the one-pose public calls run
+        # whole in a kernel (no small-array numpy calls): the linear initialiser's
+        # pseudo-inverse and |b_i|^2 flat for it.
+        self._b_flat = float_buffer(self._effective.ravel())
         self._pinv_flat = float_buffer(self._linear.pinv.ravel())
         self._squares = float_buffer(self._linear.squares)
 
@@ -295,9 +348,20 @@ class Mechanism:
         tol: float = 1e-10,
         max_iterations: int = 50,
         max_residual: float = 1e-2,
+        compiled: bool = True,
     ) -> ForwardKinematicsResult:
-        """Like :meth:`forward_kinematics`, returning the residuals and iteration count too."""
-        out, rms, iterations = self._solve(lengths, guess, tol, max_iterations, max_residual)
+        """Like :meth:`forward_kinematics`, returning the residuals and iteration count too.
+
+        ``compiled=False`` runs the same kernel as plain Python
+        (:func:`cablehaptics._jit.plain_kernels`), without importing numba: for a one-off
+        solve in a short command, where numba's start-up would cost far more than the solve.
+        """
+        if compiled:
+            out, rms, iterations = self._solve(lengths, guess, tol, max_iterations, max_residual)
+        else:
+            out, rms, iterations = self._solve_plain(
+                lengths, guess, tol, max_iterations, max_residual
+            )
         return ForwardKinematicsResult(
             position=out[:3].copy(), residual=rms, residuals=out[3:], iterations=iterations
         )
@@ -328,24 +392,34 @@ class Mechanism:
             rho, self._b_flat, m, start, guess is None, self._pinv_flat, self._squares,
             tol, max_iterations, out,
         )
-        if status < 0:  # a bad input: the checks below say which, with the value
-            _lengths(rho, m)
-            _guess(guess)
-        if status != FK_OK:
-            raise KinematicsError(
-                f"forward_kinematics did not converge in {max_iterations} iterations for "
-                f"lengths {rho.tolist()!r} [m]; RMS residual {rms:.3e} m",
-                lengths=rho,
-                residual=rms,
-            )
-        if rms > max_residual:
-            raise KinematicsError(
-                f"forward_kinematics: lengths {rho.tolist()!r} [m] are inconsistent with this "
-                f"mechanism: RMS residual {rms:.3e} m exceeds max_residual = {max_residual:.3e} m",
-                lengths=rho,
-                residual=rms,
-            )
+        if status != FK_OK or rms > max_residual:
+            _fk_failure(rho, guess, status, FK_OK, rms, max_iterations, max_residual)
         return out, rms, iterations
+
+    def _solve_plain(
+        self,
+        lengths: ArrayLike,
+        guess: ArrayLike | None,
+        tol: float,
+        max_iterations: int,
+        max_residual: float,
+    ) -> tuple[NDArray[np.float64], float, int]:
+        """:meth:`_solve` with the kernel run as plain Python (numba not imported)."""
+        from .._jit import plain_kernels
+
+        kernels = plain_kernels(f"{__package__}._kernels")
+        m = self._m
+        rho = _lengths(lengths, m)
+        start = [0.0, 0.0, 0.0] if guess is None else _guess(guess).tolist()
+        out = [0.0] * (3 + m)
+        status, rms, iterations = kernels.pose_forward_kinematics(
+            rho.tolist(), self._effective.ravel().tolist(), m, start, guess is None,
+            self._linear.pinv.ravel().tolist(), self._linear.squares.tolist(), tol,
+            max_iterations, out,
+        )
+        if status != kernels.FK_OK or rms > max_residual:
+            _fk_failure(rho, guess, status, kernels.FK_OK, rms, max_iterations, max_residual)
+        return np.array(out), rms, iterations
 
     def fk_floats(
         self,
@@ -455,6 +529,34 @@ class Mechanism:
             self._delaunay = Delaunay(self._effective)
         inside = self._delaunay.find_simplex(p) >= 0
         return bool(inside) if np.ndim(inside) == 0 else inside
+
+
+def _fk_failure(
+    rho: NDArray[np.float64],
+    guess: ArrayLike | None,
+    status: int,
+    ok: int,
+    rms: float,
+    max_iterations: int,
+    max_residual: float,
+) -> None:
+    """Raise the :class:`KinematicsError` of a failed forward-kinematics solve."""
+    if status < 0:  # a bad input: the checks say which, with the value
+        _lengths(rho, len(rho))
+        _guess(guess)
+    if status != ok:
+        raise KinematicsError(
+            f"forward_kinematics did not converge in {max_iterations} iterations for "
+            f"lengths {rho.tolist()!r} [m]; RMS residual {rms:.3e} m",
+            lengths=rho,
+            residual=rms,
+        )
+    raise KinematicsError(
+        f"forward_kinematics: lengths {rho.tolist()!r} [m] are inconsistent with this "
+        f"mechanism: RMS residual {rms:.3e} m exceeds max_residual = {max_residual:.3e} m",
+        lengths=rho,
+        residual=rms,
+    )
 
 
 def _run_kernel(

@@ -23,6 +23,7 @@ because the encoders measure the reels, not the stretch. :func:`series_stiffness
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import numpy as np
@@ -30,6 +31,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigurationError
 from .mechanism import Mechanism
+
+#: Slack [N], relative to the force's scale, within which a basic solution counts as feasible.
+_VERTEX_ATOL = 1e-9
 
 __all__ = [
     "directional_stiffness",
@@ -112,6 +116,8 @@ def holding_tensions(
     position: ArrayLike,
     external_force: Sequence[float],
     min_tension: float,
+    *,
+    method: str = "highs",
 ) -> NDArray[np.float64]:
     """Least-total tensions t >= min_tension [N] that hold ``external_force`` at a pose.
 
@@ -124,21 +130,67 @@ def holding_tensions(
         position: Platform point P, base frame [m].
         external_force: Force on the platform besides the cables (its weight), base frame [N].
         min_tension: Least tension in any cable [N].
+        method: ``"highs"`` (scipy's HiGHS, the default) or ``"vertices"``: every basic
+            solution of the programme (three cables free, the others at ``min_tension``) in
+            numpy, the least total among the feasible ones. Both are exact; ``"vertices"``
+            needs no scipy and suits a few cables (C(m, 3) 3 x 3 solves). Where the optimum is
+            not unique the two may return different optimal vertices.
 
     Raises:
-        ConfigurationError: If no such tensions exist (outside the wrench-feasible workspace).
+        ConfigurationError: If no such tensions exist (outside the wrench-feasible workspace),
+            or on an unknown ``method``.
     """
-    from scipy.optimize import linprog
+    if method not in ("highs", "vertices"):
+        raise ConfigurationError("method", method, "'highs' or 'vertices'")
+    p = np.asarray(position, dtype=float)
+    f = -np.asarray(external_force, dtype=float)
+    if method == "vertices":
+        if p.shape != (3,):
+            raise ConfigurationError("position", position, "3 finite numbers [m]")
+        w = -mechanism.jacobian(p[None])[0].T  # numpy: no kernel for one solve
+        t = _least_total_vertex(w, f, float(min_tension))
+    else:
+        from scipy.optimize import linprog
 
-    w = mechanism.structure_matrix(np.asarray(position, dtype=float))
-    m = w.shape[1]
-    res = linprog(
-        np.ones(m), A_eq=w, b_eq=-np.asarray(external_force, dtype=float),
-        bounds=[(float(min_tension), None)] * m, method="highs",
-    )
-    if not res.success:
+        w = mechanism.structure_matrix(p)
+        m = w.shape[1]
+        res = linprog(
+            np.ones(m), A_eq=w, b_eq=f, bounds=[(float(min_tension), None)] * m,
+            method="highs",
+        )
+        t = np.asarray(res.x, dtype=float) if res.success else None
+    if t is None:
         raise ConfigurationError(
             "position", [round(float(v), 4) for v in np.ravel(position)],
             f"a pose where cables pulling at least {min_tension:g} N hold the platform",
         )
-    return np.asarray(res.x, dtype=float)
+    return t
+
+
+def _least_total_vertex(
+    w: NDArray[np.float64], f: NDArray[np.float64], lo: float
+) -> NDArray[np.float64] | None:
+    """min sum(t) s.t. W t = f, t >= lo, by its basic solutions; ``None`` if infeasible.
+
+    With t = lo + s, s >= 0 and W s = f - lo W 1: an optimum, if any, is a basic solution, with
+    s zero but for three cables whose columns of W are independent (W has three rows).
+    """
+    m = w.shape[1]
+    rhs = f - lo * w.sum(axis=1)
+    idx = np.array(list(itertools.combinations(range(m), 3)), dtype=np.intp)
+    blocks = w[:, idx].transpose(1, 0, 2)  # (K, 3, 3): columns of the three free cables
+    det = np.linalg.det(blocks)
+    scale = float(np.max(np.abs(w))) ** 3
+    ok = np.abs(det) > 1e-12 * scale
+    if not np.any(ok):
+        return None
+    idx, blocks = idx[ok], blocks[ok]
+    s = np.linalg.solve(blocks, np.broadcast_to(rhs, (len(blocks), 3))[..., None])[..., 0]
+    feasible = np.all(s >= -_VERTEX_ATOL * max(1.0, float(np.abs(rhs).max())), axis=1)
+    if not np.any(feasible):
+        return None
+    total = s.sum(axis=1)
+    best = int(np.flatnonzero(feasible)[np.argmin(total[feasible])])
+    t = np.full(m, lo)
+    t[idx[best]] += np.maximum(s[best], 0.0)
+    return t

@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigurationError
 from .force_set import ForceBall, ForcePolytope, ForceSet
+from .hull import convex_hull
 from .mechanism import Mechanism
 from .tension import _bounds
 
@@ -56,6 +57,9 @@ _PARALLEL_TOL = 1e-9
 _RANK_TOL = 1e-12
 #: Slack [N], relative to max(1, t_max), allowed in feasibility tests (rounding only).
 _FEASIBLE_RTOL = 1e-9
+#: Least R - |c| [N], relative to max(1, t_max), for which the summary skips the cells outside
+#: the hull (their margin is at most |c| - R; the slack covers rounding in the margins).
+_PREFILTER_RTOL = 1e-6
 
 
 # ---------------------------------------------------------------------- facets of Z(p)
@@ -280,13 +284,20 @@ def condition_number_map(
     flat = pts.reshape(-1, 3)
     out = np.full(len(flat), np.nan)
     inside = np.asarray(mechanism.contains(flat), dtype=bool)
-    v = flat[inside][:, None, :] - mechanism.effective_anchors[None, :, :]
+    out[inside] = _condition_numbers(mechanism, flat[inside])
+    return out.reshape(pts.shape[:-1])
+
+
+def _condition_numbers(mechanism: Mechanism, p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Condition numbers of J at positions p (N, 3) [m], base frame; NaN on an anchor."""
+    out = np.full(len(p), np.nan)
+    v = p[:, None, :] - mechanism.effective_anchors[None, :, :]
     rho = np.linalg.norm(v, axis=-1)
     ok = np.all(rho > 0, axis=1)
-    s = np.linalg.svd(v[ok] / rho[ok][..., None], compute_uv=False)
-    idx = np.flatnonzero(inside)[ok]
-    out[idx] = s[:, 0] / s[:, -1]
-    return out.reshape(pts.shape[:-1])
+    if np.any(ok):
+        s = np.linalg.svd(v[ok] / rho[ok][..., None], compute_uv=False)
+        out[ok] = s[:, 0] / s[:, -1]
+    return out
 
 
 @dataclass(frozen=True)
@@ -421,22 +432,40 @@ def workspace_summary(
         max_tension: Upper tension bound t_max > t_min [N].
         resolution: Grid cell size for the volume and the condition-number range [m].
     """
-    wmap = workspace_map(
-        mechanism,
-        force_set,
-        min_tension=min_tension,
-        max_tension=max_tension,
-        resolution=resolution,
+    # The numbers of workspace_map's cells, computed only where they are needed, in numpy alone
+    # (no scipy, no numba): the same cells, margins and condition numbers as the map's.
+    hull = convex_hull(mechanism.effective_anchors)
+    pts = _grid_points(workspace_grid(mechanism, resolution)).reshape(-1, 3)
+    tol = -_FEASIBLE_RTOL * max(1.0, float(max_tension))
+    ball = isinstance(force_set, ForceBall)
+    # A cell on or outside the hull of the effective anchors has a separating direction n with
+    # n . w_i <= 0 for every cable, so h_Z(n) <= t_min sum(n . w_i) <= 0 and its margin is at most
+    # |c| - R (module docstring). When the ball is larger than its centre's distance from zero,
+    # such a cell is infeasible, and so is every cell the (slightly grown) hull leaves out.
+    outside_infeasible = ball and force_set.radius - float(np.linalg.norm(force_set.center)) > (
+        _PREFILTER_RTOL * max(1.0, float(max_tension))
     )
-    cond = wmap.condition_number[wmap.feasible & np.isfinite(wmap.condition_number)]
+    if outside_infeasible:
+        pts = pts[hull.contains(pts, margin=hull.tolerance)]
+    margin = np.asarray(
+        wrench_feasibility_margin(
+            mechanism, pts, force_set, min_tension=min_tension, max_tension=max_tension
+        )
+    ).reshape(-1)
+    feasible = pts[margin >= tol]
+    if not outside_infeasible and len(feasible):
+        # workspace_map's condition number is NaN outside the hull (Mechanism.contains).
+        feasible = feasible[np.asarray(mechanism.contains(feasible), dtype=bool).reshape(-1)]
+    cond = _condition_numbers(mechanism, feasible)
+    cond = cond[np.isfinite(cond)]
     center = mechanism.center
     return WorkspaceSummary(
         center=center,
-        hull_volume=_hull_volume(mechanism.effective_anchors),
-        feasible_volume=wmap.volume,
+        hull_volume=hull.volume,
+        feasible_volume=float(np.count_nonzero(margin >= tol)) * float(resolution) ** 3,
         condition_number_min=float(cond.min()) if cond.size else math.nan,
         condition_number_max=float(cond.max()) if cond.size else math.nan,
-        condition_number_center=float(mechanism.condition_number(center)),
+        condition_number_center=float(_condition_numbers(mechanism, center[None])[0]),
         max_force_center=float(
             renderable_force_radius(
                 mechanism,
@@ -454,13 +483,6 @@ def workspace_summary(
 
 
 # ---------------------------------------------------------------------- input checks
-def _hull_volume(points: NDArray[np.float64]) -> float:
-    """Volume of the convex hull of ``points`` (k, 3) [m^3] (qhull, imported on first use)."""
-    from scipy.spatial import ConvexHull
-
-    return float(ConvexHull(points).volume)
-
-
 def _positions(position: ArrayLike) -> NDArray[np.float64]:
     try:
         p = np.asarray(position, dtype=float)
