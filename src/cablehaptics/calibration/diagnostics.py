@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
 from .problem import CalibrationProblem
 from .schur import ReducedNormalEquations
 
-__all__ = ["DENSE_CONDITION_LIMIT", "jacobian_condition_number", "outlier_poses"]
+__all__ = [
+    "DENSE_CONDITION_LIMIT",
+    "LANCZOS_TOL",
+    "jacobian_condition_number",
+    "largest_eigenvalue",
+    "outlier_poses",
+]
 
 #: Largest number of entries of H for which its condition number is taken from a dense SVD.
 DENSE_CONDITION_LIMIT = 2_000_000
@@ -21,10 +29,10 @@ def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64
     is what makes H full-rank), and the raw units of the residual: the paper reports about 1e3 for
     the squared residual with n > 15. For small problems (``n m (4m + 3n - 6) <=``
     :data:`DENSE_CONDITION_LIMIT`) it is the ratio of the extreme singular values of the dense H.
-    For larger ones it is sqrt(lambda_max / lambda_min) of H^T H, both eigenvalues estimated by
-    Lanczos (ARPACK ``eigsh``): lambda_max on H^T H applied through its blocks (V, W_j, U_j), and
-    1 / lambda_min as the largest eigenvalue of (H^T H)^-1 applied through the pose-eliminated
-    solver, so no n-sized factorisation is formed.
+    For larger ones it is sqrt(lambda_max / lambda_min) of H^T H, both eigenvalues found by
+    Lanczos (:func:`largest_eigenvalue`, numpy only): lambda_max on H^T H applied through its
+    blocks (V, W_j, U_j), and 1 / lambda_min as the largest eigenvalue of (H^T H)^-1 applied
+    through the pose-eliminated solver, so no n-sized factorisation is formed.
     """
     e, g, c = problem.terms(x)
     rows, cols = problem.n_poses * problem.n_cables, problem.n_parameters
@@ -32,8 +40,6 @@ def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64
         h = problem.jacobian_from_terms(g, c)
         s = np.linalg.svd(h.toarray(), compute_uv=False)
         return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    from scipy.sparse.linalg import LinearOperator, eigsh
-
     ne = ReducedNormalEquations(problem, e, g, c)
     G, n = ne.n_geometry, problem.n_poses
     normal = ne.matvec  # H^T H v through its blocks, without H
@@ -43,11 +49,62 @@ def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64
         return np.concatenate([xg, xp.ravel()])
 
     v0 = np.ones(cols)
-    big = eigsh(LinearOperator((cols, cols), matvec=normal, dtype=float), k=1, which="LA",
-                v0=v0, tol=1e-3, ncv=8, return_eigenvectors=False)
-    inv_big = eigsh(LinearOperator((cols, cols), matvec=inverse, dtype=float), k=1, which="LA",
-                    v0=v0, tol=1e-3, ncv=8, return_eigenvectors=False)
-    return float(np.sqrt(big[0] * inv_big[0]))
+    big = largest_eigenvalue(normal, v0)
+    inv_big = largest_eigenvalue(inverse, v0)
+    return float(np.sqrt(big * inv_big))
+
+
+#: Relative residual |A q - theta q| / theta of the Ritz pair at which :func:`largest_eigenvalue`
+#: stops; the eigenvalue's own error is of the order of its square (times the spectral gap's
+#: inverse), far below what the condition number is reported to.
+LANCZOS_TOL = 1e-6
+
+
+def largest_eigenvalue(
+    matvec: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    v0: NDArray[np.float64],
+    *,
+    tol: float = LANCZOS_TOL,
+    max_iterations: int = 100,
+) -> float:
+    """The largest eigenvalue of a symmetric positive semi-definite operator, by Lanczos.
+
+    The three-term Lanczos recurrence from ``v0``, without reorthogonalisation against the
+    whole basis: the loss of orthogonality in floating point only makes converged Ritz values
+    reappear as copies and leaves the largest one as accurate (Paige), so only two vectors are
+    kept. The Ritz values are those of the tridiagonal matrix; the iteration stops when the top
+    Ritz pair's residual |beta_k s_k| falls below ``tol`` times its value, or when the Krylov
+    space is exhausted.
+
+    Args:
+        matvec: v -> A v for vectors of the length of ``v0``.
+        v0: Starting vector, not orthogonal to the top eigenvector.
+        tol: Relative residual of the top Ritz pair to stop at.
+        max_iterations: Largest Krylov dimension.
+    """
+    q = np.asarray(v0, dtype=float) / float(np.linalg.norm(v0))
+    previous = np.zeros_like(q)
+    alpha: list[float] = []
+    beta: list[float] = []
+    theta = 0.0
+    for _ in range(min(max_iterations, len(q))):
+        w = matvec(q)
+        a = float(w @ q)
+        w -= a * q
+        if beta:
+            w -= beta[-1] * previous
+        a_fix = float(w @ q)  # one local reorthogonalisation against q
+        w -= a_fix * q
+        alpha.append(a + a_fix)
+        b = float(np.linalg.norm(w))
+        t = np.diag(alpha) + np.diag(beta, 1) + np.diag(beta, -1)
+        values, vectors = np.linalg.eigh(t)
+        theta = float(values[-1])
+        if b * abs(float(vectors[-1, -1])) <= tol * abs(theta) or b <= 1e-300:
+            break
+        beta.append(b)
+        previous, q = q, w / b
+    return theta
 
 
 def outlier_poses(

@@ -181,12 +181,72 @@ def _refine(anchors, rho0, visits, r, gauge: Gauge, visit_point: str):
         a, rho = unpack(x)
         return (predicted_visits(a, rho, r, visit_point) - visits).ravel()
 
-    x0 = np.concatenate([anchors[mask], rho0])
-    from scipy.optimize import least_squares
+    def jac(x):
+        return _visits_jacobian(unpack(x)[0], r, visit_point, mask)
 
-    sol = least_squares(fun, x0, method="trf", x_scale=1.0, xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    a, rho = unpack(sol.x)
+    x = _levenberg_marquardt(fun, jac, np.concatenate([anchors[mask], rho0]))
+    a, rho = unpack(x)
     return a, np.array(rho)
+
+
+def _visits_jacobian(anchors, r, visit_point: str, mask) -> NDArray[np.float64]:
+    """d(predicted visits)/d(free anchor components, rho0), shape (m m, n_free + m), analytic.
+
+    Reading (k, i) is |p_k - b_i| - rho_i with p_k = a_k - r_k (or a_k) and b_i = a_i - r_i: its
+    gradient is u_ki along a_k, -u_ki along a_i (u_ki the unit vector of p_k - b_i, zero on the
+    diagonal, where p_i - b_i does not depend on a_i) and -1 along rho_i.
+    """
+    m = len(r)
+    v = visit_positions(anchors, r, visit_point)[:, None, :] - (anchors - r)[None, :, :]
+    dist = np.sqrt(np.einsum("kij,kij->ki", v, v))
+    off = ~np.eye(m, dtype=bool)
+    u = np.zeros_like(v)
+    u[off] = v[off] / dist[off][:, None]
+    full = np.zeros((m, m, m, 3))  # reading (k, i), anchor j, component
+    rows = np.arange(m)
+    full[rows[:, None], rows[None, :], rows[:, None]] += u  # along a_k
+    full[rows[:, None], rows[None, :], rows[None, :]] -= u  # along a_i
+    j = np.concatenate([full.reshape(m * m, m, 3)[:, mask], np.zeros((m * m, m))], axis=1)
+    j[np.arange(m * m), mask.sum() + np.tile(rows, m)] = -1.0
+    return j
+
+
+#: Stopping tolerances of the step-1 polish (relative step, relative cost decrease, gradient).
+_LM_XTOL = _LM_FTOL = _LM_GTOL = 1e-12
+
+
+def _levenberg_marquardt(fun, jac, x0, max_iterations: int = 200) -> NDArray[np.float64]:
+    """Minimise 0.5 |fun(x)|^2 by Levenberg-Marquardt with the analytic ``jac`` (a small problem:
+    the visit model, a few dozen residuals). Stops on a relative step, a relative cost decrease
+    or a gradient (in the scale of the cost) below 1e-12, as scipy's ``least_squares`` did here.
+    """
+    x = np.array(x0, dtype=float)
+    f = fun(x)
+    cost = 0.5 * float(f @ f)
+    lam = 1e-3
+    for _ in range(max_iterations):
+        j = jac(x)
+        g = j.T @ f
+        if float(np.abs(g).max()) <= _LM_GTOL * max(cost, 1e-300):
+            break
+        a = j.T @ j
+        diag = np.diag(a).copy()
+        while True:
+            step = np.linalg.solve(a + lam * np.diag(np.maximum(diag, 1e-300)), -g)
+            x_new = x + step
+            f_new = fun(x_new)
+            cost_new = 0.5 * float(f_new @ f_new)
+            if cost_new <= cost or lam > 1e16:
+                break
+            lam *= 10.0
+        small_step = float(np.linalg.norm(step)) <= _LM_XTOL * (float(np.linalg.norm(x)) + _LM_XTOL)
+        small_gain = cost - cost_new <= _LM_FTOL * cost
+        if cost_new <= cost:
+            x, f, cost = x_new, f_new, cost_new
+            lam = max(lam / 10.0, 1e-12)
+        if small_step or small_gain:
+            break
+    return x
 
 
 def initial_positions(
