@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -13,6 +14,8 @@ from .schur import ReducedNormalEquations
 __all__ = [
     "DENSE_CONDITION_LIMIT",
     "LANCZOS_TOL",
+    "chi2_isf",
+    "chi2_sf",
     "jacobian_condition_number",
     "largest_eigenvalue",
     "outlier_poses",
@@ -125,16 +128,74 @@ def outlier_poses(
     Returns:
         Indices of the outlier poses, ascending.
     """
-    # Chi-square quantiles from the regularised incomplete gamma function:
-    # F^-1(q) = 2 P^-1(k/2, q), isf(q) = 2 Q^-1(k/2, q) (scipy.special imports far faster
-    # than scipy.stats).
-    from scipy.special import gammainccinv, gammaincinv
-
     n, m = length_residuals.shape
     dof = max(m - 3, 1)
     s = np.einsum("nm,nm->n", length_residuals, length_residuals)
-    scale = float(np.median(s)) / (2.0 * float(gammaincinv(0.5 * dof, 0.5)))
+    scale = float(np.median(s)) / chi2_isf(0.5, dof)
     if not scale > 0.0:
         return np.zeros(0, dtype=np.int64)
-    threshold = 2.0 * float(gammainccinv(0.5 * dof, probability / n))
+    threshold = chi2_isf(probability / n, dof)
     return np.flatnonzero(s / scale > threshold).astype(np.int64)
+
+
+def chi2_sf(x: float, dof: int) -> float:
+    """Survival function of the chi-square distribution with ``dof`` >= 1 degrees of freedom.
+
+    Q(k/2, x/2), the regularised upper incomplete gamma function at an integer or half-integer
+    k/2, in closed form: e^-y sum_{j<a} y^j / j! for an integer a = k/2, and
+    erfc(sqrt y) + e^-y sum_{j<a-1/2} y^(j+1/2) / Gamma(j + 3/2) for a half-integer, y = x/2.
+    Computed as the upper tail directly, so small tail probabilities keep their digits.
+    """
+    if dof < 1 or int(dof) != dof:
+        raise ValueError(f"dof = {dof!r}: expected an integer >= 1")
+    if not x > 0.0:
+        return 1.0
+    y = 0.5 * x
+    if dof % 2 == 0:
+        total, term = 0.0, 1.0
+        for j in range(dof // 2):
+            if j:
+                term *= y / j
+            total += term
+        return min(1.0, math.exp(-y) * total)
+    total = math.erfc(math.sqrt(y))
+    term = math.sqrt(y) / math.gamma(1.5)  # y^(1/2) / Gamma(3/2)
+    for j in range((dof - 1) // 2):
+        if j:
+            term *= y / (j + 0.5)
+        total += math.exp(-y) * term
+    return min(1.0, total)
+
+
+def chi2_isf(q: float, dof: int) -> float:
+    """The x with :func:`chi2_sf` (x, dof) = q, for 0 < q < 1 (the upper-tail quantile).
+
+    Bisection on log Q bracketed from [0, 1], then Newton steps on log Q - log q with
+    d Q / dx = -x^(k/2 - 1) e^(-x/2) / (2^(k/2) Gamma(k/2)), to a relative 1e-15.
+    """
+    if not 0.0 < q < 1.0:
+        raise ValueError(f"q = {q!r}: expected a probability strictly between 0 and 1")
+    lo, hi = 0.0, 1.0
+    while chi2_sf(hi, dof) > q:
+        lo, hi = hi, 2.0 * hi
+    target = math.log(q)
+    for _ in range(200):  # bisection to a few digits, then Newton
+        mid = 0.5 * (lo + hi)
+        if chi2_sf(mid, dof) > q:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-3 * hi:
+            break
+    x = 0.5 * (lo + hi)
+    half = 0.5 * dof
+    log_norm = half * math.log(2.0) + math.lgamma(half)
+    for _ in range(50):
+        sf = chi2_sf(x, dof)
+        log_density = (half - 1.0) * math.log(x) - 0.5 * x - log_norm
+        step = (math.log(sf) - target) * sf / math.exp(log_density)  # Newton on log Q
+        x_new = min(max(x + step, lo), hi)
+        if abs(x_new - x) <= 1e-15 * x:
+            return x_new
+        x = x_new
+    return x
