@@ -40,8 +40,8 @@ def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64
     e, g, c = problem.terms(x)
     rows, cols = problem.n_poses * problem.n_cables, problem.n_parameters
     if rows * cols <= DENSE_CONDITION_LIMIT:
-        h = problem.jacobian_from_terms(g, c)
-        s = np.linalg.svd(h.toarray(), compute_uv=False)
+        h = problem.dense_jacobian_from_terms(g, c)
+        s = np.linalg.svd(h, compute_uv=False)
         return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
     ne = ReducedNormalEquations(problem, e, g, c)
     G, n = ne.n_geometry, problem.n_poses

@@ -215,6 +215,18 @@ class CalibrationProblem:
                                                        self.n_parameters)
         )
 
+    def dense_jacobian_from_terms(
+        self, g: NDArray[np.float64], c: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """:meth:`jacobian_from_terms` as a dense array (the same entries, no scipy.sparse)."""
+        full = np.concatenate([-g, c[..., None], g], axis=2)
+        rows = self.n_poses * self.n_cables
+        h = np.zeros((rows, self.n_parameters))
+        h[np.repeat(np.arange(rows), np.diff(self._indptr)), self._indices] = (
+            full[:, self._entry_mask].ravel()
+        )
+        return h
+
     def jacobian_sparsity(self) -> sp.csr_matrix:
         """The 0/1 sparsity pattern of H, for finite-difference Jacobians (``jac_sparsity``)."""
         import scipy.sparse as sp
