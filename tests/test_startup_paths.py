@@ -128,8 +128,9 @@ def test_plain_forward_kinematics_raises_like_the_compiled_one():
     spec = paper_device()
     mech = spec.mechanism
     messages = {}
+    off = spec.initial_lengths + np.array([0.0, 0.0, 0.0, 0.6])
     for compiled in (True, False):
-        for name, lengths in (("inconsistent", spec.initial_lengths + np.array([0.0, 0.0, 0.0, 0.6])),
+        for name, lengths in (("inconsistent", off),
                               ("singular", [1.0, 1.0, 1.0, 9.0]),
                               ("not finite", [1.0, np.nan, 1.0, 1.0])):
             with pytest.raises(ch.KinematicsError) as info:
