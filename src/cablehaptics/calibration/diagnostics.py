@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .problem import CalibrationProblem
-from .schur import ReducedNormalEquations
+from .schur import ReducedNormalEquations, vector_dot, vector_norm
 
 __all__ = [
     "DENSE_CONDITION_LIMIT",
@@ -85,21 +85,21 @@ def largest_eigenvalue(
         tol: Relative residual of the top Ritz pair to stop at.
         max_iterations: Largest Krylov dimension.
     """
-    q = np.asarray(v0, dtype=float) / float(np.linalg.norm(v0))
+    q = np.asarray(v0, dtype=float) / vector_norm(np.asarray(v0, dtype=float))
     previous = np.zeros_like(q)
     alpha: list[float] = []
     beta: list[float] = []
     theta = 0.0
     for _ in range(min(max_iterations, len(q))):
         w = matvec(q)
-        a = float(w @ q)
+        a = vector_dot(w, q)
         w -= a * q
         if beta:
             w -= beta[-1] * previous
-        a_fix = float(w @ q)  # one local reorthogonalisation against q
+        a_fix = vector_dot(w, q)  # one local reorthogonalisation against q
         w -= a_fix * q
         alpha.append(a + a_fix)
-        b = float(np.linalg.norm(w))
+        b = vector_norm(w)
         t = np.diag(alpha) + np.diag(beta, 1) + np.diag(beta, -1)
         values, vectors = np.linalg.eigh(t)
         theta = float(values[-1])

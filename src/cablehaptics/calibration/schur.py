@@ -19,6 +19,7 @@ weights are rho'(z), whose fixed point is a stationary point of the robust cost
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -40,6 +41,8 @@ __all__ = [
     "loss_cost",
     "loss_weights",
     "solve_schur",
+    "vector_dot",
+    "vector_norm",
 ]
 
 #: Loss functions accepted (the names of scipy's ``least_squares``).
@@ -276,8 +279,23 @@ class ReducedNormalEquations:
         self._factorise(0.0)
         u_inv, y_flat, _chol, _s = self._factor
         diag_u = np.diagonal(u_inv, axis1=1, axis2=2)
-        sy = geometry_covariance @ y_flat  # (G, 3n)
-        return diag_u + (y_flat * sy).sum(axis=0).reshape(-1, 3)
+        # diag(Y^T S^-1 Y), column by column (no (G, 3n) temporary for the product).
+        quad = np.einsum("gk,gk->k", y_flat, geometry_covariance @ y_flat)
+        return diag_u + quad.reshape(-1, 3)
+
+
+def vector_dot(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """a . b of two long 1-D vectors, in numpy's own loop (einsum).
+
+    BLAS's ``ddot`` can be multithreaded, and on a busy machine its threads cost far more than
+    a pass over a few megabytes; einsum stays on one thread.
+    """
+    return float(np.einsum("i,i->", a, b))
+
+
+def vector_norm(a: NDArray[np.float64]) -> float:
+    """|a| of a long 1-D vector (see :func:`vector_dot`)."""
+    return math.sqrt(vector_dot(a, a))
 
 
 def _cholesky(s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -425,13 +443,13 @@ def solve_schur(
             diag = np.concatenate(
                 [np.diag(ne.V), np.diagonal(ne.U, axis1=1, axis2=2).ravel()]
             )  # the Marquardt scaling of the damped step
-            predicted = 0.5 * float(step @ (damping * diag * step - b))
+            predicted = 0.5 * vector_dot(step, damping * diag * step - b)
             actual = cost - cost_new
             if np.isfinite(cost_new) and actual > 0.0:
                 ratio = actual / predicted if predicted > 0.0 else 1.0
                 damping *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
                 nu = 2.0
-                small_step = np.linalg.norm(step) <= xtol * (xtol + np.linalg.norm(x))
+                small_step = vector_norm(step) <= xtol * (xtol + vector_norm(x))
                 small_cost = actual <= ftol * cost
                 x, e, g, c, cost = x_new, e_new, g_new, c_new, cost_new
                 accepted = True
@@ -442,7 +460,7 @@ def solve_schur(
                 elif small_step:
                     status = 3
                 break
-            if np.linalg.norm(step) <= xtol * (xtol + np.linalg.norm(x)):
+            if vector_norm(step) <= xtol * (xtol + vector_norm(x)):
                 status = 3
                 break
             damping *= nu
