@@ -439,9 +439,10 @@ def workspace_summary(
     tol = -_FEASIBLE_RTOL * max(1.0, float(max_tension))
     ball = isinstance(force_set, ForceBall)
     # A cell on or outside the hull of the effective anchors has a separating direction n with
-    # n . w_i <= 0 for every cable, so h_Z(n) <= t_min sum(n . w_i) <= 0 and its margin is at most
-    # |c| - R (module docstring). When the ball is larger than its centre's distance from zero,
-    # such a cell is infeasible, and so is every cell the (slightly grown) hull leaves out.
+    # n . w_i <= 0 for every cable, so h_Z(n) <= t_min sum(n . w_i) <= 0, and since the largest
+    # ball around c inside Z(p) reaches at most h_Z(n) - n . c <= |c| along n, its margin is at
+    # most |c| - R. When the ball is larger than its centre's distance from zero, such a cell is
+    # infeasible, and so is every cell the (slightly grown) hull leaves out.
     outside_infeasible = ball and force_set.radius - float(np.linalg.norm(force_set.center)) > (
         _PREFILTER_RTOL * max(1.0, float(max_tension))
     )
