@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
 from .problem import CalibrationProblem
-from .schur import ReducedNormalEquations
+from .schur import ReducedNormalEquations, vector_dot, vector_norm
 
-__all__ = ["DENSE_CONDITION_LIMIT", "jacobian_condition_number", "outlier_poses"]
+__all__ = [
+    "DENSE_CONDITION_LIMIT",
+    "LANCZOS_TOL",
+    "chi2_isf",
+    "chi2_sf",
+    "jacobian_condition_number",
+    "largest_eigenvalue",
+    "outlier_poses",
+]
 
 #: Largest number of entries of H for which its condition number is taken from a dense SVD.
 DENSE_CONDITION_LIMIT = 2_000_000
@@ -21,19 +32,17 @@ def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64
     is what makes H full-rank), and the raw units of the residual: the paper reports about 1e3 for
     the squared residual with n > 15. For small problems (``n m (4m + 3n - 6) <=``
     :data:`DENSE_CONDITION_LIMIT`) it is the ratio of the extreme singular values of the dense H.
-    For larger ones it is sqrt(lambda_max / lambda_min) of H^T H, both eigenvalues estimated by
-    Lanczos (ARPACK ``eigsh``): lambda_max on H^T H applied through its blocks (V, W_j, U_j), and
-    1 / lambda_min as the largest eigenvalue of (H^T H)^-1 applied through the pose-eliminated
-    solver, so no n-sized factorisation is formed.
+    For larger ones it is sqrt(lambda_max / lambda_min) of H^T H, both eigenvalues found by
+    Lanczos (:func:`largest_eigenvalue`, numpy only): lambda_max on H^T H applied through its
+    blocks (V, W_j, U_j), and 1 / lambda_min as the largest eigenvalue of (H^T H)^-1 applied
+    through the pose-eliminated solver, so no n-sized factorisation is formed.
     """
     e, g, c = problem.terms(x)
     rows, cols = problem.n_poses * problem.n_cables, problem.n_parameters
     if rows * cols <= DENSE_CONDITION_LIMIT:
-        h = problem.jacobian_from_terms(g, c)
-        s = np.linalg.svd(h.toarray(), compute_uv=False)
+        h = problem.dense_jacobian_from_terms(g, c)
+        s = np.linalg.svd(h, compute_uv=False)
         return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    from scipy.sparse.linalg import LinearOperator, eigsh
-
     ne = ReducedNormalEquations(problem, e, g, c)
     G, n = ne.n_geometry, problem.n_poses
     normal = ne.matvec  # H^T H v through its blocks, without H
@@ -43,11 +52,62 @@ def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64
         return np.concatenate([xg, xp.ravel()])
 
     v0 = np.ones(cols)
-    big = eigsh(LinearOperator((cols, cols), matvec=normal, dtype=float), k=1, which="LA",
-                v0=v0, tol=1e-3, ncv=8, return_eigenvectors=False)
-    inv_big = eigsh(LinearOperator((cols, cols), matvec=inverse, dtype=float), k=1, which="LA",
-                    v0=v0, tol=1e-3, ncv=8, return_eigenvectors=False)
-    return float(np.sqrt(big[0] * inv_big[0]))
+    big = largest_eigenvalue(normal, v0)
+    inv_big = largest_eigenvalue(inverse, v0)
+    return float(np.sqrt(big * inv_big))
+
+
+#: Relative residual |A q - theta q| / theta of the Ritz pair at which :func:`largest_eigenvalue`
+#: stops; the eigenvalue's own error is of the order of its square (times the spectral gap's
+#: inverse), far below what the condition number is reported to.
+LANCZOS_TOL = 1e-6
+
+
+def largest_eigenvalue(
+    matvec: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    v0: NDArray[np.float64],
+    *,
+    tol: float = LANCZOS_TOL,
+    max_iterations: int = 100,
+) -> float:
+    """The largest eigenvalue of a symmetric positive semi-definite operator, by Lanczos.
+
+    The three-term Lanczos recurrence from ``v0``, without reorthogonalisation against the
+    whole basis: the loss of orthogonality in floating point only makes converged Ritz values
+    reappear as copies and leaves the largest one as accurate (Paige), so only two vectors are
+    kept. The Ritz values are those of the tridiagonal matrix; the iteration stops when the top
+    Ritz pair's residual |beta_k s_k| falls below ``tol`` times its value, or when the Krylov
+    space is exhausted.
+
+    Args:
+        matvec: v -> A v for vectors of the length of ``v0``.
+        v0: Starting vector, not orthogonal to the top eigenvector.
+        tol: Relative residual of the top Ritz pair to stop at.
+        max_iterations: Largest Krylov dimension.
+    """
+    q = np.asarray(v0, dtype=float) / vector_norm(np.asarray(v0, dtype=float))
+    previous = np.zeros_like(q)
+    alpha: list[float] = []
+    beta: list[float] = []
+    theta = 0.0
+    for _ in range(min(max_iterations, len(q))):
+        w = matvec(q)
+        a = vector_dot(w, q)
+        w -= a * q
+        if beta:
+            w -= beta[-1] * previous
+        a_fix = vector_dot(w, q)  # one local reorthogonalisation against q
+        w -= a_fix * q
+        alpha.append(a + a_fix)
+        b = vector_norm(w)
+        t = np.diag(alpha) + np.diag(beta, 1) + np.diag(beta, -1)
+        values, vectors = np.linalg.eigh(t)
+        theta = float(values[-1])
+        if b * abs(float(vectors[-1, -1])) <= tol * abs(theta) or b <= 1e-300:
+            break
+        beta.append(b)
+        previous, q = q, w / b
+    return theta
 
 
 def outlier_poses(
@@ -68,16 +128,74 @@ def outlier_poses(
     Returns:
         Indices of the outlier poses, ascending.
     """
-    # Chi-square quantiles from the regularised incomplete gamma function:
-    # F^-1(q) = 2 P^-1(k/2, q), isf(q) = 2 Q^-1(k/2, q) (scipy.special imports far faster
-    # than scipy.stats).
-    from scipy.special import gammainccinv, gammaincinv
-
     n, m = length_residuals.shape
     dof = max(m - 3, 1)
     s = np.einsum("nm,nm->n", length_residuals, length_residuals)
-    scale = float(np.median(s)) / (2.0 * float(gammaincinv(0.5 * dof, 0.5)))
+    scale = float(np.median(s)) / chi2_isf(0.5, dof)
     if not scale > 0.0:
         return np.zeros(0, dtype=np.int64)
-    threshold = 2.0 * float(gammainccinv(0.5 * dof, probability / n))
+    threshold = chi2_isf(probability / n, dof)
     return np.flatnonzero(s / scale > threshold).astype(np.int64)
+
+
+def chi2_sf(x: float, dof: int) -> float:
+    """Survival function of the chi-square distribution with ``dof`` >= 1 degrees of freedom.
+
+    Q(k/2, x/2), the regularised upper incomplete gamma function at an integer or half-integer
+    k/2, in closed form: e^-y sum_{j<a} y^j / j! for an integer a = k/2, and
+    erfc(sqrt y) + e^-y sum_{j<a-1/2} y^(j+1/2) / Gamma(j + 3/2) for a half-integer, y = x/2.
+    Computed as the upper tail directly, so small tail probabilities keep their digits.
+    """
+    if dof < 1 or int(dof) != dof:
+        raise ValueError(f"dof = {dof!r}: expected an integer >= 1")
+    if not x > 0.0:
+        return 1.0
+    y = 0.5 * x
+    if dof % 2 == 0:
+        total, term = 0.0, 1.0
+        for j in range(dof // 2):
+            if j:
+                term *= y / j
+            total += term
+        return min(1.0, math.exp(-y) * total)
+    total = math.erfc(math.sqrt(y))
+    term = math.sqrt(y) / math.gamma(1.5)  # y^(1/2) / Gamma(3/2)
+    for j in range((dof - 1) // 2):
+        if j:
+            term *= y / (j + 0.5)
+        total += math.exp(-y) * term
+    return min(1.0, total)
+
+
+def chi2_isf(q: float, dof: int) -> float:
+    """The x with :func:`chi2_sf` (x, dof) = q, for 0 < q < 1 (the upper-tail quantile).
+
+    Bisection on log Q bracketed from [0, 1], then Newton steps on log Q - log q with
+    d Q / dx = -x^(k/2 - 1) e^(-x/2) / (2^(k/2) Gamma(k/2)), to a relative 1e-15.
+    """
+    if not 0.0 < q < 1.0:
+        raise ValueError(f"q = {q!r}: expected a probability strictly between 0 and 1")
+    lo, hi = 0.0, 1.0
+    while chi2_sf(hi, dof) > q:
+        lo, hi = hi, 2.0 * hi
+    target = math.log(q)
+    for _ in range(200):  # bisection to a few digits, then Newton
+        mid = 0.5 * (lo + hi)
+        if chi2_sf(mid, dof) > q:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-3 * hi:
+            break
+    x = 0.5 * (lo + hi)
+    half = 0.5 * dof
+    log_norm = half * math.log(2.0) + math.lgamma(half)
+    for _ in range(50):
+        sf = chi2_sf(x, dof)
+        log_density = (half - 1.0) * math.log(x) - 0.5 * x - log_norm
+        step = (math.log(sf) - target) * sf / math.exp(log_density)  # Newton on log Q
+        x_new = min(max(x + step, lo), hi)
+        if abs(x_new - x) <= 1e-15 * x:
+            return x_new
+        x = x_new
+    return x
