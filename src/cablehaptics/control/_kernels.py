@@ -296,7 +296,7 @@ def stretch_update(prm, state, fsx, fsy, fsz, ax, ay, az):
 
 
 @maybe_jit
-def torque_floor(rates, prm, state, out, i, lo):
+def torque_floor(rates, prm, state, out, i, lo, cx=0.0, cy=0.0, cz=0.0):
     """The least torque of cable i this step [N m]: tau_min, raised while the cable slackens.
 
     The cause of slack cables. When the admittance model stops at a contact faster than the
@@ -317,6 +317,10 @@ def torque_floor(rates, prm, state, out, i, lo):
     the drum-on-cable mode that the saturated law no longer gives. It never lowers tau_min, is
     tau_min while the drums move with the platform, and is off on the first step after a
     reset (no last position to take v from; the flag ``state[U0 + 2 m]``).
+
+    (cx, cy, cz) [m/s], base frame, is added to v: the platform's motion that the encoders
+    cannot see, the structure's compliance times the rate of the force on it
+    (:func:`compliance_rate`).
     """
     m = int(prm[P_M])
     t0, u0 = stretch_base(m)
@@ -327,8 +331,107 @@ def torque_floor(rates, prm, state, out, i, lo):
         state[u] * (out[O_POS] - state[S_X])
         + state[u + 1] * (out[O_POS + 1] - state[S_X + 1])
         + state[u + 2] * (out[O_POS + 2] - state[S_X + 2])
-    ) / prm[P_DT]
+    ) / prm[P_DT] + state[u] * cx + state[u + 1] * cy + state[u + 2] * cz
     return max(lo, lo + prm[t0 + 4] * prm[P_KP] * (rates[i] - plat))
+
+
+#: Number of floats of the feed-forward's own parameters, the last of ``prm``
+#: (:func:`ffwd_base`): the compliance term's flag, EA [N], m_h [kg], the dead band [N].
+FF_PARAMS = 4
+#: Number of floats of the feed-forward's own state, the last of ``state``: the user's force
+#: of the last step [N] (3 floats, base frame; :func:`compliance_rate`).
+FF_STATE = 3
+
+
+@maybe_jit
+def ffwd_base(prm, state):
+    """Offsets in ``prm`` and ``state`` of the feed-forward's own numbers: the LAST
+    :data:`FF_PARAMS` floats of ``prm`` and :data:`FF_STATE` of ``state`` (after the stretch
+    compensation's)."""
+    return len(prm) - FF_PARAMS, len(state) - FF_STATE
+
+
+@maybe_jit
+def compliance_rate(prm, state, x, y, z, fsx, fsy, fsz, ax, ay, az):
+    """The platform's velocity [m/s] that the encoders cannot see: C dh/dt, base frame.
+
+    With the reels held, the platform moves under a force change dh by K^-1 dh, with the
+    structure stiffness K = sum_i (EA / rho_i) u_i u_i^T (the elastic term of
+    :func:`~cablehaptics.kinematics.structure_stiffness`; the tension term is 1-3 % of it): the
+    cables' stretch, which forward kinematics of the encoders does not see. At a contact onset
+    the user's force on the handle changes by tens of N in a few ms while the model stops: the
+    platform runs on by millimetres that the encoders do not show, and the tracking floor
+    (:func:`torque_floor`) needs that motion to know that a drum must keep winding.
+
+    h is the user's force f_s + m_h a: the sensor reading (fsx, fsy, fsz) [N] less the handle's
+    inertia it reads, m_h = ``prm[ffwd_base + 2]`` and a = (ax, ay, az) the model's acceleration
+    [m/s^2], base frame. The platform's own inertia is left out on purpose: the feed-forward
+    makes the drums supply the model's accelerations, so the stretch they cause is the drums'
+    own doing, and counting it raised the floor through every contact of a bouncing ball
+    (measured without the dead band: the first three apexes +85/+187/+395 % with it,
+    +12/+24/+50 % with f_s alone, +1/+8/+36 % with f_s + m_h a). The per-period change dh is shrunk by a dead band of
+    ``prm[ffwd_base + 3]`` [N] (:data:`~cablehaptics.control.controller.FLOOR_FORCE_BAND`
+    sensor noise sigmas) so that the sensor noise does not raise the floor. The result is
+    K^-1 dh / dt at the position (x, y, z) [m]. With the stretch compensation on, forward
+    kinematics already sees the low-passed part of this motion; the part its 10 Hz estimate
+    lags is what this term adds, and the two together were measured taut as well.
+
+    0 when off (the flag ``prm[ffwd_base]``) and on the first step after a reset (the flag
+    ``state[U0 + 2 m]``). Stores this step's h in ``state[ffwd_base:]`` for the next.
+    """
+    f0, s0 = ffwd_base(prm, state)
+    m = int(prm[P_M])
+    u0 = stretch_base(m)[1]
+    ka = prm[f0 + 2]
+    fx = fsx + ka * ax
+    fy = fsy + ka * ay
+    fz = fsz + ka * az
+    hx = fx - state[s0]
+    hy = fy - state[s0 + 1]
+    hz = fz - state[s0 + 2]
+    state[s0] = fx
+    state[s0 + 1] = fy
+    state[s0 + 2] = fz
+    if prm[f0] == 0.0 or state[u0 + 2 * m] == 0.0:
+        return 0.0, 0.0, 0.0
+    norm = math.sqrt(hx * hx + hy * hy + hz * hz)
+    band = prm[f0 + 3]
+    if norm <= band:
+        return 0.0, 0.0, 0.0
+    keep = 1.0 - band / norm
+    hx *= keep
+    hy *= keep
+    hz *= keep
+    ea = prm[f0 + 1]
+    kxx = kxy = kxz = kyy = kyz = kzz = 0.0
+    for i in range(m):
+        b = P_ANCHORS + 3 * i
+        dx = x - prm[b]
+        dy = y - prm[b + 1]
+        dz = z - prm[b + 2]
+        rho2 = dx * dx + dy * dy + dz * dz
+        k = ea / (rho2 * math.sqrt(rho2))  # (EA / rho) u u^T = EA d d^T / rho^3
+        kxx += k * dx * dx
+        kxy += k * dx * dy
+        kxz += k * dx * dz
+        kyy += k * dy * dy
+        kyz += k * dy * dz
+        kzz += k * dz * dz
+    c11 = kyy * kzz - kyz * kyz
+    c12 = kxz * kyz - kxy * kzz
+    c13 = kxy * kyz - kxz * kyy
+    c22 = kxx * kzz - kxz * kxz
+    c23 = kxy * kxz - kxx * kyz
+    c33 = kxx * kyy - kxy * kxy
+    det = kxx * c11 + kxy * c12 + kxz * c13
+    if not det > 0.0:
+        return 0.0, 0.0, 0.0
+    g = 1.0 / (det * prm[P_DT])
+    return (
+        (c11 * hx + c12 * hy + c13 * hz) * g,
+        (c12 * hx + c22 * hy + c23 * hz) * g,
+        (c13 * hx + c23 * hy + c33 * hz) * g,
+    )
 
 
 @maybe_jit
@@ -548,10 +651,14 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
             out[raw + i] = kp * (rates[i] - out[desired + i])
     if prm[P_REEL] != 0.0 or prm[P_PLATFORM] != 0.0:
         inertial_feedforward(prm, state, S_INV, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, raw)
-    # 6. saturation, eq. (23): min(max(tau, tau_min), tau_max), NaN -> tau_min
+    # 6. saturation, eq. (23): min(max(tau, tau_min), tau_max), NaN -> tau_min, with the
+    # tracking floor, which sees the structure's compliance
     hi = prm[P_TAU_MAX]
+    cx, cy, cz = compliance_rate(
+        prm, state, x, y, z, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt
+    )
     for i in range(m):
-        lo = min(torque_floor(rates, prm, state, out, i, prm[P_TAU_MIN]), hi)
+        lo = min(torque_floor(rates, prm, state, out, i, prm[P_TAU_MIN], cx, cy, cz), hi)
         t = out[raw + i]
         out[torques + i] = (hi if t > hi else t) if t > lo else lo
     stretch_update(prm, state, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt)

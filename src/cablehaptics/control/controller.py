@@ -111,6 +111,13 @@ STRETCH_EA_MARGIN = 1.02
 #: The tracking floor's gain, in units of K_p (see ``tracking_floor``).
 FLOOR_GAIN = 3.0
 
+#: Dead band of the tracking floor's compliance term (:func:`._kernels.compliance_rate`), in
+#: units of the sensor's noise (``sensor.noise_std``, per axis): the user's force changes by
+#: less than this in one period are ignored. The difference of two samples has the noise
+#: sqrt(2) sigma per axis; its norm exceeds 6 sigma = 4.2 sqrt(2) sigma once in about 1000
+#: periods (chi-square, 3 degrees of freedom), so noise alone almost never raises the floor.
+FLOOR_FORCE_BAND = 6.0
+
 #: Dead band on the user's force in the stretch compensation's tension estimate [N]: its
 #: magnitude is shrunk by this much (the stretch of 2 N is 0.08 mm on the paper device; the
 #: change between two presses, the felt stiffness, is untouched), so that the handle's
@@ -238,7 +245,7 @@ class AdmittanceController:
         dt: float = 1e-3,
         velocity_gain: float | None = None,
         method: str = "exact",
-        feedforward: str = "static",
+        feedforward: str = "full",
         pretension: float | None = None,
         max_torque: float | None = None,
         fk_tolerance: float = 1e-4,
@@ -298,10 +305,11 @@ class AdmittanceController:
         self._tracking_floor = tracking_floor
         stretch[3:3] = [2.0 if tracking_floor else 0.0,
                         FLOOR_GAIN]
-        self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch)
+        self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch
+                                 + self._floor_parameters(tracking_floor))
         # The controller's own copy: the world step keeps the proxy and moving objects in it.
         self._scene_data = _copy(scene.packed)
-        self._state = float_buffer([0.0] * (K.S_UNITS + 6 * m + 1))
+        self._state = float_buffer([0.0] * (K.S_UNITS + 6 * m + 1 + K.FF_STATE))
         self._reset_stretch()
         self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
         self._snapshot = self._out.tolist if HAVE_NUMBA else self._out.copy
@@ -349,6 +357,15 @@ class AdmittanceController:
         prm[K.P_OBJECTS] = len(self._scene.objects)
         prm[K.P_ANCHORS :] = [float(v) for v in self._mechanism.effective_anchors.ravel()]
         return prm
+
+    def _floor_parameters(self, on: bool) -> list[float]:
+        """The tracking floor's compliance term, the last floats of ``prm``
+        (:func:`._kernels.ffwd_base`, :func:`._kernels.compliance_rate`)."""
+        spec = self._spec
+        out = [1.0 if on else 0.0, spec.cable_stiffness_ea, spec.sensor.handle_mass,
+               FLOOR_FORCE_BAND * spec.sensor.noise_std]
+        assert len(out) == K.FF_PARAMS
+        return out
 
     def _stretch_parameters(self, static, enabled, filter_hz, ea, initial) -> list[float]:
         """The stretch compensation's ``prm`` tail (:func:`._kernels.stretch_base`)."""
