@@ -336,8 +336,9 @@ def torque_floor(rates, prm, state, out, i, lo, cx=0.0, cy=0.0, cz=0.0):
 
 
 #: Number of floats of the feed-forward's own parameters, the last of ``prm``
-#: (:func:`ffwd_base`): the compliance term's flag, EA [N], m_h [kg], the dead band [N].
-FF_PARAMS = 4
+#: (:func:`ffwd_base`): the compliance term's flag, EA [N], m_h [kg], the dead band [N], then
+#: w^2 of :func:`inertial_share` [1/s^2].
+FF_PARAMS = 5
 #: Number of floats of the feed-forward's own state, the last of ``state``: the user's force
 #: of the last step [N] (3 floats, base frame; :func:`compliance_rate`).
 FF_STATE = 3
@@ -432,6 +433,31 @@ def compliance_rate(prm, state, x, y, z, fsx, fsy, fsz, ax, ay, az):
         (c12 * hx + c22 * hy + c23 * hz) * g,
         (c13 * hx + c23 * hy + c33 * hz) * g,
     )
+
+
+@maybe_jit
+def inertial_share(prm, fcx, fcy, fcz, depth, count):
+    """The share (0, 1] of the model's acceleration that the inertial feed-forward follows.
+
+    In contact with a wall of stiffness K_c the model's acceleration holds -K_c / m_p times
+    the penetration that forward kinematics reports. Fed forward through the platform's mass
+    and the reels' inertia (m_ff, about 0.4 kg at the cables on the paper device), it acts as a
+    spring m_ff K_c / m_p on the drums, driven by their own encoders one period late; beside the
+    drum-on-cable mode (about 50 Hz) that loop rings once K_c / m_p passes a few 1e5 s^-2
+    (measured: a 30-100 um limit cycle at 45-50 Hz under a 30 N press on 200 kN/m with
+    m_p = 0.5 kg, none at 100 kN/m). So the share is min(1, w^2 m_p / K_c), with
+    w^2 = ``prm[ffwd_base + 4]`` [1/s^2] (:data:`~cablehaptics.control.controller.
+    INERTIAL_CONTACT_RATE`) and K_c = |f_c| / depth of this step's contact (f_c [N], base
+    frame, depth [m]): the feed-forward renders a contact up to the natural frequency w of the
+    model and holds its stiffness there above. 1 out of contact.
+    """
+    if count == 0.0 or not depth > 0.0:
+        return 1.0
+    k = math.sqrt(fcx * fcx + fcy * fcy + fcz * fcz) / depth
+    lim = prm[len(prm) - FF_PARAMS + 4] * prm[P_MASS]
+    if k <= lim:
+        return 1.0
+    return lim / k
 
 
 @maybe_jit
@@ -638,10 +664,16 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
         out[desired + i] = state[u] * vx + state[u + 1] * vy + state[u + 2] * vz
     # 5. tau = r t_ff + K_p (rho_dot - rho_dot_d), eq. (21), + inertial terms
     kp = prm[P_KP]
+    # the inertial terms follow the model's acceleration a = (v - v0) / dt, scaled in a stiff
+    # contact (inertial_share): a_ff = share a, i.e. the start velocity v - share (v - v0)
+    share = inertial_share(prm, fcx, fcy, fcz, depth, count)
+    ux0 = vx - share * (vx - vx0)
+    uy0 = vy - share * (vy - vy0)
+    uz0 = vz - share * (vz - vz0)
     if prm[P_STATIC] != 0.0:
         static_tensions(
-            prm, state, S_UNITS, state, S_INV, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt,
-            (vz - vz0) / dt, out, tensions,
+            prm, state, S_UNITS, state, S_INV, fsx, fsy, fsz, (vx - ux0) / dt, (vy - uy0) / dt,
+            (vz - uz0) / dt, out, tensions,
         )
         r = prm[P_RADIUS]
         for i in range(m):
@@ -650,7 +682,7 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
         for i in range(m):
             out[raw + i] = kp * (rates[i] - out[desired + i])
     if prm[P_REEL] != 0.0 or prm[P_PLATFORM] != 0.0:
-        inertial_feedforward(prm, state, S_INV, x, y, z, vx, vy, vz, vx0, vy0, vz0, out, raw)
+        inertial_feedforward(prm, state, S_INV, x, y, z, vx, vy, vz, ux0, uy0, uz0, out, raw)
     # 6. saturation, eq. (23): min(max(tau, tau_min), tau_max), NaN -> tau_min, with the
     # tracking floor, which sees the structure's compliance
     hi = prm[P_TAU_MAX]

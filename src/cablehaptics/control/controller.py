@@ -111,6 +111,11 @@ STRETCH_EA_MARGIN = 1.02
 #: The tracking floor's gain, in units of K_p (see ``tracking_floor``).
 FLOOR_GAIN = 3.0
 
+#: w^2 [1/s^2] of the inertial feed-forward's contact limit (:func:`._kernels.inertial_share`):
+#: in a contact stiffer than K_c = w^2 m_p it follows only w^2 m_p / K_c of the model's
+#: acceleration.
+INERTIAL_CONTACT_RATE = 2.0e5
+
 #: Dead band of the tracking floor's compliance term (:func:`._kernels.compliance_rate`), in
 #: units of the sensor's noise (``sensor.noise_std``, per axis): the user's force changes by
 #: less than this in one period are ignored. The difference of two samples has the noise
@@ -363,7 +368,8 @@ class AdmittanceController:
         (:func:`._kernels.ffwd_base`, :func:`._kernels.compliance_rate`)."""
         spec = self._spec
         out = [1.0 if on else 0.0, spec.cable_stiffness_ea, spec.sensor.handle_mass,
-               FLOOR_FORCE_BAND * spec.sensor.noise_std]
+               FLOOR_FORCE_BAND * spec.sensor.noise_std,
+               INERTIAL_CONTACT_RATE]
         assert len(out) == K.FF_PARAMS
         return out
 
