@@ -262,7 +262,7 @@ def test_static_feedforward_enters_the_step(paper):
     home = paper.home_position()
     lengths = paper.mechanism.cable_lengths(home).tolist()
     plain = AdmittanceController(paper, builtin_scene("free"), feedforward="none")
-    ff = AdmittanceController(paper, builtin_scene("free"))
+    ff = AdmittanceController(paper, builtin_scene("free"), feedforward="static")
     for ctrl in (plain, ff):
         ctrl.reset(home)
     force = (3.0, -1.0, 2.0)

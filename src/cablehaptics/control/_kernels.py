@@ -336,7 +336,7 @@ def torque_floor(rates, prm, state, out, i, lo, cx=0.0, cy=0.0, cz=0.0):
 
 
 #: Number of floats of the feed-forward's own parameters, the last of ``prm``
-#: (:func:`ffwd_base`): the compliance term's flag, EA [N], m_h [kg], the dead band [N], then
+#: (:func:`ffwd_base`): the compliance term's share g, EA [N], m_h [kg], the dead band [N], then
 #: w^2 of :func:`inertial_share` [1/s^2].
 FF_PARAMS = 5
 #: Number of floats of the feed-forward's own state, the last of ``state``: the user's force
@@ -373,11 +373,13 @@ def compliance_rate(prm, state, x, y, z, fsx, fsy, fsz, ax, ay, az):
     +12/+24/+50 % with f_s alone, +1/+8/+36 % with f_s + m_h a). The per-period change dh is shrunk by a dead band of
     ``prm[ffwd_base + 3]`` [N] (:data:`~cablehaptics.control.controller.FLOOR_FORCE_BAND`
     sensor noise sigmas) so that the sensor noise does not raise the floor. The result is
-    K^-1 dh / dt at the position (x, y, z) [m]. With the stretch compensation on, forward
+    g K^-1 dh / dt at the position (x, y, z) [m], with the share g = ``prm[ffwd_base]``
+    (:data:`~cablehaptics.control.controller.FLOOR_COMPLIANCE_SHARE`; all of it made the
+    Z-width strike active). With the stretch compensation on, forward
     kinematics already sees the low-passed part of this motion; the part its 10 Hz estimate
     lags is what this term adds, and the two together were measured taut as well.
 
-    0 when off (the flag ``prm[ffwd_base]``) and on the first step after a reset (the flag
+    0 when off (g = 0) and on the first step after a reset (the flag
     ``state[U0 + 2 m]``). Stores this step's h in ``state[ffwd_base:]`` for the next.
     """
     f0, s0 = ffwd_base(prm, state)
@@ -427,7 +429,7 @@ def compliance_rate(prm, state, x, y, z, fsx, fsy, fsz, ax, ay, az):
     det = kxx * c11 + kxy * c12 + kxz * c13
     if not det > 0.0:
         return 0.0, 0.0, 0.0
-    g = 1.0 / (det * prm[P_DT])
+    g = prm[f0] / (det * prm[P_DT])
     return (
         (c11 * hx + c12 * hy + c13 * hz) * g,
         (c12 * hx + c22 * hy + c23 * hz) * g,

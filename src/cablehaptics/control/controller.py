@@ -111,6 +111,13 @@ STRETCH_EA_MARGIN = 1.02
 #: The tracking floor's gain, in units of K_p (see ``tracking_floor``).
 FLOOR_GAIN = 3.0
 
+#: Share of the structure's compliance that the tracking floor adds to the platform velocity
+#: it tracks (:func:`._kernels.compliance_rate`). Measured on the paper device (lumped plant,
+#: ``docs/transparency.md``, "Defaults"): 1.0 keeps every cable taut but makes the Z-width
+#: strike active (the drums, raised with the hand's force, pull the platform along: negative
+#: damping), 0.3 leaves the demo at 1.35 N, 0.5 keeps the demo at 2.6 N and the strike passive.
+FLOOR_COMPLIANCE_SHARE = 0.5
+
 #: w^2 [1/s^2] of the inertial feed-forward's contact limit (:func:`._kernels.inertial_share`):
 #: in a contact stiffer than K_c = w^2 m_p it follows only w^2 m_p / K_c of the model's
 #: acceleration.
@@ -367,7 +374,8 @@ class AdmittanceController:
         """The tracking floor's compliance term, the last floats of ``prm``
         (:func:`._kernels.ffwd_base`, :func:`._kernels.compliance_rate`)."""
         spec = self._spec
-        out = [1.0 if on else 0.0, spec.cable_stiffness_ea, spec.sensor.handle_mass,
+        out = [FLOOR_COMPLIANCE_SHARE if on else 0.0, spec.cable_stiffness_ea,
+               spec.sensor.handle_mass,
                FLOOR_FORCE_BAND * spec.sensor.noise_std,
                INERTIAL_CONTACT_RATE]
         assert len(out) == K.FF_PARAMS
