@@ -109,10 +109,11 @@ def test_trajectory_quick(tmp_path):
         assert 0.0 < depth < 0.05, name  # the hand touched each object, none was broken
     assert all(v >= 0 and math.isfinite(v) for v in metrics["surface_oscillation"].values())
     # The demanding controller (inertial feed-forward, 50 N) keeps every cable taut, within the
-    # motors' 100 N; the defaults let a cable's tension fall below t_min at a press.
+    # motors' 100 N; so do the defaults (the tracking floor sees the cables' stretch at the
+    # presses: issue 13's target is 0.5 t_min at all times; measured t_min).
     t_min = 5.0
     assert t_min - 1e-6 <= metrics["min_tension"] and metrics["max_tension"] < 100.0
-    assert metrics["default_controller"]["min_tension"] < t_min
+    assert metrics["default_controller"]["min_tension"] >= 0.5 * t_min
     assert not any(metrics["sustained_oscillation"].values())
     proxy = metrics["proxy_rendering"]
     assert set(proxy["max_penetration"]) == {"box", "sphere"}

@@ -370,13 +370,14 @@ def compliance_rate(prm, state, x, y, z, fsx, fsy, fsz, ax, ay, az):
     makes the drums supply the model's accelerations, so the stretch they cause is the drums'
     own doing, and counting it raised the floor through every contact of a bouncing ball
     (measured without the dead band: the first three apexes +85/+187/+395 % with it,
-    +12/+24/+50 % with f_s alone, +1/+8/+36 % with f_s + m_h a). The per-period change dh is shrunk by a dead band of
-    ``prm[ffwd_base + 3]`` [N] (:data:`~cablehaptics.control.controller.FLOOR_FORCE_BAND`
-    sensor noise sigmas) so that the sensor noise does not raise the floor. The result is
-    g K^-1 dh / dt at the position (x, y, z) [m], with the share g = ``prm[ffwd_base]``
+    +12/+24/+50 % with f_s alone, +1/+8/+36 % with f_s + m_h a). The per-period change dh is
+    shrunk by a dead band of ``prm[ffwd_base + 3]`` [N]
+    (:data:`~cablehaptics.control.controller.FLOOR_FORCE_BAND` sensor noise sigmas) so that
+    the sensor noise does not raise the floor. The result is g K^-1 dh / dt at the position
+    (x, y, z) [m], with the share g = ``prm[ffwd_base]``
     (:data:`~cablehaptics.control.controller.FLOOR_COMPLIANCE_SHARE`; all of it made the
-    Z-width strike active). With the stretch compensation on, forward
-    kinematics already sees the low-passed part of this motion; the part its 10 Hz estimate
+    Z-width strike active). With the stretch compensation on, forward kinematics already sees
+    the low-passed part of this motion; the part its 10 Hz estimate
     lags is what this term adds, and the two together were measured taut as well.
 
     0 when off (g = 0) and on the first step after a reset (the flag
