@@ -10,8 +10,9 @@ from cablehaptics.experiments.scenarios import build_session, run_session
 
 
 def _run(fault=None, at=1.0, cable=0, duration=None, plant="lumped", stop_at=None,
-         **supervisor_options):
-    s = build_session("box_sphere", plant=plant, supervisor_options=supervisor_options)
+         controller_options=None, **supervisor_options):
+    s = build_session("box_sphere", plant=plant, supervisor_options=supervisor_options,
+                      controller_options=controller_options)
     if fault is not None:
         s.device.schedule_fault(fault, at, cable=cable)
     calls: list[float] = []
@@ -36,15 +37,21 @@ def test_a_frozen_encoder_stops_before_the_tension_exceeds_the_maximum(plant, ca
     assert r.stopped_by == "encoder_frozen"
     first = r.events[0]
     assert first["name"] == "encoder_frozen" and first["detail"]["cable"] == cable
-    assert at <= first["t"] < at + 0.06
+    # within 70 ms (67 ms at worst, rigid plant at 2.2 s, under the default full feed-forward,
+    # whose drum asks to wind in a little later there than the static one's)
+    assert at <= first["t"] < at + 0.07
     tensions = r.log.per_cable("tension")[round(at * 1000):]
     assert tensions.max() < s.spec.max_tension  # 58 N at worst over 48 cases
 
 
 def test_without_the_check_a_frozen_encoder_overloads_its_cable():
     """The hazard the check removes: the same fault with the check disabled."""
+    # under the static feed-forward with the paper's fixed torque floor, where the hazard
+    # shows; with the tracking floor (the default) this fault left the cable at 42-48 N in
+    # these 0.4 s: the floor follows the platform, not the frozen reading
     s, r, _ = _run("encoder_freeze", 1.0, 0, duration=1.4, follow_steps=10 ** 9,
-                   follow_distance=1e9)
+                   follow_distance=1e9,
+                   controller_options={"feedforward": "static", "tracking_floor": False})
     assert "encoder_frozen" not in [e["name"] for e in r.events]
     assert r.log.per_cable("tension")[1000:].max() > 3 * s.spec.max_tension  # 508 N
 
