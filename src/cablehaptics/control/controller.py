@@ -29,9 +29,16 @@ mean acceleration over the step and v = xd(t + dt).
   -J^T t_ff = m a; the least-norm solution is t_ff = -m J (J^T J)^-1 a, so
   tau_ff = radius t_ff = -radius m J (J^T J)^-1 a.
 
-Both terms are added before the saturation, so the torque limits still hold.
+Both terms are added before the saturation, so the torque limits still hold. In a contact
+stiffer than K_c = w^2 m_p (:data:`INERTIAL_CONTACT_RATE`) they follow only the share
+w^2 m_p / K_c of the model's acceleration (:func:`._kernels.inertial_share`): beyond it the
+feed-forward, a spring on the drums driven by their own encoders, rang in a limit cycle.
 
-Force feed-forward (``"static"``, the default, and ``"static+inertial"``, ``"full"``). The paper's
+The default is ``"full"`` (``"static+inertial+reel"``) with the tracking floor: chosen from the
+measurements in ``docs/transparency.md`` ("Defaults"): a bouncing ball within 5 % of the ideal
+one, every cable taut in the demo and the Fig. 7 tour, the Z-width strike stable.
+
+Force feed-forward (``"static"``, ``"static+inertial"``, ``"full"``, the default). The paper's
 P law alone must hold every cable's tension t with a velocity error r t / K_p (0.13 m/s for 20 N
 on the paper device at 1 kHz, where K_p is bounded by about I / (r dt)), so the platform moves
 slower than the model and sags under its own weight. The static term supplies the tensions that
@@ -202,9 +209,10 @@ class AdmittanceController:
         dt: Control period [s], > 0.
         velocity_gain: K_p of eq. (21) [N m s/m]; ``None`` for :func:`default_velocity_gain`.
         method: Admittance integration, ``"exact"`` or ``"semi_implicit"``.
-        feedforward: ``"static"`` (the default: tensions balancing the sensor force and the
-            platform's weight), ``"static+inertial"`` (plus the platform's share of the model's
-            acceleration), ``"full"`` (``"static+inertial+reel"``), ``"none"`` (the paper's
+        feedforward: ``"full"`` (the default: ``"static+inertial+reel"``), ``"static"``
+            (tensions balancing the sensor force and the platform's weight),
+            ``"static+inertial"`` (plus the platform's share of the model's acceleration),
+            ``"none"`` (the paper's
             P law exactly), ``"reel"``, ``"platform"``, ``"both"`` (the least-norm inertial terms),
             or any ``"+"``-joined set of ``static``, ``inertial``, ``reel``, ``platform`` (not
             both ``inertial`` and ``platform``). See the module docstring.
@@ -238,9 +246,11 @@ class AdmittanceController:
             ``actuator.min_tension`` that hold the platform's weight there
             (:func:`~cablehaptics.kinematics.holding_tensions`, what a simulated device holds).
         tracking_floor: Raise a cable's torque floor when its drum winds slower than the
-            platform (as forward kinematics sees it) approaches its anchor, by
-            :data:`FLOOR_GAIN` K_p times the difference, so that a cable the hand shortens
-            faster than the model (contact onsets) stays taut instead of going slack
+            platform (as forward kinematics sees it, plus :data:`FLOOR_COMPLIANCE_SHARE` of the
+            structure's compliance times the rate of the user's force: the stretch the encoders
+            miss) approaches its anchor, by :data:`FLOOR_GAIN` K_p times the difference, so
+            that a cable the hand shortens faster than the model (contact onsets) stays taut
+            instead of going slack
             (:func:`._kernels.torque_floor`); ``False`` is the paper's fixed floor tau_min;
             ``None`` (the default) turns it on with the ``static`` feed-forward, so that
             ``feedforward="none"`` is the paper's law exactly.

@@ -33,12 +33,12 @@ delayed spring, whose force K_c x(t - d) ~ K_c x - K_c d x_dot adds the damping 
 bounce; a lead adds damping. So the apexes depend on how closely the platform follows the model
 through the 200 m/s^2 of the contact: the experiment measures that delay in each contact
 (``contact_delays_ms``, from the true velocity against the model's) for the paper's law
-(``"none"``), the default force feed-forward (``"static"``), and the default with the inertial
-terms (``"full"``: the platform's share of the model's acceleration and the reels' inertia), which
-is the rendering the apexes are reported for: only it makes the cables accelerate the platform
-with the model. The handle's mass above the sensor (0.05 kg) is inertia the sensor reads as a
-user force, so the rendered ball weighs m_p + m_h with the weight m_p g:
-``rendered_restitution`` is the e of that mass.
+(``"none"``), the force feed-forward alone (``"static"``), and the default, the force feed-forward
+with the inertial terms (``"full"``: the platform's share of the model's acceleration and the
+reels' inertia), which is the rendering the apexes are reported for: only it makes the cables
+accelerate the platform with the model. The handle's mass above the sensor (0.05 kg) is
+inertia the sensor reads as a user force, so the rendered ball weighs m_p + m_h with the weight
+m_p g: ``rendered_restitution`` is the e of that mass.
 
 What the formula misses. At these renderable parameters the contact lasts 22 ms, in which
 gravity takes g T = 0.22 m/s from a 1.4 m/s impact, more at each slower bounce: the ideal model's

@@ -13,14 +13,13 @@ beside the paper's penalty law.
 
 The controller is the one a demanding user would choose (:data:`DEMANDING_CONTROLLER`): the full
 feed-forward (the platform and reels follow the model's accelerations) with a 50 N pretension.
-The controller's defaults (static feed-forward, 30 N) are run too. With them the least tension
-is 1.1 N, when the hand lands on the box's top face (t = 1.49 s): the sensor force jumps from
--1.5 N to -48 N in 10 ms, the static feed-forward gives cable 0 (anchor a_1, on the floor)
-its floor t_min = 5 N (the pretension's share in the null space is not enough to keep it
-above), its motor sits at
-tau_min, where the P correction saturates, and the reel's own inertia (I / r^2 = 0.15 kg at the
-cable), accelerated with the cable, takes 4 N of the 5. With 50 N of pretension the feed-forward
-keeps every cable above t_min (least tension 6.1 N after the start, largest 84 N of 100 N).
+The controller's defaults are run too (``feedforward="full"``, 30 N, the tracking floor that sees
+the cables' stretch). With the old defaults (static feed-forward, the floor without the
+structure's compliance) the least tension was 1.6 N, when the hand lands on the box's top face
+(t = 1.5 s): the sensor force jumps from -1.5 N to -48 N in 10 ms, the static feed-forward
+gives cable 0 (anchor a_1, on the floor) its floor t_min = 5 N, its motor sits at tau_min,
+where the P correction saturates, and the reel's own inertia (I / r^2 = 0.15 kg at the cable)
+takes most of it. The defaults keep it at t_min (``docs/transparency.md``, "Defaults").
 
 Metrics:
 
@@ -54,7 +53,7 @@ __all__ = ["DEFAULT_CONTROLLER", "DEMANDING_CONTROLLER", "OSCILLATION_TOLERANCE"
 #: the model's accelerations) and a pretension of 50 N (half of t_max), which keeps every cable
 #: above t_min = 5 N through the presses (measured least tension 6.1 N, largest 84 N).
 DEMANDING_CONTROLLER: dict[str, Any] = {"feedforward": "full", "pretension": 50.0}
-#: The controller's defaults (static feed-forward, pretension 0.3 t_max = 30 N), for comparison.
+#: The controller's defaults (full feed-forward, pretension 0.3 t_max = 30 N), for comparison.
 DEFAULT_CONTROLLER: dict[str, Any] = {}
 
 #: Surface oscillation RMS above which a contact counts as vibrating [m].
@@ -252,7 +251,7 @@ def run_trajectory(
         "oscillation_cutoff_hz": _CUTOFF_HZ,
         "max_tension": float(np.nanmax(rec.tensions)),
         "default_controller": {
-            "options": "feedforward='static', pretension 30 N (the defaults)",
+            "options": "feedforward='full', pretension 30 N (the defaults)",
             "min_tension": default_min_tension,
             "max_tension": float(np.nanmax(default[0].tensions)),
             "max_penetration": default[2],
@@ -288,9 +287,10 @@ def run_trajectory(
         {"quantity": "least cable tension", "value": min_tension, "unit": "N",
          "paper": f"kept >= tau_min / radius = {rig.spec.actuator.min_tension:g} N (eq. 23)",
          "headline": True, "met": min_tension >= 0.9 * rig.spec.actuator.min_tension},
-        {"quantity": "least cable tension, default controller (static, 30 N)",
+        {"quantity": "least cable tension, default controller (full, 30 N)",
          "value": default_min_tension, "unit": "N",
-         "paper": "the reels' inertia slackens the cable the feed-forward sets at t_min"},
+         "paper": "target (issue 13): >= 0.5 t_min at all times, contact onsets included",
+         "met": default_min_tension >= 0.5 * rig.spec.actuator.min_tension},
     ] + [
         {"quantity": f"surface oscillation above {_CUTOFF_HZ:g} Hz, {name}", "value": v,
          "unit": "m", "paper": "contacts sharp and convincing, without vibration"}
