@@ -328,7 +328,7 @@ class AdmittanceController:
         stretch[3:3] = [2.0 if tracking_floor else 0.0,
                         FLOOR_GAIN]
         self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch
-                                 + self._floor_parameters(tracking_floor))
+                                 + self._floor_parameters(tracking_floor and not self._stretch))
         # The controller's own copy: the world step keeps the proxy and moving objects in it.
         self._scene_data = _copy(scene.packed)
         self._state = float_buffer([0.0] * (K.S_UNITS + 6 * m + 1 + K.FF_STATE))
@@ -382,7 +382,9 @@ class AdmittanceController:
 
     def _floor_parameters(self, on: bool) -> list[float]:
         """The tracking floor's compliance term, the last floats of ``prm``
-        (:func:`._kernels.ffwd_base`, :func:`._kernels.compliance_rate`)."""
+        (:func:`._kernels.ffwd_base`, :func:`._kernels.compliance_rate`); off (g = 0) with the
+        stretch compensation, whose corrected lengths already show forward kinematics the
+        stretch (counting it twice: the demo stopped by a false ``encoder_frozen``)."""
         spec = self._spec
         out = [FLOOR_COMPLIANCE_SHARE if on else 0.0, spec.cable_stiffness_ea,
                spec.sensor.handle_mass,
