@@ -376,9 +376,9 @@ def compliance_rate(prm, state, x, y, z, fsx, fsy, fsz, ax, ay, az):
     the sensor noise does not raise the floor. The result is g K^-1 dh / dt at the position
     (x, y, z) [m], with the share g = ``prm[ffwd_base]``
     (:data:`~cablehaptics.control.controller.FLOOR_COMPLIANCE_SHARE`; all of it made the
-    Z-width strike active). The controller sets g = 0 with the stretch compensation on: its
-    corrected lengths already show forward kinematics the stretch (counted twice, the demo was
-    stopped by a false ``encoder_frozen`` while the hand held a drum still).
+    Z-width strike active). With the stretch compensation on, whose corrected lengths already
+    show forward kinematics the low-passed stretch, the controller gives a smaller share
+    (:data:`~cablehaptics.control.controller.FLOOR_COMPLIANCE_SHARE_COMPENSATED`).
 
     0 when off (g = 0) and on the first step after a reset (the flag
     ``state[U0 + 2 m]``). Stores this step's h in ``state[ffwd_base:]`` for the next.

@@ -124,6 +124,11 @@ FLOOR_GAIN = 3.0
 #: strike active (the drums, raised with the hand's force, pull the platform along: negative
 #: damping), 0.3 leaves the demo at 1.35 N, 0.5 keeps the demo at 2.6 N and the strike passive.
 FLOOR_COMPLIANCE_SHARE = 0.5
+#: The same share with the stretch compensation on, whose corrected lengths already hold the
+#: low-passed stretch. Measured (lumped and rigid): 0 leaves the rigid bounce's second apex
+#: 5.6 % low, 0.5 counts the stretch twice and a false ``encoder_frozen`` stopped the demo
+#: (the hand held a drum still while the model asked it to wind in), 0.25 does neither.
+FLOOR_COMPLIANCE_SHARE_COMPENSATED = 0.25
 
 #: w^2 [1/s^2] of the inertial feed-forward's contact limit (:func:`._kernels.inertial_share`):
 #: in a contact stiffer than K_c = w^2 m_p it follows only w^2 m_p / K_c of the model's
@@ -328,7 +333,7 @@ class AdmittanceController:
         stretch[3:3] = [2.0 if tracking_floor else 0.0,
                         FLOOR_GAIN]
         self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch
-                                 + self._floor_parameters(tracking_floor and not self._stretch))
+                                 + self._floor_parameters(tracking_floor))
         # The controller's own copy: the world step keeps the proxy and moving objects in it.
         self._scene_data = _copy(scene.packed)
         self._state = float_buffer([0.0] * (K.S_UNITS + 6 * m + 1 + K.FF_STATE))
@@ -382,11 +387,12 @@ class AdmittanceController:
 
     def _floor_parameters(self, on: bool) -> list[float]:
         """The tracking floor's compliance term, the last floats of ``prm``
-        (:func:`._kernels.ffwd_base`, :func:`._kernels.compliance_rate`); off (g = 0) with the
-        stretch compensation, whose corrected lengths already show forward kinematics the
-        stretch (counting it twice: the demo stopped by a false ``encoder_frozen``)."""
+        (:func:`._kernels.ffwd_base`, :func:`._kernels.compliance_rate`); a smaller share with
+        the stretch compensation, whose corrected lengths already show forward kinematics the
+        low-passed stretch (:data:`FLOOR_COMPLIANCE_SHARE_COMPENSATED`)."""
         spec = self._spec
-        out = [FLOOR_COMPLIANCE_SHARE if on else 0.0, spec.cable_stiffness_ea,
+        share = FLOOR_COMPLIANCE_SHARE_COMPENSATED if self._stretch else FLOOR_COMPLIANCE_SHARE
+        out = [share if on else 0.0, spec.cable_stiffness_ea,
                spec.sensor.handle_mass,
                FLOOR_FORCE_BAND * spec.sensor.noise_std,
                INERTIAL_CONTACT_RATE]
