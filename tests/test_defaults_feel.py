@@ -123,6 +123,28 @@ def test_no_limit_cycle_holding_30_n_on_a_200_kn_m_wall(stretch):
     assert float(np.nanmin(rec.tensions)) >= 0.5 * spec.actuator.min_tension
 
 
+def test_without_the_inertial_share_full_rings_on_the_stiff_wall(monkeypatch):
+    """The cause, shown: the same hold with the inertial terms following all of the model's
+    acceleration in contact (the old "full") is a limit cycle several counts wide."""
+    import cablehaptics.control.controller as C
+
+    monkeypatch.setattr(C, "INERTIAL_CONTACT_RATE", math.inf)
+    rec, spec = _hold(2.0e5, False)
+    count = 2.0 * math.pi * spec.reel.radius / spec.reel.encoder_counts_per_turn
+    assert float(np.std(rec.true_position[-140:, 2])) > 3.0 * count
+
+
+def test_without_the_compliance_term_the_demo_slackens(monkeypatch):
+    """The cause, shown: the tracking floor on forward kinematics alone (the old floor) lets a
+    cable go slack at a contact onset of the demo."""
+    import cablehaptics.control.controller as C
+
+    monkeypatch.setattr(C, "FLOOR_COMPLIANCE_SHARE", 0.0)
+    rig = build_session("box_sphere")
+    rec = record_closed_loop(rig.device, rig.controller, rig.duration, dt=rig.dt)
+    assert float(np.nanmin(rec.tensions)) < 0.5 * rig.spec.actuator.min_tension
+
+
 @pytest.mark.parametrize("stiffness, damping", [(1.0e5, 50.0), (2.0e5, 0.0)])
 def test_default_wall_strike_is_stable(stiffness, damping):
     from cablehaptics.experiments.stability import _strike
