@@ -122,8 +122,9 @@ FLOOR_GAIN = 3.0
 #: it tracks (:func:`._kernels.compliance_rate`). Measured on the paper device (lumped plant,
 #: ``docs/transparency.md``, "Defaults"): 1.0 keeps every cable taut but makes the Z-width
 #: strike active (the drums, raised with the hand's force, pull the platform along: negative
-#: damping), 0.3 leaves the demo at 1.35 N, 0.5 keeps the demo at 2.6 N and the strike passive.
-FLOOR_COMPLIANCE_SHARE = 0.5
+#: damping), 0.7 makes it active at 100-200 kN/m, 0.3 leaves the demo at 1.35 N; 0.55 keeps
+#: the demo at 3.5-4.5 N over five noise seeds and the strike passive.
+FLOOR_COMPLIANCE_SHARE = 0.55
 #: The same share with the stretch compensation on, whose corrected lengths already hold the
 #: low-passed stretch. Measured (lumped and rigid): 0 leaves the rigid bounce's second apex
 #: 5.6 % low, 0.5 counts the stretch twice and a false ``encoder_frozen`` stopped the demo
