@@ -29,9 +29,16 @@ mean acceleration over the step and v = xd(t + dt).
   -J^T t_ff = m a; the least-norm solution is t_ff = -m J (J^T J)^-1 a, so
   tau_ff = radius t_ff = -radius m J (J^T J)^-1 a.
 
-Both terms are added before the saturation, so the torque limits still hold.
+Both terms are added before the saturation, so the torque limits still hold. In a contact
+stiffer than K_c = w^2 m_p (:data:`INERTIAL_CONTACT_RATE`) they follow only the share
+w^2 m_p / K_c of the model's acceleration (:func:`._kernels.inertial_share`): beyond it the
+feed-forward, a spring on the drums driven by their own encoders, rang in a limit cycle.
 
-Force feed-forward (``"static"``, the default, and ``"static+inertial"``, ``"full"``). The paper's
+The default is ``"full"`` (``"static+inertial+reel"``) with the tracking floor: chosen from the
+measurements in ``docs/transparency.md`` ("Defaults"): a bouncing ball within 5 % of the ideal
+one, every cable taut in the demo and the Fig. 7 tour, the Z-width strike stable.
+
+Force feed-forward (``"static"``, ``"static+inertial"``, ``"full"``, the default). The paper's
 P law alone must hold every cable's tension t with a velocity error r t / K_p (0.13 m/s for 20 N
 on the paper device at 1 kHz, where K_p is bounded by about I / (r dt)), so the platform moves
 slower than the model and sags under its own weight. The static term supplies the tensions that
@@ -111,6 +118,31 @@ STRETCH_EA_MARGIN = 1.02
 #: The tracking floor's gain, in units of K_p (see ``tracking_floor``).
 FLOOR_GAIN = 3.0
 
+#: Share of the structure's compliance that the tracking floor adds to the platform velocity
+#: it tracks (:func:`._kernels.compliance_rate`). Measured on the paper device (lumped plant,
+#: ``docs/transparency.md``, "Defaults"): 1.0 keeps every cable taut but makes the Z-width
+#: strike active (the drums, raised with the hand's force, pull the platform along: negative
+#: damping), 0.7 makes it active at 100-200 kN/m, 0.3 leaves the demo at 1.35 N; 0.55 keeps
+#: the demo at 3.5-4.5 N over five noise seeds and the strike passive.
+FLOOR_COMPLIANCE_SHARE = 0.55
+#: The same share with the stretch compensation on, whose corrected lengths already hold the
+#: low-passed stretch. Measured (lumped and rigid): 0 leaves the rigid bounce's second apex
+#: 5.6 % low, 0.5 counts the stretch twice and a false ``encoder_frozen`` stopped the demo
+#: (the hand held a drum still while the model asked it to wind in), 0.25 does neither.
+FLOOR_COMPLIANCE_SHARE_COMPENSATED = 0.25
+
+#: w^2 [1/s^2] of the inertial feed-forward's contact limit (:func:`._kernels.inertial_share`):
+#: in a contact stiffer than K_c = w^2 m_p it follows only w^2 m_p / K_c of the model's
+#: acceleration.
+INERTIAL_CONTACT_RATE = 2.0e5
+
+#: Dead band of the tracking floor's compliance term (:func:`._kernels.compliance_rate`), in
+#: units of the sensor's noise (``sensor.noise_std``, per axis): the user's force changes by
+#: less than this in one period are ignored. The difference of two samples has the noise
+#: sqrt(2) sigma per axis; its norm exceeds 6 sigma = 4.2 sqrt(2) sigma once in about 1000
+#: periods (chi-square, 3 degrees of freedom), so noise alone almost never raises the floor.
+FLOOR_FORCE_BAND = 6.0
+
 #: Dead band on the user's force in the stretch compensation's tension estimate [N]: its
 #: magnitude is shrunk by this much (the stretch of 2 N is 0.08 mm on the paper device; the
 #: change between two presses, the felt stiffness, is untouched), so that the handle's
@@ -183,9 +215,10 @@ class AdmittanceController:
         dt: Control period [s], > 0.
         velocity_gain: K_p of eq. (21) [N m s/m]; ``None`` for :func:`default_velocity_gain`.
         method: Admittance integration, ``"exact"`` or ``"semi_implicit"``.
-        feedforward: ``"static"`` (the default: tensions balancing the sensor force and the
-            platform's weight), ``"static+inertial"`` (plus the platform's share of the model's
-            acceleration), ``"full"`` (``"static+inertial+reel"``), ``"none"`` (the paper's
+        feedforward: ``"full"`` (the default: ``"static+inertial+reel"``), ``"static"``
+            (tensions balancing the sensor force and the platform's weight),
+            ``"static+inertial"`` (plus the platform's share of the model's acceleration),
+            ``"none"`` (the paper's
             P law exactly), ``"reel"``, ``"platform"``, ``"both"`` (the least-norm inertial terms),
             or any ``"+"``-joined set of ``static``, ``inertial``, ``reel``, ``platform`` (not
             both ``inertial`` and ``platform``). See the module docstring.
@@ -219,9 +252,11 @@ class AdmittanceController:
             ``actuator.min_tension`` that hold the platform's weight there
             (:func:`~cablehaptics.kinematics.holding_tensions`, what a simulated device holds).
         tracking_floor: Raise a cable's torque floor when its drum winds slower than the
-            platform (as forward kinematics sees it) approaches its anchor, by
-            :data:`FLOOR_GAIN` K_p times the difference, so that a cable the hand shortens
-            faster than the model (contact onsets) stays taut instead of going slack
+            platform (as forward kinematics sees it, plus :data:`FLOOR_COMPLIANCE_SHARE` of the
+            structure's compliance times the rate of the user's force: the stretch the encoders
+            miss) approaches its anchor, by :data:`FLOOR_GAIN` K_p times the difference, so
+            that a cable the hand shortens faster than the model (contact onsets) stays taut
+            instead of going slack
             (:func:`._kernels.torque_floor`); ``False`` is the paper's fixed floor tau_min;
             ``None`` (the default) turns it on with the ``static`` feed-forward, so that
             ``feedforward="none"`` is the paper's law exactly.
@@ -247,7 +282,7 @@ class AdmittanceController:
         dt: float = 1e-3,
         velocity_gain: float | None = None,
         method: str = "exact",
-        feedforward: str = "static",
+        feedforward: str = "full",
         pretension: float | None = None,
         max_torque: float | None = None,
         fk_tolerance: float = 1e-4,
@@ -310,10 +345,14 @@ class AdmittanceController:
         stretch[3:3] = [2.0 if tracking_floor else 0.0,
                         FLOOR_GAIN]
         stretch += self._guard_parameters(stretch_guard, stretch_guard_tolerance)
-        self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch)
+        # The stretch block (and its guard) from T0, the floor's block the last FF_PARAMS.
+        self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch
+                                 + self._floor_parameters(tracking_floor))
         # The controller's own copy: the world step keeps the proxy and moving objects in it.
         self._scene_data = _copy(scene.packed)
-        self._state = float_buffer([0.0] * (K.S_UNITS + 6 * m + 1 + K.GUARD_SIZE))
+        self._state = float_buffer(
+            [0.0] * (K.S_UNITS + 6 * m + 1 + K.GUARD_SIZE + K.FF_STATE)
+        )
         self._reset_stretch()
         self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
         self._snapshot = self._out.tolist if HAVE_NUMBA else self._out.copy
@@ -361,6 +400,20 @@ class AdmittanceController:
         prm[K.P_OBJECTS] = len(self._scene.objects)
         prm[K.P_ANCHORS :] = [float(v) for v in self._mechanism.effective_anchors.ravel()]
         return prm
+
+    def _floor_parameters(self, on: bool) -> list[float]:
+        """The tracking floor's compliance term, the last floats of ``prm``
+        (:func:`._kernels.ffwd_base`, :func:`._kernels.compliance_rate`); a smaller share with
+        the stretch compensation, whose corrected lengths already show forward kinematics the
+        low-passed stretch (:data:`FLOOR_COMPLIANCE_SHARE_COMPENSATED`)."""
+        spec = self._spec
+        share = FLOOR_COMPLIANCE_SHARE_COMPENSATED if self._stretch else FLOOR_COMPLIANCE_SHARE
+        out = [share if on else 0.0, spec.cable_stiffness_ea,
+               spec.sensor.handle_mass,
+               FLOOR_FORCE_BAND * spec.sensor.noise_std,
+               INERTIAL_CONTACT_RATE]
+        assert len(out) == K.FF_PARAMS
+        return out
 
     def _stretch_parameters(self, static, enabled, filter_hz, ea, initial) -> list[float]:
         """The stretch compensation's ``prm`` tail (:func:`._kernels.stretch_base`)."""
@@ -422,7 +475,8 @@ class AdmittanceController:
         u0 = K.S_UNITS + 3 * m
         self._state[u0 : u0 + m] = self._t0
         self._state[u0 + 2 * m] = 0.0
-        self._state[u0 + 3 * m + 1 :] = [0.0] * K.GUARD_SIZE
+        g0 = u0 + 3 * m + 1
+        self._state[g0 : g0 + K.GUARD_SIZE] = [0.0] * K.GUARD_SIZE
 
     # ------------------------------------------------------------------ parameters and state
     @property
