@@ -11,10 +11,10 @@ position x; the platform velocity is the position's fit times j 2 pi f. The trac
 |platform velocity| / |command| [dB] and the phase their difference [deg]. The -3 dB bandwidth is
 the first downward crossing, interpolated in log frequency.
 
-Cases: three controllers, the paper's law (``feedforward="none"``), the default (``"static"``:
-tensions balancing the measured force and the platform's weight) and the default plus the
-inertial terms of the paper's future work (``"full"``: the platform's share of the command's
-acceleration and the reels' inertia), each with no hand on the handle and with the impedance hand
+Cases: three controllers, the paper's law (``feedforward="none"``), the force feed-forward alone
+(``"static"``: tensions balancing the measured force and the platform's weight) and the default,
+the force feed-forward plus the inertial terms of the paper's future work (``"full"``: the
+platform's share of the command's acceleration and the reels' inertia), each with no hand on the handle and with the impedance hand
 model holding it (default arm impedance, its target fixed at the start pose; the hand resists the
 motion as a spring, damper and mass that the sensor measures). With the rigid-body plant the
 platform carries the paper-like force sensor and handle below P
@@ -257,8 +257,8 @@ def run_bandwidth(
                        "device": spec_parameters(_spec())},
     }
     paper = {"none": "well followed until 10 Hz (the paper's law)",
-             "static": "(the default: force feed-forward)",
-             "full": "future work: an inertial feed-forward widens it"}
+             "static": "(force feed-forward alone)",
+             "full": "(the default; future work: an inertial feed-forward widens it)"}
     summary = []
     for case in cases:
         label = f"{case['feedforward']}, {'hand' if case['hand'] else 'no hand'}"

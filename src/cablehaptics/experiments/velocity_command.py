@@ -10,9 +10,9 @@ the controller's own force feed-forward t_ff (sensor force, platform weight, and
 ``"inertial"`` the platform's share -m a of the command's acceleration) and reel term.
 
 Why not a force injected into the sensor reading (which drives the admittance model to any
-velocity)? With the default ``feedforward="static"`` the controller balances the sensor force
-with the cables, so an injected force is also pushed onto the real platform as if a hand applied
-it: the platform is then driven twice (measured: +2.5 dB at 20 Hz without a hand). A real force
+velocity)? With a force feed-forward (``"static"``, and the default ``"full"``) the controller
+balances the sensor force with the cables, so an injected force is also pushed onto the real
+platform as if a hand applied it: the platform is then driven twice (measured: +2.5 dB at 20 Hz without a hand). A real force
 source on the handle (a shaker) pushes the platform directly, past the loop (+1.4 dB at 5 Hz with
 the paper's law). Commanding the velocity loop measures the loop.
 """

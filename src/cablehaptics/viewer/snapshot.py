@@ -85,8 +85,8 @@ _CTRL = len(CONTROL_FIELDS)
 _C = {name: i for i, name in enumerate(CONTROL_FIELDS)}
 _E = {name: i for i, name in enumerate(EXTRA_FIELDS)}
 
-#: Feed-forward modes the viewer offers, by index.
-FEEDFORWARD_MODES = ("static", "none", "static+inertial", "full")
+#: Feed-forward modes the viewer offers, by index; the first is the controller's default.
+FEEDFORWARD_MODES = ("full", "none", "static+inertial", "static")
 
 
 class SnapshotChannel:
