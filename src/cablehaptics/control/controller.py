@@ -64,6 +64,7 @@ are clipped to the bounds, so the force is only approximated).
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -82,6 +83,8 @@ from ._kernels import finish_stage as _finish_stage
 from ._kernels import fk_stage as _fk_stage
 from ._kernels import inertial_feedforward as _inertial_feedforward
 from ._kernels import static_tensions as _static_tensions
+from ._step_path import FORCE_NOT_FINITE, RATES_NOT_FINITE, input_offsets, input_size
+from ._step_path import packed_step as _packed_step
 from .admittance import AdmittanceModel, _scalar, _vec3
 from .velocity_loop import VelocityLoop
 
@@ -100,6 +103,8 @@ _INF = math.inf
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 #: Element types passed to the step kernel as they are.
 _FLOATS = frozenset((float, np.float64))
+#: Input containers the lean step path packs as they are (anything else takes the checked path).
+_SEQUENCES = frozenset((list, tuple, np.ndarray))
 
 #: Default cut-off of the stretch compensation's tension low-pass [Hz] (below the ~55 Hz
 #: platform-on-cables mode of the paper device; 20-40 Hz works).
@@ -158,6 +163,48 @@ class ControlOutput:
     fk_residual: float
     fk_iterations: int
     feedforward_tensions: tuple[float, ...] = ()
+
+    @classmethod
+    def from_buffer(
+        cls,
+        values: Sequence[float],
+        n_cables: int,
+        sensor_force: Sequence[float],
+        gravity_force: tuple[float, float, float],
+        *,
+        tensions: bool = True,
+    ) -> ControlOutput:
+        """The output of a step from the step kernel's ``out`` buffer
+        (:func:`._kernels.control_step`), read at its named offsets ``O_*``.
+
+        Args:
+            values: The buffer's floats (a tuple is used as it is, anything else is copied into
+                one); entries after the kernel's block are ignored.
+            n_cables: m.
+            sensor_force: f_s as given to the step, base frame [N], 3 floats.
+            gravity_force: The scene's f_g, base frame [N].
+            tensions: Whether the force feed-forward's tensions block is filled (else
+                ``feedforward_tensions`` is empty).
+        """
+        v = values if type(values) is tuple else tuple(values)
+        m = n_cables
+        c = K.O_CABLES
+        return cls(
+            v[K.O_POS : K.O_POS + 3],
+            v[K.O_VEL : K.O_VEL + 3],
+            tuple(sensor_force),
+            gravity_force,
+            v[K.O_CONTACT : K.O_CONTACT + 3],
+            v[K.O_FORCE : K.O_FORCE + 3],
+            v[K.O_COUNT] > 0.0,
+            v[K.O_DEPTH],
+            v[c : c + m],
+            v[c + m : c + 2 * m],
+            v[c + 2 * m : c + 3 * m],
+            v[K.O_RMS],
+            int(v[K.O_ITER]),
+            v[c + 3 * m : c + 4 * m] if tensions else (),
+        )
 
 
 def default_velocity_gain(spec: DeviceSpec, dt: float) -> float:
@@ -314,6 +361,27 @@ class AdmittanceController:
             slice(K.O_CABLES + 3 * m, K.O_CABLES + 4 * m) if self._static_ff else slice(0, 0),
         )
         self._started = False
+        self._setup_step_path()
+
+    def _setup_step_path(self) -> None:
+        """The lean step path's buffers (:mod:`._step_path`): one float64 array holding the
+        kernel's ``out`` block, then the packed inputs, so that one ``unpack_from`` reads the
+        outputs and the inputs as floats. ``out`` becomes a view of its first block."""
+        m = self._m
+        self._lean = HAVE_NUMBA and not self._others
+        if not self._lean:
+            return
+        n_out = len(self._out)
+        io = np.zeros(n_out + input_size(m))
+        io[:n_out] = self._out
+        self._out = io[:n_out]
+        self._snapshot = self._out.tolist
+        self._inp = io[n_out:]
+        self._pack_inputs = struct.Struct(f"{input_size(m)}d").pack_into
+        self._unpack_io = struct.Struct(f"{len(io)}d").unpack_from
+        self._io = io
+        f = n_out + input_offsets(m)[2]
+        self._force_at = slice(f, f + 3)
 
     def _parameters(self, terms: frozenset[str], t_lo: float, t_hi: float) -> list[float]:
         """The kernels' parameter buffer (indices ``P_*`` of :mod:`._kernels`)."""
@@ -549,6 +617,51 @@ class AdmittanceController:
             In both cases the controller's state is unchanged.
         """
         m = self._m
+        # The lean path (module _step_path): a list, tuple or array of each input, with m
+        # lengths and rates, after the first step. One pack_into checks that every element is a
+        # number and converts it as float() does; the kernel checks finiteness before it
+        # changes anything. Whatever it declines goes to the checked path below, which raises
+        # the error naming the input (or takes the step, for what it alone handles).
+        if (
+            self._lean
+            and self._started
+            and type(lengths) in _SEQUENCES
+            and type(cable_velocities) in _SEQUENCES
+            and type(sensor_force) in _SEQUENCES
+            and len(lengths) == m
+            and len(cable_velocities) == m
+        ):
+            model = self._model
+            try:
+                self._pack_inputs(
+                    self._inp, 0, *lengths, *cable_velocities, *sensor_force,
+                    model._vx, model._vy, model._vz,
+                )
+            except (struct.error, TypeError):
+                pass
+            else:
+                status = _packed_step(self._inp, self._prm, self._scene_data, self._state,
+                                      self._out)
+                if status == K.OK:
+                    v = self._unpack_io(self._io)
+                    model._vx = v[K.O_VEL]
+                    model._vy = v[K.O_VEL + 1]
+                    model._vz = v[K.O_VEL + 2]
+                    return ControlOutput.from_buffer(
+                        v, m, v[self._force_at], self._gravity, tensions=self._static_ff
+                    )
+                if status != RATES_NOT_FINITE and status != FORCE_NOT_FINITE:
+                    self._fk_failed(lengths, self._snapshot())
+        return self._step_checked(lengths, cable_velocities, sensor_force)
+
+    def _step_checked(
+        self,
+        lengths: Sequence[float],
+        cable_velocities: Sequence[float],
+        sensor_force: Sequence[float],
+    ) -> ControlOutput:
+        """:meth:`step` with every check in Python, for any input and any controller."""
+        m = self._m
         try:
             if isinstance(lengths, str | bytes) or isinstance(cable_velocities, str | bytes):
                 raise TypeError
@@ -559,12 +672,7 @@ class AdmittanceController:
             force_ok = abs(fsx) + abs(fsy) + abs(fsz) < _INF
             rates_ok = n_rate == m and abs(sum(cable_velocities)) < _INF
         except TypeError:
-            raise DeviceError(
-                f"controller step: expected {m} cable lengths [m], {m} cable velocities [m/s] "
-                f"and 3 force components [N] as sequences of numbers, got "
-                f"{type(lengths).__name__}, {type(cable_velocities).__name__} and "
-                f"{type(sensor_force).__name__}"
-            ) from None
+            raise _not_numbers(m, lengths, cable_velocities, sensor_force) from None
         if n_rho != m or n_rate != m:
             raise DeviceError(
                 f"controller step: expected {m} cable lengths and velocities, got "
@@ -584,19 +692,22 @@ class AdmittanceController:
         vy0 = model._vy
         vz0 = model._vz
         state = self._state
-        if not self._started:
-            x, y, z = self._cold_start(lengths)
-            state[K.S_X : K.S_X + 6] = (x, y, z, x, y, z)  # no extrapolation from a cold start
         # The kernel is compiled for float tuples; other element types (ints, float32) would
         # compile another specialisation in the middle of the loop, so they become floats.
         rho = tuple(lengths)
         rates = tuple(cable_velocities)
-        if self._coerce or type(rho[0]) not in _FLOATS or type(rates[0]) not in _FLOATS:
-            rho = tuple([float(v) for v in rho])
-            rates = tuple([float(v) for v in rates])
-        fsx = float(fsx)
-        fsy = float(fsy)
-        fsz = float(fsz)
+        try:
+            if self._coerce or type(rho[0]) not in _FLOATS or type(rates[0]) not in _FLOATS:
+                rho = tuple([float(v) for v in rho])
+                rates = tuple([float(v) for v in rates])
+            fsx = float(fsx)
+            fsy = float(fsy)
+            fsz = float(fsz)
+        except (TypeError, ValueError):
+            raise _not_numbers(m, lengths, cable_velocities, sensor_force) from None
+        if not self._started:
+            x, y, z = self._cold_start(lengths)
+            state[K.S_X : K.S_X + 6] = (x, y, z, x, y, z)  # no extrapolation from a cold start
         out = self._out
         prm = self._prm
         try:
@@ -617,35 +728,23 @@ class AdmittanceController:
             return self.step(lengths, cable_velocities, sensor_force)
         v = self._snapshot()
         if status != K.OK:
-            raise KinematicsError(
-                f"controller step: forward kinematics failed for lengths {list(lengths)!r} [m] "
-                f"(RMS residual {v[K.O_RMS]:.3e} m after {int(v[K.O_ITER])} iterations)",
-                lengths=list(lengths),
-                residual=v[K.O_RMS],
-            )
-        vx = v[3]
-        vy = v[4]
-        vz = v[5]
-        model._vx = vx
-        model._vy = vy
-        model._vz = vz
+            self._fk_failed(lengths, v)
+        model._vx = v[K.O_VEL]
+        model._vy = v[K.O_VEL + 1]
+        model._vz = v[K.O_VEL + 2]
         self._started = True
-        desired, raw, torques, tensions = self._cables
-        return ControlOutput(
-            (v[0], v[1], v[2]),
-            (vx, vy, vz),
-            (fsx, fsy, fsz),
-            self._gravity,
-            (v[6], v[7], v[8]),
-            (v[9], v[10], v[11]),
-            v[12] > 0.0,
-            v[13],
-            tuple(v[desired]),
-            tuple(v[raw]),
-            tuple(v[torques]),
-            v[14],
-            int(v[15]),
-            tuple(v[tensions]),
+        return ControlOutput.from_buffer(
+            v, m, (fsx, fsy, fsz), self._gravity, tensions=self._static_ff
+        )
+
+    def _fk_failed(self, lengths: Sequence[float], v: Sequence[float]) -> None:
+        """Raise the KinematicsError of a step whose forward kinematics failed (``v``: the
+        kernel's ``out`` buffer)."""
+        raise KinematicsError(
+            f"controller step: forward kinematics failed for lengths {list(lengths)!r} [m] "
+            f"(RMS residual {v[K.O_RMS]:.3e} m after {int(v[K.O_ITER])} iterations)",
+            lengths=list(lengths),
+            residual=v[K.O_RMS],
         )
 
     def kernel_buffers(self) -> tuple[Any, Any, Any, Any] | None:
@@ -737,6 +836,15 @@ class AdmittanceController:
             )
         p = self._mechanism.initial_position(values)
         return float(p[0]), float(p[1]), float(p[2])
+
+
+def _not_numbers(m: int, lengths: Any, rates: Any, force: Any) -> DeviceError:
+    """The step's error for inputs that are not sequences of numbers."""
+    return DeviceError(
+        f"controller step: expected {m} cable lengths [m], {m} cable velocities [m/s] "
+        f"and 3 force components [N] as sequences of numbers, got "
+        f"{type(lengths).__name__}, {type(rates).__name__} and {type(force).__name__}"
+    )
 
 
 def _copy(packed):
