@@ -63,6 +63,7 @@ are clipped to the bounds, so the force is only approximated).
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from collections.abc import Sequence
@@ -105,6 +106,7 @@ _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 _FLOATS = frozenset((float, np.float64))
 #: Input containers the lean step path packs as they are (anything else takes the checked path).
 _SEQUENCES = frozenset((list, tuple, np.ndarray))
+_OK = K.OK
 
 #: Default cut-off of the stretch compensation's tension low-pass [Hz] (below the ~55 Hz
 #: platform-on-cables mode of the paper device; 20-40 Hz works).
@@ -187,24 +189,39 @@ class ControlOutput:
                 ``feedforward_tensions`` is empty).
         """
         v = values if type(values) is tuple else tuple(values)
-        m = n_cables
-        c = K.O_CABLES
-        return cls(
-            v[K.O_POS : K.O_POS + 3],
-            v[K.O_VEL : K.O_VEL + 3],
-            tuple(sensor_force),
-            gravity_force,
-            v[K.O_CONTACT : K.O_CONTACT + 3],
-            v[K.O_FORCE : K.O_FORCE + 3],
-            v[K.O_COUNT] > 0.0,
-            v[K.O_DEPTH],
-            v[c : c + m],
-            v[c + m : c + 2 * m],
-            v[c + 2 * m : c + 3 * m],
-            v[K.O_RMS],
-            int(v[K.O_ITER]),
-            v[c + 3 * m : c + 4 * m] if tensions else (),
-        )
+        return _from_values(v, output_slices(n_cables, tensions), tuple(sensor_force),
+                            gravity_force)
+
+
+@functools.lru_cache(maxsize=64)
+def output_slices(n_cables: int, tensions: bool = True) -> tuple[slice, ...]:
+    """The slices of the step kernel's ``out`` buffer, by its named offsets ``O_*``: the position,
+    the model velocity, the contact force, the total force, then the m-float blocks of the
+    desired cable velocities, the unsaturated torques, the torques and the feed-forward
+    tensions (empty when ``tensions`` is false)."""
+    m = n_cables
+    c = K.O_CABLES
+    return (
+        slice(K.O_POS, K.O_POS + 3),
+        slice(K.O_VEL, K.O_VEL + 3),
+        slice(K.O_CONTACT, K.O_CONTACT + 3),
+        slice(K.O_FORCE, K.O_FORCE + 3),
+        slice(c, c + m),
+        slice(c + m, c + 2 * m),
+        slice(c + 2 * m, c + 3 * m),
+        slice(c + 3 * m, c + 4 * m) if tensions else slice(0, 0),
+    )
+
+
+def _from_values(v: tuple[float, ...], slices: tuple[slice, ...], sensor_force: tuple,
+                 gravity_force: tuple) -> ControlOutput:
+    """:meth:`ControlOutput.from_buffer` on a tuple and its :func:`output_slices`."""
+    pos, vel, contact, total, desired, raw, torques, tensions = slices
+    return ControlOutput(
+        v[pos], v[vel], sensor_force, gravity_force, v[contact], v[total],
+        v[K.O_COUNT] > 0.0, v[K.O_DEPTH], v[desired], v[raw], v[torques], v[K.O_RMS],
+        int(v[K.O_ITER]), v[tensions],
+    )
 
 
 def default_velocity_gain(spec: DeviceSpec, dt: float) -> float:
@@ -368,20 +385,25 @@ class AdmittanceController:
         kernel's ``out`` block, then the packed inputs, so that one ``unpack_from`` reads the
         outputs and the inputs as floats. ``out`` becomes a view of its first block."""
         m = self._m
-        self._lean = HAVE_NUMBA and not self._others
-        if not self._lean:
+        self._lean = None
+        if not HAVE_NUMBA or self._others:
             return
         n_out = len(self._out)
         io = np.zeros(n_out + input_size(m))
         io[:n_out] = self._out
         self._out = io[:n_out]
         self._snapshot = self._out.tolist
-        self._inp = io[n_out:]
-        self._pack_inputs = struct.Struct(f"{input_size(m)}d").pack_into
-        self._unpack_io = struct.Struct(f"{len(io)}d").unpack_from
-        self._io = io
-        f = n_out + input_offsets(m)[2]
-        self._force_at = slice(f, f + 3)
+        f = n_out + input_offsets(m)[0]
+        # everything the lean step reads, in one tuple (one attribute load); the outputs are
+        # read back up to the sensor force that follows them
+        self._lean = (
+            io[n_out:],
+            io,
+            struct.Struct(f"{input_size(m)}d").pack_into,
+            struct.Struct(f"{f + 3}d").unpack_from,
+            slice(f, f + 3),
+            output_slices(m, self._static_ff),
+        )
 
     def _parameters(self, terms: frozenset[str], t_lo: float, t_hi: float) -> list[float]:
         """The kernels' parameter buffer (indices ``P_*`` of :mod:`._kernels`)."""
@@ -622,8 +644,9 @@ class AdmittanceController:
         # number and converts it as float() does; the kernel checks finiteness before it
         # changes anything. Whatever it declines goes to the checked path below, which raises
         # the error naming the input (or takes the step, for what it alone handles).
+        lean = self._lean
         if (
-            self._lean
+            lean is not None
             and self._started
             and type(lengths) in _SEQUENCES
             and type(cable_velocities) in _SEQUENCES
@@ -631,25 +654,19 @@ class AdmittanceController:
             and len(lengths) == m
             and len(cable_velocities) == m
         ):
+            inp, io, pack, unpack, force_at, slices = lean
             model = self._model
             try:
-                self._pack_inputs(
-                    self._inp, 0, *lengths, *cable_velocities, *sensor_force,
-                    model._vx, model._vy, model._vz,
-                )
+                pack(inp, 0, *sensor_force, model._vx, model._vy, model._vz, *lengths,
+                     *cable_velocities)
             except (struct.error, TypeError):
                 pass
             else:
-                status = _packed_step(self._inp, self._prm, self._scene_data, self._state,
-                                      self._out)
-                if status == K.OK:
-                    v = self._unpack_io(self._io)
-                    model._vx = v[K.O_VEL]
-                    model._vy = v[K.O_VEL + 1]
-                    model._vz = v[K.O_VEL + 2]
-                    return ControlOutput.from_buffer(
-                        v, m, v[self._force_at], self._gravity, tensions=self._static_ff
-                    )
+                status = _packed_step(inp, self._prm, self._scene_data, self._state, self._out)
+                if status == _OK:
+                    v = unpack(io)
+                    model._vx, model._vy, model._vz = v[slices[1]]
+                    return _from_values(v, slices, v[force_at], self._gravity)
                 if status != RATES_NOT_FINITE and status != FORCE_NOT_FINITE:
                     self._fk_failed(lengths, self._snapshot())
         return self._step_checked(lengths, cable_velocities, sensor_force)
