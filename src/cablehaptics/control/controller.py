@@ -84,7 +84,7 @@ from ._kernels import finish_stage as _finish_stage
 from ._kernels import fk_stage as _fk_stage
 from ._kernels import inertial_feedforward as _inertial_feedforward
 from ._kernels import static_tensions as _static_tensions
-from ._step_path import FORCE_NOT_FINITE, RATES_NOT_FINITE, input_offsets, input_size
+from ._step_path import input_offsets, input_size
 from ._step_path import packed_step as _packed_step
 from .admittance import AdmittanceModel, _scalar, _vec3
 from .velocity_loop import VelocityLoop
@@ -104,9 +104,12 @@ _INF = math.inf
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 #: Element types passed to the step kernel as they are.
 _FLOATS = frozenset((float, np.float64))
-#: Input containers the lean step path packs as they are (anything else takes the checked path).
-_SEQUENCES = frozenset((list, tuple, np.ndarray))
 _OK = K.OK
+_FK_FAILED = K.FK_FAILED
+_O_COUNT = K.O_COUNT
+_O_DEPTH = K.O_DEPTH
+_O_RMS = K.O_RMS
+_O_ITER = K.O_ITER
 
 #: Default cut-off of the stretch compensation's tension low-pass [Hz] (below the ~55 Hz
 #: platform-on-cables mode of the paper device; 20-40 Hz works).
@@ -219,8 +222,8 @@ def _from_values(v: tuple[float, ...], slices: tuple[slice, ...], sensor_force: 
     pos, vel, contact, total, desired, raw, torques, tensions = slices
     return ControlOutput(
         v[pos], v[vel], sensor_force, gravity_force, v[contact], v[total],
-        v[K.O_COUNT] > 0.0, v[K.O_DEPTH], v[desired], v[raw], v[torques], v[K.O_RMS],
-        int(v[K.O_ITER]), v[tensions],
+        v[_O_COUNT] > 0.0, v[_O_DEPTH], v[desired], v[raw], v[torques], v[_O_RMS],
+        int(v[_O_ITER]), v[tensions],
     )
 
 
@@ -398,6 +401,9 @@ class AdmittanceController:
         # read back up to the sensor force that follows them
         self._lean = (
             io[n_out:],
+            self._prm,
+            self._state,
+            self._out,
             io,
             struct.Struct(f"{input_size(m)}d").pack_into,
             struct.Struct(f"{f + 3}d").unpack_from,
@@ -639,36 +645,36 @@ class AdmittanceController:
             In both cases the controller's state is unchanged.
         """
         m = self._m
-        # The lean path (module _step_path): a list, tuple or array of each input, with m
-        # lengths and rates, after the first step. One pack_into checks that every element is a
-        # number and converts it as float() does; the kernel checks finiteness before it
-        # changes anything. Whatever it declines goes to the checked path below, which raises
-        # the error naming the input (or takes the step, for what it alone handles).
+        # The lean path (module _step_path), after the first step: one pack_into checks that
+        # the inputs hold 2 m + 3 numbers and converts each as float() does (the lengths check
+        # the split), and the kernel checks finiteness before it changes anything. Whatever it
+        # declines goes to the checked path below, which raises the error naming the input (or
+        # takes the step, for what it alone handles).
         lean = self._lean
-        if (
-            lean is not None
-            and self._started
-            and type(lengths) in _SEQUENCES
-            and type(cable_velocities) in _SEQUENCES
-            and type(sensor_force) in _SEQUENCES
-            and len(lengths) == m
-            and len(cable_velocities) == m
-        ):
-            inp, io, pack, unpack, force_at, slices = lean
+        if lean is not None and self._started:
+            inp, prm, state, out, io, pack, unpack, force_at, slices = lean
             model = self._model
             try:
-                pack(inp, 0, *sensor_force, model._vx, model._vy, model._vz, *lengths,
-                     *cable_velocities)
+                if len(lengths) == m and len(cable_velocities) == m:
+                    pack(inp, 0, *sensor_force, model._vx, model._vy, model._vz, *lengths,
+                         *cable_velocities)
+                    status = _packed_step(inp, prm, self._scene_data, state, out)
+                else:
+                    status = -1
             except (struct.error, TypeError):
-                pass
-            else:
-                status = _packed_step(inp, self._prm, self._scene_data, self._state, self._out)
-                if status == _OK:
-                    v = unpack(io)
-                    model._vx, model._vy, model._vz = v[slices[1]]
-                    return _from_values(v, slices, v[force_at], self._gravity)
-                if status != RATES_NOT_FINITE and status != FORCE_NOT_FINITE:
-                    self._fk_failed(lengths, self._snapshot())
+                status = -1
+            if status == _OK:
+                v = unpack(io)
+                model._vx, model._vy, model._vz = v[slices[1]]
+                # _from_values, inline (a call less per step)
+                pos, vel, contact, total, desired, raw, torques, tensions = slices
+                return ControlOutput(
+                    v[pos], v[vel], v[force_at], self._gravity, v[contact], v[total],
+                    v[_O_COUNT] > 0.0, v[_O_DEPTH], v[desired], v[raw], v[torques], v[_O_RMS],
+                    int(v[_O_ITER]), v[tensions],
+                )
+            if status == _FK_FAILED:
+                self._fk_failed(lengths, self._snapshot())
         return self._step_checked(lengths, cable_velocities, sensor_force)
 
     def _step_checked(

@@ -58,7 +58,7 @@ from .fused_loop import run_hybrid
 from .interrupt import SigintStop
 from .log import LogWriter, RunLog
 from .pacing import Pacer, RealtimeOptions, enter_realtime
-from .recording import loop_metadata, open_writer
+from .recording import RecordBlocks, loop_metadata, open_writer
 from .safety import MODE_NAMES, SafetySupervisor
 from .timing import TimingStats, timing_stats
 
@@ -396,11 +396,17 @@ def run_loop(
     meta = loop_metadata(rate, duration, realtime, m, getattr(device, "simulated", False),
                          metadata)
     writer = open_writer(log, columns, units, meta)
-    # One record is one struct.pack call with every value unpacked in place, written inline
-    # below (a function call per record costs more); the diagnostics come as one flat tuple
-    # (cheaper than unpacking the diagnostics dict key by key).
-    pack = writer.pack
-    push = writer.push
+    # One record is one struct.pack_into call at a byte offset of a preallocated block, with
+    # every value unpacked in place, written inline below (a function call per record costs
+    # more; a bytes object per record costs an allocation); the diagnostics come as one flat
+    # tuple (cheaper than unpacking the diagnostics dict key by key). The blocks' rows go to
+    # the writer before each flush (RecordBlocks).
+    records = RecordBlocks(writer)
+    pack_into = records.pack_into
+    size = records.size
+    block = records.block
+    block_end = records.end
+    off = 0
     pace = Pacer(rt_options.spin_for(dt), clock, sleep).wait
 
     sigint = SigintStop(handle_sigint)
@@ -481,17 +487,18 @@ def run_loop(
             comp = end - now
             try:
                 o = out
-                rec = pack(t, now - t_start, late, comp, *o.position, *o.model_velocity,
-                          *o.sensor_force, *o.gravity_force, *o.contact_force, *o.total_force,
-                          o.in_contact, o.penetration, o.fk_residual, o.fk_iterations,
-                          *lengths, *velocities, *o.desired_cable_velocities,
-                          *o.torques_unsaturated, *o.torques, *torques, moded.mode, *d)
-                push(rec)
+                pack_into(block, off, t, now - t_start, late, comp, *o.position,
+                          *o.model_velocity, *o.sensor_force, *o.gravity_force,
+                          *o.contact_force, *o.total_force, o.in_contact, o.penetration,
+                          o.fk_residual, o.fk_iterations, *lengths, *velocities,
+                          *o.desired_cable_velocities, *o.torques_unsaturated, *o.torques,
+                          *torques, moded.mode, *d)
             except struct.error as exc:
                 raise DeviceError(
                     f"step {k}: a diagnostics value or reading changed size ({exc}); expected "
                     f"the layout {layout} and {m} cables"
                 ) from exc
+            off += size
             computes[k] = comp
             if realtime:
                 latenesses[k] = late
@@ -516,12 +523,15 @@ def run_loop(
                 elif supervisor is not None:
                     supervisor.on_period_ok()
             if observer is not None and not k % every:
-                held = observer(t, rec)
+                held = observer(t, records.record(off - size))
                 if held:
                     deadline += held
+            if off == block_end:
+                block, off = records.next_block(off)
             if k & 31 == 31:
                 if end - last_flush >= writer.flush_interval:
                     last_flush = end
+                    records.hand_over(off)
                     writer.flush(end)
                     if progress is not None:
                         progress(t + dt, duration)
@@ -538,9 +548,11 @@ def run_loop(
                 break
         t_end = clock()
     except BaseException:
+        records.hand_over(off)
         writer.close()  # flushed and closed: what was logged up to the error stays readable
         raise
     finally:
+        records.hand_over(off)
         if gc_was_enabled:
             gc.enable()
         if realtime and restore is not None:

@@ -1,15 +1,22 @@
-"""The log writer a loop records into: :func:`open_writer`."""
+"""The log writer a loop records into (:func:`open_writer`) and the preallocated blocks its
+records are packed into (:class:`RecordBlocks`)."""
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import ConfigurationError
 from .log import LogWriter
 
-__all__ = ["loop_metadata", "open_writer"]
+__all__ = ["RecordBlocks", "loop_metadata", "open_writer"]
+
+#: Records per preallocated block of :class:`RecordBlocks`.
+BLOCK_RECORDS = 1024
 
 
 def loop_metadata(
@@ -48,3 +55,57 @@ def open_writer(
             )
         return log
     return LogWriter(log, list(columns), units=dict(units), metadata=dict(metadata))
+
+
+class RecordBlocks:
+    """Preallocated float64 blocks that a loop packs its records into, handed to a
+    :class:`LogWriter` as arrays (``push_records(..., copy=False)``).
+
+    The per-period record is one ``struct.pack_into`` at a byte offset of the current block
+    (:attr:`block`, :attr:`pack_into`, :attr:`size`, :attr:`end`): no ``bytes`` object is made
+    and no list grows per period. The rows packed since the last hand-over go to the writer
+    with :meth:`hand_over` (before each flush, and before the writer is closed, so that a failure
+    loses no record already packed) and when a block is full (:meth:`next_block`); a row once
+    handed over is never written again (the writer may keep the array itself).
+
+    Args:
+        writer: The log writer (``len(writer.columns)`` floats a record, little-endian).
+        block_records: Records per block.
+    """
+
+    def __init__(self, writer: LogWriter, block_records: int = BLOCK_RECORDS) -> None:
+        n = len(writer.columns)
+        self._writer = writer
+        self._struct = struct.Struct(f"<{n}d")
+        #: ``pack_into(block, offset, *values)``: one record at a byte offset.
+        self.pack_into = self._struct.pack_into
+        #: Bytes per record.
+        self.size = self._struct.size
+        self._rows = block_records
+        #: Byte offset just past the current block's last record.
+        self.end = self.size * block_records
+        self.block = self._new_block()
+        self._start = 0  # byte offset of the first row not yet handed over
+
+    def _new_block(self) -> np.ndarray:
+        return np.empty((self._rows, len(self._writer.columns)), dtype="<f8")
+
+    def hand_over(self, offset: int) -> None:
+        """Give the writer the rows packed since the last hand-over, up to byte ``offset``."""
+        start = self._start
+        if offset > start:
+            size = self.size
+            self._writer.push_records(self.block[start // size : offset // size], copy=False)
+            self._start = offset
+
+    def next_block(self, offset: int) -> tuple[np.ndarray, int]:
+        """Hand over the rest of a full block (up to ``offset`` = :attr:`end`) and start a new
+        one; returns it and the offset 0."""
+        self.hand_over(offset)
+        self.block = self._new_block()
+        self._start = 0
+        return self.block, 0
+
+    def record(self, offset: int) -> bytes:
+        """The packed record that starts at byte ``offset`` of the current block."""
+        return memoryview(self.block).cast("B")[offset : offset + self.size].tobytes()

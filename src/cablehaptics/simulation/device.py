@@ -294,8 +294,14 @@ class SimulatedDevice(Device):
             raise DeviceError(
                 f"command_torques: got {len(torques)} torques: expected {self._m} [N m]"
             )
-        commanded = tuple(map(float, torques))
-        if not math.isfinite(sum(commanded)):  # a nan or inf (or an overflowing sum)
+        try:
+            commanded = tuple(map(float, torques))
+        except (TypeError, ValueError):
+            raise DeviceError(
+                f"command_torques: torques {list(torques)!r}: expected {self._m} numbers [N m]"
+            ) from None
+        s = sum(commanded)
+        if s - s != 0.0:  # a nan or inf (or an overflowing sum)
             for i, t in enumerate(commanded):
                 if not math.isfinite(t):
                     raise DeviceError(
@@ -312,38 +318,45 @@ class SimulatedDevice(Device):
         Raises:
             DeviceError: If dt differs from ``control_dt`` or the device is closed.
         """
+        control_dt = self.control_dt
+        if self._closed or type(dt) is not float or dt != control_dt:  # the exact period
+            self._check_advance(dt)
+        plant = self._plant
+        end = (plant._steps + 1) * control_dt
+        pending = self._pending
+        if pending:
+            self._apply_due_faults(end, cuts=False)
+        self._sensor.draw()
+        io = self._io
+        if self._kernel:
+            hand_at = self._hand_at
+            if hand_at is not None:
+                self._pack_command_hand(io, self._command_at, end, *self._commanded,
+                                        *hand_at(end))
+            else:
+                self._pack_command(io, self._command_at, end, *self._commanded)
+            plant.run_period(io)  # type: ignore[attr-defined]
+            self._rep = self._unpack_report(io, self._report_at)
+        else:
+            limit = self._max_torque
+            plant.step([clip_torque(t, limit) for t in self._commanded])
+            self._readout()
+            self._rep = self._unpack_report(io, self._report_at)
+            self._splice_plant_values()
+        if self._held_lengths:
+            self._freeze_encoders()
+        self._values = None
+        if pending:
+            self._apply_due_faults(end, cuts=True)
+
+    def _check_advance(self, dt: Any) -> None:
+        """The checks of :meth:`advance` beyond ``dt == control_dt`` (raise, or return)."""
         if self._closed:
             raise DeviceError("advance: the simulated device is closed")
         if not (isinstance(dt, int | float) and abs(dt - self.control_dt) <= self._dt_tolerance):
             raise DeviceError(
                 f"advance: dt = {dt!r} s: expected the control period {self.control_dt!r} s"
             )
-        plant = self._plant
-        end = (plant._steps + 1) * self.control_dt
-        if self._pending:
-            self._apply_due_faults(end, cuts=False)
-        self._sensor.draw()
-        if self._kernel:
-            hand_at = self._hand_at
-            if hand_at is not None:
-                self._pack_command_hand(
-                    self._io, self._command_at, end, *self._commanded, *hand_at(end)
-                )
-            else:
-                self._pack_command(self._io, self._command_at, end, *self._commanded)
-            plant.run_period(self._io)  # type: ignore[attr-defined]
-        else:
-            limit = self._max_torque
-            plant.step([clip_torque(t, limit) for t in self._commanded])
-            self._readout()
-        self._rep = self._unpack_report(self._io, self._report_at)
-        if not self._kernel:
-            self._splice_plant_values()
-        if self._held_lengths:
-            self._freeze_encoders()
-        self._values = None
-        if self._pending:
-            self._apply_due_faults(end, cuts=True)
 
     def time(self) -> float:
         """Simulated time [s]."""
