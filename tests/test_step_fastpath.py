@@ -9,6 +9,7 @@ naming the input, with the controller's state unchanged.
 
 import dataclasses
 import math
+import struct
 import sys
 
 import numpy as np
@@ -201,3 +202,82 @@ def test_the_step_leaves_no_memory_behind():
         step(lengths, rates, force)
     grown = sys.getallocatedblocks() - before
     assert grown < 20, f"{grown} blocks after {len(rest)} steps"
+
+
+# ---------------------------------------------------------------- the per-period record blocks
+_TIMING = ("wall_time", "compute_time", "lateness")
+
+
+def test_record_blocks_hand_every_row_to_the_writer_once():
+    """Rows packed into blocks of 3, handed over at arbitrary points and when full: the writer
+    holds every record once, in order, as the values packed."""
+    from cablehaptics.runtime.log import LogWriter
+    from cablehaptics.runtime.recording import RecordBlocks
+
+    writer = LogWriter(None, ["a", "b"])
+    blocks = RecordBlocks(writer, block_records=3)
+    block, off = blocks.block, 0
+    for k in range(11):
+        blocks.pack_into(block, off, float(k), -0.5 * k)
+        assert blocks.record(off) == struct.pack("<2d", float(k), -0.5 * k)
+        off += blocks.size
+        if off == blocks.end:
+            block, off = blocks.next_block(off)
+        if k in (1, 4, 5, 9):
+            blocks.hand_over(off)
+            writer.flush()
+    blocks.hand_over(off)
+    blocks.hand_over(off)  # twice: nothing more
+    data = writer.to_runlog().to_numpy()
+    np.testing.assert_array_equal(data, [[float(k), -0.5 * k] for k in range(11)])
+
+
+def _session():
+    from cablehaptics.experiments.scenarios import build_session
+
+    return build_session("box_sphere", plant="lumped")
+
+
+def test_the_per_period_log_on_disk_and_in_memory_are_the_same(tmp_path):
+    """2500 periods (blocks of 1024 filled twice): every record reaches the file, the same
+    floats as the in-memory log, at the device times k dt."""
+    from cablehaptics.runtime import load_log, run_loop
+
+    runs = []
+    for log in (None, tmp_path / "run"):
+        s = _session()
+        res = run_loop(s.device, s.controller, duration=2.5, supervisor=s.supervisor,
+                       fused=False, log=log)
+        runs.append(res.log if log is None else load_log(log))
+    a, b = runs
+    assert len(a) == len(b) == 2500
+    np.testing.assert_array_equal(a["t"], np.arange(2500) * 1e-3)
+    for c in a.columns:
+        if c not in _TIMING:
+            np.testing.assert_array_equal(a[c], b[c], err_msg=c)
+
+
+class _Shrinking:
+    """A simulated device whose diagnostics lose a value from period ``at`` on."""
+
+    def __init__(self, device, at):
+        self._device, self._at = device, at
+
+    def __getattr__(self, name):
+        return getattr(self._device, name)
+
+    def diagnostics_values(self):
+        d = self._device.diagnostics_values()
+        return d[:-1] if self._device.steps >= self._at else d
+
+
+def test_a_failure_after_a_full_block_loses_no_record(tmp_path):
+    from cablehaptics.runtime import load_log, run_loop
+
+    s = _session()
+    with pytest.raises(DeviceError, match="step 1500: a diagnostics value"):
+        run_loop(_Shrinking(s.device, 1500), s.controller, duration=3.0,
+                 supervisor=s.supervisor, log=tmp_path / "run", fused=False)
+    log = load_log(tmp_path / "run")
+    assert len(log) == 1500 and log.timing is None
+    np.testing.assert_array_equal(log["t"], np.arange(1500) * 1e-3)

@@ -4,6 +4,7 @@ records are packed into (:class:`RecordBlocks`)."""
 from __future__ import annotations
 
 import struct
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -76,7 +77,9 @@ class RecordBlocks:
     def __init__(self, writer: LogWriter, block_records: int = BLOCK_RECORDS) -> None:
         n = len(writer.columns)
         self._writer = writer
-        self._struct = struct.Struct(f"<{n}d")
+        # The log is little-endian float64; on a little-endian machine the native format packs
+        # the same bytes with a plain copy per value (the standard "<" one converts each).
+        self._struct = struct.Struct(f"{n}d" if sys.byteorder == "little" else f"<{n}d")
         #: ``pack_into(block, offset, *values)``: one record at a byte offset.
         self.pack_into = self._struct.pack_into
         #: Bytes per record.
