@@ -3,7 +3,14 @@
 Per step, in one call of the kernel :func:`._kernels.control_step` (compiled by numba when it is
 installed, the ``fast`` extra; the same function in plain Python otherwise), on preallocated
 float buffers; :meth:`AdmittanceController.step` checks the inputs, calls it once and builds the
-:class:`ControlOutput`:
+:class:`ControlOutput` (:meth:`ControlOutput.from_buffer`, the kernel's named offsets). With numba,
+after the first step, the step takes a lean path (:mod:`._step_path`): the inputs are packed into
+one preallocated buffer by one ``struct.pack_into`` (which also checks that they are numbers and
+converts them as ``float()`` does), one kernel call of five buffers checks their finiteness and
+steps, and one ``unpack_from`` reads the outputs back; anything it declines (a wrong count, a
+non-number, a non-finite rate or force, a scene with shapes of its own) takes the checked path,
+which raises the same errors as before. Both give the same floats
+(``tests/test_step_fastpath.py``).
 
 1. forward kinematics from the encoder lengths, warm-started at the last position advanced by the
    model velocity over dt (Gauss-Newton as ``Mechanism.fk_floats_jacobian``);
