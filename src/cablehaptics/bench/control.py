@@ -17,6 +17,12 @@ Keys (targets in :mod:`cablehaptics.bench.runner`):
   to the step using J from forward kinematics' last iterate).
 - ``control_torques_at_min_fraction`` (and ``..._paper_law``): the share of commanded torques at
   tau_min, to show that the cables pull along the path.
+- ``control_step_blocks_per_step``: memory blocks left allocated per step by steps whose outputs
+  are dropped (``sys.getallocatedblocks`` before and after a pass; 0 when nothing grows), and
+  ``control_step_blocks_per_step_checked`` the same for the checked path (``_step_checked``,
+  the step before the lean path, every input checked in Python);
+  ``control_step_us_median_checked`` and ``control_step_us_p99_checked`` that path's times,
+  measured beside the step's.
 - ``control_first_step_s``: import, construction and the first step in a fresh interpreter [s]
   (with numba: loading the kernels from numba's disk cache, or compiling them the first time).
 
@@ -193,6 +199,19 @@ def _percentiles(times_ns: list[int]) -> tuple[float, float]:
     return times[len(times) // 2] / 1e3, times[min(len(times) - 1, int(0.99 * len(times)))] / 1e3
 
 
+def _blocks_per_step(ctrl, step, start, lengths, rho_dot, forces) -> float:
+    """Memory blocks left allocated per step over the path, outputs dropped."""
+    ctrl.reset(start)
+    n = len(lengths)
+    for k in range(min(50, n)):
+        step(lengths[k], rho_dot[k], forces[k])
+    gc.collect()
+    before = sys.getallocatedblocks()
+    for k in range(50, n):
+        step(lengths[k], rho_dot[k], forces[k])
+    return (sys.getallocatedblocks() - before) / max(1, n - 50)
+
+
 def _first_step_seconds() -> float:
     """Import, build and take the first step in a fresh interpreter [s] (jit cache included)."""
     code = (
@@ -218,9 +237,11 @@ def run(quick: bool) -> dict[str, Any]:
     start, lengths, rho_dot, forces = _path(spec, scene, n, dt)
     clock = time.perf_counter_ns
     results = {}
-    for feedforward in ("static", "none"):
-        ctrl = AdmittanceController(spec, scene, dt=dt, feedforward=feedforward)
-        step = ctrl.step
+    for feedforward in ("static", "none", "checked"):
+        ctrl = AdmittanceController(
+            spec, scene, dt=dt, feedforward="static" if feedforward == "checked" else feedforward
+        )
+        step = ctrl._step_checked if feedforward == "checked" else ctrl.step
         # Warm-up pass (caches, branch history), then the timed pass. Only the torques are
         # kept (one small tuple a step), so that the collector's pauses are those of the step
         # and not of a growing store of 20000 outputs.
@@ -238,11 +259,13 @@ def run(quick: bool) -> dict[str, Any]:
                 torques[k] = out.torques
                 iterations[k] = out.fk_iterations
                 contact[k] = out.in_contact
-        results[feedforward] = (times, torques, iterations, contact)
-    times, paper_torques, iterations, contact = results["none"]
+        results[feedforward] = (times, torques, iterations, contact, _blocks_per_step(
+            ctrl, step, start, lengths, rho_dot, forces))
+    times, paper_torques, iterations, contact = results["none"][:4]
     paper_median, paper_p99 = _percentiles(times)
     times, torques = results["static"][:2]
     median, p99 = _percentiles(times)
+    checked_median, checked_p99 = _percentiles(results["checked"][0])
     tau = np.array(torques)
     baseline = _NumpyStep(spec, scene, dt, ctrl.velocity_gain)
     n_base = n // 3
@@ -268,6 +291,10 @@ def run(quick: bool) -> dict[str, Any]:
         "control_baseline_max_torque_difference": diff,
         "control_torques_at_min_fraction": float(np.mean(tau <= spec.min_torque)),
         "control_torques_at_min_fraction_paper_law": float(np.mean(paper_tau <= spec.min_torque)),
+        "control_step_us_median_checked": checked_median,
+        "control_step_us_p99_checked": checked_p99,
+        "control_step_blocks_per_step": results["static"][4],
+        "control_step_blocks_per_step_checked": results["checked"][4],
         "control_first_step_s": _first_step_seconds(),
         "control_steps_timed": n,
     }
