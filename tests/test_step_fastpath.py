@@ -27,10 +27,11 @@ _CONFIGS = (
     {"feedforward": "none"},
     {"feedforward": "full"},
     {"feedforward": "static", "stretch_compensation": True},
+    {"feedforward": "static", "rendering": "penalty"},
 )
 
 
-def _scene(home) -> Scene:
+def _scene(home, rendering: str = "proxy") -> Scene:
     hx, hy, hz = home
     return Scene(
         [
@@ -39,6 +40,7 @@ def _scene(home) -> Scene:
             Box((hx, hy, hz + 0.065), (0.04, 0.04, 0.04), name="box", edge_exponent=2.0),
         ],
         gravity_force=(0.0, 0.0, -2.0),
+        rendering=rendering,
     )
 
 
@@ -63,8 +65,10 @@ def _inputs(n: int = 300, seed: int = 5):
 
 def _pair(config):
     spec, home, path, steps = _inputs()
-    lean = AdmittanceController(spec, _scene(home), **config)
-    ref = AdmittanceController(spec, _scene(home), **config)
+    config = dict(config)
+    rendering = config.pop("rendering", "proxy")
+    lean = AdmittanceController(spec, _scene(home, rendering), **config)
+    ref = AdmittanceController(spec, _scene(home, rendering), **config)
     for c in (lean, ref):
         c.reset(path[0], velocity=(0.05, 0.0, 0.0))
     return lean, ref, steps
