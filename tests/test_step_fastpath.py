@@ -142,6 +142,8 @@ _BAD = (
     ("string element", lambda n, r, f: ([n[0], "x", n[2], n[3]], r, f), DeviceError,
      "sequences of numbers"),
     ("None force", lambda n, r, f: (n, r, None), DeviceError, "sequences of numbers"),
+    ("huge int length", lambda n, r, f: ([10**400, *n[1:]], r, f), DeviceError,
+     "sequences of numbers"),
     ("nan length", lambda n, r, f: ([math.nan, *n[1:]], r, f), KinematicsError,
      "forward kinematics"),
     ("inf length", lambda n, r, f: ([*n[:3], math.inf], r, f), KinematicsError,

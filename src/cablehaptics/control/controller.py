@@ -668,7 +668,7 @@ class AdmittanceController:
                     status = _packed_step(inp, prm, self._scene_data, state, out)
                 else:
                     status = -1
-            except (struct.error, TypeError):
+            except (struct.error, TypeError, OverflowError):
                 status = -1
             if status == _OK:
                 v = unpack(io)
@@ -733,7 +733,7 @@ class AdmittanceController:
             fsx = float(fsx)
             fsy = float(fsy)
             fsz = float(fsz)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise _not_numbers(m, lengths, cable_velocities, sensor_force) from None
         if not self._started:
             x, y, z = self._cold_start(lengths)
