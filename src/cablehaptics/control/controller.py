@@ -393,7 +393,11 @@ class AdmittanceController:
     def _setup_step_path(self) -> None:
         """The lean step path's buffers (:mod:`._step_path`): one float64 array holding the
         kernel's ``out`` block, then the packed inputs, so that one ``unpack_from`` reads the
-        outputs and the inputs as floats. ``out`` becomes a view of its first block."""
+        outputs and the inputs as floats. ``out`` becomes a view of its first block.
+
+        The lean step keeps references to ``_prm``, ``_state``, ``_out``, ``_model`` and
+        ``_gravity``, which the constructor binds once (they are changed in place, never
+        rebound); ``_scene_data``, which ``reset`` rebinds, is read at every step."""
         m = self._m
         self._lean = None
         if not HAVE_NUMBA or self._others:
@@ -416,6 +420,8 @@ class AdmittanceController:
             struct.Struct(f"{f + 3}d").unpack_from,
             slice(f, f + 3),
             output_slices(m, self._static_ff),
+            self._model,
+            self._gravity,
         )
 
     def _parameters(self, terms: frozenset[str], t_lo: float, t_hi: float) -> list[float]:
@@ -659,8 +665,7 @@ class AdmittanceController:
         # takes the step, for what it alone handles).
         lean = self._lean
         if lean is not None and self._started:
-            inp, prm, state, out, io, pack, unpack, force_at, slices = lean
-            model = self._model
+            inp, prm, state, out, io, pack, unpack, force_at, slices, model, gravity = lean
             try:
                 if len(lengths) == m and len(cable_velocities) == m:
                     pack(inp, 0, *sensor_force, model._vx, model._vy, model._vz, *lengths,
@@ -676,7 +681,7 @@ class AdmittanceController:
                 # _from_values, inline (a call less per step)
                 pos, vel, contact, total, desired, raw, torques, tensions = slices
                 return ControlOutput(
-                    v[pos], v[vel], v[force_at], self._gravity, v[contact], v[total],
+                    v[pos], v[vel], v[force_at], gravity, v[contact], v[total],
                     v[_O_COUNT] > 0.0, v[_O_DEPTH], v[desired], v[raw], v[torques], v[_O_RMS],
                     int(v[_O_ITER]), v[tensions],
                 )
