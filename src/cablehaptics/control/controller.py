@@ -3,7 +3,14 @@
 Per step, in one call of the kernel :func:`._kernels.control_step` (compiled by numba when it is
 installed, the ``fast`` extra; the same function in plain Python otherwise), on preallocated
 float buffers; :meth:`AdmittanceController.step` checks the inputs, calls it once and builds the
-:class:`ControlOutput`:
+:class:`ControlOutput` (:meth:`ControlOutput.from_buffer`, the kernel's named offsets). With numba,
+after the first step, the step takes a lean path (:mod:`._step_path`): the inputs are packed into
+one preallocated buffer by one ``struct.pack_into`` (which also checks that they are numbers and
+converts them as ``float()`` does), one kernel call of five buffers checks their finiteness and
+steps, and one ``unpack_from`` reads the outputs back; anything it declines (a wrong count, a
+non-number, a non-finite rate or force, a scene with shapes of its own) takes the checked path,
+which raises the same errors as before. Both give the same floats
+(``tests/test_step_fastpath.py``).
 
 1. forward kinematics from the encoder lengths, warm-started at the last position advanced by the
    model velocity over dt (Gauss-Newton as ``Mechanism.fk_floats_jacobian``);
@@ -70,7 +77,9 @@ are clipped to the bounds, so the force is only approximated).
 
 from __future__ import annotations
 
+import functools
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -89,6 +98,8 @@ from ._kernels import finish_stage as _finish_stage
 from ._kernels import fk_stage as _fk_stage
 from ._kernels import inertial_feedforward as _inertial_feedforward
 from ._kernels import static_tensions as _static_tensions
+from ._step_path import input_offsets, input_size
+from ._step_path import packed_step as _packed_step
 from .admittance import AdmittanceModel, _scalar, _vec3
 from .velocity_loop import VelocityLoop
 
@@ -107,6 +118,12 @@ _INF = math.inf
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 #: Element types passed to the step kernel as they are.
 _FLOATS = frozenset((float, np.float64))
+_OK = K.OK
+_FK_FAILED = K.FK_FAILED
+_O_COUNT = K.O_COUNT
+_O_DEPTH = K.O_DEPTH
+_O_RMS = K.O_RMS
+_O_ITER = K.O_ITER
 
 #: Default cut-off of the stretch compensation's tension low-pass [Hz] (below the ~55 Hz
 #: platform-on-cables mode of the paper device; 20-40 Hz works).
@@ -190,6 +207,63 @@ class ControlOutput:
     fk_residual: float
     fk_iterations: int
     feedforward_tensions: tuple[float, ...] = ()
+
+    @classmethod
+    def from_buffer(
+        cls,
+        values: Sequence[float],
+        n_cables: int,
+        sensor_force: Sequence[float],
+        gravity_force: tuple[float, float, float],
+        *,
+        tensions: bool = True,
+    ) -> ControlOutput:
+        """The output of a step from the step kernel's ``out`` buffer
+        (:func:`._kernels.control_step`), read at its named offsets ``O_*``.
+
+        Args:
+            values: The buffer's floats (a tuple is used as it is, anything else is copied into
+                one); entries after the kernel's block are ignored.
+            n_cables: m.
+            sensor_force: f_s as given to the step, base frame [N], 3 floats.
+            gravity_force: The scene's f_g, base frame [N].
+            tensions: Whether the force feed-forward's tensions block is filled (else
+                ``feedforward_tensions`` is empty).
+        """
+        v = values if type(values) is tuple else tuple(values)
+        return _from_values(v, output_slices(n_cables, tensions), tuple(sensor_force),
+                            gravity_force)
+
+
+@functools.lru_cache(maxsize=64)
+def output_slices(n_cables: int, tensions: bool = True) -> tuple[slice, ...]:
+    """The slices of the step kernel's ``out`` buffer, by its named offsets ``O_*``: the position,
+    the model velocity, the contact force, the total force, then the m-float blocks of the
+    desired cable velocities, the unsaturated torques, the torques and the feed-forward
+    tensions (empty when ``tensions`` is false)."""
+    m = n_cables
+    c = K.O_CABLES
+    return (
+        slice(K.O_POS, K.O_POS + 3),
+        slice(K.O_VEL, K.O_VEL + 3),
+        slice(K.O_CONTACT, K.O_CONTACT + 3),
+        slice(K.O_FORCE, K.O_FORCE + 3),
+        slice(c, c + m),
+        slice(c + m, c + 2 * m),
+        slice(c + 2 * m, c + 3 * m),
+        slice(c + 3 * m, c + 4 * m) if tensions else slice(0, 0),
+    )
+
+
+def _from_values(v: tuple[float, ...], slices: tuple[slice, ...], sensor_force: tuple,
+                 gravity_force: tuple) -> ControlOutput:
+    """:meth:`ControlOutput.from_buffer` on a tuple and its :func:`output_slices`."""
+    pos, vel, contact, total, desired, raw, torques, tensions = slices
+    return ControlOutput(
+        v[pos], v[vel], sensor_force, gravity_force, v[contact], v[total],
+        v[_O_COUNT] > 0.0, v[_O_DEPTH], v[desired], v[raw], v[torques], v[_O_RMS],
+        int(v[_O_ITER]), v[tensions],
+    )
 
 
 def default_velocity_gain(spec: DeviceSpec, dt: float) -> float:
@@ -365,6 +439,41 @@ class AdmittanceController:
             slice(K.O_CABLES + 3 * m, K.O_CABLES + 4 * m) if self._static_ff else slice(0, 0),
         )
         self._started = False
+        self._setup_step_path()
+
+    def _setup_step_path(self) -> None:
+        """The lean step path's buffers (:mod:`._step_path`): one float64 array holding the
+        kernel's ``out`` block, then the packed inputs, so that one ``unpack_from`` reads the
+        outputs and the inputs as floats. ``out`` becomes a view of its first block.
+
+        The lean step keeps references to ``_prm``, ``_state``, ``_out``, ``_model`` and
+        ``_gravity``, which the constructor binds once (they are changed in place, never
+        rebound); ``_scene_data``, which ``reset`` rebinds, is read at every step."""
+        m = self._m
+        self._lean = None
+        if not HAVE_NUMBA or self._others:
+            return
+        n_out = len(self._out)
+        io = np.zeros(n_out + input_size(m))
+        io[:n_out] = self._out
+        self._out = io[:n_out]
+        self._snapshot = self._out.tolist
+        f = n_out + input_offsets(m)[0]
+        # everything the lean step reads, in one tuple (one attribute load); the outputs are
+        # read back up to the sensor force that follows them
+        self._lean = (
+            io[n_out:],
+            self._prm,
+            self._state,
+            self._out,
+            io,
+            struct.Struct(f"{input_size(m)}d").pack_into,
+            struct.Struct(f"{f + 3}d").unpack_from,
+            slice(f, f + 3),
+            output_slices(m, self._static_ff),
+            self._model,
+            self._gravity,
+        )
 
     def _parameters(self, terms: frozenset[str], t_lo: float, t_hi: float) -> list[float]:
         """The kernels' parameter buffer (indices ``P_*`` of :mod:`._kernels`)."""
@@ -637,6 +746,45 @@ class AdmittanceController:
             In both cases the controller's state is unchanged.
         """
         m = self._m
+        # The lean path (module _step_path), after the first step: one pack_into checks that
+        # the inputs hold 2 m + 3 numbers and converts each as float() does (the lengths check
+        # the split), and the kernel checks finiteness before it changes anything. Whatever it
+        # declines goes to the checked path below, which raises the error naming the input (or
+        # takes the step, for what it alone handles).
+        lean = self._lean
+        if lean is not None and self._started:
+            inp, prm, state, out, io, pack, unpack, force_at, slices, model, gravity = lean
+            try:
+                if len(lengths) == m and len(cable_velocities) == m:
+                    pack(inp, 0, *sensor_force, model._vx, model._vy, model._vz, *lengths,
+                         *cable_velocities)
+                    status = _packed_step(inp, prm, self._scene_data, state, out)
+                else:
+                    status = -1
+            except (struct.error, TypeError, OverflowError):
+                status = -1
+            if status == _OK:
+                v = unpack(io)
+                model._vx, model._vy, model._vz = v[slices[1]]
+                # _from_values, inline (a call less per step)
+                pos, vel, contact, total, desired, raw, torques, tensions = slices
+                return ControlOutput(
+                    v[pos], v[vel], v[force_at], gravity, v[contact], v[total],
+                    v[_O_COUNT] > 0.0, v[_O_DEPTH], v[desired], v[raw], v[torques], v[_O_RMS],
+                    int(v[_O_ITER]), v[tensions],
+                )
+            if status == _FK_FAILED:
+                self._fk_failed(lengths, self._snapshot())
+        return self._step_checked(lengths, cable_velocities, sensor_force)
+
+    def _step_checked(
+        self,
+        lengths: Sequence[float],
+        cable_velocities: Sequence[float],
+        sensor_force: Sequence[float],
+    ) -> ControlOutput:
+        """:meth:`step` with every check in Python, for any input and any controller."""
+        m = self._m
         try:
             if isinstance(lengths, str | bytes) or isinstance(cable_velocities, str | bytes):
                 raise TypeError
@@ -647,12 +795,7 @@ class AdmittanceController:
             force_ok = abs(fsx) + abs(fsy) + abs(fsz) < _INF
             rates_ok = n_rate == m and abs(sum(cable_velocities)) < _INF
         except TypeError:
-            raise DeviceError(
-                f"controller step: expected {m} cable lengths [m], {m} cable velocities [m/s] "
-                f"and 3 force components [N] as sequences of numbers, got "
-                f"{type(lengths).__name__}, {type(cable_velocities).__name__} and "
-                f"{type(sensor_force).__name__}"
-            ) from None
+            raise _not_numbers(m, lengths, cable_velocities, sensor_force) from None
         if n_rho != m or n_rate != m:
             raise DeviceError(
                 f"controller step: expected {m} cable lengths and velocities, got "
@@ -672,19 +815,22 @@ class AdmittanceController:
         vy0 = model._vy
         vz0 = model._vz
         state = self._state
-        if not self._started:
-            x, y, z = self._cold_start(lengths)
-            state[K.S_X : K.S_X + 6] = (x, y, z, x, y, z)  # no extrapolation from a cold start
         # The kernel is compiled for float tuples; other element types (ints, float32) would
         # compile another specialisation in the middle of the loop, so they become floats.
         rho = tuple(lengths)
         rates = tuple(cable_velocities)
-        if self._coerce or type(rho[0]) not in _FLOATS or type(rates[0]) not in _FLOATS:
-            rho = tuple([float(v) for v in rho])
-            rates = tuple([float(v) for v in rates])
-        fsx = float(fsx)
-        fsy = float(fsy)
-        fsz = float(fsz)
+        try:
+            if self._coerce or type(rho[0]) not in _FLOATS or type(rates[0]) not in _FLOATS:
+                rho = tuple([float(v) for v in rho])
+                rates = tuple([float(v) for v in rates])
+            fsx = float(fsx)
+            fsy = float(fsy)
+            fsz = float(fsz)
+        except (TypeError, ValueError, OverflowError):
+            raise _not_numbers(m, lengths, cable_velocities, sensor_force) from None
+        if not self._started:
+            x, y, z = self._cold_start(lengths)
+            state[K.S_X : K.S_X + 6] = (x, y, z, x, y, z)  # no extrapolation from a cold start
         out = self._out
         prm = self._prm
         try:
@@ -705,35 +851,23 @@ class AdmittanceController:
             return self.step(lengths, cable_velocities, sensor_force)
         v = self._snapshot()
         if status != K.OK:
-            raise KinematicsError(
-                f"controller step: forward kinematics failed for lengths {list(lengths)!r} [m] "
-                f"(RMS residual {v[K.O_RMS]:.3e} m after {int(v[K.O_ITER])} iterations)",
-                lengths=list(lengths),
-                residual=v[K.O_RMS],
-            )
-        vx = v[3]
-        vy = v[4]
-        vz = v[5]
-        model._vx = vx
-        model._vy = vy
-        model._vz = vz
+            self._fk_failed(lengths, v)
+        model._vx = v[K.O_VEL]
+        model._vy = v[K.O_VEL + 1]
+        model._vz = v[K.O_VEL + 2]
         self._started = True
-        desired, raw, torques, tensions = self._cables
-        return ControlOutput(
-            (v[0], v[1], v[2]),
-            (vx, vy, vz),
-            (fsx, fsy, fsz),
-            self._gravity,
-            (v[6], v[7], v[8]),
-            (v[9], v[10], v[11]),
-            v[12] > 0.0,
-            v[13],
-            tuple(v[desired]),
-            tuple(v[raw]),
-            tuple(v[torques]),
-            v[14],
-            int(v[15]),
-            tuple(v[tensions]),
+        return ControlOutput.from_buffer(
+            v, m, (fsx, fsy, fsz), self._gravity, tensions=self._static_ff
+        )
+
+    def _fk_failed(self, lengths: Sequence[float], v: Sequence[float]) -> None:
+        """Raise the KinematicsError of a step whose forward kinematics failed (``v``: the
+        kernel's ``out`` buffer)."""
+        raise KinematicsError(
+            f"controller step: forward kinematics failed for lengths {list(lengths)!r} [m] "
+            f"(RMS residual {v[K.O_RMS]:.3e} m after {int(v[K.O_ITER])} iterations)",
+            lengths=list(lengths),
+            residual=v[K.O_RMS],
         )
 
     def kernel_buffers(self) -> tuple[Any, Any, Any, Any] | None:
@@ -825,6 +959,15 @@ class AdmittanceController:
             )
         p = self._mechanism.initial_position(values)
         return float(p[0]), float(p[1]), float(p[2])
+
+
+def _not_numbers(m: int, lengths: Any, rates: Any, force: Any) -> DeviceError:
+    """The step's error for inputs that are not sequences of numbers."""
+    return DeviceError(
+        f"controller step: expected {m} cable lengths [m], {m} cable velocities [m/s] "
+        f"and 3 force components [N] as sequences of numbers, got "
+        f"{type(lengths).__name__}, {type(rates).__name__} and {type(force).__name__}"
+    )
 
 
 def _copy(packed):
