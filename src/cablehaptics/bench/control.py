@@ -3,10 +3,10 @@
 Keys (targets in :mod:`cablehaptics.bench.runner`):
 
 - ``control_step_us_median``, ``control_step_us_p99``: median and 99th percentile [us] of one
-  whole control step with the default force feed-forward (keys ``..._paper_law``: the same with
-  ``feedforward="none"``) (warm-started forward kinematics, a 5-object scene, the exact admittance
-  step, J, the velocity law, the saturation, the :class:`ControlOutput`), each step timed on its own
-  with ``time.perf_counter_ns`` (the timer's own ~0.1 us included).
+  whole control step of the default controller (``feedforward="full"``, the tracking floor; keys
+  ``..._paper_law``: the same with ``feedforward="none"``) (warm-started forward kinematics, a
+  5-object scene, the exact admittance step, J, the velocity law, the saturation, the
+  :class:`ControlOutput`), each step timed on its own with ``time.perf_counter_ns`` (the timer's own ~0.1 us included).
 - ``control_step_us_median_baseline``, ``control_step_us_p99_baseline``: the same step written
   with small numpy calls (numpy Gauss-Newton, numpy shape distances, ``np.outer`` for the rank-1
   damping, ``J @ v``, ``np.clip``), the obvious way to write it.
@@ -237,10 +237,11 @@ def run(quick: bool) -> dict[str, Any]:
     start, lengths, rho_dot, forces = _path(spec, scene, n, dt)
     clock = time.perf_counter_ns
     results = {}
-    for feedforward in ("static", "none", "checked"):
-        ctrl = AdmittanceController(
-            spec, scene, dt=dt, feedforward="static" if feedforward == "checked" else feedforward
-        )
+    for feedforward in ("default", "none", "checked"):
+        # The default controller (what a new user gets), the paper's law beside it, and the
+        # default's checked path.
+        options = {} if feedforward in ("default", "checked") else {"feedforward": feedforward}
+        ctrl = AdmittanceController(spec, scene, dt=dt, **options)
         step = ctrl._step_checked if feedforward == "checked" else ctrl.step
         # Warm-up pass (caches, branch history), then the timed pass. Only the torques are
         # kept (one small tuple a step), so that the collector's pauses are those of the step
@@ -263,7 +264,7 @@ def run(quick: bool) -> dict[str, Any]:
             ctrl, step, start, lengths, rho_dot, forces))
     times, paper_torques, iterations, contact = results["none"][:4]
     paper_median, paper_p99 = _percentiles(times)
-    times, torques = results["static"][:2]
+    times, torques = results["default"][:2]
     median, p99 = _percentiles(times)
     checked_median, checked_p99 = _percentiles(results["checked"][0])
     tau = np.array(torques)
@@ -293,7 +294,7 @@ def run(quick: bool) -> dict[str, Any]:
         "control_torques_at_min_fraction_paper_law": float(np.mean(paper_tau <= spec.min_torque)),
         "control_step_us_median_checked": checked_median,
         "control_step_us_p99_checked": checked_p99,
-        "control_step_blocks_per_step": results["static"][4],
+        "control_step_blocks_per_step": results["default"][4],
         "control_step_blocks_per_step_checked": results["checked"][4],
         "control_first_step_s": _first_step_seconds(),
         "control_steps_timed": n,

@@ -14,15 +14,15 @@ the first downward crossing, interpolated in log frequency.
 Cases: three controllers, the paper's law (``feedforward="none"``), the force feed-forward alone
 (``"static"``: tensions balancing the measured force and the platform's weight) and the default,
 the force feed-forward plus the inertial terms of the paper's future work (``"full"``: the
-platform's share of the command's acceleration and the reels' inertia), each with no hand on the handle and with the impedance hand
-model holding it (default arm impedance, its target fixed at the start pose; the hand resists the
-motion as a spring, damper and mass that the sensor measures). With the rigid-body plant the
-platform carries the paper-like force sensor and handle below P
+platform's share of the command's acceleration and the reels' inertia), each with no hand on the
+handle and with the impedance hand model holding it (default arm impedance, its target fixed at the
+start pose; the hand resists the motion as a spring, damper and mass that the sensor measures).
+With the rigid-body plant the platform carries the paper-like force sensor and handle below P
 (:func:`~cablehaptics.simulation.handle.handle_assembly`: mass centre 1.6 cm below P), and its
-rotation is recorded: the tilt's peak-to-peak, the rotation about y forced at the drive
-frequency, and the frequency at which it rings (``tilt_ring_hz``), against the rotation modes the
-geometry predicts (``predicted_rotation_modes_hz``, :func:`predicted_rotation_modes`), to look for
-the rotation-induced oscillation the paper sees near 10 Hz.
+rotation is recorded: the tilt's peak-to-peak, the rotation about y forced at the drive frequency,
+and the frequency at which it rings (``tilt_ring_hz``), against the rotation modes the geometry
+predicts (``predicted_rotation_modes_hz``, :func:`predicted_rotation_modes`), to look for the
+rotation-induced oscillation the paper sees near 10 Hz.
 
 An earlier version drove the admittance model with a force added to the sensor reading. With a
 force feed-forward the controller also pushes that force onto the real platform, as if a hand had

@@ -12,9 +12,9 @@ the controller's own force feed-forward t_ff (sensor force, platform weight, and
 Why not a force injected into the sensor reading (which drives the admittance model to any
 velocity)? With a force feed-forward (``"static"``, and the default ``"full"``) the controller
 balances the sensor force with the cables, so an injected force is also pushed onto the real
-platform as if a hand applied it: the platform is then driven twice (measured: +2.5 dB at 20 Hz without a hand). A real force
-source on the handle (a shaker) pushes the platform directly, past the loop (+1.4 dB at 5 Hz with
-the paper's law). Commanding the velocity loop measures the loop.
+platform as if a hand applied it: the platform is then driven twice (measured: +2.5 dB at 20 Hz
+without a hand). A real force source on the handle (a shaker) pushes the platform directly, past
+the loop (+1.4 dB at 5 Hz with the paper's law). Commanding the velocity loop measures the loop.
 """
 
 from __future__ import annotations
