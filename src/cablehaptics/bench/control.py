@@ -6,7 +6,8 @@ Keys (targets in :mod:`cablehaptics.bench.runner`):
   whole control step of the default controller (``feedforward="full"``, the tracking floor; keys
   ``..._paper_law``: the same with ``feedforward="none"``) (warm-started forward kinematics, a
   5-object scene, the exact admittance step, J, the velocity law, the saturation, the
-  :class:`ControlOutput`), each step timed on its own with ``time.perf_counter_ns`` (the timer's own ~0.1 us included).
+  :class:`ControlOutput`), each step timed on its own with ``time.perf_counter_ns`` (the timer's
+  own ~0.1 us included).
 - ``control_step_us_median_baseline``, ``control_step_us_p99_baseline``: the same step written
   with small numpy calls (numpy Gauss-Newton, numpy shape distances, ``np.outer`` for the rank-1
   damping, ``J @ v``, ``np.clip``), the obvious way to write it.
