@@ -317,6 +317,7 @@ def run_loop(
     fused: bool | None = None,
     observer: Callable[[float, bytes], float] | None = None,
     skip_missed: bool = False,
+    cpu: int | str | None = "auto",
 ) -> RunResult:
     """Run the closed loop for ``duration`` seconds at ``rate``.
 
@@ -345,6 +346,8 @@ def run_loop(
             slot that has passed (the missed slots counted in ``TimingStats.skipped_periods``)
             instead of running the missed periods back to back until the schedule has caught
             up (the default, deadlines never move).
+        cpu: Real time only: the CPU to pin the loop to (``"auto"``: the last one when there
+            are two or more, :func:`.pacing.loop_cpu`; ``None``: not pinned).
         fused: The fused simulation path (:mod:`cablehaptics.fused`): ``None`` (the default)
             uses it when it can (a simulated run, not real time, of a simulated device on a
             numba plant and an ``AdmittanceController``), ``False`` never, ``True`` requires
@@ -366,7 +369,7 @@ def run_loop(
     """
     duration = _positive_finite("duration", duration)
     rate = _positive_finite("rate", rate)
-    rt_options = RealtimeOptions(spin_time, priority)
+    rt_options = RealtimeOptions(spin_time, priority, cpu)
     rt_options.check(1.0 / rate)
     n_steps = round(duration * rate)
     if n_steps < 1:
@@ -436,7 +439,7 @@ def run_loop(
     try:
         sigint.__enter__()
         if realtime:
-            fifo, mlock, restore = enter_realtime(rt_options.priority)
+            fifo, mlock, restore = enter_realtime(rt_options)
         # No collector pauses during the run (the loop makes no reference cycles); in
         # simulation too, where a collection of the whole heap costs many periods.
         gc.disable()
@@ -552,7 +555,7 @@ def run_loop(
     steps_run = k + 1
     timing = timing_stats(realtime, rate, steps_run, t_end - t_start, computes[:steps_run],
                           latenesses[:steps_run], wakes[:steps_run], overruns, fifo, mlock,
-                          skipped)
+                          skipped, getattr(restore, "report", None))
     writer.close(timing.to_dict())
     if progress is not None:
         progress(min(steps_run * dt, duration), duration)

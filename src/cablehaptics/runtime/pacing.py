@@ -1,23 +1,40 @@
 """Pacing a loop to the wall clock: absolute deadlines, sleep then spin, and the process's
-real-time options (SCHED_FIFO, mlockall).
+real-time options (SCHED_FIFO, mlockall, a CPU of its own).
 
 A :class:`Pacer` waits for each absolute deadline t0 + k dt (no drift): it sleeps until
 ``spin_time`` before the deadline, then spins on the clock. :func:`enter_realtime` asks for
-``SCHED_FIFO`` and ``mlockall`` where the process is permitted and reports what it got.
+``SCHED_FIFO``, ``mlockall`` (with the stack and heap pre-faulted) and, on a machine with at
+least two CPUs, pins the loop to one CPU (:func:`loop_cpu`), where the process is permitted,
+and reports what it got; it never raises for a permission it lacks. The loop's companions (the
+viewer, the browser, a stall witness) go on the other CPUs (:func:`companion_cpus`) at a lower
+priority (:func:`cablehaptics._lifecycle.child_setup`).
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import math
 import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from ..errors import ConfigurationError
 
-__all__ = ["Pacer", "RealtimeOptions", "default_spin_time", "enter_realtime"]
+__all__ = [
+    "Pacer",
+    "RealtimeOptions",
+    "RealtimeSession",
+    "companion_cpus",
+    "default_spin_time",
+    "enter_realtime",
+    "loop_cpu",
+]
+
+#: What ``cpu="auto"`` means: pin to :func:`loop_cpu` when there are two CPUs or more.
+AUTO = "auto"
 
 
 @dataclass(frozen=True)
@@ -28,10 +45,14 @@ class RealtimeOptions:
         spin_time: How long before each deadline to stop sleeping and spin [s]; ``None``:
             :func:`default_spin_time` of the period.
         priority: SCHED_FIFO priority to try (1-99), or ``None`` not to try.
+        cpu: The CPU to pin the loop's thread to: ``"auto"`` (the default) the last CPU
+            this process may use when it may use two or more (else none), an index, or
+            ``None`` not to pin.
     """
 
     spin_time: float | None = None
     priority: int | None = 50
+    cpu: int | str | None = AUTO
 
     def spin_for(self, dt: float) -> float:
         """The spin window [s] for the period dt [s]."""
@@ -45,6 +66,40 @@ class RealtimeOptions:
         p = self.priority
         if p is not None and (isinstance(p, bool) or not (isinstance(p, int) and 1 <= p <= 99)):
             raise ConfigurationError("priority", p, "an integer in 1..99, or None")
+        c = self.cpu
+        if not (c is None or c == AUTO or (isinstance(c, int) and not isinstance(c, bool)
+                                           and c >= 0)):
+            raise ConfigurationError("cpu", c, "'auto', a CPU index >= 0, or None")
+
+
+def _allowed_cpus() -> set[int]:
+    try:
+        return set(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        return set(range(os.cpu_count() or 1))
+
+
+def loop_cpu(cpu: int | str | None = AUTO) -> int | None:
+    """The CPU a loop asked to run on ``cpu`` is pinned to: ``"auto"`` the highest-numbered
+    CPU this process may use when it may use two or more (CPU 0 takes most of the machine's
+    housekeeping interrupts), else ``None``; an index is itself; ``None`` is none."""
+    if cpu is None:
+        return None
+    if cpu == AUTO:
+        allowed = _allowed_cpus()
+        return max(allowed) if len(allowed) >= 2 else None
+    return int(cpu)
+
+
+def companion_cpus(cpu: int | str | None = AUTO) -> set[int] | None:
+    """The CPUs for the loop's companions (viewer, browser, witness): every CPU this process
+    may use but :func:`loop_cpu`'s, or ``None`` (leave them alone) when the loop is not pinned
+    or no other CPU is left."""
+    own = loop_cpu(cpu)
+    if own is None:
+        return None
+    rest = _allowed_cpus() - {own}
+    return rest or None
 
 
 def default_spin_time(dt: float) -> float:
@@ -91,46 +146,177 @@ class Pacer:
 _PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
 
 
-def enter_realtime(priority: int | None) -> tuple[bool, bool, Callable[[], None]]:
-    """Try SCHED_FIFO at ``priority`` (``None``: do not) and mlockall; returns
-    ``(fifo_ok, mlock_ok, restore)``, ``restore()`` undoing what was obtained."""
-    fifo = False
-    old_policy = old_param = None
+class RealtimeSession:
+    """What :func:`enter_realtime` obtained, and how to undo it: call it (``restore()``) after
+    the loop. :meth:`report` gives what was obtained and what happened to the thread between
+    entering and restoring: its context switches and page faults, and the steal time of its
+    CPU (the hypervisor running something else)."""
+
+    def __init__(self) -> None:
+        self.fifo = False
+        self.mlock = False
+        self.cpu = -1
+        self.prefaulted = 0
+        self.entered = math.nan
+        self.notes: list[str] = []
+        self._undo: list[Callable[[], None]] = []
+        self._before: dict[str, int] = {}
+        self._steal0: dict[int, int] = {}
+        self._after: dict[str, int] | None = None
+        self._steal1: dict[int, int] = {}
+
+    def start_counting(self) -> None:
+        from .stalls import cpu_steal_ticks, thread_usage
+
+        self._steal0 = cpu_steal_ticks()
+        self._before = thread_usage()
+        self.entered = time.perf_counter()
+
+    def __call__(self) -> None:
+        if self._after is None and self._before:
+            from .stalls import cpu_steal_ticks, thread_usage
+
+            self._after = thread_usage()
+            self._steal1 = cpu_steal_ticks()
+        while self._undo:
+            try:
+                self._undo.pop()()
+            except OSError:
+                pass
+
+    def report(self) -> dict[str, Any]:
+        """What was obtained (``cpu``, -1 if not pinned; ``prefaulted`` bytes) and the
+        thread's counters over the run (``voluntary_switches``, ``involuntary_switches``,
+        ``minor_faults``, ``major_faults``; -1 before ``restore()``), the steal time of the
+        loop's CPU and of all CPUs [s], and ``clock_start``, ``time.perf_counter()`` when the
+        real-time settings were in place (the loop starts microseconds later) [s]."""
+        out: dict[str, Any] = {"cpu": self.cpu, "prefaulted": self.prefaulted,
+                               "clock_start": self.entered}
+        after = self._after or {}
+        for key, v0 in self._before.items():
+            out[key] = after[key] - v0 if key in after else -1
+        tick = float(os.sysconf("SC_CLK_TCK")) if hasattr(os, "sysconf") else 100.0
+        if self._steal0 and self._steal1:
+            d = {c: self._steal1.get(c, v) - v for c, v in self._steal0.items()}
+            out["steal_s_all"] = sum(d.values()) / tick
+            out["steal_s_loop_cpu"] = d.get(self.cpu, 0) / tick if self.cpu >= 0 else \
+                out["steal_s_all"]
+        return out
+
+
+def _stack_kib() -> int:
+    """The main thread's mapped stack (``VmStk`` of ``/proc/self/status``) [KiB], 0 if
+    unknown."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmStk:"):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+def _prefault(libc: Any, stack_depth: int, heap_bytes: int) -> tuple[int, Callable[[], None]]:
+    """Pre-fault what the loop will touch, once memory is locked: the C stack, by
+    ``stack_depth`` nested ctypes callbacks (each crosses C, so each level takes real C stack
+    frames, about 1.2 KiB), and ``heap_bytes`` of heap, allocated, written and freed with glibc
+    told neither to give memory back to the kernel nor to serve large allocations by fresh
+    mmaps (``mallopt``; each would page-fault again). Returns the bytes touched (the stack's
+    growth plus the heap) and the function that gives glibc its defaults back."""
+    m_trim_threshold, m_mmap_max = -1, -4
+    mallopt = getattr(libc, "mallopt", None)
+
+    def undo() -> None:
+        if mallopt is not None:
+            mallopt(m_trim_threshold, 128 * 1024)
+            mallopt(m_mmap_max, 65536)
+
+    touched = 0
+    if mallopt is not None:
+        mallopt(m_trim_threshold, 0x7FFFFFFF)
+        mallopt(m_mmap_max, 0)
+    stack0 = _stack_kib()
+    callback = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int)
+
+    @callback
+    def down(n: int) -> int:
+        return int(down(n - 1)) if n > 0 else 0
+
+    try:
+        down(stack_depth)
+    except (RecursionError, MemoryError):
+        pass
+    touched += 1024 * max(0, _stack_kib() - stack0)
+    try:
+        libc.malloc.restype = ctypes.c_void_p
+        block = libc.malloc(ctypes.c_size_t(heap_bytes))
+        if block:
+            ctypes.memset(block, 0, heap_bytes)
+            libc.free(ctypes.c_void_p(block))
+            touched += heap_bytes
+    except (OSError, AttributeError):
+        pass
+    return touched, undo
+
+
+def enter_realtime(
+    options: RealtimeOptions | int | None,
+) -> tuple[bool, bool, RealtimeSession]:
+    """Ask for the real-time settings of ``options`` (a :class:`RealtimeOptions`, or just the
+    SCHED_FIFO priority, ``None`` for none, and otherwise the defaults): SCHED_FIFO, the CPU
+    pinning, ``mlockall(MCL_CURRENT | MCL_FUTURE)`` with the stack and heap pre-faulted, and a
+    1 ns timer slack. Returns ``(fifo_ok, mlock_ok, session)``; ``session()`` undoes what was
+    obtained, ``session.report()`` says what it was. Nothing here raises for a missing
+    permission: what could not be had is reported as not obtained (``session.notes`` says
+    why)."""
+    if not isinstance(options, RealtimeOptions):
+        options = RealtimeOptions(priority=options)
+    rt = RealtimeSession()
+    priority = options.priority
     if priority is not None and hasattr(os, "sched_setscheduler"):
         try:
             old_policy = os.sched_getscheduler(0)
             old_param = os.sched_getparam(0)
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            fifo = True
-        except (OSError, AttributeError):
-            fifo = False
-    mlock = False
-    libc = None
-    old_slack = -1
+            rt.fifo = True
+            rt._undo.append(lambda: os.sched_setscheduler(0, old_policy, old_param))
+        except (OSError, AttributeError) as exc:
+            rt.notes.append(f"SCHED_FIFO {priority}: {exc}")
+    cpu = loop_cpu(options.cpu)
+    if cpu is not None:
+        try:
+            old_mask = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, {cpu})
+            rt.cpu = cpu
+            rt._undo.append(lambda: os.sched_setaffinity(0, old_mask))
+        except (OSError, AttributeError, ValueError) as exc:
+            rt.notes.append(f"CPU {cpu}: {exc}")
     try:
         name = ctypes.util.find_library("c")
         libc = ctypes.CDLL(name, use_errno=True) if name else None
         if libc is not None:
             mcl_current, mcl_future = 1, 2
-            mlock = libc.mlockall(mcl_current | mcl_future) == 0
+            rt.mlock = libc.mlockall(mcl_current | mcl_future) == 0
+            if rt.mlock:
+                rt._undo.append(libc.munlockall)
+                rt.prefaulted, undo_malloc = _prefault(libc, _STACK_DEPTH, _HEAP_PREFAULT)
+                rt._undo.append(undo_malloc)
+            else:
+                rt.notes.append(f"mlockall: {os.strerror(ctypes.get_errno())}")
             # the timer slack (50 us by default) delays every sleep's wake-up of a normal
             # thread; 1 ns makes sleeps end on time where SCHED_FIFO (which has none) failed
             old_slack = libc.prctl(_PR_GET_TIMERSLACK, 0, 0, 0, 0)
-            if old_slack >= 0:
-                libc.prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0)
-    except (OSError, AttributeError):
-        mlock = False
-
-    def restore() -> None:
-        if fifo and old_policy is not None and old_param is not None:
-            try:
-                os.sched_setscheduler(0, old_policy, old_param)
-            except OSError:
-                pass
-        if libc is not None:
-            if mlock:
-                libc.munlockall()
             if old_slack > 0:
-                libc.prctl(_PR_SET_TIMERSLACK, old_slack, 0, 0, 0)
+                libc.prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0)
+                rt._undo.append(lambda: libc.prctl(_PR_SET_TIMERSLACK, old_slack, 0, 0, 0))
+    except (OSError, AttributeError) as exc:
+        rt.notes.append(f"libc: {exc}")
+    rt.start_counting()
+    return rt.fifo, rt.mlock, rt
 
-    return fifo, mlock, restore
+
+#: Pre-faulted when memory is locked: nested C frames for the stack (about 240 KiB) and a heap
+#: reserve for the log's growth [bytes].
+_STACK_DEPTH = 200
+_HEAP_PREFAULT = 8 * 1024 * 1024

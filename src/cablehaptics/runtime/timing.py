@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -33,6 +33,16 @@ class TimingStats:
         mlockall: Whether mlockall succeeded (real time only).
         skipped_periods: Schedule slots skipped after stalls longer than a period (real time
             only): the loop resumed on the next slot instead of running them back to back.
+        cpu: The CPU the loop was pinned to (-1: not pinned; real time only).
+        voluntary_switches, involuntary_switches: The loop thread's context switches during
+            the run (-1: not counted, in simulation). An involuntary one is a preemption.
+        minor_faults, major_faults: The loop thread's page faults during the run (-1: not
+            counted).
+        steal_s_loop_cpu, steal_s_all: Steal time during the run [s]: the time the hypervisor
+            ran something else while the loop's CPU (all CPUs) had work (NaN: unknown).
+        clock_start: ``time.perf_counter()`` when the real-time settings were in place, just
+            before the first period [s]; with the log's ``wall_time`` it places every period
+            on the machine's monotonic clock (NaN in simulation).
     """
 
     realtime: bool
@@ -53,6 +63,14 @@ class TimingStats:
     sched_fifo: bool
     mlockall: bool
     skipped_periods: int = 0
+    cpu: int = -1
+    voluntary_switches: int = -1
+    involuntary_switches: int = -1
+    minor_faults: int = -1
+    major_faults: int = -1
+    steal_s_loop_cpu: float = math.nan
+    steal_s_all: float = math.nan
+    clock_start: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -70,10 +88,13 @@ def timing_stats(
     fifo: bool,
     mlock: bool,
     skipped: int = 0,
+    isolation: Callable[[], Mapping[str, Any]] | None = None,
 ) -> TimingStats:
     """The statistics of a run of ``n_steps`` periods at ``rate`` [Hz] over ``wall`` [s]: the
     per-period work ``computes`` [s] and, in real time, the latenesses [s] and wake-up times
-    [s] of each period."""
+    [s] of each period; ``isolation``, the real-time session's ``report`` (see
+    :class:`~cablehaptics.runtime.pacing.RealtimeSession`), fills the CPU, context-switch,
+    page-fault and steal fields."""
     c = np.asarray(computes, dtype=float) * 1e6
     nan = math.nan
 
@@ -89,6 +110,10 @@ def timing_stats(
     else:
         lat_med = lat_p99 = lat_max = perr_p99 = nan
     device_time = n_steps / rate
+    extra: dict[str, Any] = {}
+    if isolation is not None:
+        names = {f.name for f in fields(TimingStats)}
+        extra = {k: v for k, v in isolation().items() if k in names}
     return TimingStats(
         realtime=bool(realtime),
         rate=rate,
@@ -108,4 +133,5 @@ def timing_stats(
         sched_fifo=fifo,
         mlockall=mlock,
         skipped_periods=skipped,
+        **extra,
     )
