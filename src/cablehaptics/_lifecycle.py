@@ -14,7 +14,7 @@ import sys
 import threading
 import time
 
-__all__ = ["die_with_parent", "set_parent_death_signal"]
+__all__ = ["apply_placement", "child_setup", "die_with_parent", "set_parent_death_signal"]
 
 _PR_SET_PDEATHSIG = 1
 
@@ -56,3 +56,37 @@ def die_with_parent(
                 os._exit(exit_code)
 
     threading.Thread(target=watch, name="cablehaptics-parent-watch", daemon=True).start()
+
+
+def apply_placement(cpus: set[int] | frozenset[int] | None = None,
+                    nice: int | None = None) -> list[str]:
+    """Move this process onto ``cpus`` (``None``: leave its CPUs) and lower its priority by
+    ``nice`` (``None``: leave it); returns what could not be done, one line each (nothing
+    here raises: a placement is an optimisation, not a requirement)."""
+    problems: list[str] = []
+    if cpus:
+        try:
+            os.sched_setaffinity(0, set(cpus))
+        except (AttributeError, OSError, ValueError) as exc:
+            problems.append(f"CPUs {sorted(cpus)}: {exc}")
+    if nice:
+        try:
+            os.nice(int(nice))
+        except (AttributeError, OSError) as exc:
+            problems.append(f"nice {nice}: {exc}")
+    return problems
+
+
+def child_setup(cpus: set[int] | frozenset[int] | None = None, nice: int | None = None,
+                signum: int = signal.SIGTERM):
+    """A ``preexec_fn`` for a companion of the real-time loop (the viewer, a browser, a
+    witness): the parent-death signal, then :func:`apply_placement` (``cpus``, ``nice``), in
+    the child between fork and exec, so the program starts where it belongs."""
+    placement = (frozenset(cpus) if cpus else None, nice)
+
+    def setup() -> None:
+        set_parent_death_signal(signum)
+        apply_placement(*placement)
+
+    setup.placement = placement  # type: ignore[attr-defined]
+    return setup

@@ -144,6 +144,81 @@ def _overhead(supervised: bool, steps: int) -> float:
     return 1e6 * res.timing.wall_time / res.n_steps
 
 
+#: The keys of :func:`realtime_run` reported for the comparison runs.
+_ISOLATION_KEYS = ("lateness_us_p99", "lateness_us_max", "overruns", "overrun_fraction",
+                   "overrun_incidents", "overruns_machine", "overruns_other", "steps")
+
+
+def realtime_run(rate: float, duration: float, **options: Any) -> dict[str, Any]:
+    """One real-time closed loop (box and sphere, exploring hand, supervisor that never stops
+    on overruns, in-memory log) at ``rate`` [Hz] for ``duration`` [s], with a stall witness on
+    another CPU; ``options`` go to ``run_loop`` (``cpu``, ``idle_latency_us``, ...).
+
+    Returns the timing (lateness p99 and max [us], overruns, their fraction and its 95 %
+    Poisson upper bound, compute median and p99 [us], skipped slots, SCHED_FIFO, mlockall, the
+    CPU, the idle latency held), the thread's counters over the run (involuntary and
+    voluntary switches, minor and major faults, steal time of its CPU [s]) and the split of
+    the overruns: ``overruns_machine`` (coinciding with a gap of the witness: the machine
+    stopped the other CPU too), ``overruns_other`` (the rest), ``overrun_incidents`` (runs of
+    consecutive overruns: one stall can cost several periods) and the witness's gaps.
+    """
+    from ..runtime import SafetySupervisor, run_loop
+    from ..runtime.pacing import companion_cpus
+    from ..runtime.stalls import (
+        StallWitness,
+        attribute_overruns,
+        overrun_windows,
+        poisson_interval,
+    )
+
+    session = _session(rate=rate)
+    watcher = SafetySupervisor(session.spec, dt=session.dt, overrun_limit=10**9)
+    others = companion_cpus(options.get("cpu", "auto")) or companion_cpus("auto")
+    witness = StallWitness(min(others) if others else None)
+    try:
+        res = run_loop(session.device, session.controller, duration=duration, rate=rate,
+                       realtime=True, supervisor=watcher, **options)
+    finally:
+        seen = witness.stop()
+    t = res.timing
+    log = res.log
+    windows = overrun_windows(log["wall_time"], log["lateness"], log["compute_time"],
+                              1.0 / rate, t.clock_start)
+    split = attribute_overruns(windows, seen.gaps,
+                               span=(t.clock_start, t.clock_start + t.wall_time))
+    return {
+        "steps": res.n_steps,
+        "stopped_by": res.stopped_by,
+        "lateness_us_p99": t.lateness_us_p99,
+        "lateness_us_max": t.lateness_us_max,
+        "overruns": t.overruns,
+        "overrun_fraction": t.overrun_fraction,
+        "overrun_fraction_upper95": poisson_interval(t.overruns)[1] / max(res.n_steps, 1),
+        "compute_us_median": t.compute_us_median,
+        "compute_us_p99": t.compute_us_p99,
+        "compute_us_max": t.compute_us_max,
+        "skipped_periods": t.skipped_periods,
+        "sched_fifo": t.sched_fifo,
+        "mlockall": t.mlockall,
+        "cpu": t.cpu,
+        "idle_latency_us": t.idle_latency_us,
+        "involuntary_switches": t.involuntary_switches,
+        "voluntary_switches": t.voluntary_switches,
+        "minor_faults": t.minor_faults,
+        "major_faults": t.major_faults,
+        "steal_s": t.steal_s_loop_cpu,
+        "overruns_machine": split.machine,
+        "overruns_other": split.other,
+        "overrun_incidents": split.incidents,
+        "overrun_incidents_machine": split.machine_incidents,
+        "witness_gaps": split.witness_gaps,
+        "witness_stalled_s": split.witness_stalled_s,
+        "witness_cpu": seen.cpu,
+        "witness_sched_fifo": seen.sched_fifo,
+        "witness_error": seen.error,
+    }
+
+
 def run(quick: bool) -> dict[str, Any]:
     """Run the runtime benchmarks (see the module docstring for the keys)."""
     from ..runtime import run_loop
@@ -159,48 +234,29 @@ def run(quick: bool) -> dict[str, Any]:
     except Exception as exc:  # the rigid plant is optional (MuJoCo extra)
         results["sim_rigid_realtime_factor"] = math.nan
         results["sim_rigid_error"] = f"{type(exc).__name__}: {exc}"
-    from ..runtime import SafetySupervisor
-
     # The supervisor watches every period but is told never to stop on overruns, so that the
     # statistics cover the whole duration (on a shared VM a host stall of tens of ms would
     # otherwise end the run early and leave the numbers to a fraction of it).
-    session = _session()
-    watcher = SafetySupervisor(session.spec, overrun_limit=10**9)
-    res = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
-                   supervisor=watcher)
-    t = res.timing
-    results["loop_steps"] = res.n_steps
-    results["loop_stopped_by"] = res.stopped_by
-    results["loop_lateness_us_p99"] = t.lateness_us_p99
-    results["loop_lateness_us_max"] = t.lateness_us_max
-    results["loop_overrun_fraction"] = t.overrun_fraction
-    results["loop_overruns"] = t.overruns
-    results["loop_compute_us_p99"] = t.compute_us_p99
-    results["loop_compute_us_max"] = t.compute_us_max
-    results["loop_sched_fifo"] = t.sched_fifo
-    results["loop_mlockall"] = t.mlockall
-    results["loop_skipped_periods"] = t.skipped_periods
+    main = realtime_run(1000.0, rt_duration)
+    results.update({f"loop_{k}": v for k, v in main.items()})
     results["loop_duration_s"] = rt_duration
     # The same closed loop at 4 kHz, reported beside it (no target)
-    session = _session(rate=4000.0)
-    watcher = SafetySupervisor(session.spec, dt=session.dt, overrun_limit=10**9)
-    fast = run_loop(session.device, session.controller, duration=rt_duration / 2, rate=4000.0,
-                    realtime=True, supervisor=watcher)
-    t4 = fast.timing
-    results["loop_4khz_lateness_us_p99"] = t4.lateness_us_p99
-    results["loop_4khz_lateness_us_max"] = t4.lateness_us_max
-    results["loop_4khz_overrun_fraction"] = t4.overrun_fraction
-    results["loop_4khz_overruns"] = t4.overruns
-    results["loop_4khz_skipped_periods"] = t4.skipped_periods
-    results["loop_4khz_compute_us_median"] = t4.compute_us_median
-    results["loop_4khz_compute_us_p99"] = t4.compute_us_p99
-    results["loop_4khz_steps"] = fast.n_steps
+    fast = realtime_run(4000.0, rt_duration / 2)
+    results.update({f"loop_4khz_{k}": v for k, v in fast.items()})
+    # What the isolation buys: the same 1 kHz loop with SCHED_FIFO and mlockall but neither
+    # pinned to a CPU nor holding the idle latency (the defaults before them)
+    loose = realtime_run(1000.0, rt_duration, cpu=None, idle_latency_us=None)
+    results.update({f"loop_unisolated_{k}": v for k, v in loose.items()
+                    if k in _ISOLATION_KEYS})
     # Baseline: the same loop and absolute deadlines, paced by plain time.sleep (no spin, no
-    # SCHED_FIFO).
+    # SCHED_FIFO, no CPU of its own, no idle latency held).
+    from ..runtime import SafetySupervisor
+
     session = _session()
     patient = SafetySupervisor(session.spec, overrun_limit=10**9)  # measure, never stop
     base = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
-                    supervisor=patient, spin_time=0.0, priority=None)
+                    supervisor=patient, spin_time=0.0, priority=None, cpu=None,
+                    idle_latency_us=None)
     results["loop_lateness_us_p99_baseline"] = base.timing.lateness_us_p99
     results["loop_overrun_fraction_baseline"] = base.timing.overrun_fraction
     results["loop_steps_baseline"] = base.n_steps

@@ -1,21 +1,35 @@
 """Live-view benchmarks: the real-time loop with and without a view attached, side by side.
 
-Keys (``run(quick)``), each run the live session of ``cablehaptics view`` (box_sphere, the
-person's hand holding still at home, supervisor with the overrun stop disabled so that both runs
-last their whole duration) at 1 kHz in real time for 4 s (quick) or 20 s:
+Each run is the live session of ``cablehaptics view`` (box_sphere, the person's hand holding
+still at home, supervisor with the overrun stop disabled so that every run lasts its whole
+duration) at 1 kHz in real time, with the loop's defaults (SCHED_FIFO, mlockall, its own CPU,
+idle latency held) and a stall witness (:mod:`cablehaptics.runtime.stalls`) on the other CPU.
+The viewed runs add the viewer process and a headless Chromium page (each in its own process,
+as a person's would be, on the CPUs the loop leaves free, at nice 10). The runs alternate,
+baseline then viewed, ``rounds`` times (A/B/A/B: a drift of the machine's load over the
+benchmark falls on both arms alike), 4 rounds of 5 s (quick) or 6 rounds of 20 s; the arms are
+pooled.
 
-- ``view_lateness_us_p99`` / ``view_lateness_us_p99_baseline``: p99 lateness with the viewer
-  process and a headless Chromium page attached, and without any view; ``view_lateness_p99_ratio``
-  their ratio (target <= 1.2);
-- ``view_overrun_fraction`` / ``_baseline``, and ``view_overrun_ratio`` = (viewed + 1e-4) /
-  (baseline + 1e-4): regularised by the overrun target of the runtime (1e-4 per period), so two
-  runs without overruns give 1 (target <= 1.2);
-- ``view_update_hz_server``: frames the viewer rendered per second of the viewed run (each a
-  new snapshot drawn and sent), ``view_update_hz_client``: websocket messages the page received
-  per second (playwright's websocket events), both over the viewed run (targets >= 30 Hz). The
-  browser runs in its own process, as a person's would; so does the viewer.
+Keys (``run(quick)``):
 
-The runs alternate (baseline, viewed; in full mode twice) and the medians are reported.
+- ``view_lateness_us_p99`` / ``_baseline``: p99 lateness over every period of each arm;
+  ``view_lateness_p99_ratio`` their ratio (target <= 1.2);
+- ``view_overrun_fraction`` / ``_baseline``: overruns per period of each arm;
+  ``view_overrun_ratio`` = (viewed + 1e-4) / (baseline + 1e-4) (target <= 1.2): regularised by
+  the runtime's own overrun target, so two arms below it give about 1;
+  ``view_overrun_ratio_raw`` the plain ratio, with ``_low`` / ``_high`` its exact 95 % interval
+  (conditional binomial) computed on **incidents** (runs of consecutive overruns, the
+  independent events: one stall can cost several periods), ``view_overrun_incidents`` /
+  ``_baseline`` their counts;
+- ``view_overruns_machine`` / ``_baseline``: overruns coinciding with a gap of the witness (the
+  machine stopped the other CPU too), and ``view_machine_share`` / ``_baseline`` their share;
+  ``view_overrun_ratio_other`` the ratio of the rest (what a view could cause);
+- ``view_update_hz_server``: frames the viewer rendered per second of the viewed runs (median),
+  ``view_update_hz_client``: websocket messages the page received per second (targets >= 30);
+- ``view_snapshot_write_us_median`` / ``_p99``: the loop's cost of one snapshot write into the
+  shared block, and ``view_link_us_median`` / ``_p99`` of the whole hook (control read,
+  snapshot write) every ``every`` periods, timed in-process on the session's own record;
+- ``view_rounds``, ``view_duration_s``, ``view_cpu``, ``view_viewer_cpus``, ``view_nice``.
 """
 
 from __future__ import annotations
@@ -67,35 +81,60 @@ def _session() -> Any:
     return session, target
 
 
-def _baseline(duration: float) -> dict[str, float]:
+def _witnessed(session: Any, duration: float, observer: Any = None) -> dict[str, Any]:
+    """One real-time run of ``session`` with a stall witness on another CPU: its latenesses,
+    overrun count, incidents and their split by the witness."""
+    import numpy as np
+
     from ..experiments.scenarios import run_session
+    from ..runtime.pacing import companion_cpus
+    from ..runtime.stalls import StallWitness, attribute_overruns, overrun_windows
 
+    others = companion_cpus("auto")
+    witness = StallWitness(min(others) if others else None)
+    try:
+        res = run_session(session, None, duration=duration, realtime=True, observer=observer)
+    finally:
+        seen = witness.stop()
+    t = res.timing
+    log = res.log
+    windows = overrun_windows(log["wall_time"], log["lateness"], log["compute_time"],
+                              session.dt, t.clock_start)
+    split = attribute_overruns(windows, seen.gaps,
+                               span=(t.clock_start, t.clock_start + t.wall_time))
+    return {"lateness": np.asarray(log["lateness"][1:], dtype=float), "steps": res.n_steps,
+            "overruns": t.overruns, "incidents": split.incidents, "machine": split.machine,
+            "machine_incidents": split.machine_incidents, "cpu": t.cpu,
+            "witness_gaps": split.witness_gaps}
+
+
+def _baseline(duration: float) -> dict[str, Any]:
     session, _target = _session()
-    t = run_session(session, None, duration=duration, realtime=True).timing
-    return {"lat": t.lateness_us_p99, "over": t.overrun_fraction}
+    return _witnessed(session, duration)
 
 
-def _viewed(duration: float) -> dict[str, float]:
+def _viewed(duration: float) -> dict[str, Any]:
     import json
     import os
     import subprocess
     import sys
 
-    from ..experiments.scenarios import run_session
+    from .._lifecycle import child_setup
     from ..viewer import attach_view
 
     session, target = _session()
     viewer, link = attach_view(session, target=target)
+    # the browser where the viewer is: off the loop's CPU, at a lower priority
     browser = subprocess.Popen([sys.executable, "-c", _BROWSER, viewer.url, str(duration),
                                 *_ARGS], stdout=subprocess.PIPE, text=True,
-                               env=dict(os.environ))
+                               env=dict(os.environ), preexec_fn=child_setup(*viewer.placement))
     try:
         line = browser.stdout.readline() if browser.stdout else ""
         if line.strip() != "ready":
             raise RuntimeError(f"the benchmark's browser did not start: {line!r}")
         f0 = viewer.channel.frames()
         w0 = time.monotonic()
-        t = run_session(session, None, duration=duration, realtime=True, observer=link).timing
+        row = _witnessed(session, duration, observer=link)
         wall = time.monotonic() - w0
         f1 = viewer.channel.frames()
         out, _ = browser.communicate(timeout=120)
@@ -104,35 +143,113 @@ def _viewed(duration: float) -> dict[str, float]:
         if browser.poll() is None:
             browser.kill()
             browser.wait()
+        placement = viewer.placement
         viewer.close()
-    return {"lat": t.lateness_us_p99, "over": t.overrun_fraction,
-            "server_hz": (f1 - f0) / wall, "client_hz": client["messages_hz"]}
+    row.update(server_hz=(f1 - f0) / wall, client_hz=client["messages_hz"],
+               viewer_cpus=sorted(placement[0]) if placement[0] else [], nice=placement[1])
+    return row
+
+
+def _hook_cost(samples: int = 20000) -> dict[str, float]:
+    """The loop's cost of the view: one snapshot write, and one call of the whole hook, on the
+    session's own record size [us] (median, p99), without a viewer process (the write never
+    waits for the reader)."""
+    import numpy as np
+
+    from ..runtime import log_columns
+    from ..viewer import LoopLink
+    from ..viewer.snapshot import SnapshotChannel
+
+    session, target = _session()
+    columns, _units, _layout = log_columns(session.device.n_cables,
+                                           session.device.diagnostics())
+    record = bytes(8 * len(columns))
+    extras = [0.0] * 12
+    clock = time.perf_counter
+    with SnapshotChannel(len(columns)) as channel:
+        link = LoopLink(channel, target=target, device=session.device,
+                        supervisor=session.supervisor)
+        write = np.empty(samples)
+        hook = np.empty(samples)
+        for i in range(samples):
+            t0 = clock()
+            channel.write_record(record, extras)
+            t1 = clock()
+            link(0.0, record)
+            t2 = clock()
+            write[i] = t1 - t0
+            hook[i] = t2 - t1
+    return {"view_snapshot_write_us_median": float(np.median(write)) * 1e6,
+            "view_snapshot_write_us_p99": float(np.percentile(write, 99)) * 1e6,
+            "view_link_us_median": float(np.median(hook)) * 1e6,
+            "view_link_us_p99": float(np.percentile(hook, 99)) * 1e6}
 
 
 def run(quick: bool = False) -> dict[str, Any]:
     """The live view's effect on the real-time loop, and its update rate (see the module)."""
-    duration = 4.0 if quick else 20.0
-    rounds = 1 if quick else 2
-    base: list[dict[str, float]] = []
-    viewed: list[dict[str, float]] = []
+    import numpy as np
+
+    from ..runtime.stalls import rate_ratio_interval
+
+    duration = 5.0 if quick else 20.0
+    rounds = 4 if quick else 6
+    base: list[dict[str, Any]] = []
+    viewed: list[dict[str, Any]] = []
     _baseline(0.2)  # warm-up: kernels loaded, first-period costs paid
     for _ in range(rounds):
         base.append(_baseline(duration))
         viewed.append(_viewed(duration))
 
-    def med(rows: list[dict[str, float]], key: str) -> float:
-        return float(statistics.median(r[key] for r in rows))
+    def total(rows: list[dict[str, Any]], key: str) -> int:
+        return int(sum(r[key] for r in rows))
 
-    lat_b, lat_v = med(base, "lat"), med(viewed, "lat")
-    over_b, over_v = med(base, "over"), med(viewed, "over")
-    return {
+    def p99(rows: list[dict[str, Any]]) -> float:
+        return float(np.percentile(np.concatenate([r["lateness"] for r in rows]), 99)) * 1e6
+
+    lat_b, lat_v = p99(base), p99(viewed)
+    steps_b, steps_v = total(base, "steps"), total(viewed, "steps")
+    over_b, over_v = total(base, "overruns") / steps_b, total(viewed, "overruns") / steps_v
+    inc_b, inc_v = total(base, "incidents"), total(viewed, "incidents")
+    raw, low, high = rate_ratio_interval(inc_v, steps_v, inc_b, steps_b)
+    mach_b, mach_v = total(base, "machine"), total(viewed, "machine")
+    other_b = total(base, "overruns") - mach_b
+    other_v = total(viewed, "overruns") - mach_v
+    other_ratio, _lo, _hi = rate_ratio_interval(other_v, steps_v, other_b, steps_b)
+
+    def share(machine: int, rows: list[dict[str, Any]]) -> float:
+        n = total(rows, "overruns")
+        return machine / n if n else math.nan
+
+    out: dict[str, Any] = {
         "view_lateness_us_p99": lat_v,
         "view_lateness_us_p99_baseline": lat_b,
         "view_lateness_p99_ratio": lat_v / lat_b if lat_b > 0 else math.inf,
         "view_overrun_fraction": over_v,
         "view_overrun_fraction_baseline": over_b,
         "view_overrun_ratio": (over_v + 1e-4) / (over_b + 1e-4),
-        "view_update_hz_server": med(viewed, "server_hz"),
-        "view_update_hz_client": med(viewed, "client_hz"),
+        "view_overrun_ratio_raw": raw,
+        "view_overrun_ratio_low": low,
+        "view_overrun_ratio_high": high,
+        "view_overrun_incidents": inc_v,
+        "view_overrun_incidents_baseline": inc_b,
+        "view_overruns": total(viewed, "overruns"),
+        "view_overruns_baseline": total(base, "overruns"),
+        "view_overruns_machine": mach_v,
+        "view_overruns_machine_baseline": mach_b,
+        "view_machine_share": share(mach_v, viewed),
+        "view_machine_share_baseline": share(mach_b, base),
+        "view_overrun_ratio_other": other_ratio,
+        "view_witness_gaps": total(viewed, "witness_gaps"),
+        "view_witness_gaps_baseline": total(base, "witness_gaps"),
+        "view_update_hz_server": float(statistics.median(r["server_hz"] for r in viewed)),
+        "view_update_hz_client": float(statistics.median(r["client_hz"] for r in viewed)),
         "view_duration_s": duration,
+        "view_rounds": rounds,
+        "view_steps": steps_v,
+        "view_steps_baseline": steps_b,
+        "view_cpu": viewed[0]["cpu"],
+        "view_viewer_cpus": viewed[0]["viewer_cpus"],
+        "view_nice": viewed[0]["nice"],
     }
+    out.update(_hook_cost())
+    return out

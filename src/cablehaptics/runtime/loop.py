@@ -318,6 +318,7 @@ def run_loop(
     observer: Callable[[float, bytes], float] | None = None,
     skip_missed: bool = False,
     cpu: int | str | None = "auto",
+    idle_latency_us: int | None = 0,
 ) -> RunResult:
     """Run the closed loop for ``duration`` seconds at ``rate``.
 
@@ -348,6 +349,8 @@ def run_loop(
             up (the default, deadlines never move).
         cpu: Real time only: the CPU to pin the loop to (``"auto"``: the last one when there
             are two or more, :func:`.pacing.loop_cpu`; ``None``: not pinned).
+        idle_latency_us: Real time only: the CPU wake-up latency limit held during the run
+            (``/dev/cpu_dma_latency``; 0: idle CPUs poll) [us], or ``None`` to leave it.
         fused: The fused simulation path (:mod:`cablehaptics.fused`): ``None`` (the default)
             uses it when it can (a simulated run, not real time, of a simulated device on a
             numba plant and an ``AdmittanceController``), ``False`` never, ``True`` requires
@@ -369,7 +372,7 @@ def run_loop(
     """
     duration = _positive_finite("duration", duration)
     rate = _positive_finite("rate", rate)
-    rt_options = RealtimeOptions(spin_time, priority, cpu)
+    rt_options = RealtimeOptions(spin_time, priority, cpu, idle_latency_us)
     rt_options.check(1.0 / rate)
     n_steps = round(duration * rate)
     if n_steps < 1:

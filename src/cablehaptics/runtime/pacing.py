@@ -3,8 +3,9 @@ real-time options (SCHED_FIFO, mlockall, a CPU of its own).
 
 A :class:`Pacer` waits for each absolute deadline t0 + k dt (no drift): it sleeps until
 ``spin_time`` before the deadline, then spins on the clock. :func:`enter_realtime` asks for
-``SCHED_FIFO``, ``mlockall`` (with the stack and heap pre-faulted) and, on a machine with at
-least two CPUs, pins the loop to one CPU (:func:`loop_cpu`), where the process is permitted,
+``SCHED_FIFO``, ``mlockall`` (with the stack and heap pre-faulted), a zero CPU wake-up latency
+(``/dev/cpu_dma_latency``) and, on a machine with at least two CPUs, pins the loop to one CPU
+(:func:`loop_cpu`), where the process is permitted,
 and reports what it got; it never raises for a permission it lacks. The loop's companions (the
 viewer, the browser, a stall witness) go on the other CPUs (:func:`companion_cpus`) at a lower
 priority (:func:`cablehaptics._lifecycle.child_setup`).
@@ -16,6 +17,7 @@ import ctypes
 import ctypes.util
 import math
 import os
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -48,11 +50,17 @@ class RealtimeOptions:
         cpu: The CPU to pin the loop's thread to: ``"auto"`` (the default) the last CPU
             this process may use when it may use two or more (else none), an index, or
             ``None`` not to pin.
+        idle_latency_us: Hold the machine's CPU wake-up latency limit
+            (``/dev/cpu_dma_latency``, the PM QoS request cyclictest makes) at this value
+            during the run [us]: 0 keeps idle CPUs polling instead of halting, so a sleeping
+            loop's CPU wakes on time (a halted virtual CPU waits for the hypervisor to run it
+            again). ``None``: leave it. Released when the run ends or the process dies.
     """
 
     spin_time: float | None = None
     priority: int | None = 50
     cpu: int | str | None = AUTO
+    idle_latency_us: int | None = 0
 
     def spin_for(self, dt: float) -> float:
         """The spin window [s] for the period dt [s]."""
@@ -70,6 +78,9 @@ class RealtimeOptions:
         if not (c is None or c == AUTO or (isinstance(c, int) and not isinstance(c, bool)
                                            and c >= 0)):
             raise ConfigurationError("cpu", c, "'auto', a CPU index >= 0, or None")
+        q = self.idle_latency_us
+        if q is not None and (isinstance(q, bool) or not isinstance(q, int) or q < 0):
+            raise ConfigurationError("idle_latency_us", q, "an integer >= 0 [us], or None")
 
 
 def _allowed_cpus() -> set[int]:
@@ -156,6 +167,7 @@ class RealtimeSession:
         self.fifo = False
         self.mlock = False
         self.cpu = -1
+        self.idle_latency_us = -1
         self.prefaulted = 0
         self.entered = math.nan
         self.notes: list[str] = []
@@ -185,12 +197,14 @@ class RealtimeSession:
                 pass
 
     def report(self) -> dict[str, Any]:
-        """What was obtained (``cpu``, -1 if not pinned; ``prefaulted`` bytes) and the
+        """What was obtained (``cpu``, -1 if not pinned; ``idle_latency_us``, -1 if not held;
+        ``prefaulted`` bytes) and the
         thread's counters over the run (``voluntary_switches``, ``involuntary_switches``,
         ``minor_faults``, ``major_faults``; -1 before ``restore()``), the steal time of the
         loop's CPU and of all CPUs [s], and ``clock_start``, ``time.perf_counter()`` when the
         real-time settings were in place (the loop starts microseconds later) [s]."""
         out: dict[str, Any] = {"cpu": self.cpu, "prefaulted": self.prefaulted,
+                               "idle_latency_us": self.idle_latency_us,
                                "clock_start": self.entered}
         after = self._after or {}
         for key, v0 in self._before.items():
@@ -265,11 +279,11 @@ def enter_realtime(
 ) -> tuple[bool, bool, RealtimeSession]:
     """Ask for the real-time settings of ``options`` (a :class:`RealtimeOptions`, or just the
     SCHED_FIFO priority, ``None`` for none, and otherwise the defaults): SCHED_FIFO, the CPU
-    pinning, ``mlockall(MCL_CURRENT | MCL_FUTURE)`` with the stack and heap pre-faulted, and a
-    1 ns timer slack. Returns ``(fifo_ok, mlock_ok, session)``; ``session()`` undoes what was
-    obtained, ``session.report()`` says what it was. Nothing here raises for a missing
-    permission: what could not be had is reported as not obtained (``session.notes`` says
-    why)."""
+    pinning, ``mlockall(MCL_CURRENT | MCL_FUTURE)`` with the stack and heap pre-faulted, the
+    idle latency limit, and a 1 ns timer slack. Returns ``(fifo_ok, mlock_ok, session)``;
+    ``session()`` undoes what was obtained, ``session.report()`` says what it was. Nothing
+    here raises for a missing permission: what could not be had is reported as not obtained
+    (``session.notes`` says why)."""
     if not isinstance(options, RealtimeOptions):
         options = RealtimeOptions(priority=options)
     rt = RealtimeSession()
@@ -312,8 +326,33 @@ def enter_realtime(
                 rt._undo.append(lambda: libc.prctl(_PR_SET_TIMERSLACK, old_slack, 0, 0, 0))
     except (OSError, AttributeError) as exc:
         rt.notes.append(f"libc: {exc}")
+    if options.idle_latency_us is not None:
+        _hold_idle_latency(rt, options.idle_latency_us)
     rt.start_counting()
     return rt.fifo, rt.mlock, rt
+
+
+#: The PM QoS device: while a process holds it open with a value written, no CPU enters an
+#: idle state whose exit latency exceeds that value [us].
+CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
+
+
+def _hold_idle_latency(rt: RealtimeSession, value: int, path: str = CPU_DMA_LATENCY) -> None:
+    """Open ``path`` and write ``value`` (a native int) into it; the request lasts while the
+    file is open (closed by ``rt()``, or by the kernel when the process dies)."""
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except OSError as exc:
+        rt.notes.append(f"{path}: {exc.strerror or exc}")
+        return
+    try:
+        os.write(fd, struct.pack("i", int(value)))
+    except OSError as exc:
+        os.close(fd)
+        rt.notes.append(f"{path}: {exc.strerror or exc}")
+        return
+    rt.idle_latency_us = int(value)
+    rt._undo.append(lambda: os.close(fd))
 
 
 #: Pre-faulted when memory is locked: nested C frames for the stack (about 240 KiB) and a heap

@@ -41,6 +41,8 @@ __all__ = [
     "attribute_overruns",
     "cpu_steal_ticks",
     "overrun_windows",
+    "poisson_interval",
+    "rate_ratio_interval",
     "thread_usage",
     "watch",
 ]
@@ -137,6 +139,7 @@ class StallWitness:
         self.threshold = float(threshold)
         self._error = ""
         self._header: dict[str, Any] = {}
+        self.proc: subprocess.Popen[str] | None = None
         from .._lifecycle import set_parent_death_signal
 
         src = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -147,7 +150,7 @@ class StallWitness:
                 json.dumps({"cpu": cpu, "priority": priority, "threshold": threshold,
                             "interval": interval, "parent": os.getpid()})]
         try:
-            self.proc: subprocess.Popen[str] | None = subprocess.Popen(
+            self.proc = subprocess.Popen(
                 args, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE, text=True, preexec_fn=set_parent_death_signal)
             line = self.proc.stdout.readline() if self.proc.stdout else ""
@@ -327,6 +330,40 @@ def attribute_overruns(
         witness_gaps=len(g),
         witness_stalled_s=float(np.sum(g[:, 1] - g[:, 0])) if len(g) else 0.0,
     )
+
+
+def poisson_interval(count: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The exact (Garwood) two-sided interval of a Poisson mean from one ``count``: an
+    overrun count of 3 in 60,000 periods is a rate between 0.62/60,000 and 8.8/60,000."""
+    from scipy.special import gammaincinv
+
+    a = 1.0 - confidence
+    lo = 0.0 if count <= 0 else float(gammaincinv(count, a / 2))
+    hi = float(gammaincinv(count + 1, 1.0 - a / 2))
+    return lo, hi
+
+
+def rate_ratio_interval(a: int, exposure_a: float, b: int, exposure_b: float,
+                        confidence: float = 0.95) -> tuple[float, float, float]:
+    """The ratio of two Poisson rates ``(a / exposure_a) / (b / exposure_b)`` and its exact
+    conditional interval: given a + b events, a is binomial with p = r e_a / (r e_a + e_b), and
+    the Clopper-Pearson interval of p maps to one of r. Returns ``(ratio, low, high)``
+    (``inf`` where b is 0; ``nan`` for 0 / 0 with ``(0, inf)`` as the interval)."""
+    from scipy.special import betaincinv
+
+    n = a + b
+    alpha = 1.0 - confidence
+    scale = exposure_b / exposure_a
+    ratio = (a / exposure_a) / (b / exposure_b) if b else (math.inf if a else math.nan)
+    if n == 0:
+        return ratio, 0.0, math.inf
+    p_lo = 0.0 if a == 0 else float(betaincinv(a, n - a + 1, alpha / 2))
+    p_hi = 1.0 if a == n else float(betaincinv(a + 1, n - a, 1.0 - alpha / 2))
+
+    def to_ratio(p: float) -> float:
+        return math.inf if p >= 1.0 else p / (1.0 - p) * scale
+
+    return ratio, to_ratio(p_lo), to_ratio(p_hi)
 
 
 # ------------------------------------------------------------------------------ the machine

@@ -34,6 +34,7 @@ class TimingStats:
         skipped_periods: Schedule slots skipped after stalls longer than a period (real time
             only): the loop resumed on the next slot instead of running them back to back.
         cpu: The CPU the loop was pinned to (-1: not pinned; real time only).
+        idle_latency_us: The CPU wake-up latency limit held during the run [us] (-1: none).
         voluntary_switches, involuntary_switches: The loop thread's context switches during
             the run (-1: not counted, in simulation). An involuntary one is a preemption.
         minor_faults, major_faults: The loop thread's page faults during the run (-1: not
@@ -64,6 +65,7 @@ class TimingStats:
     mlockall: bool
     skipped_periods: int = 0
     cpu: int = -1
+    idle_latency_us: int = -1
     voluntary_switches: int = -1
     involuntary_switches: int = -1
     minor_faults: int = -1

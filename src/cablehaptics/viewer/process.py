@@ -6,7 +6,8 @@ shared :class:`~cablehaptics.viewer.snapshot.SnapshotChannel`, starts ``python -
 cablehaptics.viewer.serve`` with a description of the device, the scene and the log columns,
 and waits until it listens. The child dies with its parent: it asks the kernel for ``SIGTERM``
 when the parent dies (``prctl(PR_SET_PDEATHSIG)``, set before ``exec`` and again in the child)
-and also polls ``os.getppid()``.
+and also polls ``os.getppid()``. It runs on the CPUs the real-time loop leaves free, at a lower
+priority (``nice`` 10), so it never competes with the loop.
 """
 
 from __future__ import annotations
@@ -21,12 +22,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from .._lifecycle import set_parent_death_signal
+from .._lifecycle import child_setup, set_parent_death_signal
 from ..errors import CableHapticsError, ConfigurationError, DriverNotAvailableError
 from .snapshot import SnapshotChannel
 
 __all__ = ["LOOPBACK", "ViewerProcess", "check_viewer_installed", "host_warning",
-           "set_parent_death_signal"]
+           "set_parent_death_signal", "viewer_placement"]
 
 #: The viewer's default address: this machine only.
 LOOPBACK = "127.0.0.1"
@@ -60,6 +61,11 @@ class ViewerProcess:
         host: Address to listen on (default loopback; any other prints :func:`host_warning`).
         port: TCP port (0: a free one).
         timeout: How long to wait for the viewer to listen [s].
+        cpus: The CPUs the viewer may run on: ``"auto"`` (the default) every CPU but the one
+            a real-time loop is pinned to by default (:func:`~cablehaptics.runtime.pacing.
+            companion_cpus`; none on a one-CPU machine), a set of indices, or ``None`` (any).
+        nice: How much to lower the viewer's priority (``os.nice``; default 10, ``None``: not),
+            so that it never competes with the loop for a CPU.
 
     Raises:
         DriverNotAvailableError: If viser is missing.
@@ -67,7 +73,8 @@ class ViewerProcess:
     """
 
     def __init__(self, meta: Mapping[str, Any], *, host: str = LOOPBACK, port: int = 0,
-                 timeout: float = 60.0) -> None:
+                 timeout: float = 60.0, cpus: set[int] | str | None = "auto",
+                 nice: int | None = 10) -> None:
         check_viewer_installed()
         if not isinstance(port, int) or isinstance(port, bool) or not 0 <= port <= 65535:
             raise ConfigurationError("port", port, "a TCP port 0..65535 (0: a free one)")
@@ -88,13 +95,14 @@ class ViewerProcess:
                                    else "")
         # the child's messages go to a file (a pipe nobody reads could fill and block it)
         self._err = tempfile.TemporaryFile()
+        self.placement = viewer_placement(cpus, nice)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "cablehaptics.viewer.serve", str(path)],
             env=env,
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=self._err,
-            preexec_fn=set_parent_death_signal,
+            preexec_fn=child_setup(*self.placement),
         )
         self.host = host
         self.port = 0
@@ -154,6 +162,32 @@ class ViewerProcess:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+def viewer_placement(cpus: set[int] | str | None = "auto",
+                     nice: int | None = 10) -> tuple[frozenset[int] | None, int | None]:
+    """Where a companion of the real-time loop runs: ``(cpus, nice)`` with ``"auto"`` resolved
+    to every CPU but the loop's (:func:`~cablehaptics.runtime.pacing.companion_cpus`).
+
+    Raises:
+        ConfigurationError: If ``cpus`` or ``nice`` is not one of the forms documented in
+            :class:`ViewerProcess`.
+    """
+    from ..runtime.pacing import companion_cpus
+
+    if cpus == "auto":
+        chosen = companion_cpus("auto")
+    elif cpus is None:
+        chosen = None
+    elif isinstance(cpus, set | frozenset | list | tuple) and cpus and all(
+            isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in cpus):
+        chosen = set(cpus)
+    else:
+        raise ConfigurationError("viewer.cpus", cpus, "'auto', a set of CPU indices, or None")
+    if nice is not None and (isinstance(nice, bool) or not isinstance(nice, int)
+                             or not 0 <= nice <= 19):
+        raise ConfigurationError("viewer.nice", nice, "an integer 0..19, or None")
+    return (frozenset(chosen) if chosen else None), nice
 
 
 def _jsonable(value: Any) -> Any:
