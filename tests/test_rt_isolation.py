@@ -314,3 +314,60 @@ def test_the_machine_counters_read_this_machine():
     after = thread_usage()
     assert after["minor_faults"] > before["minor_faults"]
     assert cpu_steal_ticks("/nonexistent") == {}
+
+
+# ------------------------------------------------------------------------------ the spin window
+class _LateSleeper:
+    """A clock whose sleeps oversleep by a scripted amount per sleep; reads cost ``tick``."""
+
+    def __init__(self, oversleeps, tick=1e-6):
+        self.now = 0.0
+        self.tick = tick
+        self.over = list(oversleeps)
+        self.sleeps = []
+
+    def __call__(self):
+        self.now += self.tick
+        return self.now
+
+    def sleep(self, s):
+        self.sleeps.append(s)
+        self.now += s + (self.over.pop(0) if self.over else 0.0)
+
+
+def test_the_adaptive_spin_window_widens_after_a_late_wake_and_shrinks_back():
+    from cablehaptics.runtime.pacing import Pacer
+
+    # the 2nd sleep wakes 350 us late: that period is late (past the 200 us window), the next
+    # ones sleep to 350 + 20 us before their deadline, so the same oversleep is absorbed
+    c = _LateSleeper([0.0, 350e-6, 350e-6] + [0.0] * 4000)
+    pace = Pacer(200e-6, c, c.sleep, max_spin=500e-6, margin=20e-6, half_life=100)
+    lates = [pace.wait(k * 1e-3) - k * 1e-3 for k in range(1, 4)]
+    assert lates[0] < 5e-6 and lates[1] == pytest.approx(150e-6, abs=5e-6)
+    assert lates[2] < 5e-6  # absorbed by the widened window
+    # woken at 2.15 ms, it sleeps to 370 us before the deadline of 3 ms
+    assert c.sleeps[2] == pytest.approx(3e-3 - 2.15e-3 - 370e-6, abs=5e-6)
+    # the window decays back to the floor, by half every 100 waits
+    for k in range(4, 2000):
+        pace.wait(k * 1e-3)
+    assert pace.guard == 200e-6
+    # it never exceeds max_spin, and without max_spin it never adapts
+    c = _LateSleeper([900e-6] * 10)
+    pace = Pacer(200e-6, c, c.sleep, max_spin=500e-6)
+    for k in range(1, 5):
+        pace.wait(k * 2e-3)
+    assert pace.guard == 500e-6
+    c = _LateSleeper([900e-6] * 10)
+    fixed = Pacer(200e-6, c, c.sleep)
+    fixed.wait(2e-3)
+    assert fixed.guard == 200e-6
+
+
+def test_the_loop_paces_with_the_adaptive_window_of_its_options():
+    opts = RealtimeOptions()
+    pacer = opts.pacer(1e-3)
+    assert pacer.spin_time == 200e-6 and pacer.max_spin == 500e-6
+    assert opts.pacer(2.5e-4).max_spin == pytest.approx(125e-6)
+    assert RealtimeOptions(max_spin_time=200e-6).pacer(1e-3).max_spin == 200e-6
+    with pytest.raises(ConfigurationError, match="max_spin_time"):
+        RealtimeOptions(max_spin_time=2e-3).check(1e-3)

@@ -219,9 +219,33 @@ def realtime_run(rate: float, duration: float, **options: Any) -> dict[str, Any]
     }
 
 
+def sleep_overshoot(n: int, sleep_s: float = 800e-6, **options: Any) -> dict[str, float]:
+    """How late ``time.sleep(sleep_s)`` wakes under the loop's real-time settings (``options``
+    as :class:`~cablehaptics.runtime.pacing.RealtimeOptions`), ``n`` times: median, p99, p99.9
+    and max [us]. The pacer's spin window must cover it for the loop to wake on time."""
+    import numpy as np
+
+    from ..runtime.pacing import RealtimeOptions, enter_realtime
+
+    over = np.empty(n)
+    clock = time.perf_counter
+    _fifo, _mlock, restore = enter_realtime(RealtimeOptions(**options))
+    try:
+        for i in range(n):
+            t0 = clock()
+            time.sleep(sleep_s)
+            over[i] = clock() - t0 - sleep_s
+    finally:
+        restore()
+    q = np.percentile(over, [50, 99, 99.9]) * 1e6
+    return {"median": float(q[0]), "p99": float(q[1]), "p999": float(q[2]),
+            "max": float(over.max() * 1e6)}
+
+
 def run(quick: bool) -> dict[str, Any]:
     """Run the runtime benchmarks (see the module docstring for the keys)."""
     from ..runtime import run_loop
+    from ..runtime.pacing import default_spin_time
 
     rt_duration = 10.0 if quick else 60.0
     sim_duration = 10.0 if quick else 60.0
@@ -248,6 +272,10 @@ def run(quick: bool) -> dict[str, Any]:
     loose = realtime_run(1000.0, rt_duration, cpu=None, idle_latency_us=None)
     results.update({f"loop_unisolated_{k}": v for k, v in loose.items()
                     if k in _ISOLATION_KEYS})
+    # The spin window against the sleep's own lateness under the same settings
+    wake = sleep_overshoot(2000 if quick else 10000)
+    results.update({f"loop_sleep_overshoot_us_{k}": v for k, v in wake.items()})
+    results["loop_spin_window_us"] = 1e6 * default_spin_time(1e-3)
     # Baseline: the same loop and absolute deadlines, paced by plain time.sleep (no spin, no
     # SCHED_FIFO, no CPU of its own, no idle latency held).
     from ..runtime import SafetySupervisor

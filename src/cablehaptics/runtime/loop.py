@@ -57,7 +57,7 @@ from .controller import Controller
 from .fused_loop import run_hybrid
 from .interrupt import SigintStop
 from .log import LogWriter, RunLog
-from .pacing import Pacer, RealtimeOptions, enter_realtime
+from .pacing import RealtimeOptions, enter_realtime
 from .recording import loop_metadata, open_writer
 from .safety import MODE_NAMES, SafetySupervisor
 from .timing import TimingStats, timing_stats
@@ -407,7 +407,7 @@ def run_loop(
     # (cheaper than unpacking the diagnostics dict key by key).
     pack = writer.pack
     push = writer.push
-    pace = Pacer(rt_options.spin_for(dt), clock, sleep).wait
+    pace = rt_options.pacer(dt, clock, sleep).wait
 
     sigint = SigintStop(handle_sigint)
     if supervisor is not None:

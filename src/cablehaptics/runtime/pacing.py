@@ -30,6 +30,7 @@ __all__ = [
     "RealtimeOptions",
     "RealtimeSession",
     "companion_cpus",
+    "default_max_spin_time",
     "default_spin_time",
     "enter_realtime",
     "loop_cpu",
@@ -55,12 +56,27 @@ class RealtimeOptions:
             during the run [us]: 0 keeps idle CPUs polling instead of halting, so a sleeping
             loop's CPU wakes on time (a halted virtual CPU waits for the hypervisor to run it
             again). ``None``: leave it. Released when the run ends or the process dies.
+        max_spin_time: The largest spin window the pacer may widen to when sleeps wake late
+            [s] (:class:`Pacer`); ``None``: :func:`default_max_spin_time`; equal to the spin
+            window: not adaptive.
     """
 
     spin_time: float | None = None
     priority: int | None = 50
     cpu: int | str | None = AUTO
     idle_latency_us: int | None = 0
+    max_spin_time: float | None = None
+
+    def max_spin_for(self, dt: float) -> float:
+        """The largest adaptive spin window [s] for the period dt [s]."""
+        if self.max_spin_time is None:
+            return max(default_max_spin_time(dt), self.spin_for(dt))
+        return float(self.max_spin_time)
+
+    def pacer(self, dt: float, clock: Callable[[], float] | None = None,
+              sleep: Callable[[float], None] | None = None) -> Pacer:
+        """The :class:`Pacer` of a loop of period dt [s] with these options."""
+        return Pacer(self.spin_for(dt), clock, sleep, max_spin=self.max_spin_for(dt))
 
     def spin_for(self, dt: float) -> float:
         """The spin window [s] for the period dt [s]."""
@@ -78,6 +94,10 @@ class RealtimeOptions:
         if not (c is None or c == AUTO or (isinstance(c, int) and not isinstance(c, bool)
                                            and c >= 0)):
             raise ConfigurationError("cpu", c, "'auto', a CPU index >= 0, or None")
+        ms = self.max_spin_for(dt)
+        if isinstance(self.max_spin_time, bool) or not 0 <= ms < dt:
+            raise ConfigurationError("max_spin_time", self.max_spin_time,
+                                     f"a time in [0, {dt:g}) [s], or None")
         q = self.idle_latency_us
         if q is not None and (isinstance(q, bool) or not isinstance(q, int) or q < 0):
             raise ConfigurationError("idle_latency_us", q, "an integer >= 0 [us], or None")
@@ -121,33 +141,69 @@ def default_spin_time(dt: float) -> float:
     return min(200e-6, 0.2 * dt)
 
 
+def default_max_spin_time(dt: float) -> float:
+    """The default largest adaptive spin window for the period dt [s]: half the period, at
+    most 500 us (a SCHED_FIFO loop then still sleeps at least half of each period, far from
+    the kernel's real-time throttling at 95 %)."""
+    return min(500e-6, 0.5 * dt)
+
+
 class Pacer:
     """Waits for absolute deadlines: sleep until ``spin_time`` before, then spin.
 
+    With ``max_spin`` above ``spin_time`` the spin window adapts: the pacer measures how late
+    each sleep wakes (its overshoot) and spins for the larger of ``spin_time`` and a decaying
+    maximum of the recent overshoots plus ``margin``, at most ``max_spin``: when the machine
+    starts waking the loop late (another task in a long kernel section on its CPU, a halted
+    virtual CPU), the loop stops sleeping so close to its deadline, and the window shrinks
+    back (by half every ``half_life`` waits) when the wake-ups are on time again.
+
     Args:
-        spin_time: Spin window before each deadline [s].
+        spin_time: Spin window before each deadline [s] (the least, when adaptive).
         clock: Wall clock [s] (default ``time.perf_counter``).
         sleep: Sleep function [s] (default ``time.sleep``).
+        max_spin: Largest adaptive spin window [s] (``None``: ``spin_time``, not adaptive).
+        margin: Added to the recent overshoot [s].
+        half_life: Waits over which a past overshoot's weight halves.
     """
 
-    __slots__ = ("clock", "sleep", "spin_time")
+    __slots__ = ("_decay", "clock", "guard", "margin", "max_spin", "sleep", "spin_time")
 
     def __init__(
         self,
         spin_time: float,
         clock: Callable[[], float] | None = None,
         sleep: Callable[[float], None] | None = None,
+        *,
+        max_spin: float | None = None,
+        margin: float = 20e-6,
+        half_life: int = 1000,
     ) -> None:
         self.spin_time = float(spin_time)
         self.clock = clock or time.perf_counter
         self.sleep = sleep or time.sleep
+        self.max_spin = self.spin_time if max_spin is None else max(float(max_spin),
+                                                                    self.spin_time)
+        self.margin = float(margin)
+        self._decay = 0.5 ** (1.0 / max(1, int(half_life)))
+        #: The current adaptive spin window [s] (``spin_time`` when not adaptive).
+        self.guard = self.spin_time
 
     def wait(self, deadline: float) -> float:
         """Return at or after ``deadline`` [s, clock time]: the clock's time then."""
         clock = self.clock
+        spin = self.guard
         remaining = deadline - clock()
-        if remaining > self.spin_time:
-            self.sleep(remaining - self.spin_time)
+        if remaining > spin:
+            self.sleep(remaining - spin)
+            if self.max_spin > self.spin_time:
+                woke = clock()
+                g = self.guard * self._decay
+                need = woke - (deadline - spin) + self.margin
+                if need > g:
+                    g = need
+                self.guard = self.spin_time if g < self.spin_time else (
+                    self.max_spin if g > self.max_spin else g)
         now = clock()
         while now < deadline:
             now = clock()
