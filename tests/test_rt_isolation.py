@@ -271,6 +271,10 @@ def test_attribution_of_a_stalled_run_to_its_injected_machine_gaps():
                                span=(t0, t0 + res.timing.wall_time))
     assert (split.machine, split.other, split.incidents, split.machine_incidents) == (4, 1, 2, 1)
     assert split.witness_gaps == 1 and split.machine_share == pytest.approx(0.8)
+    # by chance: one gap of 2.9 ms in the run's 60 ms, against five windows
+    span = res.timing.wall_time
+    reach = win[:, 2] - win[:, 1] + 2 * 50e-6 + 2.9e-3
+    assert split.machine_by_chance == pytest.approx(np.sum(1 - np.exp(-reach / span)))
 
 
 def test_poisson_intervals_agree_with_the_chi_square_form():

@@ -159,7 +159,8 @@ def realtime_run(rate: float, duration: float, **options: Any) -> dict[str, Any]
     CPU, the idle latency held), the thread's counters over the run (involuntary and
     voluntary switches, minor and major faults, steal time of its CPU [s]) and the split of
     the overruns: ``overruns_machine`` (coinciding with a gap of the witness: the machine
-    stopped the other CPU too), ``overruns_other`` (the rest), ``overrun_incidents`` (runs of
+    stopped the other CPU too; ``overruns_machine_by_chance`` how many would coincide if the
+    gaps fell at random), ``overruns_other`` (the rest), ``overrun_incidents`` (runs of
     consecutive overruns: one stall can cost several periods) and the witness's gaps.
     """
     from ..runtime import SafetySupervisor, run_loop
@@ -208,6 +209,7 @@ def realtime_run(rate: float, duration: float, **options: Any) -> dict[str, Any]
         "major_faults": t.major_faults,
         "steal_s": t.steal_s_loop_cpu,
         "overruns_machine": split.machine,
+        "overruns_machine_by_chance": split.machine_by_chance,
         "overruns_other": split.other,
         "overrun_incidents": split.incidents,
         "overrun_incidents_machine": split.machine_incidents,

@@ -105,6 +105,7 @@ def _witnessed(session: Any, duration: float, observer: Any = None) -> dict[str,
     return {"lateness": np.asarray(log["lateness"][1:], dtype=float), "steps": res.n_steps,
             "overruns": t.overruns, "incidents": split.incidents, "machine": split.machine,
             "machine_incidents": split.machine_incidents, "cpu": t.cpu,
+            "chance": split.machine_by_chance,
             "witness_gaps": split.witness_gaps}
 
 
@@ -236,6 +237,8 @@ def run(quick: bool = False) -> dict[str, Any]:
         "view_overruns_baseline": total(base, "overruns"),
         "view_overruns_machine": mach_v,
         "view_overruns_machine_baseline": mach_b,
+        "view_overruns_machine_by_chance": float(sum(r["chance"] for r in viewed)),
+        "view_overruns_machine_by_chance_baseline": float(sum(r["chance"] for r in base)),
         "view_machine_share": share(mach_v, viewed),
         "view_machine_share_baseline": share(mach_b, base),
         "view_overrun_ratio_other": other_ratio,

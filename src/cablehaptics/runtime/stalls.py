@@ -266,6 +266,10 @@ class OverrunAttribution:
         machine_incidents: Incidents with at least one machine overrun.
         witness_gaps: Gaps the witness saw during the run.
         witness_stalled_s: Their total length [s].
+        machine_by_chance: How many overruns would coincide with a gap if the gaps fell at
+            random, independently of the overruns (a Poisson process at the witness's rate
+            and mean gap length over the run): the count ``machine`` must clearly exceed for
+            the coincidence to mean a common cause (NaN without the run's span).
     """
 
     overruns: int
@@ -275,6 +279,7 @@ class OverrunAttribution:
     machine_incidents: int
     witness_gaps: int
     witness_stalled_s: float
+    machine_by_chance: float = math.nan
 
     @property
     def machine_share(self) -> float:
@@ -318,9 +323,17 @@ def attribute_overruns(
         new_incident[1:] = np.diff(ks) > 1
     incident_id = np.cumsum(new_incident) - 1
     machine_incidents = len(set(incident_id[machine].tolist()))
-    if span is not None and len(g):
-        inside = (g[:, 1] > span[0]) & (g[:, 0] < span[1])
-        g = g[inside]
+    chance = math.nan
+    if span is not None:
+        if len(g):
+            inside = (g[:, 1] > span[0]) & (g[:, 0] < span[1])
+            g = g[inside]
+        length = span[1] - span[0]
+        if length > 0:
+            rate = len(g) / length
+            mean_gap = float(np.mean(g[:, 1] - g[:, 0])) if len(g) else 0.0
+            reach = win[:, 2] - win[:, 1] + 2 * margin + mean_gap
+            chance = float(np.sum(1.0 - np.exp(-rate * reach)))
     return OverrunAttribution(
         overruns=len(win),
         machine=int(machine.sum()),
@@ -329,6 +342,7 @@ def attribute_overruns(
         machine_incidents=machine_incidents,
         witness_gaps=len(g),
         witness_stalled_s=float(np.sum(g[:, 1] - g[:, 0])) if len(g) else 0.0,
+        machine_by_chance=chance,
     )
 
 
