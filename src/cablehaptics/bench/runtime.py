@@ -8,13 +8,23 @@ Keys (``run(quick)``):
   the exploring hand, after start-up; ``sim_rigid_realtime_factor`` the same on the rigid plant
   (NaN, with ``sim_rigid_error``, if that plant is unavailable).
 - ``loop_lateness_us_p99`` and ``loop_overrun_fraction``: the real-time loop at 1 kHz for 10 s
-  (quick) or 60 s, driving the same closed loop (sleep, then spin, absolute deadlines,
-  SCHED_FIFO where permitted); ``loop_lateness_us_p99_baseline`` and
-  ``loop_overrun_fraction_baseline``: the same loop and deadlines paced by plain ``time.sleep``
-  (no spin, no SCHED_FIFO); ``loop_drift_ms_relative_sleep``: how far naive
-  ``time.sleep(dt - elapsed)`` pacing drifts from the schedule in 10 s.
-- ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (lateness
-  p99 and max, overruns, skipped slots, compute median and p99), reported beside the 1 kHz run;
+  (quick) or 60 s, driving the same closed loop with the runtime's defaults (sleep, then an
+  adaptive spin, absolute deadlines, SCHED_FIFO, mlockall, its own CPU, idle latency held,
+  where permitted), with a stall witness on the other CPU; every key of :func:`realtime_run`
+  with the prefix ``loop_``: ``loop_overrun_fraction_upper95`` (the 95 % Poisson bound),
+  ``loop_overruns_machine`` / ``_other`` / ``_machine_by_chance``, ``loop_overrun_incidents``,
+  ``loop_involuntary_switches``, ``loop_minor_faults``, ``loop_major_faults``, ``loop_steal_s``,
+  ``loop_cpu``, ``loop_idle_latency_us``, ``loop_witness_gaps``, ...;
+  ``loop_lateness_us_p99_baseline`` and ``loop_overrun_fraction_baseline``: the same loop and
+  deadlines paced by plain ``time.sleep`` (no spin, no SCHED_FIFO, no CPU of its own, no idle
+  latency); ``loop_drift_ms_relative_sleep``: how far naive ``time.sleep(dt - elapsed)`` pacing
+  drifts from the schedule in 10 s.
+- ``loop_unisolated_*``: the 1 kHz run again with SCHED_FIFO and mlockall but neither its own
+  CPU nor the idle latency (the defaults before them): what the isolation buys.
+- ``loop_sleep_overshoot_us_{median,p99,p999,max}``: how late ``time.sleep(800 us)`` wakes under
+  the same settings, against ``loop_spin_window_us``, the spin window's floor at 1 kHz.
+- ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (the same keys),
+  reported beside the 1 kHz run;
   ``loop_skipped_periods``: 0 (the default schedule catches up; ``skip_missed`` is off).
 - ``loop_overhead_us_median`` (and ``_supervised``): the loop's own cost per period, with a device
   and controller that do nothing (log packing, the supervisor's checks, bookkeeping).
