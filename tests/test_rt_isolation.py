@@ -24,6 +24,7 @@ from cablehaptics.runtime import run_loop
 from cablehaptics.runtime.pacing import (
     RealtimeOptions,
     RealtimeSession,
+    _claim_cpu,
     _hold_idle_latency,
     companion_cpus,
     enter_realtime,
@@ -111,6 +112,18 @@ def test_the_idle_latency_request_is_held_while_the_run_lasts(tmp_path):
     rt()
     if LINUX:
         assert len(os.listdir("/proc/self/fd")) == fd_count - 1
+
+
+def test_two_loops_never_claim_the_same_cpu(tmp_path):
+    first, second, third = RealtimeSession(), RealtimeSession(), RealtimeSession()
+    assert _claim_cpu(first, [3, 2], str(tmp_path)) == 3
+    assert _claim_cpu(second, [3, 2], str(tmp_path)) == 2
+    assert _claim_cpu(third, [3, 2], str(tmp_path)) is None  # all held: not pinned
+    assert any("held by another" in n for n in third.notes)
+    first()  # the first run ends: its CPU is free again
+    assert _claim_cpu(third, [3, 2], str(tmp_path)) == 3
+    second()
+    third()
 
 
 _CHILD = ("import os; print(sorted(os.sched_getaffinity(0)), "

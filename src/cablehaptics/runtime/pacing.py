@@ -49,8 +49,9 @@ class RealtimeOptions:
             :func:`default_spin_time` of the period.
         priority: SCHED_FIFO priority to try (1-99), or ``None`` not to try.
         cpu: The CPU to pin the loop's thread to: ``"auto"`` (the default) the last CPU
-            this process may use when it may use two or more (else none), an index, or
-            ``None`` not to pin.
+            this process may use when it may use two or more (else none) that no other
+            real-time loop of the machine holds (else the next, never CPU 0 and never one that
+            is held: then not pinned), an index (pinned even if shared), or ``None`` not to pin.
         idle_latency_us: Hold the machine's CPU wake-up latency limit
             (``/dev/cpu_dma_latency``, the PM QoS request cyclictest makes) at this value
             during the run [us]: 0 keeps idle CPUs polling instead of halting, so a sleeping
@@ -354,6 +355,8 @@ def enter_realtime(
         except (OSError, AttributeError) as exc:
             rt.notes.append(f"SCHED_FIFO {priority}: {exc}")
     cpu = loop_cpu(options.cpu)
+    if cpu is not None and options.cpu == AUTO:
+        cpu = _claim_cpu(rt, sorted(_allowed_cpus(), reverse=True)[:-1])
     if cpu is not None:
         try:
             old_mask = os.sched_getaffinity(0)
@@ -386,6 +389,38 @@ def enter_realtime(
         _hold_idle_latency(rt, options.idle_latency_us)
     rt.start_counting()
     return rt.fifo, rt.mlock, rt
+
+
+#: Where the loops of this machine claim their CPUs (one lock file per CPU, flock'ed).
+CPU_CLAIMS = "/dev/shm" if os.path.isdir("/dev/shm") else "/tmp"
+
+
+def _claim_cpu(rt: RealtimeSession, candidates: list[int],
+               directory: str | None = None) -> int | None:
+    """The first of ``candidates`` no other real-time loop of this machine holds, claimed for
+    this run (an exclusive ``flock`` on ``cablehaptics-rt-cpu<N>.lock``, released by ``rt()``
+    or by the kernel when the process dies), or ``None`` if every one is held (the loop then
+    is not pinned: two SCHED_FIFO loops of equal priority on one CPU would each wait for the
+    other's spin, while unpinned the scheduler spreads them)."""
+    import fcntl
+
+    where = directory or CPU_CLAIMS
+    for cpu in candidates:
+        path = os.path.join(where, f"cablehaptics-rt-cpu{cpu}.lock")
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
+            rt.notes.append(f"CPU claim {path}: {exc.strerror or exc}")
+            return cpu  # cannot coordinate: pin anyway, as asked
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            rt.notes.append(f"CPU {cpu}: held by another real-time loop")
+            continue
+        rt._undo.append(lambda fd=fd: os.close(fd))
+        return cpu
+    return None
 
 
 #: The PM QoS device: while a process holds it open with a value written, no CPU enters an
