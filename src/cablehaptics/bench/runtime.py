@@ -21,6 +21,9 @@ Keys (``run(quick)``):
   drifts from the schedule in 10 s.
 - ``loop_unisolated_*``: the 1 kHz run again with SCHED_FIFO and mlockall but neither its own
   CPU nor the idle latency (the defaults before them): what the isolation buys.
+- ``loop_diagnosis_*``: a 1 kHz run of half the duration with a second witness on the loop's
+  own CPU (``realtime_run(local_witness=True)``): ``loop_diagnosis_overruns_machine``,
+  ``_overruns_loop_cpu``, ``_overruns_ours``.
 - ``loop_sleep_overshoot_us_{median,p99,p999,max}``: how late ``time.sleep(800 us)`` wakes under
   the same settings, against ``loop_spin_window_us``, the spin window's floor at 1 kHz.
 - ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (the same keys),
@@ -159,7 +162,8 @@ _ISOLATION_KEYS = ("lateness_us_p99", "lateness_us_max", "overruns", "overrun_fr
                    "overrun_incidents", "overruns_machine", "overruns_other", "steps")
 
 
-def realtime_run(rate: float, duration: float, **options: Any) -> dict[str, Any]:
+def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
+                 **options: Any) -> dict[str, Any]:
     """One real-time closed loop (box and sphere, exploring hand, supervisor that never stops
     on overruns, in-memory log) at ``rate`` [Hz] for ``duration`` [s], with a stall witness on
     another CPU; ``options`` go to ``run_loop`` (``cpu``, ``idle_latency_us``, ...).
@@ -172,12 +176,22 @@ def realtime_run(rate: float, duration: float, **options: Any) -> dict[str, Any]
     stopped the other CPU too; ``overruns_machine_by_chance`` how many would coincide if the
     gaps fell at random), ``overruns_other`` (the rest), ``overrun_incidents`` (runs of
     consecutive overruns: one stall can cost several periods) and the witness's gaps.
+
+    With ``local_witness`` a second witness runs on the loop's own CPU at a higher SCHED_FIFO
+    priority than the loop (it preempts the loop for a few us at a time, so this run is a
+    diagnosis, not the measurement of record), and the overruns split three ways:
+    ``overruns_machine`` (the other CPU stopped too), ``overruns_loop_cpu`` (only the loop's CPU
+    stopped: the hypervisor descheduling it, or another task's non-preemptible kernel section
+    there) and ``overruns_ours`` (both witnesses ran: the loop itself was slow).
     """
+    import numpy as np
+
     from ..runtime import SafetySupervisor, run_loop
-    from ..runtime.pacing import companion_cpus
+    from ..runtime.pacing import companion_cpus, loop_cpu
     from ..runtime.stalls import (
         StallWitness,
         attribute_overruns,
+        coincident,
         overrun_windows,
         poisson_interval,
     )
@@ -186,18 +200,30 @@ def realtime_run(rate: float, duration: float, **options: Any) -> dict[str, Any]
     watcher = SafetySupervisor(session.spec, dt=session.dt, overrun_limit=10**9)
     others = companion_cpus(options.get("cpu", "auto")) or companion_cpus("auto")
     witness = StallWitness(min(others) if others else None)
+    own = loop_cpu(options.get("cpu", "auto"))
+    local = StallWitness(own, priority=70) if local_witness and own is not None else None
     try:
         res = run_loop(session.device, session.controller, duration=duration, rate=rate,
                        realtime=True, supervisor=watcher, **options)
     finally:
         seen = witness.stop()
+        seen_local = local.stop() if local is not None else None
     t = res.timing
     log = res.log
     windows = overrun_windows(log["wall_time"], log["lateness"], log["compute_time"],
                               1.0 / rate, t.clock_start)
     split = attribute_overruns(windows, seen.gaps,
                                span=(t.clock_start, t.clock_start + t.wall_time))
-    return {
+    out: dict[str, Any] = {}
+    if seen_local is not None:
+        remote = coincident(windows, seen.gaps)
+        here = coincident(windows, seen_local.gaps)
+        out = {"overruns_loop_cpu": int(np.sum(here & ~remote)),
+               "overruns_ours": int(np.sum(~here & ~remote)),
+               "local_witness_gaps": len(seen_local.gaps),
+               "local_witness_cpu": seen_local.cpu,
+               "local_witness_error": seen_local.error}
+    return out | {
         "steps": res.n_steps,
         "stopped_by": res.stopped_by,
         "lateness_us_p99": t.lateness_us_p99,
@@ -284,6 +310,10 @@ def run(quick: bool) -> dict[str, Any]:
     loose = realtime_run(1000.0, rt_duration, cpu=None, idle_latency_us=None)
     results.update({f"loop_unisolated_{k}": v for k, v in loose.items()
                     if k in _ISOLATION_KEYS})
+    # The diagnosis: a second witness on the loop's own CPU, above the loop's priority
+    diag = realtime_run(1000.0, rt_duration / 2, local_witness=True)
+    results.update({f"loop_diagnosis_{k}": v for k, v in diag.items()
+                    if k in _ISOLATION_KEYS or k.startswith(("overruns_", "local_witness"))})
     # The spin window against the sleep's own lateness under the same settings
     wake = sleep_overshoot(2000 if quick else 10000)
     results.update({f"loop_sleep_overshoot_us_{k}": v for k, v in wake.items()})

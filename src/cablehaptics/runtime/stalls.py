@@ -39,6 +39,7 @@ __all__ = [
     "OverrunAttribution",
     "StallWitness",
     "attribute_overruns",
+    "coincident",
     "cpu_steal_ticks",
     "overrun_windows",
     "poisson_interval",
@@ -292,6 +293,24 @@ class OverrunAttribution:
         return d
 
 
+def coincident(windows: np.ndarray, gaps: Sequence[tuple[float, float]] | np.ndarray, *,
+               margin: float = 50e-6) -> np.ndarray:
+    """For each overrun window ``(k, deadline, end)`` of :func:`overrun_windows`, whether a
+    gap ``(start, end)`` overlaps ``[deadline - margin, end + margin]`` (a boolean array)."""
+    win = np.asarray(windows, dtype=float).reshape(-1, 3)
+    g = np.asarray(gaps, dtype=float).reshape(-1, 2)
+    hit = np.zeros(len(win), dtype=bool)
+    if len(win) and len(g):
+        g = g[np.argsort(g[:, 0])]
+        # gap i overlaps window j iff g_start < end + margin and g_end > deadline - margin;
+        # a running maximum of the gap ends makes it one binary search per window
+        max_end = np.maximum.accumulate(g[:, 1])
+        idx = np.searchsorted(g[:, 0], win[:, 2] + margin, side="left") - 1
+        ok = idx >= 0
+        hit[ok] = max_end[idx[ok]] > win[ok, 1] - margin
+    return hit
+
+
 def attribute_overruns(
     windows: np.ndarray,
     gaps: Sequence[tuple[float, float]],
@@ -304,19 +323,7 @@ def attribute_overruns(
     counted in ``witness_gaps`` to the run's time."""
     win = np.asarray(windows, dtype=float).reshape(-1, 3)
     g = np.asarray(gaps, dtype=float).reshape(-1, 2)
-    if g.size:
-        order = np.argsort(g[:, 0])
-        g = g[order]
-    machine = np.zeros(len(win), dtype=bool)
-    if len(win) and len(g):
-        # gap i overlaps window j iff g_start < end + margin and g_end > deadline - margin
-        starts, ends = g[:, 0], g[:, 1]
-        # a running maximum of the gap ends, so "some gap starting before x ends after y" is
-        # one binary search per window
-        max_end = np.maximum.accumulate(ends)
-        idx = np.searchsorted(starts, win[:, 2] + margin, side="left") - 1
-        ok = idx >= 0
-        machine[ok] = max_end[idx[ok]] > win[ok, 1] - margin
+    machine = coincident(win, g, margin=margin)
     ks = win[:, 0].astype(int)
     new_incident = np.ones(len(ks), dtype=bool)
     if len(ks) > 1:
