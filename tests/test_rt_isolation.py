@@ -150,10 +150,13 @@ def test_an_impossible_placement_is_described():
 
 
 def test_the_viewer_goes_where_the_loop_is_not():
-    from cablehaptics.viewer.process import viewer_placement
+    from cablehaptics.viewer.process import may_use_fifo, viewer_placement
 
     cpus, nice = viewer_placement()
-    assert nice == 10
+    # lowered only when the loop cannot be SCHED_FIFO (root here and in CI: not lowered)
+    assert nice == (None if may_use_fifo() else 10)
+    assert may_use_fifo() == (os.geteuid() == 0 or __import__("resource").getrlimit(
+        __import__("resource").RLIMIT_RTPRIO)[0] != 0)
     if len(ALLOWED) >= 2:
         assert cpus == frozenset(ALLOWED - {loop_cpu("auto")})
     else:

@@ -5,7 +5,8 @@ still at home, supervisor with the overrun stop disabled so that every run lasts
 duration) at 1 kHz in real time, with the loop's defaults (SCHED_FIFO, mlockall, its own CPU,
 idle latency held) and a stall witness (:mod:`cablehaptics.runtime.stalls`) on the other CPU.
 The viewed runs add the viewer process and a headless Chromium page (each in its own process,
-as a person's would be, on the CPUs the loop leaves free, at nice 10). The runs alternate,
+as a person's would be, on the CPUs the loop leaves free; at nice 10 only if the loop could
+not have SCHED_FIFO). The runs alternate,
 baseline then viewed, ``rounds`` times (A/B/A/B: a drift of the machine's load over the
 benchmark falls on both arms alike), 4 rounds of 5 s (quick) or 6 rounds of 20 s; the arms are
 pooled.
@@ -29,6 +30,8 @@ Keys (``run(quick)``):
 - ``view_snapshot_write_us_median`` / ``_p99``: the loop's cost of one snapshot write into the
   shared block, and ``view_link_us_median`` / ``_p99`` of the whole hook (control read,
   snapshot write) every ``every`` periods, timed in-process on the session's own record;
+- ``view_lateness_us_p99_rounds`` (and ``_baseline``), ``view_overruns_rounds``,
+  ``view_incidents_rounds``: each round's own numbers, in order;
 - ``view_rounds``, ``view_duration_s``, ``view_cpu``, ``view_viewer_cpus``, ``view_nice``.
 """
 
@@ -151,6 +154,12 @@ def _viewed(duration: float) -> dict[str, Any]:
     return row
 
 
+def _p99(row: dict[str, Any]) -> float:
+    import numpy as np
+
+    return float(np.percentile(row["lateness"], 99)) * 1e6
+
+
 def _hook_cost(samples: int = 20000) -> dict[str, float]:
     """The loop's cost of the view: one snapshot write, and one call of the whole hook, on the
     session's own record size [us] (median, p99), without a viewer process (the write never
@@ -250,6 +259,12 @@ def run(quick: bool = False) -> dict[str, Any]:
         "view_rounds": rounds,
         "view_steps": steps_v,
         "view_steps_baseline": steps_b,
+        "view_lateness_us_p99_rounds": [_p99(r) for r in viewed],
+        "view_lateness_us_p99_rounds_baseline": [_p99(r) for r in base],
+        "view_overruns_rounds": [r["overruns"] for r in viewed],
+        "view_overruns_rounds_baseline": [r["overruns"] for r in base],
+        "view_incidents_rounds": [r["incidents"] for r in viewed],
+        "view_incidents_rounds_baseline": [r["incidents"] for r in base],
         "view_cpu": viewed[0]["cpu"],
         "view_viewer_cpus": viewed[0]["viewer_cpus"],
         "view_nice": viewed[0]["nice"],

@@ -6,8 +6,8 @@ shared :class:`~cablehaptics.viewer.snapshot.SnapshotChannel`, starts ``python -
 cablehaptics.viewer.serve`` with a description of the device, the scene and the log columns,
 and waits until it listens. The child dies with its parent: it asks the kernel for ``SIGTERM``
 when the parent dies (``prctl(PR_SET_PDEATHSIG)``, set before ``exec`` and again in the child)
-and also polls ``os.getppid()``. It runs on the CPUs the real-time loop leaves free, at a lower
-priority (``nice`` 10), so it never competes with the loop.
+and also polls ``os.getppid()``. It runs on the CPUs the real-time loop leaves free (and at a lower
+priority, ``nice`` 10, when the loop cannot have SCHED_FIFO), so it never competes with the loop.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from ..errors import CableHapticsError, ConfigurationError, DriverNotAvailableEr
 from .snapshot import SnapshotChannel
 
 __all__ = ["LOOPBACK", "ViewerProcess", "check_viewer_installed", "host_warning",
-           "set_parent_death_signal", "viewer_placement"]
+           "may_use_fifo", "set_parent_death_signal", "viewer_placement"]
 
 #: The viewer's default address: this machine only.
 LOOPBACK = "127.0.0.1"
@@ -64,8 +64,11 @@ class ViewerProcess:
         cpus: The CPUs the viewer may run on: ``"auto"`` (the default) every CPU but the one
             a real-time loop is pinned to by default (:func:`~cablehaptics.runtime.pacing.
             companion_cpus`; none on a one-CPU machine), a set of indices, or ``None`` (any).
-        nice: How much to lower the viewer's priority (``os.nice``; default 10, ``None``: not),
-            so that it never competes with the loop for a CPU.
+        nice: How much to lower the viewer's priority (``os.nice``): ``"auto"`` (the default)
+            10 when this process may not use SCHED_FIFO (a normal-priority loop must not share
+            its CPU time with the viewer), else none (a SCHED_FIFO loop is never preempted by a
+            normal process, and a lowered viewer would only lose its frame rate to every other
+            process of a busy machine); an integer 0..19, or ``None``: not lowered.
 
     Raises:
         DriverNotAvailableError: If viser is missing.
@@ -74,7 +77,7 @@ class ViewerProcess:
 
     def __init__(self, meta: Mapping[str, Any], *, host: str = LOOPBACK, port: int = 0,
                  timeout: float = 60.0, cpus: set[int] | str | None = "auto",
-                 nice: int | None = 10) -> None:
+                 nice: int | str | None = "auto") -> None:
         check_viewer_installed()
         if not isinstance(port, int) or isinstance(port, bool) or not 0 <= port <= 65535:
             raise ConfigurationError("port", port, "a TCP port 0..65535 (0: a free one)")
@@ -165,9 +168,10 @@ class ViewerProcess:
 
 
 def viewer_placement(cpus: set[int] | str | None = "auto",
-                     nice: int | None = 10) -> tuple[frozenset[int] | None, int | None]:
+                     nice: int | str | None = "auto") -> tuple[frozenset[int] | None, int | None]:
     """Where a companion of the real-time loop runs: ``(cpus, nice)`` with ``"auto"`` resolved
-    to every CPU but the loop's (:func:`~cablehaptics.runtime.pacing.companion_cpus`).
+    (the CPUs: every CPU but the loop's, :func:`~cablehaptics.runtime.pacing.companion_cpus`;
+    nice: 10 unless this process may use SCHED_FIFO, :func:`may_use_fifo`).
 
     Raises:
         ConfigurationError: If ``cpus`` or ``nice`` is not one of the forms documented in
@@ -184,10 +188,25 @@ def viewer_placement(cpus: set[int] | str | None = "auto",
         chosen = set(cpus)
     else:
         raise ConfigurationError("viewer.cpus", cpus, "'auto', a set of CPU indices, or None")
+    if nice == "auto":
+        nice = None if may_use_fifo() else 10
     if nice is not None and (isinstance(nice, bool) or not isinstance(nice, int)
                              or not 0 <= nice <= 19):
-        raise ConfigurationError("viewer.nice", nice, "an integer 0..19, or None")
-    return (frozenset(chosen) if chosen else None), nice
+        raise ConfigurationError("viewer.nice", nice, "'auto', an integer 0..19, or None")
+    return (frozenset(chosen) if chosen else None), (nice or None)
+
+
+def may_use_fifo() -> bool:
+    """Whether this process may switch to SCHED_FIFO: root (CAP_SYS_NICE assumed) or a
+    non-zero ``RLIMIT_RTPRIO``."""
+    try:
+        import resource
+
+        if os.geteuid() == 0:
+            return True
+        return resource.getrlimit(resource.RLIMIT_RTPRIO)[0] != 0
+    except (ImportError, AttributeError, OSError, ValueError):
+        return False
 
 
 def _jsonable(value: Any) -> Any:
