@@ -389,5 +389,8 @@ def test_the_loop_paces_with_the_adaptive_window_of_its_options():
     assert pacer.spin_time == 200e-6 and pacer.max_spin == 500e-6
     assert opts.pacer(2.5e-4).max_spin == pytest.approx(125e-6)
     assert RealtimeOptions(max_spin_time=200e-6).pacer(1e-3).max_spin == 200e-6
+    # a spin window given alone stays fixed (the sleep-only baseline: spin_time=0)
+    assert RealtimeOptions(spin_time=0.0).pacer(1e-3).max_spin == 0.0
+    assert RealtimeOptions(spin_time=1e-4, max_spin_time=3e-4).pacer(1e-3).max_spin == 3e-4
     with pytest.raises(ConfigurationError, match="max_spin_time"):
         RealtimeOptions(max_spin_time=2e-3).check(1e-3)

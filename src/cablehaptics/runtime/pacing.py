@@ -58,8 +58,8 @@ class RealtimeOptions:
             loop's CPU wakes on time (a halted virtual CPU waits for the hypervisor to run it
             again). ``None``: leave it. Released when the run ends or the process dies.
         max_spin_time: The largest spin window the pacer may widen to when sleeps wake late
-            [s] (:class:`Pacer`); ``None``: :func:`default_max_spin_time`; equal to the spin
-            window: not adaptive.
+            [s] (:class:`Pacer`); ``None``: :func:`default_max_spin_time` with the default spin
+            window, and the spin window itself (not adaptive) when ``spin_time`` is given.
     """
 
     spin_time: float | None = None
@@ -71,6 +71,8 @@ class RealtimeOptions:
     def max_spin_for(self, dt: float) -> float:
         """The largest adaptive spin window [s] for the period dt [s]."""
         if self.max_spin_time is None:
+            if self.spin_time is not None:  # a spin window given alone is kept fixed
+                return self.spin_for(dt)
             return max(default_max_spin_time(dt), self.spin_for(dt))
         return float(self.max_spin_time)
 
