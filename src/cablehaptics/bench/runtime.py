@@ -307,7 +307,7 @@ def run(quick: bool) -> dict[str, Any]:
     results.update({f"loop_4khz_{k}": v for k, v in fast.items()})
     # What the isolation buys: the same 1 kHz loop with SCHED_FIFO and mlockall but neither
     # pinned to a CPU nor holding the idle latency (the defaults before them)
-    loose = realtime_run(1000.0, rt_duration, cpu=None, idle_latency_us=None)
+    loose = realtime_run(1000.0, 5.0 if quick else rt_duration, cpu=None, idle_latency_us=None)
     results.update({f"loop_unisolated_{k}": v for k, v in loose.items()
                     if k in _ISOLATION_KEYS})
     # The diagnosis: a second witness on the loop's own CPU, above the loop's priority

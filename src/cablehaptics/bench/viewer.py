@@ -8,7 +8,7 @@ The viewed runs add the viewer process and a headless Chromium page (each in its
 as a person's would be, on the CPUs the loop leaves free; at nice 10 only if the loop could
 not have SCHED_FIFO). The runs alternate,
 baseline then viewed, ``rounds`` times (A/B/A/B: a drift of the machine's load over the
-benchmark falls on both arms alike), 4 rounds of 5 s (quick) or 6 rounds of 20 s; the arms are
+benchmark falls on both arms alike), 2 rounds of 4 s (quick) or 6 rounds of 20 s; the arms are
 pooled.
 
 Keys (``run(quick)``):
@@ -201,8 +201,8 @@ def run(quick: bool = False) -> dict[str, Any]:
 
     from ..runtime.stalls import rate_ratio_interval
 
-    duration = 5.0 if quick else 20.0
-    rounds = 4 if quick else 6
+    duration = 4.0 if quick else 20.0
+    rounds = 2 if quick else 6
     base: list[dict[str, Any]] = []
     viewed: list[dict[str, Any]] = []
     _baseline(0.2)  # warm-up: kernels loaded, first-period costs paid
