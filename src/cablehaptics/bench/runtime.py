@@ -9,7 +9,7 @@ Keys (``run(quick)``):
   (NaN, with ``sim_rigid_error``, if that plant is unavailable).
 - ``loop_lateness_us_p99`` and ``loop_overrun_fraction``: the real-time loop at 1 kHz for 10 s
   (quick) or 60 s, driving the same closed loop with the runtime's defaults (sleep, then an
-  adaptive spin, absolute deadlines, SCHED_FIFO, mlockall, its own CPU, idle latency held,
+  adaptive spin, absolute deadlines, SCHED_FIFO, mlockall, idle latency held, not pinned,
   where permitted), with a stall witness on the other CPU; every key of :func:`realtime_run`
   with the prefix ``loop_``: ``loop_overrun_fraction_upper95`` (the 95 % Poisson bound),
   ``loop_overruns_machine`` / ``_other`` / ``_machine_by_chance``, ``loop_overrun_incidents``,
@@ -19,8 +19,9 @@ Keys (``run(quick)``):
   deadlines paced by plain ``time.sleep`` (no spin, no SCHED_FIFO, no CPU of its own, no idle
   latency); ``loop_drift_ms_relative_sleep``: how far naive ``time.sleep(dt - elapsed)`` pacing
   drifts from the schedule in 10 s.
-- ``loop_unisolated_*``: the 1 kHz run again with SCHED_FIFO and mlockall but neither its own
-  CPU nor the idle latency (the defaults before them): what the isolation buys.
+- ``loop_unisolated_*``: the 1 kHz run again with SCHED_FIFO and mlockall but without the idle
+  latency held (the defaults before it); ``loop_pinned_*``: again pinned to a CPU of its own
+  (``cpu="auto"``, not the default).
 - ``loop_diagnosis_*``: a 1 kHz run of half the duration with a second witness on the loop's
   own CPU (``realtime_run(local_witness=True)``): ``loop_diagnosis_overruns_machine``,
   ``_overruns_loop_cpu``, ``_overruns_ours``.
@@ -305,13 +306,16 @@ def run(quick: bool) -> dict[str, Any]:
     # The same closed loop at 4 kHz, reported beside it (no target)
     fast = realtime_run(4000.0, rt_duration / 2)
     results.update({f"loop_4khz_{k}": v for k, v in fast.items()})
-    # What the isolation buys: the same 1 kHz loop with SCHED_FIFO and mlockall but neither
-    # pinned to a CPU nor holding the idle latency (the defaults before them)
+    # What the idle latency buys: the same 1 kHz loop with SCHED_FIFO and mlockall but without
+    # the idle latency held (the defaults before it)
     loose = realtime_run(1000.0, 5.0 if quick else rt_duration, cpu=None, idle_latency_us=None)
     results.update({f"loop_unisolated_{k}": v for k, v in loose.items()
                     if k in _ISOLATION_KEYS})
+    # Pinned to a CPU of its own (cpu="auto"), the option that is not the default
+    pinned = realtime_run(1000.0, 5.0 if quick else rt_duration, cpu="auto")
+    results.update({f"loop_pinned_{k}": v for k, v in pinned.items() if k in _ISOLATION_KEYS})
     # The diagnosis: a second witness on the loop's own CPU, above the loop's priority
-    diag = realtime_run(1000.0, rt_duration / 2, local_witness=True)
+    diag = realtime_run(1000.0, rt_duration / 2, local_witness=True, cpu="auto")
     results.update({f"loop_diagnosis_{k}": v for k, v in diag.items()
                     if k in _ISOLATION_KEYS or k.startswith(("overruns_", "local_witness"))})
     # The spin window against the sleep's own lateness under the same settings

@@ -2,14 +2,13 @@
 
 Each run is the live session of ``cablehaptics view`` (box_sphere, the person's hand holding
 still at home, supervisor with the overrun stop disabled so that every run lasts its whole
-duration) at 1 kHz in real time, with the loop's defaults (SCHED_FIFO, mlockall, its own CPU,
-idle latency held) and a stall witness (:mod:`cablehaptics.runtime.stalls`) on the other CPU.
+duration) at 1 kHz in real time, with the loop's defaults (SCHED_FIFO, mlockall, idle latency
+held, not pinned) and a stall witness (:mod:`cablehaptics.runtime.stalls`) on the other CPU.
 The viewed runs add the viewer process and a headless Chromium page (each in its own process,
-as a person's would be, on the CPUs the loop leaves free; at nice 10 only if the loop could
-not have SCHED_FIFO). The runs alternate,
-baseline then viewed, ``rounds`` times (A/B/A/B: a drift of the machine's load over the
-benchmark falls on both arms alike), 2 rounds of 4 s (quick) or 6 rounds of 20 s; the arms are
-pooled.
+as a person's would be, on every CPU but the last, which is left to the loop; at nice 10 only
+if the loop could not have SCHED_FIFO). The runs alternate, baseline then viewed, ``rounds``
+times (A/B/A/B: a drift of the machine's load over the benchmark falls on both arms alike), 2
+rounds of 4 s (quick) or 6 rounds of 20 s; the arms are pooled.
 
 Keys (``run(quick)``):
 

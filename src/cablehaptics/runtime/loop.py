@@ -317,7 +317,7 @@ def run_loop(
     fused: bool | None = None,
     observer: Callable[[float, bytes], float] | None = None,
     skip_missed: bool = False,
-    cpu: int | str | None = "auto",
+    cpu: int | str | None = None,
     idle_latency_us: int | None = 0,
 ) -> RunResult:
     """Run the closed loop for ``duration`` seconds at ``rate``.
@@ -347,8 +347,8 @@ def run_loop(
             slot that has passed (the missed slots counted in ``TimingStats.skipped_periods``)
             instead of running the missed periods back to back until the schedule has caught
             up (the default, deadlines never move).
-        cpu: Real time only: the CPU to pin the loop to (``"auto"``: the last one when there
-            are two or more, :func:`.pacing.loop_cpu`; ``None``: not pinned).
+        cpu: Real time only: the CPU to pin the loop to (``None``, the default: not pinned;
+            ``"auto"``: the last one when there are two or more, :func:`.pacing.loop_cpu`).
         idle_latency_us: Real time only: the CPU wake-up latency limit held during the run
             (``/dev/cpu_dma_latency``; 0: idle CPUs poll) [us], or ``None`` to leave it.
         fused: The fused simulation path (:mod:`cablehaptics.fused`): ``None`` (the default)

@@ -4,11 +4,11 @@ real-time options (SCHED_FIFO, mlockall, a CPU of its own).
 A :class:`Pacer` waits for each absolute deadline t0 + k dt (no drift): it sleeps until
 ``spin_time`` before the deadline, then spins on the clock. :func:`enter_realtime` asks for
 ``SCHED_FIFO``, ``mlockall`` (with the stack and heap pre-faulted), a zero CPU wake-up latency
-(``/dev/cpu_dma_latency``) and, on a machine with at least two CPUs, pins the loop to one CPU
-(:func:`loop_cpu`), where the process is permitted,
-and reports what it got; it never raises for a permission it lacks. The loop's companions (the
-viewer, the browser, a stall witness) go on the other CPUs (:func:`companion_cpus`) at a lower
-priority (:func:`cablehaptics._lifecycle.child_setup`).
+(``/dev/cpu_dma_latency``) and, when asked (``cpu``), pins the loop to one CPU
+(:func:`loop_cpu`), where the process is permitted, and reports what it got; it never raises
+for a permission it lacks. The loop's companions (the viewer, the browser, a stall witness) go
+on the CPUs but the last (:func:`companion_cpus`), leaving that one to the loop
+(:func:`cablehaptics._lifecycle.child_setup`).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ __all__ = [
     "loop_cpu",
 ]
 
-#: What ``cpu="auto"`` means: pin to :func:`loop_cpu` when there are two CPUs or more.
+#: ``cpu="auto"``: pin to :func:`loop_cpu` when there are two CPUs or more.
 AUTO = "auto"
 
 
@@ -48,10 +48,14 @@ class RealtimeOptions:
         spin_time: How long before each deadline to stop sleeping and spin [s]; ``None``:
             :func:`default_spin_time` of the period.
         priority: SCHED_FIFO priority to try (1-99), or ``None`` not to try.
-        cpu: The CPU to pin the loop's thread to: ``"auto"`` (the default) the last CPU
-            this process may use when it may use two or more (else none) that no other
-            real-time loop of the machine holds (else the next, never CPU 0 and never one that
-            is held: then not pinned), an index (pinned even if shared), or ``None`` not to pin.
+        cpu: The CPU to pin the loop's thread to: ``None`` (the default) not pinned;
+            ``"auto"`` the last CPU this process may use when it may use two or more (else
+            none) that no other real-time loop of the machine holds (else the next, never CPU 0
+            and never one that is held: then not pinned); an index (pinned even if shared).
+            Pinning pays only on a CPU that other work is kept off (``isolcpus``): on a shared
+            machine with a non-preemptible kernel a pinned loop cannot escape a busy CPU,
+            while an unpinned SCHED_FIFO loop wakes on whichever CPU can run it (measured in
+            ``docs/runtime.md``).
         idle_latency_us: Hold the machine's CPU wake-up latency limit
             (``/dev/cpu_dma_latency``, the PM QoS request cyclictest makes) at this value
             during the run [us]: 0 keeps idle CPUs polling instead of halting, so a sleeping
@@ -64,7 +68,7 @@ class RealtimeOptions:
 
     spin_time: float | None = None
     priority: int | None = 50
-    cpu: int | str | None = AUTO
+    cpu: int | str | None = None
     idle_latency_us: int | None = 0
     max_spin_time: float | None = None
 
