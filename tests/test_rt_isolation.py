@@ -388,6 +388,13 @@ def test_the_loop_paces_with_the_adaptive_window_of_its_options():
     pacer = opts.pacer(1e-3)
     assert pacer.spin_time == 200e-6 and pacer.max_spin == 500e-6
     assert opts.pacer(2.5e-4).max_spin == pytest.approx(125e-6)
+    # a thread that is not SCHED_FIFO (this test's) keeps the fixed window
+    if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) != os.SCHED_FIFO:
+        c = _LateSleeper([900e-6] * 10)
+        normal = opts.pacer(1e-3, c, c.sleep)
+        normal.wait(2e-3)
+        normal.wait(4e-3)
+        assert normal.max_spin == normal.guard == 200e-6
     assert RealtimeOptions(max_spin_time=200e-6).pacer(1e-3).max_spin == 200e-6
     # a spin window given alone stays fixed (the sleep-only baseline: spin_time=0)
     assert RealtimeOptions(spin_time=0.0).pacer(1e-3).max_spin == 0.0

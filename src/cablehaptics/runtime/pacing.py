@@ -83,7 +83,8 @@ class RealtimeOptions:
     def pacer(self, dt: float, clock: Callable[[], float] | None = None,
               sleep: Callable[[float], None] | None = None) -> Pacer:
         """The :class:`Pacer` of a loop of period dt [s] with these options."""
-        return Pacer(self.spin_for(dt), clock, sleep, max_spin=self.max_spin_for(dt))
+        return Pacer(self.spin_for(dt), clock, sleep, max_spin=self.max_spin_for(dt),
+                     fifo_only=True)
 
     def spin_for(self, dt: float) -> float:
         """The spin window [s] for the period dt [s]."""
@@ -172,9 +173,12 @@ class Pacer:
         max_spin: Largest adaptive spin window [s] (``None``: ``spin_time``, not adaptive).
         margin: Added to the recent overshoot [s].
         half_life: Waits over which a past overshoot's weight halves.
+        fifo_only: Adapt only if the waiting thread is SCHED_FIFO (checked at the first wait):
+            a normal thread that spins longer is only preempted more.
     """
 
-    __slots__ = ("_decay", "clock", "guard", "margin", "max_spin", "sleep", "spin_time")
+    __slots__ = ("_decay", "_fifo_only", "clock", "guard", "margin", "max_spin", "sleep",
+                 "spin_time")
 
     def __init__(
         self,
@@ -185,6 +189,7 @@ class Pacer:
         max_spin: float | None = None,
         margin: float = 20e-6,
         half_life: int = 1000,
+        fifo_only: bool = False,
     ) -> None:
         self.spin_time = float(spin_time)
         self.clock = clock or time.perf_counter
@@ -193,11 +198,19 @@ class Pacer:
                                                                     self.spin_time)
         self.margin = float(margin)
         self._decay = 0.5 ** (1.0 / max(1, int(half_life)))
+        self._fifo_only = bool(fifo_only) and self.max_spin > self.spin_time
         #: The current adaptive spin window [s] (``spin_time`` when not adaptive).
         self.guard = self.spin_time
 
     def wait(self, deadline: float) -> float:
         """Return at or after ``deadline`` [s, clock time]: the clock's time then."""
+        if self._fifo_only:
+            self._fifo_only = False
+            try:
+                if os.sched_getscheduler(0) != os.SCHED_FIFO:
+                    self.max_spin = self.spin_time
+            except (AttributeError, OSError):
+                self.max_spin = self.spin_time
         clock = self.clock
         spin = self.guard
         remaining = deadline - clock()
