@@ -329,9 +329,15 @@ def test_the_machine_counters_read_this_machine():
     assert set(steal) == set(range(len(steal))) and len(steal) >= len(ALLOWED)
     assert all(v >= 0 for v in steal.values())
     before = thread_usage()
-    blob = bytearray(8 * 1024 * 1024)  # 2048 fresh pages: minor faults of this thread
-    blob[::4096] = b"\x01" * (len(blob) // 4096)
+    import mmap
+
+    # 2048 fresh anonymous pages, touched: minor faults of this thread (a fresh mapping, not
+    # heap that an earlier test may have left faulted in)
+    blob = mmap.mmap(-1, 8 * 1024 * 1024)
+    for offset in range(0, len(blob), 4096):
+        blob[offset] = 1
     after = thread_usage()
+    blob.close()
     assert after["minor_faults"] > before["minor_faults"]
     assert cpu_steal_ticks("/nonexistent") == {}
 
