@@ -8,13 +8,27 @@ Keys (``run(quick)``):
   the exploring hand, after start-up; ``sim_rigid_realtime_factor`` the same on the rigid plant
   (NaN, with ``sim_rigid_error``, if that plant is unavailable).
 - ``loop_lateness_us_p99`` and ``loop_overrun_fraction``: the real-time loop at 1 kHz for 10 s
-  (quick) or 60 s, driving the same closed loop (sleep, then spin, absolute deadlines,
-  SCHED_FIFO where permitted); ``loop_lateness_us_p99_baseline`` and
-  ``loop_overrun_fraction_baseline``: the same loop and deadlines paced by plain ``time.sleep``
-  (no spin, no SCHED_FIFO); ``loop_drift_ms_relative_sleep``: how far naive
-  ``time.sleep(dt - elapsed)`` pacing drifts from the schedule in 10 s.
-- ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (lateness
-  p99 and max, overruns, skipped slots, compute median and p99), reported beside the 1 kHz run;
+  (quick) or 60 s, driving the same closed loop with the runtime's defaults (sleep, then an
+  adaptive spin, absolute deadlines, SCHED_FIFO, mlockall, idle latency held, not pinned,
+  where permitted), with a stall witness on the other CPU; every key of :func:`realtime_run`
+  with the prefix ``loop_``: ``loop_overrun_fraction_upper95`` (the 95 % Poisson bound),
+  ``loop_overruns_machine`` / ``_other`` / ``_machine_by_chance``, ``loop_overrun_incidents``,
+  ``loop_involuntary_switches``, ``loop_minor_faults``, ``loop_major_faults``, ``loop_steal_s``,
+  ``loop_cpu``, ``loop_idle_latency_us``, ``loop_witness_gaps``, ...;
+  ``loop_lateness_us_p99_baseline`` and ``loop_overrun_fraction_baseline``: the same loop and
+  deadlines paced by plain ``time.sleep`` (no spin, no SCHED_FIFO, no CPU of its own, no idle
+  latency); ``loop_drift_ms_relative_sleep``: how far naive ``time.sleep(dt - elapsed)`` pacing
+  drifts from the schedule in 10 s.
+- ``loop_unisolated_*``: the 1 kHz run again with SCHED_FIFO and mlockall but without the idle
+  latency held (the defaults before it); ``loop_pinned_*``: again pinned to a CPU of its own
+  (``cpu="auto"``, not the default).
+- ``loop_diagnosis_*``: a 1 kHz run of half the duration with a second witness on the loop's
+  own CPU (``realtime_run(local_witness=True)``): ``loop_diagnosis_overruns_machine``,
+  ``_overruns_loop_cpu``, ``_overruns_ours``.
+- ``loop_sleep_overshoot_us_{median,p99,p999,max}``: how late ``time.sleep(800 us)`` wakes under
+  the same settings, against ``loop_spin_window_us``, the spin window's floor at 1 kHz.
+- ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (the same keys),
+  reported beside the 1 kHz run;
   ``loop_skipped_periods``: 0 (the default schedule catches up; ``skip_missed`` is off).
 - ``loop_overhead_us_median`` (and ``_supervised``): the loop's own cost per period, with a device
   and controller that do nothing (log packing, the supervisor's checks, bookkeeping).
@@ -144,9 +158,133 @@ def _overhead(supervised: bool, steps: int) -> float:
     return 1e6 * res.timing.wall_time / res.n_steps
 
 
+#: The keys of :func:`realtime_run` reported for the comparison runs.
+_ISOLATION_KEYS = ("lateness_us_p99", "lateness_us_max", "overruns", "overrun_fraction",
+                   "overrun_incidents", "overruns_machine", "overruns_other", "steps")
+
+
+def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
+                 **options: Any) -> dict[str, Any]:
+    """One real-time closed loop (box and sphere, exploring hand, supervisor that never stops
+    on overruns, in-memory log) at ``rate`` [Hz] for ``duration`` [s], with a stall witness on
+    another CPU; ``options`` go to ``run_loop`` (``cpu``, ``idle_latency_us``, ...).
+
+    Returns the timing (lateness p99 and max [us], overruns, their fraction and its 95 %
+    Poisson upper bound, compute median and p99 [us], skipped slots, SCHED_FIFO, mlockall, the
+    CPU, the idle latency held), the thread's counters over the run (involuntary and
+    voluntary switches, minor and major faults, steal time of its CPU [s]) and the split of
+    the overruns: ``overruns_machine`` (coinciding with a gap of the witness: the machine
+    stopped the other CPU too; ``overruns_machine_by_chance`` how many would coincide if the
+    gaps fell at random), ``overruns_other`` (the rest), ``overrun_incidents`` (runs of
+    consecutive overruns: one stall can cost several periods) and the witness's gaps.
+
+    With ``local_witness`` a second witness runs on the loop's own CPU at a higher SCHED_FIFO
+    priority than the loop (it preempts the loop for a few us at a time, so this run is a
+    diagnosis, not the measurement of record), and the overruns split three ways:
+    ``overruns_machine`` (the other CPU stopped too), ``overruns_loop_cpu`` (only the loop's CPU
+    stopped: the hypervisor descheduling it, or another task's non-preemptible kernel section
+    there) and ``overruns_ours`` (both witnesses ran: the loop itself was slow).
+    """
+    import numpy as np
+
+    from ..runtime import SafetySupervisor, run_loop
+    from ..runtime.pacing import companion_cpus, loop_cpu
+    from ..runtime.stalls import (
+        StallWitness,
+        attribute_overruns,
+        coincident,
+        overrun_windows,
+        poisson_interval,
+    )
+
+    session = _session(rate=rate)
+    watcher = SafetySupervisor(session.spec, dt=session.dt, overrun_limit=10**9)
+    others = companion_cpus(options.get("cpu", "auto")) or companion_cpus("auto")
+    witness = StallWitness(min(others) if others else None)
+    own = loop_cpu(options.get("cpu", "auto"))
+    local = StallWitness(own, priority=70) if local_witness and own is not None else None
+    try:
+        res = run_loop(session.device, session.controller, duration=duration, rate=rate,
+                       realtime=True, supervisor=watcher, **options)
+    finally:
+        seen = witness.stop()
+        seen_local = local.stop() if local is not None else None
+    t = res.timing
+    log = res.log
+    windows = overrun_windows(log["wall_time"], log["lateness"], log["compute_time"],
+                              1.0 / rate, t.clock_start)
+    split = attribute_overruns(windows, seen.gaps,
+                               span=(t.clock_start, t.clock_start + t.wall_time))
+    out: dict[str, Any] = {}
+    if seen_local is not None:
+        remote = coincident(windows, seen.gaps)
+        here = coincident(windows, seen_local.gaps)
+        out = {"overruns_loop_cpu": int(np.sum(here & ~remote)),
+               "overruns_ours": int(np.sum(~here & ~remote)),
+               "local_witness_gaps": len(seen_local.gaps),
+               "local_witness_cpu": seen_local.cpu,
+               "local_witness_error": seen_local.error}
+    return out | {
+        "steps": res.n_steps,
+        "stopped_by": res.stopped_by,
+        "lateness_us_p99": t.lateness_us_p99,
+        "lateness_us_max": t.lateness_us_max,
+        "overruns": t.overruns,
+        "overrun_fraction": t.overrun_fraction,
+        "overrun_fraction_upper95": poisson_interval(t.overruns)[1] / max(res.n_steps, 1),
+        "compute_us_median": t.compute_us_median,
+        "compute_us_p99": t.compute_us_p99,
+        "compute_us_max": t.compute_us_max,
+        "skipped_periods": t.skipped_periods,
+        "sched_fifo": t.sched_fifo,
+        "mlockall": t.mlockall,
+        "cpu": t.cpu,
+        "idle_latency_us": t.idle_latency_us,
+        "involuntary_switches": t.involuntary_switches,
+        "voluntary_switches": t.voluntary_switches,
+        "minor_faults": t.minor_faults,
+        "major_faults": t.major_faults,
+        "steal_s": t.steal_s_loop_cpu,
+        "overruns_machine": split.machine,
+        "overruns_machine_by_chance": split.machine_by_chance,
+        "overruns_other": split.other,
+        "overrun_incidents": split.incidents,
+        "overrun_incidents_machine": split.machine_incidents,
+        "witness_gaps": split.witness_gaps,
+        "witness_stalled_s": split.witness_stalled_s,
+        "witness_cpu": seen.cpu,
+        "witness_sched_fifo": seen.sched_fifo,
+        "witness_error": seen.error,
+    }
+
+
+def sleep_overshoot(n: int, sleep_s: float = 800e-6, **options: Any) -> dict[str, float]:
+    """How late ``time.sleep(sleep_s)`` wakes under the loop's real-time settings (``options``
+    as :class:`~cablehaptics.runtime.pacing.RealtimeOptions`), ``n`` times: median, p99, p99.9
+    and max [us]. The pacer's spin window must cover it for the loop to wake on time."""
+    import numpy as np
+
+    from ..runtime.pacing import RealtimeOptions, enter_realtime
+
+    over = np.empty(n)
+    clock = time.perf_counter
+    _fifo, _mlock, restore = enter_realtime(RealtimeOptions(**options))
+    try:
+        for i in range(n):
+            t0 = clock()
+            time.sleep(sleep_s)
+            over[i] = clock() - t0 - sleep_s
+    finally:
+        restore()
+    q = np.percentile(over, [50, 99, 99.9]) * 1e6
+    return {"median": float(q[0]), "p99": float(q[1]), "p999": float(q[2]),
+            "max": float(over.max() * 1e6)}
+
+
 def run(quick: bool) -> dict[str, Any]:
     """Run the runtime benchmarks (see the module docstring for the keys)."""
     from ..runtime import run_loop
+    from ..runtime.pacing import default_spin_time
 
     rt_duration = 10.0 if quick else 60.0
     sim_duration = 10.0 if quick else 60.0
@@ -159,48 +297,40 @@ def run(quick: bool) -> dict[str, Any]:
     except Exception as exc:  # the rigid plant is optional (MuJoCo extra)
         results["sim_rigid_realtime_factor"] = math.nan
         results["sim_rigid_error"] = f"{type(exc).__name__}: {exc}"
-    from ..runtime import SafetySupervisor
-
     # The supervisor watches every period but is told never to stop on overruns, so that the
     # statistics cover the whole duration (on a shared VM a host stall of tens of ms would
     # otherwise end the run early and leave the numbers to a fraction of it).
-    session = _session()
-    watcher = SafetySupervisor(session.spec, overrun_limit=10**9)
-    res = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
-                   supervisor=watcher)
-    t = res.timing
-    results["loop_steps"] = res.n_steps
-    results["loop_stopped_by"] = res.stopped_by
-    results["loop_lateness_us_p99"] = t.lateness_us_p99
-    results["loop_lateness_us_max"] = t.lateness_us_max
-    results["loop_overrun_fraction"] = t.overrun_fraction
-    results["loop_overruns"] = t.overruns
-    results["loop_compute_us_p99"] = t.compute_us_p99
-    results["loop_compute_us_max"] = t.compute_us_max
-    results["loop_sched_fifo"] = t.sched_fifo
-    results["loop_mlockall"] = t.mlockall
-    results["loop_skipped_periods"] = t.skipped_periods
+    main = realtime_run(1000.0, rt_duration)
+    results.update({f"loop_{k}": v for k, v in main.items()})
     results["loop_duration_s"] = rt_duration
     # The same closed loop at 4 kHz, reported beside it (no target)
-    session = _session(rate=4000.0)
-    watcher = SafetySupervisor(session.spec, dt=session.dt, overrun_limit=10**9)
-    fast = run_loop(session.device, session.controller, duration=rt_duration / 2, rate=4000.0,
-                    realtime=True, supervisor=watcher)
-    t4 = fast.timing
-    results["loop_4khz_lateness_us_p99"] = t4.lateness_us_p99
-    results["loop_4khz_lateness_us_max"] = t4.lateness_us_max
-    results["loop_4khz_overrun_fraction"] = t4.overrun_fraction
-    results["loop_4khz_overruns"] = t4.overruns
-    results["loop_4khz_skipped_periods"] = t4.skipped_periods
-    results["loop_4khz_compute_us_median"] = t4.compute_us_median
-    results["loop_4khz_compute_us_p99"] = t4.compute_us_p99
-    results["loop_4khz_steps"] = fast.n_steps
+    fast = realtime_run(4000.0, rt_duration / 2)
+    results.update({f"loop_4khz_{k}": v for k, v in fast.items()})
+    # What the idle latency buys: the same 1 kHz loop with SCHED_FIFO and mlockall but without
+    # the idle latency held (the defaults before it)
+    loose = realtime_run(1000.0, 5.0 if quick else rt_duration, cpu=None, idle_latency_us=None)
+    results.update({f"loop_unisolated_{k}": v for k, v in loose.items()
+                    if k in _ISOLATION_KEYS})
+    # Pinned to a CPU of its own (cpu="auto"), the option that is not the default
+    pinned = realtime_run(1000.0, 5.0 if quick else rt_duration, cpu="auto")
+    results.update({f"loop_pinned_{k}": v for k, v in pinned.items() if k in _ISOLATION_KEYS})
+    # The diagnosis: a second witness on the loop's own CPU, above the loop's priority
+    diag = realtime_run(1000.0, rt_duration / 2, local_witness=True, cpu="auto")
+    results.update({f"loop_diagnosis_{k}": v for k, v in diag.items()
+                    if k in _ISOLATION_KEYS or k.startswith(("overruns_", "local_witness"))})
+    # The spin window against the sleep's own lateness under the same settings
+    wake = sleep_overshoot(2000 if quick else 10000)
+    results.update({f"loop_sleep_overshoot_us_{k}": v for k, v in wake.items()})
+    results["loop_spin_window_us"] = 1e6 * default_spin_time(1e-3)
     # Baseline: the same loop and absolute deadlines, paced by plain time.sleep (no spin, no
-    # SCHED_FIFO).
+    # SCHED_FIFO, no CPU of its own, no idle latency held).
+    from ..runtime import SafetySupervisor
+
     session = _session()
     patient = SafetySupervisor(session.spec, overrun_limit=10**9)  # measure, never stop
     base = run_loop(session.device, session.controller, duration=rt_duration, realtime=True,
-                    supervisor=patient, spin_time=0.0, priority=None)
+                    supervisor=patient, spin_time=0.0, priority=None, cpu=None,
+                    idle_latency_us=None)
     results["loop_lateness_us_p99_baseline"] = base.timing.lateness_us_p99
     results["loop_overrun_fraction_baseline"] = base.timing.overrun_fraction
     results["loop_steps_baseline"] = base.n_steps

@@ -57,7 +57,7 @@ from .controller import Controller
 from .fused_loop import run_hybrid
 from .interrupt import SigintStop
 from .log import LogWriter, RunLog
-from .pacing import Pacer, RealtimeOptions, enter_realtime
+from .pacing import RealtimeOptions, enter_realtime
 from .recording import RecordBlocks, loop_metadata, open_writer
 from .safety import MODE_NAMES, SafetySupervisor
 from .timing import TimingStats, timing_stats
@@ -317,6 +317,8 @@ def run_loop(
     fused: bool | None = None,
     observer: Callable[[float, bytes], float] | None = None,
     skip_missed: bool = False,
+    cpu: int | str | None = None,
+    idle_latency_us: int | None = 0,
 ) -> RunResult:
     """Run the closed loop for ``duration`` seconds at ``rate``.
 
@@ -345,6 +347,10 @@ def run_loop(
             slot that has passed (the missed slots counted in ``TimingStats.skipped_periods``)
             instead of running the missed periods back to back until the schedule has caught
             up (the default, deadlines never move).
+        cpu: Real time only: the CPU to pin the loop to (``None``, the default: not pinned;
+            ``"auto"``: the last one when there are two or more, :func:`.pacing.loop_cpu`).
+        idle_latency_us: Real time only: the CPU wake-up latency limit held during the run
+            (``/dev/cpu_dma_latency``; 0: idle CPUs poll) [us], or ``None`` to leave it.
         fused: The fused simulation path (:mod:`cablehaptics.fused`): ``None`` (the default)
             uses it when it can (a simulated run, not real time, of a simulated device on a
             numba plant and an ``AdmittanceController``), ``False`` never, ``True`` requires
@@ -366,7 +372,7 @@ def run_loop(
     """
     duration = _positive_finite("duration", duration)
     rate = _positive_finite("rate", rate)
-    rt_options = RealtimeOptions(spin_time, priority)
+    rt_options = RealtimeOptions(spin_time, priority, cpu, idle_latency_us)
     rt_options.check(1.0 / rate)
     n_steps = round(duration * rate)
     if n_steps < 1:
@@ -407,7 +413,7 @@ def run_loop(
     block = records.block
     block_end = records.end
     off = 0
-    pace = Pacer(rt_options.spin_for(dt), clock, sleep).wait
+    pace = rt_options.pacer(dt, clock, sleep).wait
 
     sigint = SigintStop(handle_sigint)
     if supervisor is not None:
@@ -442,7 +448,7 @@ def run_loop(
     try:
         sigint.__enter__()
         if realtime:
-            fifo, mlock, restore = enter_realtime(rt_options.priority)
+            fifo, mlock, restore = enter_realtime(rt_options)
         # No collector pauses during the run (the loop makes no reference cycles); in
         # simulation too, where a collection of the whole heap costs many periods.
         gc.disable()
@@ -564,7 +570,7 @@ def run_loop(
     steps_run = k + 1
     timing = timing_stats(realtime, rate, steps_run, t_end - t_start, computes[:steps_run],
                           latenesses[:steps_run], wakes[:steps_run], overruns, fifo, mlock,
-                          skipped)
+                          skipped, getattr(restore, "report", None))
     writer.close(timing.to_dict())
     if progress is not None:
         progress(min(steps_run * dt, duration), duration)
