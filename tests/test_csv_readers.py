@@ -135,6 +135,15 @@ def test_non_utf8_and_not_a_file(tmp_path):
         read_readings(tmp_path, M)
 
 
+@pytest.mark.parametrize("first", ["", "d_rho_1,d_rho_2,d_rho_3,d_rho_4", "0.1,0.2,0.3,0.4"])
+def test_a_bare_carriage_return_or_nul_is_named(tmp_path, first):
+    # found by the property below: the csv module's own error escaped as a traceback
+    p = tmp_path / "cr.csv"
+    p.write_bytes((first + "\n").encode() + b"0.1,\r0.2,0.3,0.4\x00\n")
+    with pytest.raises(ConfigurationError, match=r"cr.csv: (row|line) \d+ = .*bare carriage"):
+        read_readings(p, M, block_bytes=64)
+
+
 def test_block_boundaries_do_not_change_the_result(tmp_path):
     v = values(n=500, seed=4)
     p = tmp_path / "m.csv"

@@ -256,7 +256,14 @@ class _BlockReader:
                     rest = "\n".join(lines[k + 1 :])
                     self.pending = (rest + "\n").encode() + self.pending if rest else self.pending
                     self.line += k + 1
-                    return next(csv.reader([line.rstrip("\r")])), self.line
+                    try:
+                        return next(csv.reader([line.rstrip("\r")])), self.line
+                    except csv.Error:  # a bare carriage return or a NUL in the line
+                        raise ConfigurationError(
+                            f"line {self.line}", line[:80],
+                            "a CSV line without a bare carriage return or NUL byte in it",
+                            source=self.source,
+                        ) from None
             self.line += len(lines)
 
     def blocks(self):
@@ -410,7 +417,19 @@ def _parse_block(text, layout, source, units, rows_before, first_line) -> NDArra
 
 def _parse_exact(text, layout, source, units, rows_before) -> NDArray[np.float64]:
     """Cell by cell: the same result as the fast path, or the first bad cell named."""
-    rows = [row for row in csv.reader(io.StringIO(text)) if any(c.strip() for c in row)]
+    rows = []
+    reader = csv.reader(io.StringIO(text))
+    try:
+        for row in reader:
+            if any(c.strip() for c in row):
+                rows.append(row)
+    except csv.Error:  # a bare carriage return or a NUL inside a row, say
+        bad = next((ln for ln in text.split("\n") if "\r" in ln.rstrip("\r") or "\0" in ln), "")
+        raise ConfigurationError(
+            f"row {rows_before + len(rows) + 1}", bad[:80],
+            "a CSV row of numbers without a bare carriage return or NUL byte in it",
+            source=source,
+        ) from None
     out = np.empty((len(rows), len(layout.usecols)))
     for j, row in enumerate(rows):
         if len(row) != layout.n_columns:
