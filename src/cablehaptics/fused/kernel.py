@@ -72,8 +72,8 @@ DONE, STOPPED_INPUTS, STOPPED_CONTROLLER, STOPPED_COMMAND = 0, 1, 2, 3
 
 # the supervisor's constants in ``sup``
 (SUP_ON, SUP_STALE, SUP_FLIM, SUP_JUMP, SUP_VMAX, SUP_RES, SUP_TMIN, SUP_TMAX, SUP_BOX,
- SUP_FOLLOW) = range(10)
-SUP_SIZE = 10
+ SUP_FOLLOW, SUP_TRACK, SUP_FSTEPS, SUP_FDIST) = range(13)
+SUP_SIZE = 13
 
 # columns of a record (the loop's log columns, m cables, D plant diagnostics)
 C_T, C_WALL, C_LATE, C_COMP, C_POS, C_VEL, C_FS, C_FG, C_FC, C_FT = 0, 1, 2, 3, 4, 7, 10, 13, 16, 19
@@ -91,6 +91,7 @@ def closed_loop_periods(
     kind, buf, io, m, n_max, steps0, control_dt, remaining, noise,
     prm, scene, cstate, cout, vel,
     sup, facets, box, last_l, last_f, last_d, commanded, rec,
+    follow_c, follow_s, follow_from, follow_new,
 ):
     """Run up to ``n_max`` closed-loop periods (module docstring).
 
@@ -109,12 +110,21 @@ def closed_loop_periods(
         facets: Rows (a, b, c, d) of the shrunk workspace hull.
         box: The optional box's lower and upper corners (6), read if ``sup[SUP_BOX]``.
         last_l, last_f: The supervisor's last lengths (m) [m] and force (3) [N], updated.
-        last_d: The desired cable velocities of the last period (m) [m/s] (zeros if none),
-            updated: a length unchanged while the last period wound its cable in faster than
-            ``sup[SUP_FOLLOW]`` starts the supervisor's ``encoder_frozen`` count, which only the
-            reference path keeps, so such a period is left to it.
-        commanded: The torques commanded in the last period (m) [N m], updated.
+        last_d: The desired cable velocities of the last period (m + 1) [m/s], updated; its
+            last float is 1.0 if the supervisor has them (``SafetySupervisor._desired`` is not
+            ``None``), else 0.0.
+        commanded: The torques commanded in the last period (m) [N m], updated; on entry the
+            supervisor's last torques.
         rec: Records out, one row per period (``record_width`` columns).
+        follow_c, follow_s: The supervisor's ``encoder_frozen`` count per cable (m) and its
+            summed wind-in demand (m) [m/s], updated as ``SafetySupervisor.check_inputs``
+            does: a length unchanged while the last period wound its cable in faster than
+            ``sup[SUP_FOLLOW]`` adds one and the demand's size, a changed length resets both;
+            a period in which a count would reach ``sup[SUP_FSTEPS]`` or a sum
+            ``sup[SUP_FDIST]`` (the check fires) is left to the reference path.
+        follow_from, follow_new: (m, m) and (m): for each cable whose count started in this
+            call, ``follow_new`` 1.0 and the torques sent the period before [N m] (the stop
+            ramp's start) in its row of ``follow_from``; set, never cleared.
 
     Returns:
         ``(periods run, noise readings left, noise blocks used, how it ended)``.
@@ -134,6 +144,11 @@ def closed_loop_periods(
     tmax = sup[SUP_TMAX]
     has_box = sup[SUP_BOX] != 0.0
     vfollow = sup[SUP_FOLLOW]
+    tracking = sup[SUP_TRACK]
+    fsteps = sup[SUP_FSTEPS]
+    fdist = sup[SUP_FDIST]
+    new_c = np.empty(m)
+    new_s = np.empty(m)
     n_facets = facets.shape[0]
     inf = math.inf
     desired = O_CABLES
@@ -176,8 +191,24 @@ def closed_loop_periods(
             for i in range(m):
                 if not (-jump <= lengths[i] - last_l[i] <= jump and -vmax <= rates[i] < inf):
                     ok = False
-                if lengths[i] == last_l[i] and last_d[i] < -vfollow:
-                    ok = False  # the encoder_frozen count would start (reference path)
+            # the encoder_frozen count (SafetySupervisor.check_inputs' ``follow``), kept
+            # aside until the period passes every test
+            has_d = last_d[m] != 0.0
+            for i in range(m):
+                c = follow_c[i]
+                s_i = follow_s[i]
+                if has_d:
+                    if lengths[i] != last_l[i]:
+                        if c != 0.0:
+                            c = 0.0
+                            s_i = 0.0
+                    elif last_d[i] < -vfollow:
+                        c += 1.0
+                        s_i -= last_d[i]
+                        if c >= fsteps or s_i >= fdist:
+                            ok = False  # the check fires: the reference path runs it
+                new_c[i] = c
+                new_s[i] = s_i
             if not ok:
                 return k, remaining, blocks, STOPPED_INPUTS
         # 3. the control step (its whole state and the world's kept, for a failed command test)
@@ -212,8 +243,15 @@ def closed_loop_periods(
                 scene[:] = s_save
                 return k, remaining, blocks, STOPPED_COMMAND
             for i in range(m):
+                if new_c[i] == 1.0 and follow_c[i] == 0.0:
+                    follow_new[i] = 1.0  # started: the stop would ramp from the last torques
+                    for j in range(m):
+                        follow_from[i, j] = commanded[j]
+                follow_c[i] = new_c[i]
+                follow_s[i] = new_s[i]
                 last_l[i] = lengths[i]
                 last_d[i] = cout[desired + i]
+            last_d[m] = tracking
             if stale:
                 last_f[0] = fx
                 last_f[1] = fy

@@ -52,7 +52,13 @@ class FusedRunner:
         self._vel = np.zeros(3)
         self._last_l = np.full(m, math.nan)
         self._last_f = np.full(3, math.nan)
-        self._last_d = np.zeros(m)
+        self._last_d = np.zeros(m + 1)  # and whether the supervisor has them
+        # the encoder_frozen count: per cable, periods and summed demand, and the torques a
+        # count that started in a call would ramp its stop from
+        self._follow_c = np.zeros(m)
+        self._follow_s = np.zeros(m)
+        self._follow_from = np.zeros((m, m))
+        self._follow_new = np.zeros(m)
         # the supervisor compares the encoders with the commands only under the force
         # feed-forward (SafetySupervisor's encoder_frozen check)
         self._tracking = bool(getattr(controller, "force_feedforward", False))
@@ -67,6 +73,8 @@ class FusedRunner:
                 p["max_cable_speed"], p["slack_residual"], p["tau_min"], p["tau_max"],
                 0.0 if p["box"] is None else 1.0,
                 p["follow_speed"] if self._tracking else math.inf,
+                1.0 if self._tracking else 0.0, float(p["follow_steps"]),
+                p["follow_distance"],
             ]
             self._facets = np.array(p["facets"], dtype=float).reshape(-1, 4)
             if p["box"] is not None:
@@ -101,6 +109,7 @@ class FusedRunner:
                 ``None``: a new array the caller may keep.
         """
         dev = self.device
+        m = self._m
         n_max = dev.fusable_periods(min(n_max, self.chunk, self._span))
         sup = self.supervisor
         if n_max <= 0 or (sup is not None and not sup.fast_path_ready):
@@ -111,7 +120,15 @@ class FusedRunner:
             last_f = p["last_force"]
             self._last_f[:] = (math.nan,) * 3 if last_f is None else last_f
             last_d = p["last_desired"]
-            self._last_d[:] = 0.0 if last_d is None else last_d
+            if last_d is None:
+                self._last_d[:] = 0.0
+            else:
+                self._last_d[:m] = last_d
+                self._last_d[m] = 1.0
+            self._follow_c[:] = p["follow_counts"]
+            self._follow_s[:] = p["follow_sums"]
+            self._follow_new[:] = 0.0
+            self._commanded[:] = p["last_torques"]
         model = self.controller.model
         self._vel[:] = model.velocity_floats
         noise, rng_state, left = dev.noise_blocks(n_max)
@@ -125,6 +142,7 @@ class FusedRunner:
             left, noise, self._prm, self._scene, self._cstate, self._cout,
             self._vel, self._sup, self._facets, self._box, self._last_l, self._last_f,
             self._last_d, self._commanded, rec,
+            self._follow_c, self._follow_s, self._follow_from, self._follow_new,
         )
         commanded = tuple(self._commanded.tolist())
         dev.after_fused(n, commanded, remaining, len(noise), used, rng_state)
@@ -135,7 +153,10 @@ class FusedRunner:
                 sup.record_fast_steps(
                     n, (steps0 + n - 1) * dev.control_dt, tuple(self._last_l.tolist()),
                     tuple(self._last_f.tolist()), commanded,
-                    tuple(self._last_d.tolist()) if self._tracking else None,
+                    tuple(self._last_d[:m].tolist()) if self._tracking else None,
+                    (self._follow_c.tolist(), self._follow_s.tolist(),
+                     {i: tuple(self._follow_from[i].tolist())
+                      for i in np.flatnonzero(self._follow_new).tolist()}),
                 )
             self.periods += n
         self.chunks += 1

@@ -605,7 +605,7 @@ class SafetySupervisor:
         return (
             self.mode == NORMAL and not self._active and not self._slack_count
             and not self._saturated and self._last_lengths is not None and not self.finished
-            and not any(self._follow_counts) and self.observer is None
+            and self.observer is None
         )
 
     def fast_path_parameters(self) -> dict[str, Any]:
@@ -613,9 +613,13 @@ class SafetySupervisor:
         (the fused simulation): ``force_limit`` [N], ``jump`` [m], ``max_cable_speed`` [m/s],
         ``slack_residual`` [m], ``tau_min``, ``tau_max`` [N m], ``stale`` (whether the force
         must differ from the last), ``follow_speed`` [m/s] and ``last_desired`` (the last
-        period's desired cable velocities [m/s], or ``None``) of the ``encoder_frozen`` check
-        (a compiled loop leaves to :meth:`check_inputs` any period in which its count would
-        start), ``facets`` (rows a, b, c, d: inside iff
+        period's desired cable velocities [m/s], or ``None``) of the ``encoder_frozen`` check,
+        with its count's state and limits: ``follow_counts`` (periods counted per cable),
+        ``follow_sums`` (their summed wind-in demand per cable [m/s]), ``follow_steps`` and
+        ``follow_distance`` [m/s x periods] (a compiled loop keeps the count itself, exactly as
+        :meth:`check_inputs` does, and leaves to it a period in which the count would fire),
+        ``last_torques`` [N m] (the torques a count starting now ramps the stop from),
+        ``facets`` (rows a, b, c, d: inside iff
         a x + b y + c z + d <= 0, evaluated in that order), ``box`` (lower and upper corners
         [m], or ``None``), ``last_lengths`` [m] and ``last_force`` [N] (``None`` if unset)."""
         return {
@@ -625,6 +629,9 @@ class SafetySupervisor:
             "stale": self.stale_steps is not None, "facets": [tuple(f) for f in self._facets],
             "box": self._box, "last_lengths": self._last_lengths, "last_force": self._last_force,
             "follow_speed": self.follow_speed, "last_desired": self._desired,
+            "follow_counts": list(self._follow_counts), "follow_sums": list(self._follow_sums),
+            "follow_steps": self.follow_steps, "follow_distance": self.follow_distance,
+            "last_torques": self._last_torques,
         }
 
     def record_fast_steps(
@@ -635,12 +642,23 @@ class SafetySupervisor:
         force: tuple[float, float, float],
         torques: tuple[float, ...],
         desired: Sequence[float] | None = None,
+        follow: tuple[Sequence[int], Sequence[float], dict[int, tuple[float, ...]]]
+        | None = None,
     ) -> None:
         """Account for ``n`` steps that another loop checked with exactly the fast-path tests
         and that all passed, the last at time ``t`` [s] with these readings and torques: the
-        state is what ``n`` calls of :meth:`check_inputs` and :meth:`command` would leave."""
+        state is what ``n`` calls of :meth:`check_inputs` and :meth:`command` would leave.
+
+        ``follow``: the ``encoder_frozen`` count after those steps, as that loop kept it
+        (counts per cable, sums per cable [m/s], and for each cable whose count started in
+        them the torques sent the step before [N m]); ``None``: unchanged."""
         if n <= 0:
             return
+        if follow is not None:
+            counts, sums, started = follow
+            self._follow_counts[:] = [int(c) for c in counts]
+            self._follow_sums[:] = [float(v) for v in sums]
+            self._follow_from.update(started)
         self._t = t
         self._step += n
         self._last_lengths = lengths
