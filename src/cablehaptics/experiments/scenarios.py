@@ -139,7 +139,8 @@ class Session:
         scene: The virtual environment.
         device: The :class:`~cablehaptics.simulation.SimulatedDevice`.
         controller: The :class:`~cablehaptics.control.AdmittanceController`, reset at the start.
-        supervisor: The :class:`~cablehaptics.runtime.SafetySupervisor`.
+        supervisor: The :class:`~cablehaptics.runtime.SafetySupervisor` (``None`` if built
+            with ``supervised=False``).
         hand: The hand model, or ``None``.
         start_position: Start pose of P, base frame [m], shape (3,).
         duration: Suggested run length [s]: the hand script's length plus 0.5 s, or ``None``.
@@ -150,7 +151,7 @@ class Session:
     scene: Scene
     device: Any
     controller: Any
-    supervisor: SafetySupervisor
+    supervisor: SafetySupervisor | None
     hand: Any
     start_position: np.ndarray
     duration: float | None
@@ -182,6 +183,7 @@ def build_session(
     controller_options: dict[str, Any] | None = None,
     device_options: dict[str, Any] | None = None,
     hardware: Any = None,
+    supervised: bool = True,
 ) -> Session:
     """Wire a simulated device, a controller, a supervisor and a hand on a scene.
 
@@ -203,6 +205,8 @@ def build_session(
         hardware: A hardware configuration (a TOML file with a ``[hardware]`` section, a dict,
             or ``None``): the device is then :func:`~cablehaptics.device.backends.open_device`'s
             (any backend; ``plant``, ``hand`` and ``seed`` only matter to a simulated one).
+        supervised: Build the supervisor; ``False``: ``Session.supervisor`` is ``None`` (for
+            an experiment that drives the device and controller without one).
 
     Raises:
         ConfigurationError: On a bad scene, device file, hand script, plant name or hardware
@@ -274,7 +278,8 @@ def build_session(
         controller.reset(start)
         controller.step([float(v) for v in spec.initial_lengths], [0.0] * m, (0.0, 0.0, 0.0))
     controller.reset(start)
-    supervisor = SafetySupervisor(spec, dt=dt, **(supervisor_options or {}))
+    supervisor = (SafetySupervisor(spec, dt=dt, **(supervisor_options or {}))
+                  if supervised else None)
     connect = getattr(dev, "connect", None)
     if connect is not None:  # a hardware device connects once everything else is built
         connect()

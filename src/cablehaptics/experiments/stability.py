@@ -205,7 +205,8 @@ def _strike(task: dict[str, Any], spec: Any = None) -> dict[str, Any]:
     }
     try:
         rig = build_session(scene, device=spec, plant=plant, hand=hand, start_position=start,
-                            seed=task["seed"], controller_options=task.get("controller_options"))
+                            seed=task["seed"], controller_options=task.get("controller_options"),
+                            supervised=False)  # a strike records without one
         from .recording import record_closed_loop
 
         def stop(t: np.ndarray, position: np.ndarray, penetration: np.ndarray) -> np.ndarray:

@@ -87,6 +87,12 @@ def scaled_ea_spec(spec, factor: float):
     return replace(spec, cable=replace(spec.cable, max_stretch=spec.cable.max_stretch / factor))
 
 
+def _true_spec(nominal, factor: float):
+    """The simulated cables' spec: :func:`scaled_ea_spec`, or ``nominal`` itself at factor 1
+    (the same floats, without building a copy in every cell of a sweep)."""
+    return nominal if factor == 1.0 else scaled_ea_spec(nominal, factor)
+
+
 def measure_felt_stiffness(
     stiffness: float,
     *,
@@ -137,9 +143,13 @@ def measure_felt_stiffness(
     nan = math.nan
     failed = FeltStiffness(stiffness, nan, nan, nan, False, nan, nan, nan, nan)
     try:
-        device = SimulatedDevice(scaled_ea_spec(nominal, true_ea_factor), plant=plant, hand=hand,
-                                 start_position=start, seed=seed)
-        spec = replace(nominal, initial_lengths=device.spec.initial_lengths)
+        true_spec = _true_spec(nominal, true_ea_factor)
+        device = SimulatedDevice(true_spec, plant=plant, hand=hand, start_position=start,
+                                 seed=seed)
+        # the controller's spec: the nominal one with the encoders' start lengths (the
+        # device's own when its cables are the nominal ones)
+        spec = (device.spec if true_spec is nominal
+                else replace(nominal, initial_lengths=device.spec.initial_lengths))
         ctrl = AdmittanceController(spec, scene, **(controller_options or {}))
         ctrl.reset(start)
 

@@ -25,6 +25,7 @@ period's cached report.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from collections.abc import Sequence
@@ -240,7 +241,7 @@ class SimulatedDevice(Device):
         self._values: tuple[float, ...] | None = None
         full = (*plant_layout, ("commanded_torques", m), ("sensor_true_force", 3))
         self._diag_layout = full
-        self._build_diagnostics = _dict_builder(plant_layout, self._d0)
+        self._build_diagnostics = _dict_builder(tuple(plant_layout), self._d0)
         self._sample_now()
 
     # ------------------------------------------------------------------ Device interface
@@ -577,10 +578,12 @@ class SimulatedDevice(Device):
         self._rep = r[: self._d0] + self._plant.diagnostics_values() + r[self._d0 :]
 
 
-def _dict_builder(plant_layout: Sequence[tuple[str, int]], start: int) -> Any:
+@functools.lru_cache(maxsize=64)
+def _dict_builder(plant_layout: tuple[tuple[str, int], ...], start: int) -> Any:
     """A function ``build(r, c)`` of the :meth:`SimulatedDevice.diagnostics` dict from the report
     tuple ``r`` (the plant's values from ``start``, then the sensor's true force) and the
-    commanded torques ``c``: one dict display of constant slices, generated once per device."""
+    commanded torques ``c``: one dict display of constant slices, generated once per layout
+    (a pure function: the devices of a sweep share it)."""
     items = []
     i = start
     for key, size in plant_layout:
