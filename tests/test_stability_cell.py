@@ -2,6 +2,7 @@
 the paper's device for the press test, one diagnostics builder per layout): every result is
 the one the former code path gives, computed in the same run."""
 
+import dataclasses
 import math
 
 import pytest
@@ -55,6 +56,8 @@ def test_a_cell_gives_the_former_code_paths_result(cell, monkeypatch):
         before = stability._strike(task)
     assert built and built[0] is not None  # the former path did build the supervisor
     _same(now, before)
+    _same(now, dataclasses.asdict(stability.StabilityRun(**now)))  # the fields, in order
+    assert list(now) == [f.name for f in dataclasses.fields(stability.StabilityRun)]
 
 
 def test_the_cells_cover_stable_and_unstable_verdicts(monkeypatch):

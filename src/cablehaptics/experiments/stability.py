@@ -36,7 +36,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -239,7 +239,8 @@ def _strike(task: dict[str, Any], spec: Any = None) -> dict[str, Any]:
         "felt_stiffness": press.felt, "felt_ratio": press.ratio, "felt_stable": press.stable,
         "transparent": bool(verdict["stable"] and press.stable and press.ratio >= FELT_RATIO),
     }
-    return asdict(StabilityRun(**base, **verdict, **felt))
+    # its fields are scalars: a shallow copy of its dict is asdict's (without the deep copy)
+    return dict(vars(StabilityRun(**base, **verdict, **felt)))
 
 
 def _strike_batch(tasks: list[dict[str, Any]]) -> list[dict[str, Any]]:
