@@ -86,3 +86,22 @@ def test_a_count_that_fires_stops_the_same_way(plant):
     n = sup.ramp_steps
     np.testing.assert_allclose(sent[k_fire], sent[k_start - 1] * (1 - 1 / n), rtol=1e-12,
                                atol=0)
+
+
+@pytest.mark.parametrize(
+    ("options", "stop"),
+    [({"follow_steps": 3}, None),  # counts reach two and reset: nothing fires
+     ({"follow_steps": 50, "follow_distance": 1.0e-4}, "encoder_frozen"),  # one fast period
+     # a sum over several counted periods, carried across kernel calls, fires
+     ({"follow_steps": 50, "follow_distance": 4.0e-5, "follow_speed": 0.01}, "encoder_frozen")],
+)
+def test_other_limits_of_the_count_give_the_same_run(options, stop):
+    ref, _ = _run("lumped", False, 5.0, **options)
+    fused, _ = _run("lumped", None, 5.0, **options)
+    _assert_same(ref, fused)
+    assert ref.stopped_by == stop
+    if stop is None:
+        assert fused.fused_periods == fused.n_steps - 1
+    else:
+        first = ref.events[0]
+        assert first["name"] == stop and fused.fused_periods >= first["step"]
