@@ -432,12 +432,6 @@ class AdmittanceController:
         self._snapshot = self._out.tolist if HAVE_NUMBA else self._out.copy
         self._others = scene.has_other_shapes
         self._coerce = False
-        self._cables = (
-            slice(K.O_CABLES, K.O_CABLES + m),
-            slice(K.O_CABLES + m, K.O_CABLES + 2 * m),
-            slice(K.O_CABLES + 2 * m, K.O_CABLES + 3 * m),
-            slice(K.O_CABLES + 3 * m, K.O_CABLES + 4 * m) if self._static_ff else slice(0, 0),
-        )
         self._started = False
         self._setup_step_path()
 
