@@ -37,7 +37,9 @@ timed after a warm-up run, the two paths in the same run:
 
 from __future__ import annotations
 
+import contextlib
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -67,8 +69,21 @@ def _kernel_share(plant: str, duration: float) -> tuple[float, float]:
     """CPU time per period [us] inside the fused kernel's calls and outside them (the rest of
     the whole ``run_loop`` call), in one instrumented run."""
     from ..experiments.scenarios import build_session
-    from ..fused import runner as fused_runner_module
     from ..runtime import run_loop
+
+    s = build_session("box_sphere", plant=plant)
+    with _kernel_cpu() as spent:
+        c0 = time.process_time()
+        res = run_loop(s.device, s.controller, duration=duration, supervisor=s.supervisor)
+        total = time.process_time() - c0
+    n = res.n_steps
+    return 1e6 * spent[0] / n, 1e6 * (total - spent[0]) / n
+
+
+@contextlib.contextmanager
+def _kernel_cpu() -> Iterator[list[float]]:
+    """While open, the fused kernel's calls are timed: yields ``[CPU seconds inside them]``."""
+    from ..fused import runner as fused_runner_module
 
     kernel = fused_runner_module.closed_loop_periods
     spent = [0.0]
@@ -79,16 +94,11 @@ def _kernel_share(plant: str, duration: float) -> tuple[float, float]:
         spent[0] += time.process_time() - c0
         return out
 
-    s = build_session("box_sphere", plant=plant)
     fused_runner_module.closed_loop_periods = timed  # type: ignore[assignment]
     try:
-        c0 = time.process_time()
-        res = run_loop(s.device, s.controller, duration=duration, supervisor=s.supervisor)
-        total = time.process_time() - c0
+        yield spent
     finally:
         fused_runner_module.closed_loop_periods = kernel  # type: ignore[assignment]
-    n = res.n_steps
-    return 1e6 * spent[0] / n, 1e6 * (total - spent[0]) / n
 
 
 def _fused_against_per_period(plant: str, duration: float, repeats: int) -> dict[str, Any]:
@@ -168,8 +178,6 @@ def _stability_map(quick: bool) -> dict[str, Any]:
               "oscillation_tolerance": 2.0e-5} for k in (1.0e4, 1.0e5) for c in (20.0, 100.0)]
     import statistics
 
-    from ..fused import runner as fused_runner_module
-
     cpu = {}
     for fused in (None, False):
         batch = [{**t, "fused": fused} for t in tasks]
@@ -181,20 +189,8 @@ def _stability_map(quick: bool) -> dict[str, Any]:
             per_cell.append((time.process_time() - c0) / len(batch))
         cpu[fused] = statistics.median(per_cell)
     # the fused kernel's share of a cell's CPU time (one more, instrumented, batch)
-    kernel = fused_runner_module.closed_loop_periods
-    spent = [0.0]
-
-    def timed(*args: Any) -> Any:
-        c0 = time.process_time()
-        out = kernel(*args)
-        spent[0] += time.process_time() - c0
-        return out
-
-    fused_runner_module.closed_loop_periods = timed  # type: ignore[assignment]
-    try:
+    with _kernel_cpu() as spent:
         _strike_batch([{**t, "fused": None} for t in tasks])
-    finally:
-        fused_runner_module.closed_loop_periods = kernel  # type: ignore[assignment]
     return {
         "stability_map_10000_s": scaled(wall, cells),
         "stability_map_10000_s_baseline": scaled(base_wall, base_cells),
