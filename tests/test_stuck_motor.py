@@ -507,3 +507,52 @@ def _matrix() -> None:  # pragma: no cover - the measurement of docs/hardware.md
 
 if __name__ == "__main__":
     _matrix()
+
+
+_HARDWARE_FILE = """[hardware]
+backend = "hardware"
+realtime = false
+velocity = "encoder"
+{top}
+[hardware.sensor]
+type = "netft"
+host = "127.0.0.1"
+counts_per_force = 1000000.0
+counts_per_torque = 1000000.0
+
+[hardware.drives]
+type = "cia402"
+interface = "socketcand"
+host = "127.0.0.1"
+port = 29536
+node_ids = [1, 2, 3, 4]
+counts_per_turn = [16384, 16384, 16384, 16384]
+direction = [1, 1, -1, 1]
+rated_torque = 0.667
+{drives}
+"""
+
+
+@pytest.mark.parametrize(
+    ("top", "drives", "field"),
+    [
+        ("torque_tolerance = -1.0", "", "hardware.torque_tolerance"),
+        ("torque_tolerance = \"big\"", "", "hardware.torque_tolerance"),
+        ("torque_periods = 0", "", "hardware.torque_periods"),
+        ("torque_periods = 2.5", "", "hardware.torque_periods"),
+        ("", "torque_actual = \"tpdo3\"", "hardware.drives.torque_actual"),
+    ],
+)
+def test_bad_stuck_motor_keys_are_one_line_exit_2_and_no_run(tmp_path, capsys, top, drives,
+                                                              field):
+    """The new keys are checked before anything connects: no emulator runs here."""
+    from cablehaptics.cli.main import main
+
+    hw = tmp_path / "h.toml"
+    hw.write_text(_HARDWARE_FILE.format(top=top, drives=drives))
+    out = tmp_path / "run"
+    assert main(["run", "--duration", "0.1", "--quiet", "--out", str(out),
+                 "--hardware", str(hw)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(hw) in err and field in err, err
+    assert not out.exists()
