@@ -27,6 +27,7 @@ the velocity change.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -98,8 +99,24 @@ class AdmittanceModel:
 
     @property
     def velocity_floats(self) -> tuple[float, float, float]:
-        """Current velocity, base frame [m/s], as floats."""
+        """Current velocity, base frame [m/s], as floats.
+
+        Settable with three floats, unchecked: the controller's compiled step advances the
+        model itself and hands the velocity back here (use :meth:`reset` for a checked set).
+        """
         return self._vx, self._vy, self._vz
+
+    @velocity_floats.setter
+    def velocity_floats(self, velocity: Sequence[float]) -> None:
+        self._vx, self._vy, self._vz = velocity
+
+    def free_space_coefficients(self, dt: float) -> tuple[float, float]:
+        """``(phi, phi / m_p)`` of the exact free-space step over dt [s]: with no contact,
+        xd(t + dt) = xd(t) + phi / m_p (f - c xd(t)), phi = (1 - exp(-c dt / m_p)) m_p / c
+        [s] (dt when c = 0); what a compiled step needs to advance the model itself."""
+        if dt != self._cached_dt:
+            self._cache(dt)
+        return self._phi_free, self._free_gain
 
     def reset(self, velocity: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Set the velocity, base frame [m/s], shape (3,)."""

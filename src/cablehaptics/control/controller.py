@@ -405,7 +405,6 @@ class AdmittanceController:
                 "pretension", pretension, f"a tension in [{t_lo:g}, {t_hi:g}] N"
             )
         self._t_ref = t_ref
-        self._model._cache(self._dt)
         m = self._m
         stretch = self._stretch_parameters(
             "static" in terms, stretch_compensation, stretch_filter_hz, stretch_ea,
@@ -481,8 +480,7 @@ class AdmittanceController:
         prm[K.P_TAU_MAX] = self._loop.max_torque
         prm[K.P_MASS] = model.mass
         prm[K.P_C] = model.damping
-        prm[K.P_FREE_GAIN] = model._free_gain
-        prm[K.P_PHI_FREE] = model._phi_free
+        prm[K.P_PHI_FREE], prm[K.P_FREE_GAIN] = model.free_space_coefficients(self._dt)
         prm[K.P_EXACT] = 1.0 if model.method == "exact" else 0.0
         prm[K.P_GRAVITY : K.P_GRAVITY + 3] = self._gravity
         prm[K.P_STATIC] = 1.0 if self._static_ff else 0.0
@@ -750,7 +748,7 @@ class AdmittanceController:
             inp, prm, state, out, io, pack, unpack, force_at, slices, model, gravity = lean
             try:
                 if len(lengths) == m and len(cable_velocities) == m:
-                    pack(inp, 0, *sensor_force, model._vx, model._vy, model._vz, *lengths,
+                    pack(inp, 0, *sensor_force, *model.velocity_floats, *lengths,
                          *cable_velocities)
                     status = _packed_step(inp, prm, self._scene_data, state, out)
                 else:
@@ -759,7 +757,7 @@ class AdmittanceController:
                 status = -1
             if status == _OK:
                 v = unpack(io)
-                model._vx, model._vy, model._vz = v[slices[1]]
+                model.velocity_floats = v[slices[1]]
                 # _from_values, inline (a call less per step)
                 pos, vel, contact, total, desired, raw, torques, tensions = slices
                 return ControlOutput(
@@ -805,9 +803,7 @@ class AdmittanceController:
                 f"controller step: sensor force {tuple(sensor_force)!r} [N] is not finite"
             )
         model = self._model
-        vx0 = model._vx
-        vy0 = model._vy
-        vz0 = model._vz
+        vx0, vy0, vz0 = model.velocity_floats
         state = self._state
         # The kernel is compiled for float tuples; other element types (ints, float32) would
         # compile another specialisation in the middle of the loop, so they become floats.
@@ -846,9 +842,7 @@ class AdmittanceController:
         v = self._snapshot()
         if status != K.OK:
             self._fk_failed(lengths, v)
-        model._vx = v[K.O_VEL]
-        model._vy = v[K.O_VEL + 1]
-        model._vz = v[K.O_VEL + 2]
+        model.velocity_floats = v[K.O_VEL : K.O_VEL + 3]
         self._started = True
         return ControlOutput.from_buffer(
             v, m, (fsx, fsy, fsz), self._gravity, tensions=self._static_ff
