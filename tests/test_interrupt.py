@@ -104,3 +104,47 @@ def test_sigkill_of_the_parent_leaves_no_orphans(tmp_path):
     for pid in left:  # clean up before failing
         os.kill(pid, signal.SIGKILL)
     assert left == set(), f"orphaned workers: {sorted(left)}"
+
+
+HALF_BUILT = """
+import os, signal, sys
+from cablehaptics.experiments.executor import interruptible
+
+class HalfBuilt:
+    # As llvmlite's OutputString: __init__ interrupted before _ptr is set; __del__ then fails.
+    def __init__(self, interrupt):
+        if interrupt:
+            os.kill(os.getpid(), signal.SIGINT)
+        self._ptr = None
+
+    def __del__(self):
+        self._ptr
+
+def main(interrupt):
+    try:
+        with interruptible():
+            obj = HalfBuilt(interrupt)
+            del obj._ptr          # without an interrupt: a destructor that fails all the same
+            del obj
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+sys.exit(main(sys.argv[1] == "1"))
+"""
+
+
+@pytest.mark.parametrize("interrupt", [True, False])
+def test_a_destructor_failing_after_an_interrupt_prints_no_traceback(interrupt):
+    """An interrupt inside a constructor leaves a half-built object whose ``__del__`` fails;
+    after an interrupt that is not printed, and without one it still is (the hook stays honest)."""
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    proc = subprocess.run([sys.executable, "-c", HALF_BUILT, "1" if interrupt else "0"],
+                          env=env, capture_output=True, text=True, timeout=60)
+    if interrupt:
+        assert proc.returncode == 130, proc.stderr
+        assert proc.stderr.strip() == "interrupted"
+    else:
+        assert proc.returncode == 0, proc.stderr
+        assert "AttributeError" in proc.stderr and "Exception ignored" in proc.stderr

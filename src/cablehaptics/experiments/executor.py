@@ -247,6 +247,11 @@ def interruptible() -> Iterator[None]:
     the pool of :class:`ProcessExecutor` is stopped on the way out, and the command line exits
     with 130. A run loop inside sees this handler and leaves Ctrl-C alone (it turns Ctrl-C into
     an operator stop only when nobody else handles it). Outside the main thread this does nothing.
+
+    Once interrupted, errors raised in destructors are no longer printed, for the rest of the
+    process: an interrupt can strike inside a constructor (llvmlite's, while numba compiles),
+    and the half-built object's ``__del__`` then fails when the interrupt is released. Without an
+    interrupt the previous :data:`sys.unraisablehook` is restored on the way out.
     """
     import signal
 
@@ -256,7 +261,11 @@ def interruptible() -> Iterator[None]:
 
     import _thread
 
+    interrupted = False
+
     def _raise(signum: int, frame: Any) -> None:
+        nonlocal interrupted
+        interrupted = True
         raise KeyboardInterrupt
 
     previous_hook = sys.unraisablehook
@@ -267,6 +276,11 @@ def interruptible() -> Iterator[None]:
         if isinstance(info.exc_value, KeyboardInterrupt):
             _thread.interrupt_main()
             return
+        if interrupted:
+            # The destructor of an object the interrupt left half-built (llvmlite's
+            # OutputString, struck inside its __init__, fails in __del__): the command is on
+            # its way out with 130, and one line says so; a traceback here would bury it.
+            return
         previous_hook(info)
 
     old = {sig: signal.signal(sig, _raise) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -274,9 +288,12 @@ def interruptible() -> Iterator[None]:
     try:
         yield
     finally:
-        sys.unraisablehook = previous_hook
         for sig, handler in old.items():
             signal.signal(sig, handler)
+        # After an interrupt the half-built objects die only when the interrupt's traceback is
+        # released, in the caller's handler: the quiet hook stays for the process's last moments.
+        if not interrupted:
+            sys.unraisablehook = previous_hook
 
 
 def make_executor(dask: str | None = None, workers: int | None = None) -> Executor:
