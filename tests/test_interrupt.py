@@ -88,7 +88,7 @@ def test_ctrl_c_stops_the_workers_and_exits_130(tmp_path, command, group):
         proc.kill()
         pytest.fail("SIGINT was ignored for 30 s")
     assert proc.returncode == 130, err
-    assert "Traceback" not in err
+    assert "Traceback" not in err, err
     assert err.strip().splitlines()[-1].endswith("interrupted")
     assert wait_gone(workers) == set(), "workers survived the interrupt"
     assert time.monotonic() - t0 < 30

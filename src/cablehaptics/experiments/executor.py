@@ -214,6 +214,9 @@ def _worker_init(parent_pid: int, target: Any = None) -> None:
     from .._lifecycle import die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A forked worker inherits the parent's interruptible() handler, which would turn the
+    # pool's terminate() into a KeyboardInterrupt traceback: SIGTERM ends a worker silently.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     die_with_parent(parent_pid, signum=signal.SIGKILL, poll=_WATCHDOG_PERIOD, exit_code=1)
     if target is not None:  # the device the experiments run on (fork or spawn alike)
         from .target import restore
@@ -260,11 +263,17 @@ def interruptible() -> Iterator[None]:
         return
 
     import _thread
+    import os
 
     interrupted = False
+    owner = os.getpid()
 
     def _raise(signum: int, frame: Any) -> None:
         nonlocal interrupted
+        if os.getpid() != owner:  # a forked child before its own set-up: the default action
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
         interrupted = True
         raise KeyboardInterrupt
 
