@@ -83,9 +83,14 @@ def _session() -> Any:
     return session, target
 
 
-def _witnessed(session: Any, duration: float, observer: Any = None) -> dict[str, Any]:
+def _witnessed(session: Any, duration: float, observer: Any = None, trace: Any = None,
+               companions: tuple[int, ...] = ()) -> dict[str, Any]:
     """One real-time run of ``session`` with a stall witness on another CPU: its latenesses,
-    overrun count, incidents and their split by the witness."""
+    overrun count, incidents and their split by the witness; with ``trace`` (a
+    :class:`~cablehaptics.runtime.stalls.SchedTrace`) also the kernel's account of each incident
+    and of what the loop's CPU ran before each period (``companions``: the view's pids)."""
+    import os
+
     import numpy as np
 
     from ..experiments.scenarios import run_session
@@ -94,9 +99,15 @@ def _witnessed(session: Any, duration: float, observer: Any = None) -> dict[str,
 
     others = companion_cpus("auto")
     witness = StallWitness(min(others) if others else None)
+    if trace is not None:
+        from ..runtime.stalls import companion_threads
+
+        threads = companion_threads([*companions, witness.pid or 0])
+        trace.start()
     try:
         res = run_session(session, None, duration=duration, realtime=True, observer=observer)
     finally:
+        events = trace.stop() if trace is not None else []
         seen = witness.stop()
     t = res.timing
     log = res.log
@@ -104,19 +115,33 @@ def _witnessed(session: Any, duration: float, observer: Any = None) -> dict[str,
                               session.dt, t.clock_start)
     split = attribute_overruns(windows, seen.gaps,
                                span=(t.clock_start, t.clock_start + t.wall_time))
-    return {"lateness": np.asarray(log["lateness"][1:], dtype=float), "steps": res.n_steps,
+    kernel: dict[str, Any] = {}
+    if trace is not None and events:
+        from collections import Counter
+
+        from ..runtime.stalls import explain_overruns, switch_in_sources
+
+        causes = explain_overruns(windows, log["lateness"], events, os.getpid())
+        kernel = {"causes": dict(Counter(c.kind for c in causes)),
+                  "holders": dict(Counter(c.holder.split(":")[0] for c in causes if c.holder)),
+                  "sources": switch_in_sources(t.clock_start + np.asarray(log["wall_time"]),
+                                               log["lateness"], log["compute_time"],
+                                               session.dt, events, os.getpid(), threads),
+                  "lost_events": trace.lost}
+    return {"kernel": kernel,
+            "lateness": np.asarray(log["lateness"][1:], dtype=float), "steps": res.n_steps,
             "overruns": t.overruns, "incidents": split.incidents, "machine": split.machine,
             "machine_incidents": split.machine_incidents, "cpu": t.cpu,
             "chance": split.machine_by_chance,
             "witness_gaps": split.witness_gaps}
 
 
-def _baseline(duration: float) -> dict[str, Any]:
+def _baseline(duration: float, trace: Any = None) -> dict[str, Any]:
     session, _target = _session()
-    return _witnessed(session, duration)
+    return _witnessed(session, duration, trace=trace)
 
 
-def _viewed(duration: float) -> dict[str, Any]:
+def _viewed(duration: float, trace: Any = None) -> dict[str, Any]:
     import json
     import os
     import subprocess
@@ -137,7 +162,8 @@ def _viewed(duration: float) -> dict[str, Any]:
             raise RuntimeError(f"the benchmark's browser did not start: {line!r}")
         f0 = viewer.channel.frames()
         w0 = time.monotonic()
-        row = _witnessed(session, duration, observer=link)
+        row = _witnessed(session, duration, observer=link, trace=trace,
+                         companions=(viewer.proc.pid, browser.pid))
         wall = time.monotonic() - w0
         f1 = viewer.channel.frames()
         out, _ = browser.communicate(timeout=120)
@@ -200,14 +226,19 @@ def run(quick: bool = False) -> dict[str, Any]:
 
     from ..runtime.stalls import rate_ratio_interval
 
-    duration = 4.0 if quick else 20.0
-    rounds = 2 if quick else 6
+    duration = 3.0 if quick else 10.0
+    rounds = 2 if quick else 12
     base: list[dict[str, Any]] = []
     viewed: list[dict[str, Any]] = []
     _baseline(0.2)  # warm-up: kernels loaded, first-period costs paid
-    for _ in range(rounds):
-        base.append(_baseline(duration))
-        viewed.append(_viewed(duration))
+    for i in range(rounds):
+        # A B, then B A: a drift of the machine's load within a pair falls on both arms alike
+        if i % 2 == 0:
+            base.append(_baseline(duration))
+            viewed.append(_viewed(duration))
+        else:
+            viewed.append(_viewed(duration))
+            base.append(_baseline(duration))
 
     def total(rows: list[dict[str, Any]], key: str) -> int:
         return int(sum(r[key] for r in rows))
@@ -268,5 +299,50 @@ def run(quick: bool = False) -> dict[str, Any]:
         "view_viewer_cpus": viewed[0]["viewer_cpus"],
         "view_nice": viewed[0]["nice"],
     }
+    out["view_incidents_needed"] = incidents_needed(1.2)
     out.update(_hook_cost())
+    out.update(_traced_pair(duration))
+    return out
+
+
+def incidents_needed(limit: float, confidence: float = 0.95) -> int:
+    """How many incidents each arm (of equal length) needs for the exact interval of a true
+    ratio of 1 (equal counts) to lie below ``limit``: the benchmark's power. Below it, a
+    ratio within ``limit`` cannot be *shown*, only estimated."""
+    from ..runtime.stalls import rate_ratio_interval
+
+    n = 1
+    while rate_ratio_interval(n, 1.0, n, 1.0, confidence)[2] >= limit:
+        n = n * 2 if n < 64 else n + 16
+    lo = max(1, n // 2)
+    while lo < n:  # the least n that passes (the upper bound falls with n)
+        mid = (lo + n) // 2
+        if rate_ratio_interval(mid, 1.0, mid, 1.0, confidence)[2] < limit:
+            n = mid
+        else:
+            lo = mid + 1
+    return n
+
+
+def _traced_pair(duration: float) -> dict[str, Any]:
+    """One more pair of rounds, each under a kernel trace
+    (:class:`~cablehaptics.runtime.stalls.SchedTrace`, root only), not pooled with the
+    rounds above (tracing costs about a microsecond per event): the cause of each incident
+    (:func:`~cablehaptics.runtime.stalls.explain_overruns`) and what the loop's CPU ran
+    before each period (:func:`~cablehaptics.runtime.stalls.switch_in_sources`), per arm."""
+    from ..runtime.stalls import SchedTrace
+
+    with SchedTrace() as trace:
+        if trace.error:
+            return {"view_trace_error": trace.error}
+        base = _baseline(duration, trace)
+        viewed = _viewed(duration, trace)
+    out: dict[str, Any] = {"view_trace_error": trace.error}
+    for suffix, row in (("", viewed), ("_baseline", base)):
+        k = row["kernel"]
+        out[f"view_trace_overruns{suffix}"] = row["overruns"]
+        out[f"view_trace_causes{suffix}"] = k.get("causes", {})
+        out[f"view_trace_holders{suffix}"] = k.get("holders", {})
+        out[f"view_trace_sources{suffix}"] = k.get("sources", {})
+        out[f"view_trace_lost_events{suffix}"] = k.get("lost_events", 0)
     return out

@@ -37,13 +37,19 @@ import numpy as np
 
 __all__ = [
     "OverrunAttribution",
+    "OverrunCause",
+    "SchedTrace",
     "StallWitness",
     "attribute_overruns",
     "coincident",
+    "companion_threads",
     "cpu_steal_ticks",
+    "explain_overruns",
     "overrun_windows",
+    "parse_sched_trace",
     "poisson_interval",
     "rate_ratio_interval",
+    "switch_in_sources",
     "thread_usage",
     "watch",
 ]
@@ -412,6 +418,359 @@ def thread_usage() -> dict[str, int]:
     r = resource.getrusage(who)
     return {"voluntary_switches": r.ru_nvcsw, "involuntary_switches": r.ru_nivcsw,
             "minor_faults": r.ru_minflt, "major_faults": r.ru_majflt}
+
+
+# ------------------------------------------------------------------- the kernel's own account
+#: Where tracefs may be mounted (the first that exists is used).
+TRACEFS = ("/sys/kernel/tracing", "/sys/kernel/debug/tracing")
+#: The events a :class:`SchedTrace` records: every context switch and wake-up, and the
+#: interrupts, so that a CPU that ran nothing at all (its virtual CPU not run by the host, or
+#: interrupts off) shows as a silence on that CPU.
+SCHED_EVENTS = ("sched/sched_switch", "sched/sched_waking", "irq_vectors/local_timer_entry",
+                "irq/irq_handler_entry", "irq/softirq_entry")
+
+_LINE = None
+
+
+def parse_sched_trace(text: str) -> list[tuple[float, int, str, int, str, str]]:
+    """The events of a tracefs ``trace`` file (the kernel's text format, ``trace_clock`` mono):
+    ``(time [s], cpu, comm, pid, event, fields)`` in time order; other lines are skipped."""
+    import re
+
+    global _LINE
+    if _LINE is None:
+        _LINE = re.compile(r"^\s*(.{1,16}?)-(\d+)\s+\[(\d+)\]\s+\S+\s+([\d.]+): (\w+): (.*)$")
+    out = []
+    match = _LINE.match
+    for line in text.splitlines():
+        if not line or line[0] == "#":
+            continue
+        m = match(line)
+        if m is not None:
+            comm, pid, cpu, ts, name, rest = m.groups()
+            out.append((float(ts), int(cpu), comm.strip(), int(pid), name, rest))
+    out.sort(key=lambda e: e[0])
+    return out
+
+
+class SchedTrace:
+    """The scheduler's own record of a run: a private ftrace instance
+    (``instances/cablehaptics-<pid>`` of tracefs) recording :data:`SCHED_EVENTS` on every CPU
+    with the ``mono`` clock (the clock of ``time.perf_counter``).
+
+    It needs root and a mounted tracefs; where either is missing ``error`` says why and
+    :meth:`stop` returns no events (it never raises). Tracing costs about a microsecond per
+    event, so a traced run is a diagnosis, not the measurement of record.
+
+    Args:
+        buffer_kb: Ring buffer per CPU [KiB] (about 60 bytes per event).
+        root: The tracefs directory (``None``: the first of :data:`TRACEFS` that exists).
+    """
+
+    def __init__(self, buffer_kb: int = 40_000, root: str | None = None) -> None:
+        self.error = ""
+        self.dir = ""
+        self.lost = 0
+        base = root or next((r for r in TRACEFS if os.path.isdir(os.path.join(r, "instances"))),
+                            None)
+        if base is None:
+            self.error = "no tracefs (mount -t tracefs nodev /sys/kernel/tracing, as root)"
+            return
+        path = os.path.join(base, "instances", f"cablehaptics-{os.getpid()}")
+        try:
+            if not os.path.isdir(path):
+                os.mkdir(path)
+            self.dir = path
+            self._write("tracing_on", "0")
+            self._write("trace_clock", "mono")
+            self._write("buffer_size_kb", str(int(buffer_kb)))
+            for event in SCHED_EVENTS:
+                self._write(f"events/{event}/enable", "1")
+        except OSError as exc:
+            self.error = f"tracefs {path}: {exc.strerror or exc}"
+            self.close()
+
+    def _write(self, name: str, value: str) -> None:
+        with open(os.path.join(self.dir, name), "w") as f:
+            f.write(value)
+
+    def start(self) -> None:
+        """Clear the buffer and start recording."""
+        if self.error:
+            return
+        try:
+            self._write("trace", "")
+            self._write("tracing_on", "1")
+        except OSError as exc:
+            self.error = f"tracefs: {exc.strerror or exc}"
+
+    def stop(self) -> list[tuple[float, int, str, int, str, str]]:
+        """Stop recording; the events since :meth:`start` (:func:`parse_sched_trace`), and
+        ``lost`` the events the ring buffer dropped."""
+        if self.error or not self.dir:
+            return []
+        try:
+            self._write("tracing_on", "0")
+            with open(os.path.join(self.dir, "trace")) as f:
+                text = f.read()
+            self.lost = 0
+            for cpu in os.listdir(os.path.join(self.dir, "per_cpu")):
+                with open(os.path.join(self.dir, "per_cpu", cpu, "stats")) as f:
+                    for line in f:
+                        if line.startswith(("overrun:", "dropped events:")):
+                            self.lost += int(line.split(":")[1])
+        except (OSError, ValueError) as exc:
+            self.error = f"tracefs: {exc}"
+            return []
+        return parse_sched_trace(text)
+
+    def close(self) -> None:
+        """Remove the instance (its events and buffer go with it)."""
+        if not self.dir:
+            return
+        try:
+            self._write("tracing_on", "0")
+        except OSError:
+            pass
+        try:
+            os.rmdir(self.dir)
+        except OSError:
+            pass
+        self.dir = ""
+
+    def __enter__(self) -> SchedTrace:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _field(rest: str, key: str) -> str:
+    """The value of ``key=`` in a trace event's fields ('' if absent)."""
+    i = rest.find(key + "=")
+    if i < 0:
+        return ""
+    j = rest.find(" ", i)
+    return rest[i + len(key) + 1: j if j >= 0 else len(rest)]
+
+
+def _switch_prev(rest: str) -> tuple[str, str, str]:
+    """``(prev_comm, prev_pid, prev_state)`` of a sched_switch event."""
+    head = rest.split(" ==> ", 1)[0]
+    comm = head.split(" prev_pid=", 1)[0][len("prev_comm="):]
+    return comm, _field(head, "prev_pid"), _field(head, "prev_state")
+
+
+@dataclass(frozen=True)
+class OverrunCause:
+    """Why one incident (a run of consecutive overruns) happened, from the kernel's record.
+
+    Attributes:
+        period: The incident's first overrun period.
+        periods: How many consecutive periods overran.
+        kind: ``"vm_stall"``: no CPU of the machine recorded any event for ``silence`` [s]
+            or more, at least half of the loop's own delay (the witness's timer fires every
+            100 us, so the host ran none of the virtual CPUs); ``"preempted"``: the loop was
+            switched out, runnable, during its work, for ``holder``; ``"wake_latency"``: the
+            loop was woken on time but ``holder`` kept its CPU for ``wake_to_run`` [s] (a
+            task in a long kernel section, on a kernel without preemption); ``"cpu_stall"``:
+            the loop's CPU recorded nothing for ``cpu_silence`` or more (that virtual CPU not
+            run by the host, or interrupts off) while another CPU ran; ``"own"``: none of
+            these: the loop held its CPU through the whole delay (its own work, or its
+            virtual CPU stopped for less than ``cpu_silence`` while it ran in user mode,
+            which leaves no trace).
+        cpu: The CPU the loop ran the period on.
+        silence: Longest stretch with no event on every CPU in the incident [s].
+        wake_to_run: From the loop's wake-up to its switch-in [s] (0 if it never slept).
+        holder: The task (``comm:pid``) that held the loop's CPU, or ``""``.
+    """
+
+    period: int
+    periods: int
+    kind: str
+    cpu: int
+    silence: float
+    wake_to_run: float
+    holder: str
+
+
+def _longest_gap(times: np.ndarray, a: float, b: float) -> float:
+    """The longest interval in [a, b] without an element of the sorted ``times`` [s]."""
+    lo, hi = np.searchsorted(times, [a, b])
+    pts = np.concatenate([[a], times[lo:hi], [b]])
+    return float(np.max(np.diff(pts))) if len(pts) > 1 else b - a
+
+
+def explain_overruns(
+    windows: np.ndarray,
+    lateness: Sequence[float] | np.ndarray,
+    events: Sequence[tuple[float, int, str, int, str, str]],
+    loop_tid: int,
+    *,
+    spin: float = 200e-6,
+    silence: float = 300e-6,
+    latency: float = 100e-6,
+    cpu_silence: float = 600e-6,
+) -> list[OverrunCause]:
+    """One :class:`OverrunCause` per incident of :func:`overrun_windows` (``windows``, in the
+    clock of ``events``, with the run's ``lateness`` column [s]), from a :class:`SchedTrace` of
+    the run; ``loop_tid`` is the loop thread's id (the main thread's is the process id).
+
+    The loop's timer is due ``spin`` [s] (the least spin window) before each deadline, so its
+    delay lies in ``[deadline - spin, end of work]``; ``silence`` [s] is the shortest stretch
+    with no event on any CPU that counts as a stall of the machine, ``latency`` [s] the
+    shortest wake-to-run delay that counts, ``cpu_silence`` [s] the shortest stretch with no
+    event on the loop's own CPU that counts as a stall of that CPU (it must exceed what the
+    loop spends in user mode, where it leaves no event: the spin window and one period's
+    work). Checked in this order: a switch-out (``preempted``), a silence of every CPU at least
+    half as long as the loop's own delay (``vm_stall``), a wake-up latency
+    (``wake_latency``), a late timer after a silence of the loop's CPU alone (``cpu_stall``),
+    else ``own``."""
+    win = np.asarray(windows, dtype=float).reshape(-1, 3)
+    lat = np.asarray(lateness, dtype=float)
+    tid = str(int(loop_tid))
+    all_t = np.array([e[0] for e in events], dtype=float)
+    cpu_t: dict[int, list[float]] = {}
+    ins: list[tuple[float, int, str]] = []      # the loop switched in: (t, cpu, holder)
+    outs: list[tuple[float, str, str]] = []     # switched out runnable: (t, next task)
+    wakes: list[float] = []
+    wake_cpus: list[int] = []
+    for t, cpu, _comm, _pid, name, rest in events:
+        cpu_t.setdefault(cpu, []).append(t)
+        if name == "sched_switch":
+            if _field(rest, "next_pid") == tid:
+                comm, pid, _state = _switch_prev(rest)
+                ins.append((t, cpu, f"{comm}:{pid}"))
+            else:
+                comm, pid, state = _switch_prev(rest)
+                if pid == tid and state.startswith("R"):
+                    nxt = rest.split(" ==> ", 1)[1] if " ==> " in rest else ""
+                    outs.append((t, f"{_field(nxt, 'next_comm')}:{_field(nxt, 'next_pid')}"))
+        elif name == "sched_waking" and _field(rest, "pid") == tid:
+            wakes.append(t)
+            wake_cpus.append(cpu)
+    per_cpu = {c: np.asarray(v) for c, v in cpu_t.items()}
+    in_t = np.array([i[0] for i in ins])
+    out_t = np.array([o[0] for o in outs])
+    wake_t = np.array(wakes)
+    causes: list[OverrunCause] = []
+    ks = win[:, 0].astype(int)
+    i = 0
+    while i < len(ks):
+        j = i
+        while j + 1 < len(ks) and ks[j + 1] == ks[j] + 1:
+            j += 1
+        k = int(ks[i])
+        deadline = win[i, 1]
+        wake = deadline + (lat[k] if k < len(lat) else 0.0)
+        end = win[j, 2]
+        a = deadline - spin
+        si = int(np.searchsorted(in_t, wake, side="right")) - 1
+        s_time, cpu, holder = ins[si] if si >= 0 else (math.nan, -1, "")
+        wi = int(np.searchsorted(wake_t, wake, side="right")) - 1
+        woken, wake_cpu = (wake_t[wi], wake_cpus[wi]) if wi >= 0 else (math.nan, cpu)
+        # it slept, was woken, then switched in (a catch-up period does not sleep at all)
+        slept = si >= 0 and woken == woken and s_time >= woken
+        w2r = s_time - woken if slept else 0.0
+        if cpu < 0:
+            cpu = wake_cpu
+        gap = _longest_gap(all_t, a, end)
+        gap_cpu = _longest_gap(per_cpu[cpu], a, end) if cpu in per_cpu else 0.0
+        # the timer, due before the deadline, fired late on a CPU that recorded nothing
+        late_timer = (_longest_gap(per_cpu[wake_cpu], a, woken)
+                      if woken == woken and woken > deadline and wake_cpu in per_cpu else 0.0)
+        lo, hi = np.searchsorted(out_t, [a, end])
+        if hi > lo:
+            kind, who = "preempted", outs[int(lo)][1]
+        elif gap >= silence and gap >= 0.5 * max(w2r, gap_cpu):
+            kind, who = "vm_stall", ""
+        elif w2r >= latency:
+            kind, who = "wake_latency", holder
+        elif late_timer >= cpu_silence:
+            kind, who = "cpu_stall", holder
+        else:
+            kind, who = "own", ""
+        causes.append(OverrunCause(k, j - i + 1, kind, int(cpu), gap, float(w2r), who))
+        i = j + 1
+    return causes
+
+
+def switch_in_sources(
+    wake_times: Sequence[float] | np.ndarray,
+    lateness: Sequence[float] | np.ndarray,
+    compute: Sequence[float] | np.ndarray,
+    dt: float,
+    events: Sequence[tuple[float, int, str, int, str, str]],
+    loop_tid: int,
+    companions: Sequence[int] = (),
+    *,
+    late: float = 50e-6,
+) -> dict[str, dict[str, int]]:
+    """What the loop's CPU ran before each period: for every period (its wake-up time
+    ``wake_times`` [s, the events' clock]), the task the loop was switched in from, as one of
+    ``"idle"`` (the CPU had nothing else), ``"companion"`` (a process of ``companions``, pids:
+    the viewer, the browser, the witness, or one of their threads), ``"other"`` (any other
+    process of the machine) or ``"stayed"`` (the loop never left its CPU); per source the
+    periods, those later than ``late`` [s] and the incidents that began in them (an overrun,
+    ``lateness + compute > dt``, after a period that did not overrun: the periods that catch
+    up after a stall do not sleep, so they would all count as ``"stayed"``)."""
+    tid = str(int(loop_tid))
+    own = {str(int(p)) for p in companions}
+    ins_t: list[float] = []
+    src: list[str] = []
+    for t, _cpu, _comm, _pid, name, rest in events:
+        if name == "sched_switch" and _field(rest, "next_pid") == tid:
+            _c, ppid, _state = _switch_prev(rest)
+            ins_t.append(t)
+            src.append("idle" if ppid == "0" else ppid)
+    lat = np.asarray(lateness, dtype=float)
+    over = lat + np.asarray(compute, dtype=float) > dt
+    w = np.asarray(wake_times, dtype=float)
+    it = np.asarray(ins_t)
+    idx = np.searchsorted(it, w, side="right") - 1
+    prev_idx = np.concatenate([[-1], idx[:-1]])
+    out: dict[str, dict[str, int]] = {}
+    for k in range(1, len(w)):
+        i = int(idx[k])
+        if i < 0 or i == int(prev_idx[k]):
+            key = "stayed"
+        else:
+            s = src[i]
+            key = "idle" if s == "idle" else ("companion" if s in own else "other")
+        row = out.setdefault(key, {"periods": 0, "late": 0, "incidents": 0})
+        row["periods"] += 1
+        row["late"] += int(lat[k] > late)
+        row["incidents"] += int(over[k] and not over[k - 1])
+    return out
+
+
+def companion_threads(pids: Sequence[int]) -> list[int]:
+    """Every thread of the processes ``pids`` and of their descendants (``/proc``), for
+    :func:`switch_in_sources` (a browser is a tree of processes, each with many threads)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc") if os.path.isdir("/proc") else []:
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            children.setdefault(ppid, []).append(int(entry))
+    todo = [int(p) for p in pids if p]
+    seen: set[int] = set()
+    while todo:
+        p = todo.pop()
+        if p in seen:
+            continue
+        seen.add(p)
+        todo.extend(children.get(p, []))
+    threads: list[int] = []
+    for p in seen:
+        try:
+            threads.extend(int(t) for t in os.listdir(f"/proc/{p}/task"))
+        except OSError:
+            threads.append(p)
+    return sorted(threads)
 
 
 if __name__ == "__main__":  # the witness process
