@@ -238,3 +238,21 @@ def test_the_power_of_the_view_benchmark_is_the_least_count_that_shows_1_2():
     n = incidents_needed(1.2)
     assert rate_ratio_interval(n, 1.0, n, 1.0)[2] < 1.2
     assert rate_ratio_interval(n - 1, 1.0, n - 1, 1.0)[2] >= 1.2
+
+
+def test_entering_real_time_starts_no_child(monkeypatch):
+    """The C library is found without running ``ldconfig`` (a fork of the locked process at
+    the loop's priority)."""
+    import subprocess
+
+    from cablehaptics.runtime.pacing import RealtimeOptions, enter_realtime
+
+    def no_child(*_a, **_k):
+        raise AssertionError("enter_realtime started a child process")
+
+    monkeypatch.setattr(subprocess, "Popen", no_child)
+    _fifo, _mlock, restore = enter_realtime(RealtimeOptions(priority=None, idle_latency_us=None))
+    try:
+        assert not [n for n in restore.notes if n.startswith("libc")]
+    finally:
+        restore()

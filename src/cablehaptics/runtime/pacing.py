@@ -350,6 +350,20 @@ def _prefault(libc: Any, stack_depth: int, heap_bytes: int) -> tuple[int, Callab
     return touched, undo
 
 
+def _libc() -> Any:
+    """The C library, without ``ctypes.util.find_library`` (which runs ``ldconfig -p`` in a
+    child: a fork of the whole locked process, at the loop's SCHED_FIFO priority once it has
+    it, seen in a kernel trace of the loop's start): the symbols already loaded into this
+    process (glibc's), or ``None`` where there are none."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.mlockall  # noqa: B018 - resolves the symbol or raises AttributeError
+        return libc
+    except (OSError, AttributeError):
+        name = ctypes.util.find_library("c")
+        return ctypes.CDLL(name, use_errno=True) if name else None
+
+
 def enter_realtime(
     options: RealtimeOptions | int | None,
 ) -> tuple[bool, bool, RealtimeSession]:
@@ -385,8 +399,7 @@ def enter_realtime(
         except (OSError, AttributeError, ValueError) as exc:
             rt.notes.append(f"CPU {cpu}: {exc}")
     try:
-        name = ctypes.util.find_library("c")
-        libc = ctypes.CDLL(name, use_errno=True) if name else None
+        libc = _libc()
         if libc is not None:
             mcl_current, mcl_future = 1, 2
             rt.mlock = libc.mlockall(mcl_current | mcl_future) == 0
