@@ -256,3 +256,11 @@ def test_entering_real_time_starts_no_child(monkeypatch):
         assert not [n for n in restore.notes if n.startswith("libc")]
     finally:
         restore()
+
+
+def test_an_incident_before_the_trace_begins_is_untraced_not_a_stall():
+    m, k = _scenario("vm_stall")
+    events = parse_sched_trace(m.text())
+    kept = [e for e in events if e[0] > k * DT + 0.5e-3]  # the buffer lost its oldest events
+    causes = explain_overruns(m.windows(), m.lateness, kept, LOOP)
+    assert [c.kind for c in causes] == ["untraced"]

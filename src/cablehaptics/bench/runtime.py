@@ -25,6 +25,11 @@ Keys (``run(quick)``):
 - ``loop_diagnosis_*``: a 1 kHz run of half the duration with a second witness on the loop's
   own CPU (``realtime_run(local_witness=True)``): ``loop_diagnosis_overruns_machine``,
   ``_overruns_loop_cpu``, ``_overruns_ours``.
+- ``loop_traced_*``: the 1 kHz defaults for half the duration under a kernel trace
+  (``realtime_run(trace=True)``, root only): ``loop_traced_trace_causes`` (incidents by cause:
+  ``vm_stall``, ``cpu_stall``, ``wake_latency``, ``preempted``, ``own``),
+  ``_trace_holders``, ``_trace_sources`` (what the loop's CPU ran before each period: idle, a
+  companion, another process, or the loop stayed), ``_trace_error``.
 - ``loop_sleep_overshoot_us_{median,p99,p999,max}``: how late ``time.sleep(800 us)`` wakes under
   the same settings, against ``loop_spin_window_us``, the spin window's floor at 1 kHz.
 - ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (the same keys),
@@ -164,7 +169,7 @@ _ISOLATION_KEYS = ("lateness_us_p99", "lateness_us_max", "overruns", "overrun_fr
 
 
 def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
-                 **options: Any) -> dict[str, Any]:
+                 trace: bool = False, **options: Any) -> dict[str, Any]:
     """One real-time closed loop (box and sphere, exploring hand, supervisor that never stops
     on overruns, in-memory log) at ``rate`` [Hz] for ``duration`` [s], with a stall witness on
     another CPU; ``options`` go to ``run_loop`` (``cpu``, ``idle_latency_us``, ...).
@@ -203,10 +208,21 @@ def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
     witness = StallWitness(min(others) if others else None)
     own = loop_cpu(options.get("cpu", "auto"))
     local = StallWitness(own, priority=70) if local_witness and own is not None else None
+    tracer = None
+    events: list[Any] = []
+    if trace:
+        from ..runtime.stalls import SchedTrace, companion_threads, trace_buffer_kb
+
+        tracer = SchedTrace(buffer_kb=trace_buffer_kb(duration))
+        threads = companion_threads([witness.pid or 0])
+        tracer.start()
     try:
         res = run_loop(session.device, session.controller, duration=duration, rate=rate,
                        realtime=True, supervisor=watcher, **options)
     finally:
+        if tracer is not None:
+            events = tracer.stop()
+            tracer.close()
         seen = witness.stop()
         seen_local = local.stop() if local is not None else None
     t = res.timing
@@ -216,6 +232,22 @@ def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
     split = attribute_overruns(windows, seen.gaps,
                                span=(t.clock_start, t.clock_start + t.wall_time))
     out: dict[str, Any] = {}
+    if tracer is not None:
+        import os
+        from collections import Counter
+
+        from ..runtime.stalls import explain_overruns, switch_in_sources
+
+        causes = explain_overruns(windows, log["lateness"], events, os.getpid()) if events \
+            else []
+        out = {"trace_causes": dict(Counter(c.kind for c in causes)),
+               "trace_holders": dict(Counter(c.holder.split(":")[0] for c in causes
+                                             if c.holder)),
+               "trace_sources": switch_in_sources(
+                   t.clock_start + np.asarray(log["wall_time"]), log["lateness"],
+                   log["compute_time"], 1.0 / rate, events, os.getpid(), threads)
+               if events else {},
+               "trace_lost_events": tracer.lost, "trace_error": tracer.error}
     if seen_local is not None:
         remote = coincident(windows, seen.gaps)
         here = coincident(windows, seen_local.gaps)
@@ -318,6 +350,10 @@ def run(quick: bool) -> dict[str, Any]:
     diag = realtime_run(1000.0, rt_duration / 2, local_witness=True, cpu="auto")
     results.update({f"loop_diagnosis_{k}": v for k, v in diag.items()
                     if k in _ISOLATION_KEYS or k.startswith(("overruns_", "local_witness"))})
+    # The kernel's account: the 1 kHz defaults once more, under a scheduler trace (root only)
+    traced = realtime_run(1000.0, rt_duration / 2, trace=True)
+    results.update({f"loop_traced_{k}": v for k, v in traced.items()
+                    if k in _ISOLATION_KEYS or k.startswith("trace_")})
     # The spin window against the sleep's own lateness under the same settings
     wake = sleep_overshoot(2000 if quick else 10000)
     results.update({f"loop_sleep_overshoot_us_{k}": v for k, v in wake.items()})

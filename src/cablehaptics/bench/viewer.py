@@ -7,8 +7,10 @@ held, not pinned) and a stall witness (:mod:`cablehaptics.runtime.stalls`) on th
 The viewed runs add the viewer process and a headless Chromium page (each in its own process,
 as a person's would be, on every CPU but the last, which is left to the loop; at nice 10 only
 if the loop could not have SCHED_FIFO). The runs alternate, baseline then viewed, ``rounds``
-times (A/B/A/B: a drift of the machine's load over the benchmark falls on both arms alike), 2
-rounds of 4 s (quick) or 6 rounds of 20 s; the arms are pooled.
+times in A/B, B/A order (a drift of the machine's load falls on both arms alike), 2 rounds of
+3 s (quick) or 12 rounds of 10 s; the arms are pooled. More, shorter rounds than before (6 of
+20 s): the same time per arm, twice the pairs, so one busy minute of a loaded machine weighs
+less; the loop, the view (50 Hz aimed, >= 30 Hz required) and the browser are unchanged.
 
 Keys (``run(quick)``):
 
@@ -24,6 +26,18 @@ Keys (``run(quick)``):
 - ``view_overruns_machine`` / ``_baseline``: overruns coinciding with a gap of the witness (the
   machine stopped the other CPU too), and ``view_machine_share`` / ``_baseline`` their share;
   ``view_overrun_ratio_other`` the ratio of the rest (what a view could cause);
+- ``view_late_incidents`` / ``_baseline``: runs of consecutive periods woken more than
+  :data:`LATE` (100 us) after their deadline, and ``view_late_ratio`` (``_low`` / ``_high``, the
+  exact 95 % interval): the same held-up loop at a threshold that it crosses ten times as
+  often as it overruns, so the ratio has the power the overrun ratio lacks (beside the target,
+  not instead of it);
+- ``view_incidents_needed``: how many incidents each arm would need for a true ratio of 1 to
+  be *shown* below 1.2 (the exact interval's upper end under 1.2): the overrun ratio's power;
+- ``view_trace_*`` (root only, one more pair of rounds under a kernel trace, not pooled):
+  ``view_trace_causes`` / ``_baseline`` (incidents by cause,
+  :func:`~cablehaptics.runtime.stalls.explain_overruns`), ``_holders`` (the tasks that held the
+  loop's CPU), ``_sources`` (what the loop's CPU ran before each period: idle, a companion,
+  another process, or the loop stayed), ``view_trace_error``;
 - ``view_update_hz_server``: frames the viewer rendered per second of the viewed runs (median),
   ``view_update_hz_client``: websocket messages the page received per second (targets >= 30);
 - ``view_snapshot_write_us_median`` / ``_p99``: the loop's cost of one snapshot write into the
@@ -72,6 +86,11 @@ with sync_playwright() as p:
     print(json.dumps({"messages_hz": (len(frames) - n0) / wall}), flush=True)
     ctx.close()
 """
+
+
+#: A period woken this much after its deadline was held up [s]: far above the wake-up noise of
+#: a SCHED_FIFO loop (under 10 us at p99 on a quiet machine), far below an overrun (about 1 ms).
+LATE = 100e-6
 
 
 def _session() -> Any:
@@ -128,8 +147,11 @@ def _witnessed(session: Any, duration: float, observer: Any = None, trace: Any =
                                                log["lateness"], log["compute_time"],
                                                session.dt, events, os.getpid(), threads),
                   "lost_events": trace.lost}
-    return {"kernel": kernel,
-            "lateness": np.asarray(log["lateness"][1:], dtype=float), "steps": res.n_steps,
+    lateness = np.asarray(log["lateness"][1:], dtype=float)
+    held = lateness > LATE
+    late_runs = int(held[0]) + int(np.sum(held[1:] & ~held[:-1])) if len(held) else 0
+    return {"kernel": kernel, "late_incidents": late_runs,
+            "lateness": lateness, "steps": res.n_steps,
             "overruns": t.overruns, "incidents": split.incidents, "machine": split.machine,
             "machine_incidents": split.machine_incidents, "cpu": t.cpu,
             "chance": split.machine_by_chance,
@@ -255,6 +277,8 @@ def run(quick: bool = False) -> dict[str, Any]:
     other_b = total(base, "overruns") - mach_b
     other_v = total(viewed, "overruns") - mach_v
     other_ratio, _lo, _hi = rate_ratio_interval(other_v, steps_v, other_b, steps_b)
+    late_b, late_v = total(base, "late_incidents"), total(viewed, "late_incidents")
+    late_ratio, late_lo, late_hi = rate_ratio_interval(late_v, steps_v, late_b, steps_b)
 
     def share(machine: int, rows: list[dict[str, Any]]) -> float:
         n = total(rows, "overruns")
@@ -281,6 +305,13 @@ def run(quick: bool = False) -> dict[str, Any]:
         "view_machine_share": share(mach_v, viewed),
         "view_machine_share_baseline": share(mach_b, base),
         "view_overrun_ratio_other": other_ratio,
+        "view_late_incidents": late_v,
+        "view_late_incidents_baseline": late_b,
+        "view_late_ratio": late_ratio,
+        "view_late_ratio_low": late_lo,
+        "view_late_ratio_high": late_hi,
+        "view_late_incidents_rounds": [r["late_incidents"] for r in viewed],
+        "view_late_incidents_rounds_baseline": [r["late_incidents"] for r in base],
         "view_witness_gaps": total(viewed, "witness_gaps"),
         "view_witness_gaps_baseline": total(base, "witness_gaps"),
         "view_update_hz_server": float(statistics.median(r["server_hz"] for r in viewed)),
@@ -330,9 +361,9 @@ def _traced_pair(duration: float) -> dict[str, Any]:
     rounds above (tracing costs about a microsecond per event): the cause of each incident
     (:func:`~cablehaptics.runtime.stalls.explain_overruns`) and what the loop's CPU ran
     before each period (:func:`~cablehaptics.runtime.stalls.switch_in_sources`), per arm."""
-    from ..runtime.stalls import SchedTrace
+    from ..runtime.stalls import SchedTrace, trace_buffer_kb
 
-    with SchedTrace() as trace:
+    with SchedTrace(buffer_kb=trace_buffer_kb(duration)) as trace:
         if trace.error:
             return {"view_trace_error": trace.error}
         base = _baseline(duration, trace)

@@ -51,6 +51,7 @@ __all__ = [
     "rate_ratio_interval",
     "switch_in_sources",
     "thread_usage",
+    "trace_buffer_kb",
     "watch",
 ]
 
@@ -545,6 +546,13 @@ class SchedTrace:
         self.close()
 
 
+def trace_buffer_kb(duration: float) -> int:
+    """A ring buffer per CPU [KiB] that holds a real-time run of ``duration`` [s] with a
+    witness: about 40,000 events a second on the witness's CPU (its 10 kHz wake-ups, each a
+    wake-up, two switches and a timer interrupt) at about 60 bytes each, with a margin."""
+    return int(10_000 + 3_000 * max(0.0, float(duration)))
+
+
 def _field(rest: str, key: str) -> str:
     """The value of ``key=`` in a trace event's fields ('' if absent)."""
     i = rest.find(key + "=")
@@ -578,7 +586,8 @@ class OverrunCause:
             run by the host, or interrupts off) while another CPU ran; ``"own"``: none of
             these: the loop held its CPU through the whole delay (its own work, or its
             virtual CPU stopped for less than ``cpu_silence`` while it ran in user mode,
-            which leaves no trace).
+            which leaves no trace); ``"untraced"``: the incident lies outside what the trace
+            holds (a ring buffer that overflowed keeps only its newest events).
         cpu: The CPU the loop ran the period on.
         silence: Longest stretch with no event on every CPU in the incident [s].
         wake_to_run: From the loop's wake-up to its switch-in [s] (0 if it never slept).
@@ -650,6 +659,9 @@ def explain_overruns(
             wakes.append(t)
             wake_cpus.append(cpu)
     per_cpu = {c: np.asarray(v) for c, v in cpu_t.items()}
+    # a ring buffer that overflowed lost its oldest events: the trace covers every CPU only
+    # from the latest of their first events (before it, a CPU's silence means nothing)
+    covered = max((float(v[0]) for v in per_cpu.values() if len(v)), default=math.inf)
     in_t = np.array([i[0] for i in ins])
     out_t = np.array([o[0] for o in outs])
     wake_t = np.array(wakes)
@@ -680,7 +692,9 @@ def explain_overruns(
         late_timer = (_longest_gap(per_cpu[wake_cpu], a, woken)
                       if woken == woken and woken > deadline and wake_cpu in per_cpu else 0.0)
         lo, hi = np.searchsorted(out_t, [a, end])
-        if hi > lo:
+        if a - spin < covered or (len(all_t) and end > all_t[-1]):
+            kind, who = "untraced", ""
+        elif hi > lo:
             kind, who = "preempted", outs[int(lo)][1]
         elif gap >= silence and gap >= 0.5 * max(w2r, gap_cpu):
             kind, who = "vm_stall", ""
