@@ -18,6 +18,11 @@ alone, which the per-CPU steal time of ``/proc/stat`` shows).
   ``wall_time``, ``lateness`` and ``compute_time`` columns) and how many coincide with a gap.
 - :func:`cpu_steal_ticks`, :func:`thread_usage`: the machine's steal time per CPU and this
   thread's context switches and page faults, read before and after a run.
+- :class:`SchedTrace`, :func:`explain_overruns`, :func:`switch_in_sources`: the scheduler's own
+  record of a run (a private ftrace instance, root only) and, from it, the cause of each
+  incident (the whole VM stopped, the loop's CPU stopped, a task that kept the CPU after the
+  loop woke, a preemption, or the loop's own work) and what the loop's CPU ran before each
+  period.
 """
 
 from __future__ import annotations
