@@ -264,3 +264,38 @@ def test_an_incident_before_the_trace_begins_is_untraced_not_a_stall():
     kept = [e for e in events if e[0] > k * DT + 0.5e-3]  # the buffer lost its oldest events
     causes = explain_overruns(m.windows(), m.lateness, kept, LOOP)
     assert [c.kind for c in causes] == ["untraced"]
+
+
+def test_companion_threads_are_every_thread_of_the_tree():
+    import subprocess
+    import sys
+    import threading
+
+    from cablehaptics.runtime.stalls import companion_threads
+
+    # a child that starts a grandchild, so the tree has two levels below the parent
+    child = subprocess.Popen([sys.executable, "-c",
+                              "import subprocess, sys, time; "
+                              "g = subprocess.Popen([sys.executable, '-c', "
+                              "'import time; time.sleep(30)']); "
+                              "print(g.pid, flush=True); time.sleep(30)"],
+                             stdout=subprocess.PIPE, text=True)
+    stop = threading.Event()
+    extra = threading.Thread(target=stop.wait)
+    extra.start()
+    try:
+        grandchild = int(child.stdout.readline())
+        threads = set(companion_threads([os.getpid()]))
+        mine = {int(t) for t in os.listdir(f"/proc/{os.getpid()}/task")}
+        assert mine <= threads and extra.native_id in threads
+        assert {child.pid, grandchild} <= threads
+        assert set(companion_threads([child.pid])) == {child.pid, grandchild}
+    finally:
+        stop.set()
+        extra.join()
+        child.kill()
+        child.wait()
+        try:
+            os.kill(grandchild, 9)
+        except (OSError, UnboundLocalError):
+            pass
