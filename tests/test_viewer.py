@@ -374,3 +374,27 @@ def test_only_loopback_hosts_pass_without_a_warning():
     for host in ("127.0.0.1", "localhost", "::1"):
         assert host_warning(host) is None
     assert "0.0.0.0" in host_warning("0.0.0.0")
+
+
+def test_the_frame_rate_goes_to_the_viewer_and_a_bad_one_is_refused(monkeypatch):
+    from cablehaptics.viewer import live
+
+    seen = []
+
+    class Captured:
+        def __init__(self, meta, **_kw):
+            seen.append(dict(meta))
+            self.channel = SnapshotChannel(len(meta["columns"]))
+
+    monkeypatch.setattr(live, "ViewerProcess", Captured)
+    s, target = live_session("box_sphere")
+    viewer, _link = live.attach_view(s, target=target, frame_rate=30)
+    viewer.channel.close()
+    assert seen[-1]["frame_rate"] == 30.0
+    viewer, _link = live.attach_view(s, target=target)
+    viewer.channel.close()
+    assert "frame_rate" not in seen[-1]  # the viewer's own default
+    for bad in (0, -5, 1e4, True, "fast", float("nan")):
+        with pytest.raises(ConfigurationError, match="frame_rate"):
+            live.attach_view(s, target=target, frame_rate=bad)
+    assert len(seen) == 2  # nothing started for a bad rate

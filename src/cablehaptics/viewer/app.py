@@ -555,10 +555,11 @@ class ViewerApp:
 
     # ------------------------------------------------------------------ live loop
     def run_live(self, stop: threading.Event) -> None:
-        """Render the snapshots until ``stop`` is set (about :data:`FRAME_RATE` frames/s)."""
+        """Render the snapshots until ``stop`` is set (about ``meta["frame_rate"]`` frames/s,
+        default :data:`FRAME_RATE`)."""
         assert self.channel is not None
         last = -1.0
-        period = 1.0 / FRAME_RATE
+        period = 1.0 / float(self.meta.get("frame_rate") or FRAME_RATE)
         next_t = time.monotonic()
         while not stop.is_set():
             snap = self.channel.read_snapshot()

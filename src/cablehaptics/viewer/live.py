@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ConfigurationError
 from .link import DEFAULT_EVERY, LoopLink, TunableController
 from .live_hand import LiveTarget, live_hand
 from .process import LOOPBACK, ViewerProcess
@@ -93,6 +94,7 @@ def attach_view(
     port: int = 0,
     every: int = DEFAULT_EVERY,
     title: str | None = None,
+    frame_rate: float | None = None,
 ) -> tuple[ViewerProcess, LoopLink]:
     """Start a viewer for ``session`` and the loop's link to it.
 
@@ -105,12 +107,19 @@ def attach_view(
         port: TCP port (0: a free one).
         every: Periods between snapshots.
         title: The panel's title.
+        frame_rate: Frames the viewer renders per second at most [Hz] (``None``:
+            :data:`~cablehaptics.viewer.app.FRAME_RATE`).
 
     Returns:
         ``(viewer, link)``: close ``viewer`` after the run; pass ``link`` as the loop's
         ``observer``.
     """
     meta = view_meta(session, log_dir=log_dir, live_hand=target is not None, title=title)
+    if frame_rate is not None:
+        if isinstance(frame_rate, bool) or not isinstance(frame_rate, int | float) or \
+                not 1.0 <= frame_rate <= 240.0:
+            raise ConfigurationError("view.frame_rate", frame_rate, "a rate in [1, 240] [Hz]")
+        meta["frame_rate"] = float(frame_rate)
     viewer = ViewerProcess(meta, host=host, port=port)
     controller = session.controller if isinstance(session.controller, TunableController) \
         else None
