@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -52,6 +53,11 @@ class AdmittanceModel:
         damping: Free-space damping c [N s/m], >= 0.
         method: ``"exact"`` (closed-form integration of eq. (19)) or ``"semi_implicit"``.
         velocity: Initial velocity, base frame [m/s], shape (3,).
+        velocity_buffer: Where the model keeps its velocity (its state): a mutable buffer of 3
+            floats (a float64 array or a list) shared with a compiled step that reads and
+            advances the velocity in place (the controller's lean step passes a slot of its
+            kernel buffer); ``velocity`` is written into it. ``None``: a list of its own.
+            Either way it is :attr:`velocity_buffer`.
 
     Raises:
         ConfigurationError: If a parameter is out of range or the method is unknown.
@@ -64,6 +70,7 @@ class AdmittanceModel:
         *,
         method: str = "exact",
         velocity: ArrayLike = (0.0, 0.0, 0.0),
+        velocity_buffer: Any = None,
     ) -> None:
         self._mass = _scalar("mass", mass, "kg", positive=True)
         self._c = _scalar("damping", damping, "N s/m", positive=False)
@@ -71,7 +78,14 @@ class AdmittanceModel:
             raise ConfigurationError("method", method, f"one of {list(_METHODS)}")
         self._method = method
         self._exact = method == "exact"
-        self._vx, self._vy, self._vz = _vec3("velocity", velocity, "m/s")
+        if velocity_buffer is None:
+            velocity_buffer = [0.0, 0.0, 0.0]
+        elif len(velocity_buffer) != 3:
+            raise ConfigurationError("velocity_buffer", velocity_buffer, "a buffer of 3 floats")
+        self._v = velocity_buffer
+        # the buffer's floats as a list (a list's copy, or an array's tolist)
+        self._floats = getattr(velocity_buffer, "tolist", None) or velocity_buffer.copy
+        self._v[:] = _vec3("velocity", velocity, "m/s")
         self._cached_dt = math.nan
         self._free_gain = 0.0
         self._phi_free = 0.0
@@ -95,20 +109,29 @@ class AdmittanceModel:
     @property
     def velocity(self) -> NDArray[np.float64]:
         """Current velocity xd of the virtual object, base frame [m/s], shape (3,)."""
-        return np.array([self._vx, self._vy, self._vz])
+        return np.array(self._floats())
 
     @property
     def velocity_floats(self) -> tuple[float, float, float]:
         """Current velocity, base frame [m/s], as floats.
 
-        Settable with three floats, unchecked: the controller's compiled step advances the
-        model itself and hands the velocity back here (use :meth:`reset` for a checked set).
+        Settable with three floats, unchecked: a compiled step that advances the model itself
+        hands the velocity back here (use :meth:`reset` for a checked set).
         """
-        return self._vx, self._vy, self._vz
+        return tuple(self._floats())  # type: ignore[return-value]
 
     @velocity_floats.setter
     def velocity_floats(self, velocity: Sequence[float]) -> None:
-        self._vx, self._vy, self._vz = velocity
+        v = self._v
+        v[0], v[1], v[2] = velocity  # exactly three (a slice assignment would resize a list)
+
+    @property
+    def velocity_buffer(self) -> Any:
+        """The model's state itself: its velocity, base frame [m/s], in a buffer of 3 floats
+        (a list, or the float64 array given as ``velocity_buffer`` to the constructor).
+        A compiled step may read and write it in place; it stays the same object for the
+        model's life."""
+        return self._v
 
     def free_space_coefficients(self, dt: float) -> tuple[float, float]:
         """``(phi, phi / m_p)`` of the exact free-space step over dt [s]: with no contact,
@@ -120,7 +143,7 @@ class AdmittanceModel:
 
     def reset(self, velocity: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Set the velocity, base frame [m/s], shape (3,)."""
-        self._vx, self._vy, self._vz = _vec3("velocity", velocity, "m/s")
+        self._v[:] = _vec3("velocity", velocity, "m/s")
 
     # ------------------------------------------------------------------ stepping
     def step(
@@ -180,13 +203,12 @@ class AdmittanceModel:
         """
         if dt != self._cached_dt:
             self._cache(dt)
+        vx0, vy0, vz0 = self._floats()
         vx, vy, vz = admittance_step(
-            self._vx, self._vy, self._vz, fx, fy, fz, self._mass, self._c, dt, sxx, sxy, sxz,
+            vx0, vy0, vz0, fx, fy, fz, self._mass, self._c, dt, sxx, sxy, sxz,
             syy, syz, szz, rank, self._exact, self._free_gain, self._phi_free,
         )
-        self._vx = vx
-        self._vy = vy
-        self._vz = vz
+        self._v[:] = vx, vy, vz
         return vx, vy, vz
 
     def _cache(self, dt: float) -> None:

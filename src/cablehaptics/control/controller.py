@@ -6,8 +6,9 @@ float buffers; :meth:`AdmittanceController.step` checks the inputs, calls it onc
 :class:`ControlOutput` (:meth:`ControlOutput.from_buffer`, the kernel's named offsets). With numba,
 after the first step, the step takes a lean path (:mod:`._step_path`): the inputs are packed into
 one preallocated buffer by one ``struct.pack_into`` (which also checks that they are numbers and
-converts them as ``float()`` does), one kernel call of five buffers checks their finiteness and
-steps, and one ``unpack_from`` reads the outputs back; anything it declines (a wrong count, a
+converts them as ``float()`` does), one kernel call on one array (every buffer of the step a
+view of it, the model's velocity too) checks their finiteness and steps, and one
+``unpack_from`` reads the outputs back; anything it declines (a wrong count, a
 non-number, a non-finite rate or force, a scene with shapes of its own) takes the checked path,
 which raises the same errors as before. Both give the same floats
 (``tests/test_step_fastpath.py``).
@@ -78,6 +79,7 @@ are clipped to the bounds, so the force is only approximated).
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import struct
 from collections.abc import Sequence
@@ -98,7 +100,7 @@ from ._kernels import finish_stage as _finish_stage
 from ._kernels import fk_stage as _fk_stage
 from ._kernels import inertial_feedforward as _inertial_feedforward
 from ._kernels import static_tensions as _static_tensions
-from ._step_path import input_offsets, input_size
+from ._step_path import HEADER, buffer_bounds, input_offsets, input_size, packed_size
 from ._step_path import packed_step as _packed_step
 from .admittance import AdmittanceModel, _scalar, _vec3
 from .velocity_loop import VelocityLoop
@@ -436,35 +438,47 @@ class AdmittanceController:
 
     def _setup_step_path(self) -> None:
         """The lean step path's buffers (:mod:`._step_path`): one float64 array holding the
-        kernel's ``out`` block, then the packed inputs, so that one ``unpack_from`` reads the
-        outputs and the inputs as floats. ``out`` becomes a view of its first block.
+        kernel's ``out`` block, the packed inputs, the model velocity, ``prm``, the state and
+        the world, so that the kernel takes one argument and one ``unpack_from`` reads the
+        outputs and the sensor force after them as floats. ``_out``, ``_prm``, ``_state`` and
+        ``_scene_data`` become views of their blocks (changed in place from then on, never
+        rebound: ``reset`` copies the scene into its block), and the model keeps its velocity
+        in its slot (:attr:`AdmittanceModel.velocity_buffer`).
 
-        The lean step keeps references to ``_prm``, ``_state``, ``_out``, ``_model`` and
-        ``_gravity``, which the constructor binds once (they are changed in place, never
-        rebound); ``_scene_data``, which ``reset`` rebinds, is read at every step."""
+        The lean step keeps references to the whole array, ``_out``, ``_model`` and
+        ``_gravity``, which are bound once here."""
         m = self._m
         self._lean = None
         if not HAVE_NUMBA or self._others:
             return
-        n_out = len(self._out)
-        io = np.zeros(n_out + input_size(m))
-        io[:n_out] = self._out
-        self._out = io[:n_out]
+        blocks = (self._out, None, self._prm, self._state, self._scene_data)
+        sizes = [input_size(m) if b is None else len(b) for b in blocks]
+        bounds = buffer_bounds(sizes[0], m, *sizes[2:])
+        whole = np.zeros(bounds[-1])
+        whole[:HEADER] = bounds
+        views = [whole[lo:hi] for lo, hi in itertools.pairwise(bounds)]
+        for view, block in zip(views, blocks, strict=True):
+            if block is not None:
+                view[:] = block
+        self._out, inp, self._prm, self._state, self._scene_data = views
         self._snapshot = self._out.tolist
-        f = n_out + input_offsets(m)[0]
+        _f, _l, _r, vel = input_offsets(m)
+        model = self._model
+        self._model = AdmittanceModel(
+            model.mass, model.damping, method=model.method, velocity=model.velocity_floats,
+            velocity_buffer=inp[vel : vel + 3],
+        )
+        n_out = sizes[0]
         # everything the lean step reads, in one tuple (one attribute load); the outputs are
         # read back up to the sensor force that follows them
         self._lean = (
-            io[n_out:],
-            self._prm,
-            self._state,
-            self._out,
-            io,
-            struct.Struct(f"{input_size(m)}d").pack_into,
-            struct.Struct(f"{f + 3}d").unpack_from,
-            slice(f, f + 3),
+            whole,
+            8 * bounds[1],
+            struct.Struct(f"{packed_size(m)}d").pack_into,
+            struct.Struct(f"{n_out + 3}d").unpack_from,
+            8 * bounds[0],
+            slice(n_out, n_out + 3),
             output_slices(m, self._static_ff),
-            self._model,
             self._gravity,
         )
 
@@ -702,7 +716,10 @@ class AdmittanceController:
         self._reset_stretch()
         self._started = True
         # The world starts again: time 0, the proxy unplaced, the objects at their scene poses.
-        self._scene_data = _copy(self._scene.packed)
+        if self._lean is not None:
+            self._scene_data[:] = self._scene.packed  # its block of the lean step's array
+        else:
+            self._scene_data = _copy(self._scene.packed)
 
     @property
     def proxy_position(self) -> NDArray[np.float64] | None:
@@ -745,19 +762,18 @@ class AdmittanceController:
         # takes the step, for what it alone handles).
         lean = self._lean
         if lean is not None and self._started:
-            inp, prm, state, out, io, pack, unpack, force_at, slices, model, gravity = lean
+            whole, inp_at, pack, unpack, out_at, force_at, slices, gravity = lean
             try:
                 if len(lengths) == m and len(cable_velocities) == m:
-                    pack(inp, 0, *sensor_force, *model.velocity_floats, *lengths,
-                         *cable_velocities)
-                    status = _packed_step(inp, prm, self._scene_data, state, out)
+                    pack(whole, inp_at, *sensor_force, *lengths, *cable_velocities)
+                    status = _packed_step(whole)
                 else:
                     status = -1
             except (struct.error, TypeError, OverflowError):
                 status = -1
             if status == _OK:
-                v = unpack(io)
-                model.velocity_floats = v[slices[1]]
+                # the kernel advanced the model's velocity in its slot
+                v = unpack(whole, out_at)
                 # _from_values, inline (a call less per step)
                 pos, vel, contact, total, desired, raw, torques, tensions = slices
                 return ControlOutput(
