@@ -92,6 +92,16 @@ class Device(ABC):
         hardware device counts control periods, so the log's time is the period count times
         dt). Raises nothing."""
 
+    def read_sample(
+        self,
+    ) -> tuple[float, Sequence[float], Sequence[float], tuple[float, float, float]]:
+        """This period's sample in one call: ``(time(), read_cable_lengths(),
+        read_cable_velocities(), read_force())``, what the control loop reads each period. This
+        default calls the four; a device may override it with a cheaper form that gives the
+        same values (any sequences of the same floats). Raises what they raise."""
+        return (self.time(), self.read_cable_lengths(), self.read_cable_velocities(),
+                self.read_force())
+
     def diagnostics(self) -> dict[str, object]:
         """Extra signals for the log, by name (floats or tuples of floats); empty by default.
 

@@ -2,7 +2,7 @@
 
 One period k of :func:`run_loop` is::
 
-    t = device.time(); read lengths, rates and force        (sample)
+    t, lengths, rates, force = device.read_sample()           (sample)
     supervisor.check_inputs(...)                              (NaN, stale, saturated, jumps)
     out = controller.step(lengths, rates, force)              (admittance control, eq. 15-28)
     torques = supervisor.command(t, out)                      (workspace, slack, saturation, modes)
@@ -298,6 +298,23 @@ def _flat_diagnostics(device: Any) -> Callable[[], tuple[float, ...]]:
     return flatten
 
 
+def _sampler(device: Any) -> Callable[[], tuple[Any, Any, Any, Any]]:
+    """The device's ``read_sample`` (time, lengths, rates and force in one call), or one that
+    makes the four calls (for a duck-typed device that does not derive from :class:`Device`)."""
+    sample = getattr(device, "read_sample", None)
+    if sample is not None:
+        return sample  # type: ignore[no-any-return]
+    dev_time = device.time
+    read_l = device.read_cable_lengths
+    read_v = device.read_cable_velocities
+    read_f = device.read_force
+
+    def read_sample() -> tuple[Any, Any, Any, Any]:
+        return dev_time(), read_l(), read_v(), read_f()
+
+    return read_sample
+
+
 def run_loop(
     device: Device,
     controller: Controller,
@@ -432,12 +449,9 @@ def run_loop(
     restore: Callable[[], None] | None = None
     gc_was_enabled = gc.isenabled()
     step_fn = controller.step
-    read_l = device.read_cable_lengths
-    read_v = device.read_cable_velocities
-    read_f = device.read_force
+    sample = _sampler(device)
     send = device.command_torques
     advance = device.advance
-    dev_time = device.time
     moded: Any = supervisor if supervisor is not None else _Unsupervised
     if supervisor is not None:
         check_inputs = supervisor.check_inputs
@@ -467,10 +481,7 @@ def run_loop(
             else:
                 now = clock()
                 late = nan
-            t = dev_time()
-            lengths = read_l()
-            velocities = read_v()
-            force = read_f()
+            t, lengths, velocities, force = sample()
             if supervisor is None:
                 out = step_fn(lengths, velocities, force)
                 torques = out.torques

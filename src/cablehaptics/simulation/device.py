@@ -283,25 +283,40 @@ class SimulatedDevice(Device):
                     return tuple(math.copysign(lim, v) for v in reading)  # type: ignore[return-value]
         return reading
 
+    def read_sample(
+        self,
+    ) -> tuple[float, tuple[float, ...], tuple[float, ...], tuple[float, float, float]]:
+        """This period's ``(time, lengths, velocities, force)`` in one call (what the control
+        loop reads): the values of :meth:`time`, :meth:`read_cable_lengths`,
+        :meth:`read_cable_velocities` and :meth:`read_force`, the lengths and rates as tuples
+        (slices of the period's report)."""
+        r = self._rep
+        m = self._m
+        f = self._f
+        force = self.read_force() if self._sensor_faults else r[f : self._d0]
+        return self._plant.time, r[:m], r[m:f], force
+
     def command_torques(self, torques: Sequence[float]) -> None:
         """Command winding torques tau_i [N m] (positive pulls), held over the next period.
 
-        The drives deliver them clipped to +-``actuator.max_torque``.
+        The drives deliver them clipped to +-``actuator.max_torque``. A tuple (what the
+        supervisor and the controller give) is kept as it is, any other sequence becomes a
+        tuple of floats; either way ``diagnostics()["commanded_torques"]`` is the same numbers.
 
         Raises:
-            DeviceError: If the number of torques is wrong or one is not finite.
+            DeviceError: If the number of torques is wrong or one is not a finite number.
         """
         if len(torques) != self._m:
             raise DeviceError(
                 f"command_torques: got {len(torques)} torques: expected {self._m} [N m]"
             )
         try:
-            commanded = tuple(map(float, torques))
+            commanded = torques if type(torques) is tuple else tuple(map(float, torques))
+            s = float(sum(commanded))  # a TypeError for a non-number (or a complex) in a tuple
         except (TypeError, ValueError):
             raise DeviceError(
                 f"command_torques: torques {list(torques)!r}: expected {self._m} numbers [N m]"
             ) from None
-        s = sum(commanded)
         if s - s != 0.0:  # a nan or inf (or an overflowing sum)
             for i, t in enumerate(commanded):
                 if not math.isfinite(t):
@@ -327,7 +342,11 @@ class SimulatedDevice(Device):
         pending = self._pending
         if pending:
             self._apply_due_faults(end, cuts=False)
-        self._sensor.draw()
+        sensor = self._sensor
+        if sensor.remaining:  # ForceSensor.draw inline: the next reading's noise is reserved
+            sensor.remaining -= 1
+        else:
+            sensor.draw()
         io = self._io
         if self._kernel:
             hand_at = self._hand_at

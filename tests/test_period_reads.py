@@ -1,0 +1,70 @@
+"""The per-period path's one-call reads and cheaper commands against the calls they replace.
+
+``Device.read_sample`` (the loop's one read a period) must give exactly what ``time()``,
+``read_cable_lengths()``, ``read_cable_velocities()`` and ``read_force()`` give, on the simulated
+device (its own cheaper form) and on any device through the interface's default, in every
+period, sensor and encoder faults included. ``command_torques`` keeps a tuple as it is: its
+refusals must still name the input.
+"""
+
+import math
+
+import pytest
+
+import cablehaptics as ch
+from cablehaptics.device import Device
+from cablehaptics.errors import DeviceError
+from cablehaptics.simulation import HandModel, SimulatedDevice
+
+DT = 1e-3
+
+
+def _device(spec):
+    hand = HandModel.following([(0.0, (0, 0, 0)), (0.2, (0.05, -0.03, 0.02))], relative=True)
+    dev = SimulatedDevice(spec, hand=hand, seed=3)
+    dev.schedule_fault("encoder_jump", 0.010, cable=1, size=1e-3)
+    dev.schedule_fault("sensor_stale", 0.020, duration=0.005)
+    dev.schedule_fault("sensor_nan", 0.030, duration=0.003)
+    dev.schedule_fault("sensor_saturated", 0.040, duration=0.002)
+    dev.schedule_fault("encoder_freeze", 0.050, cable=2)
+    return dev
+
+
+def test_read_sample_is_the_four_reads_in_every_period():
+    spec = ch.paper_device()
+    dev = _device(spec)
+    torques = tuple(dev.plant.initial_torques)
+    for _ in range(70):
+        t, lengths, rates, force = dev.read_sample()
+        # the interface's default, on the same device
+        t0, lengths0, rates0, force0 = Device.read_sample(dev)
+        assert t == t0 == dev.time()
+        assert tuple(lengths) == tuple(lengths0) == tuple(dev.read_cable_lengths())
+        assert tuple(rates) == tuple(rates0) == tuple(dev.read_cable_velocities())
+        assert len(force) == len(force0) == 3
+        assert all(a == b or (math.isnan(a) and math.isnan(b))
+                   for a, b in zip(force, force0, strict=True))
+        dev.command_torques(torques)
+        dev.advance(DT)
+    assert all(f.applied for f in dev.faults)
+
+
+def test_a_tuple_of_torques_is_kept_and_bad_ones_are_refused():
+    spec = ch.paper_device()
+    dev = SimulatedDevice(spec)
+    good = (0.2, 0.3, 0.25, 0.2)
+    dev.command_torques(good)
+    assert dev.diagnostics()["commanded_torques"] == good
+    dev.command_torques([0.2, 0.3, 0.25, 1])  # a list becomes floats
+    assert dev.diagnostics()["commanded_torques"] == (0.2, 0.3, 0.25, 1.0)
+    for bad, words in (
+        ((0.1, "x", 0.1, 0.1), "numbers"),
+        ((0.1, 1j, 0.1, 0.1), "numbers"),
+        ((0.1, None, 0.1, 0.1), "numbers"),
+        ((0.1, math.nan, 0.1, 0.1), r"torques\[1\]"),
+        ((0.1, 0.1, 0.1, -math.inf), r"torques\[3\]"),
+        ((0.1, 0.1, 0.1), "expected 4"),
+    ):
+        with pytest.raises(DeviceError, match=words):
+            dev.command_torques(bad)
+    assert dev.diagnostics()["commanded_torques"] == (0.2, 0.3, 0.25, 1.0)
