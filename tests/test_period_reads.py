@@ -68,3 +68,15 @@ def test_a_tuple_of_torques_is_kept_and_bad_ones_are_refused():
         with pytest.raises(DeviceError, match=words):
             dev.command_torques(bad)
     assert dev.diagnostics()["commanded_torques"] == (0.2, 0.3, 0.25, 1.0)
+
+
+def test_a_subclass_that_overrides_a_read_gets_it_in_read_sample():
+    class Offset(SimulatedDevice):
+        def read_force(self):
+            x, y, z = super().read_force()
+            return (x + 1.0, y, z)
+
+    spec = ch.paper_device()
+    plain, offset = SimulatedDevice(spec, seed=2), Offset(spec, seed=2)
+    assert offset.read_sample()[3][0] == plain.read_sample()[3][0] + 1.0
+    assert tuple(offset.read_sample()[1]) == tuple(plain.read_sample()[1])

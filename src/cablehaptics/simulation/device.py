@@ -63,6 +63,8 @@ __all__ = ["FAULTS", "PLANTS", "RIGID_BACKENDS", "Fault", "ScheduledFault", "Sim
 #: The fault names a simulated device can inject (:data:`cablehaptics.faults.INJECTABLE_FAULTS`).
 FAULTS = INJECTABLE_FAULTS
 _NAN3 = (math.nan, math.nan, math.nan)
+#: The reads :meth:`SimulatedDevice.read_sample` gives in one call.
+_READS = ("time", "read_cable_lengths", "read_cable_velocities", "read_force")
 
 
 @dataclass
@@ -233,6 +235,10 @@ class SimulatedDevice(Device):
         self._held_lengths: dict[int, float] = {}  # encoder_freeze: cable -> frozen length
         self._held_torques: dict[int, float] = {}  # torque_ignored: cable -> stuck torque
         self._closed = False
+        cls = type(self)
+        self._reads_overridden = any(
+            getattr(cls, name) is not getattr(SimulatedDevice, name) for name in _READS
+        )
         # report slices: lengths, velocities, force reading, plant diagnostics, sensor state
         self._f = lay.force
         # the report tuple always holds the plant's values (spliced in without a kernel)
@@ -289,7 +295,10 @@ class SimulatedDevice(Device):
         """This period's ``(time, lengths, velocities, force)`` in one call (what the control
         loop reads): the values of :meth:`time`, :meth:`read_cable_lengths`,
         :meth:`read_cable_velocities` and :meth:`read_force`, the lengths and rates as tuples
-        (slices of the period's report)."""
+        (slices of the period's report); a subclass that overrides one of those four gets
+        the interface's :meth:`Device.read_sample`, which calls them."""
+        if self._reads_overridden:
+            return Device.read_sample(self)
         r = self._rep
         m = self._m
         f = self._f
