@@ -100,7 +100,14 @@ from ._kernels import finish_stage as _finish_stage
 from ._kernels import fk_stage as _fk_stage
 from ._kernels import inertial_feedforward as _inertial_feedforward
 from ._kernels import static_tensions as _static_tensions
-from ._step_path import HEADER, buffer_bounds, input_offsets, input_size, packed_size
+from ._step_path import (
+    HEADER,
+    buffer_bounds,
+    direct_entry,
+    input_offsets,
+    input_size,
+    packed_size,
+)
 from ._step_path import packed_step as _packed_step
 from .admittance import AdmittanceModel, _scalar, _vec3
 from .velocity_loop import VelocityLoop
@@ -445,8 +452,9 @@ class AdmittanceController:
         rebound: ``reset`` copies the scene into its block), and the model keeps its velocity
         in its slot (:attr:`AdmittanceModel.velocity_buffer`).
 
-        The lean step keeps references to the whole array, ``_out``, ``_model`` and
-        ``_gravity``, which are bound once here."""
+        The lean step keeps references to the whole array, its kernel's compiled entry for it
+        (:func:`._step_path.direct_entry`: no dispatch per call) and ``_gravity``, which are
+        bound once here."""
         m = self._m
         self._lean = None
         if not HAVE_NUMBA or self._others:
@@ -473,6 +481,7 @@ class AdmittanceController:
         # read back up to the sensor force that follows them
         self._lean = (
             whole,
+            direct_entry(_packed_step, whole),
             8 * bounds[1],
             struct.Struct(f"{packed_size(m)}d").pack_into,
             struct.Struct(f"{n_out + 3}d").unpack_from,
@@ -762,11 +771,11 @@ class AdmittanceController:
         # takes the step, for what it alone handles).
         lean = self._lean
         if lean is not None and self._started:
-            whole, inp_at, pack, unpack, out_at, force_at, slices, gravity = lean
+            whole, packed_step, inp_at, pack, unpack, out_at, force_at, slices, gravity = lean
             try:
                 if len(lengths) == m and len(cable_velocities) == m:
                     pack(whole, inp_at, *sensor_force, *lengths, *cable_velocities)
-                    status = _packed_step(whole)
+                    status = packed_step(whole)
                 else:
                     status = -1
             except (struct.error, TypeError, OverflowError):
