@@ -80,3 +80,31 @@ def test_a_subclass_that_overrides_a_read_gets_it_in_read_sample():
     plain, offset = SimulatedDevice(spec, seed=2), Offset(spec, seed=2)
     assert offset.read_sample()[3][0] == plain.read_sample()[3][0] + 1.0
     assert tuple(offset.read_sample()[1]) == tuple(plain.read_sample()[1])
+
+
+def test_direct_entry_is_the_kernel_itself_on_the_same_arrays():
+    """The compiled entry gives the very floats the dispatched kernel gives (or is the plain
+    function without numba)."""
+    import numpy as np
+
+    from cablehaptics._jit import HAVE_NUMBA, direct_entry
+
+    def plain(a):
+        return a
+
+    assert direct_entry(plain, 1.0) is plain
+    spec = ch.paper_device()
+    dev = SimulatedDevice(spec)
+    plant = dev.plant
+    kernel = type(plant)._packed_kernel
+    dev.command_torques(tuple(plant.initial_torques))
+    dev.advance(DT)  # the entry is bound on the first period
+    if HAVE_NUMBA:
+        assert plant._entry is not None and plant._entry is not kernel
+    buf_a, io_a = plant._buffer.copy(), dev._io.copy()
+    buf_b, io_b = buf_a.copy(), io_a.copy()
+    for _ in range(20):
+        kernel(buf_a, io_a)
+        direct_entry(kernel, buf_b, io_b)(buf_b, io_b)
+    assert np.array_equal(buf_a, buf_b) and np.array_equal(io_a, io_b)
+    assert not np.array_equal(io_a, dev._io)  # the periods did run

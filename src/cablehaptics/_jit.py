@@ -38,7 +38,9 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any, TypeVar
 
-__all__ = ["HAVE_NUMBA", "float_buffer", "maybe_jit", "plain_kernels"]  # noqa: F822 (PEP 562)
+__all__ = [  # noqa: F822 (PEP 562)
+    "HAVE_NUMBA", "direct_entry", "float_buffer", "maybe_jit", "plain_kernels",
+]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -118,6 +120,18 @@ def maybe_jit(func: F) -> F:
     if numba is None:
         return func
     return numba.njit(cache=True, fastmath=False)(func)  # type: ignore[return-value]
+
+
+def direct_entry(kernel: Any, *examples: Any) -> Any:
+    """``kernel``'s compiled entry point for arguments of exactly the types of ``examples``
+    (numba's ``Dispatcher.compile``: loaded from the disk cache, or compiled, once): the same
+    machine code without the dispatcher's work at every call (typing every argument, then
+    looking the overload up, about 0.1-0.2 us), for a per-period caller that always passes its
+    own preallocated arrays, of those types. ``kernel`` itself when it is plain Python."""
+    compile_for = getattr(kernel, "compile", None)
+    if compile_for is None:
+        return kernel
+    return compile_for(tuple(_numba.typeof(a) for a in examples))
 
 
 def plain_kernels(module: str) -> ModuleType:

@@ -24,14 +24,13 @@ advanced in place when it succeeds.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 from .._jit import maybe_jit
 from ._kernels import O_VEL, OK, P_M, control_step
 
 __all__ = [
     "FORCE_NOT_FINITE", "HEADER", "IN_FORCE", "IN_LENGTHS", "RATES_NOT_FINITE",
-    "buffer_bounds", "direct_entry", "input_offsets", "input_size", "packed_size", "packed_step",
+    "buffer_bounds", "input_offsets", "input_size", "packed_size", "packed_step",
 ]
 
 #: :func:`packed_step`'s status when a cable velocity is not finite (nothing changed).
@@ -70,20 +69,6 @@ def buffer_bounds(n_out: int, m: int, n_prm: int, n_state: int, n_world: int) ->
     for size in (n_out, input_size(m), n_prm, n_state, n_world):
         bounds.append(bounds[-1] + size)
     return bounds
-
-
-def direct_entry(kernel: Any, *examples: Any) -> Any:
-    """``kernel``'s compiled entry point for arguments of exactly the types of ``examples``
-    (numba's ``Dispatcher.compile``: loaded from the disk cache, or compiled, once): the same
-    machine code without the dispatcher's work at every call (typing every argument, then
-    looking the overload up), for a caller that always passes its own preallocated arrays of
-    those types. ``kernel`` itself when it is not a numba dispatcher (no numba)."""
-    compile_for = getattr(kernel, "compile", None)
-    if compile_for is None:
-        return kernel
-    from numba import typeof
-
-    return compile_for(tuple(typeof(a) for a in examples))
 
 
 @maybe_jit

@@ -89,7 +89,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._jit import HAVE_NUMBA, float_buffer
+from .._jit import HAVE_NUMBA, direct_entry, float_buffer
 from ..device.spec import DeviceSpec
 from ..environment._world import world_contact as _world_contact
 from ..environment.scene import Scene, _add_contacts
@@ -100,14 +100,7 @@ from ._kernels import finish_stage as _finish_stage
 from ._kernels import fk_stage as _fk_stage
 from ._kernels import inertial_feedforward as _inertial_feedforward
 from ._kernels import static_tensions as _static_tensions
-from ._step_path import (
-    HEADER,
-    buffer_bounds,
-    direct_entry,
-    input_offsets,
-    input_size,
-    packed_size,
-)
+from ._step_path import HEADER, buffer_bounds, input_offsets, input_size, packed_size
 from ._step_path import packed_step as _packed_step
 from .admittance import AdmittanceModel, _scalar, _vec3
 from .velocity_loop import VelocityLoop
@@ -453,7 +446,7 @@ class AdmittanceController:
         in its slot (:attr:`AdmittanceModel.velocity_buffer`).
 
         The lean step keeps references to the whole array, its kernel's compiled entry for it
-        (:func:`._step_path.direct_entry`: no dispatch per call) and ``_gravity``, which are
+        (:func:`cablehaptics._jit.direct_entry`: no dispatch per call) and ``_gravity``, which are
         bound once here."""
         m = self._m
         self._lean = None

@@ -5,6 +5,6 @@ That module also keeps the on-disk kernel cache of the whole package consistent 
 
 from __future__ import annotations
 
-from .._jit import HAVE_NUMBA, maybe_jit
+from .._jit import HAVE_NUMBA, direct_entry, maybe_jit
 
-__all__ = ["HAVE_NUMBA", "maybe_jit"]
+__all__ = ["HAVE_NUMBA", "direct_entry", "maybe_jit"]

@@ -13,7 +13,7 @@ import numpy as np
 from ...device.spec import DeviceSpec
 from ...errors import ConfigurationError, DeviceError
 from ...kinematics.mechanism import Mechanism
-from .._jit import HAVE_NUMBA
+from .._jit import HAVE_NUMBA, direct_entry
 from ..cable import cable_elastic_energy
 from ..hand import HandModel
 from ..kernels.layout import (
@@ -180,6 +180,8 @@ class KernelPlant(Plant):
 
     _buffer: np.ndarray | None = None
     _packed_kernel: Any
+    _entry: Any = None
+    _entry_io: np.ndarray | None = None
 
     # where the subclass's kernel keeps things: state[_TH_AT:] holds theta (m) then theta_dot (m);
     # a cable's record is _CABLE_STRIDE floats, with L_i0 at _FREE_AT and the active flag at
@@ -344,7 +346,10 @@ class KernelPlant(Plant):
         device's period array ``io`` (:mod:`..kernels.period`)."""
         buf = self._buffer
         if buf is not None:
-            self._packed_kernel(buf, io)
+            if io is not self._entry_io:  # the kernel's compiled entry for these two arrays
+                self._entry = direct_entry(self._packed_kernel, buf, io)
+                self._entry_io = io
+            self._entry(buf, io)
         else:
             self._period_kernel(
                 self._state, self._cables, self._params, self._inputs, self._outputs, io,
