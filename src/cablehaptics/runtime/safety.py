@@ -360,10 +360,13 @@ class SafetySupervisor:
             self._obs_rates = velocities
             self._obs_force = force
         if desired is not None and last is not None and self.mode == NORMAL:
-            # encoder_frozen: a length that does not change while the cable was driven
+            # encoder_frozen: a length that does not change while the cable was driven; the
+            # same call runs the fast path's input tests (-1: they pass, -2: they do not)
             started = self._follow_started
             i = self._follow(lengths, last, desired, self._follow_counts, self._follow_sums,
-                             self.follow_speed, self.follow_steps, self.follow_distance, started)
+                             self.follow_speed, self.follow_steps, self.follow_distance, started,
+                             velocities, force, self._last_force, self.force_limit, self.jump,
+                             self.max_cable_speed)
             if started:
                 for j in started:
                     self._follow_from[j] = self._last_torques
@@ -376,16 +379,15 @@ class SafetySupervisor:
                 if self.stop_reason == "encoder_frozen" and self._ramp_k == 0:
                     # ramp from the torques sent before the reading froze
                     self._ramp_from = self._follow_from.get(i, self._ramp_from)
-        # Fast path: no fault active and every reading well inside its limits. It does exactly
-        # what the full checks below would do in that case (they are the reference).
-        if (
-            last is not None
-            and not self._active
-            and self._inputs_ok(
+            passed = i == -1
+        else:
+            passed = last is not None and self._inputs_ok(
                 lengths, velocities, force, last, self._last_force, self.force_limit,
                 self.jump, self.max_cable_speed,
             )
-        ):
+        # Fast path: no fault active and every reading well inside its limits. It does exactly
+        # what the full checks below would do in that case (they are the reference).
+        if passed and not self._active:
             self._t = t
             self._step += 1
             self._last_lengths = lengths
@@ -982,17 +984,22 @@ def _tracked(output: Any) -> Sequence[float] | None:
 
 
 def _follow_function(m: int) -> Callable[..., int]:
-    """Compile ``follow(L, P, D, counts, sums, v_min, n, dist, started)`` for m cables: per
-    cable, a length ``L[i]`` equal to the previous ``P[i]`` while ``D[i] < -v_min`` (winding in)
-    adds one to ``counts[i]`` and ``|D[i]|`` to ``sums[i]`` (and appends i to ``started`` on the
-    first), a
-    changed length resets both; returns the first cable whose count reached n or sum reached
-    dist, else -1 (unrolled: about 0.5 us for four cables)."""
-    lines = ["def follow(L, P, D, c, s, v_min, n, dist, started):", "    try:",
+    """Compile ``follow(L, P, D, counts, sums, v_min, n, dist, started, V, F, last_F, f_lim,
+    jump, v_max)`` for m cables: the ``encoder_frozen`` count, then the input tests of
+    ``inputs_ok`` (:func:`_fast_path_functions`) in the same call (the lengths unpacked once).
+
+    The count, per cable: a length ``L[i]`` equal to the previous ``P[i]`` while
+    ``D[i] < -v_min`` (winding in) adds one to ``counts[i]`` and ``|D[i]|`` to ``sums[i]`` (and
+    appends i to ``started`` on the first), a changed length resets both. Returns the first
+    cable whose count reached n or sum reached dist; else -1 if ``inputs_ok(L, V, F, P, last_F,
+    f_lim, jump, v_max)`` holds, else -2 (also for readings that do not unpack: lengths or
+    demands that do not, and nothing is counted). Unrolled, as generated code."""
+    lines = ["def follow(L, P, D, c, s, v_min, n, dist, started, V, F, last_F, f_lim, jump, "
+             "v_max):", "    try:",
              f"        {', '.join(f'l{i}' for i in range(m))}, = L",
              f"        {', '.join(f'p{i}' for i in range(m))}, = P",
              f"        {', '.join(f'd{i}' for i in range(m))}, = D",
-             "    except (TypeError, ValueError):", "        return -1", "    hit = -1"]
+             "    except (TypeError, ValueError):", "        return -2", "    hit = -1"]
     for i in range(m):
         lines += [f"    if l{i} != p{i}:", f"        if c[{i}]:",
                   f"            c[{i}] = 0", f"            s[{i}] = 0.0",
@@ -1001,8 +1008,16 @@ def _follow_function(m: int) -> Callable[..., int]:
                   f"        c[{i}] += 1", f"        s[{i}] -= d{i}",
                   f"        if (c[{i}] >= n or s[{i}] >= dist) and hit < 0:",
                   f"            hit = {i}"]
-    lines.append("    return hit")
-    namespace: dict[str, Any] = {}
+    jumps = " and ".join(f"-jump <= l{i} - p{i} <= jump" for i in range(m))
+    rates = " and ".join(f"-v_max <= v{i} < _INF" for i in range(m))
+    lines += ["    if hit >= 0:", "        return hit", "    try:",
+              f"        {', '.join(f'v{i}' for i in range(m))}, = V",
+              "        fx, fy, fz = F",
+              "    except (TypeError, ValueError):", "        return -2",
+              "    if (-f_lim < fx < f_lim and -f_lim < fy < f_lim and -f_lim < fz < f_lim",
+              f"            and F != last_F and {jumps}", f"            and {rates}):",
+              "        return -1", "    return -2"]
+    namespace: dict[str, Any] = {"_INF": math.inf}
     exec(compile("\n".join(lines) + "\n", "<cablehaptics.runtime.safety.follow>", "exec"),
          namespace)
     return namespace["follow"]  # type: ignore[no-any-return]
