@@ -108,3 +108,45 @@ def test_direct_entry_is_the_kernel_itself_on_the_same_arrays():
         direct_entry(kernel, buf_b, io_b)(buf_b, io_b)
     assert np.array_equal(buf_a, buf_b) and np.array_equal(io_a, io_b)
     assert not np.array_equal(io_a, dev._io)  # the periods did run
+
+
+@pytest.mark.parametrize("planned", [None, 11, 5, 12])
+def test_record_blocks_in_one_table_give_every_row_once(planned):
+    """Blocks of 3 rows cut from one table planned for ``planned`` records (fewer than packed:
+    separate blocks after it), handed over at arbitrary points: every record once, in order;
+    with a table large enough the in-memory log is that table, not a copy."""
+    import struct
+
+    import numpy as np
+
+    from cablehaptics.runtime.log import LogWriter
+    from cablehaptics.runtime.recording import RecordBlocks
+
+    writer = LogWriter(None, ["a", "b"])
+    blocks = RecordBlocks(writer, block_records=3, records=planned)
+    block, off = blocks.block, 0
+    for k in range(11):
+        blocks.pack_into(block, off, float(k), -0.5 * k)
+        assert blocks.record(off) == struct.pack("<2d", float(k), -0.5 * k)
+        off += blocks.size
+        if off == blocks.end:
+            block, off = blocks.next_block(off)
+        if k in (1, 4, 5, 9):
+            blocks.hand_over(off)
+            writer.flush()
+    blocks.hand_over(off)
+    data = writer.to_runlog().to_numpy()
+    np.testing.assert_array_equal(data, [[float(k), -0.5 * k] for k in range(11)])
+    table = blocks._table
+    assert (table is not None) == (planned is not None)
+    if planned is not None:
+        assert np.shares_memory(writer.to_runlog().data, table) == (planned >= 11)
+
+
+def test_an_on_disk_log_gets_no_table(tmp_path):
+    from cablehaptics.runtime.log import LogWriter
+    from cablehaptics.runtime.recording import RecordBlocks
+
+    writer = LogWriter(tmp_path / "run", ["a", "b"])
+    assert RecordBlocks(writer, block_records=3, records=100)._table is None
+    writer.close()

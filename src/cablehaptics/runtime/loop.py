@@ -424,7 +424,7 @@ def run_loop(
     # more; a bytes object per record costs an allocation); the diagnostics come as one flat
     # tuple (cheaper than unpacking the diagnostics dict key by key). The blocks' rows go to
     # the writer before each flush (RecordBlocks).
-    records = RecordBlocks(writer)
+    records = RecordBlocks(writer, records=n_steps)
     pack_into = records.pack_into
     size = records.size
     block = records.block

@@ -18,6 +18,9 @@ __all__ = ["RecordBlocks", "loop_metadata", "open_writer"]
 
 #: Records per preallocated block of :class:`RecordBlocks`.
 BLOCK_RECORDS = 1024
+#: Largest in-memory table :class:`RecordBlocks` allocates at the start [bytes] (a longer run
+#: packs into separate blocks).
+_TABLE_BYTES = 1 << 30
 
 
 def loop_metadata(
@@ -69,14 +72,29 @@ class RecordBlocks:
     loses no record already packed) and when a block is full (:meth:`next_block`); a row once
     handed over is never written again (the writer may keep the array itself).
 
+    For an in-memory writer, given the number of records the run will make (``records``), the
+    blocks are consecutive rows of one table allocated at the start (its pages are touched only
+    as rows are packed): the writer's rows then lie end to end, so that its
+    :meth:`~LogWriter.to_runlog` is that table without a copy (instead of concatenating the
+    blocks at the end: twice the memory and a copy of every record).
+
     Args:
         writer: The log writer (``len(writer.columns)`` floats a record, little-endian).
         block_records: Records per block.
+        records: The most records the run will pack, or ``None`` (separate blocks).
     """
 
-    def __init__(self, writer: LogWriter, block_records: int = BLOCK_RECORDS) -> None:
+    def __init__(
+        self, writer: LogWriter, block_records: int = BLOCK_RECORDS, records: int | None = None
+    ) -> None:
         n = len(writer.columns)
         self._writer = writer
+        self._table: np.ndarray | None = None
+        self._next_row = 0
+        if records is not None and writer.path is None:
+            rows = -(-max(1, records) // block_records) * block_records  # whole blocks
+            if rows * n * 8 <= _TABLE_BYTES:
+                self._table = np.empty((rows, n), dtype="<f8")
         # The log is little-endian float64; on a little-endian machine the native format packs
         # the same bytes with a plain copy per value (the standard "<" one converts each).
         self._struct = struct.Struct(f"{n}d" if sys.byteorder == "little" else f"<{n}d")
@@ -91,6 +109,11 @@ class RecordBlocks:
         self._start = 0  # byte offset of the first row not yet handed over
 
     def _new_block(self) -> np.ndarray:
+        table = self._table
+        if table is not None and self._next_row < len(table):
+            row = self._next_row
+            self._next_row = row + self._rows
+            return table[row : row + self._rows]
         return np.empty((self._rows, len(self._writer.columns)), dtype="<f8")
 
     def hand_over(self, offset: int) -> None:
