@@ -492,7 +492,9 @@ class SafetySupervisor:
         ):
             torques = output.torques
             self._last_torques = torques
-            self._desired = _tracked(output)
+            # _tracked(output), inline (a call less per period)
+            self._desired = (output.desired_cable_velocities
+                             if getattr(output, "feedforward_tensions", None) else None)
             if self.observer is not None:
                 self._observe(t, output, torques)
             return torques  # type: ignore[no-any-return]
