@@ -150,3 +150,29 @@ def test_an_on_disk_log_gets_no_table(tmp_path):
     writer = LogWriter(tmp_path / "run", ["a", "b"])
     assert RecordBlocks(writer, block_records=3, records=100)._table is None
     writer.close()
+
+
+@pytest.mark.parametrize("plant", ["lumped", "rigid"])
+def test_diagnostics_into_writes_the_packed_diagnostics_values(plant):
+    """The record's diagnostics columns as the device writes them (a byte copy from its period
+    array, then the commands and the sensor state) are the bytes of diagnostics_values()
+    packed, in every period; the bytes around them are left alone."""
+    import struct
+
+    import numpy as np
+
+    spec = ch.paper_device()
+    dev = _device(spec) if plant == "lumped" else SimulatedDevice(spec, plant="rigid", seed=1)
+    n = len(dev.diagnostics_values())
+    block = np.full((4, n + 5), -7.0)
+    for k in range(40):
+        torques = tuple(0.2 + 0.01 * ((k + i) % 5) for i in range(4))
+        dev.command_torques(torques if k % 3 else list(torques))
+        row = k % 4
+        if k == 17:
+            block = np.full((4, n + 5), -7.0)  # a new block: a new byte view
+        dev.diagnostics_into(block, block.strides[0] * row + 8 * 2)
+        want = struct.pack(f"{n}d", *dev.diagnostics_values())
+        assert block[row, 2 : 2 + n].tobytes() == want
+        assert np.all(block[row, :2] == -7.0) and np.all(block[row, 2 + n :] == -7.0)
+        dev.advance(DT)

@@ -43,6 +43,7 @@ import array
 import gc
 import math
 import struct
+import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -298,6 +299,25 @@ def _flat_diagnostics(device: Any) -> Callable[[], tuple[float, ...]]:
     return flatten
 
 
+def _diagnostics_writer(
+    device: Any, diag: Callable[[], tuple[float, ...]], n_diag: int
+) -> Callable[[Any, int], None]:
+    """``write(buffer, offset)``: the period's diagnostics into the log record at byte
+    ``offset``, as the log's float64: the device's own ``diagnostics_into`` (a simulated
+    device copies them from its period array) on a little-endian machine, else one pack of
+    ``diag()`` (the flat diagnostics) that raises ``struct.error`` if they are not ``n_diag``
+    values."""
+    into = getattr(device, "diagnostics_into", None)
+    if into is not None and sys.byteorder == "little":
+        return into  # type: ignore[no-any-return]
+    pack = struct.Struct(f"<{n_diag}d").pack_into
+
+    def write(buffer: Any, offset: int) -> None:
+        pack(buffer, offset, *diag())
+
+    return write
+
+
 def _sampler(device: Any) -> Callable[[], tuple[Any, Any, Any, Any]]:
     """The device's ``read_sample`` (time, lengths, rates and force in one call), or one that
     makes the four calls (for a duck-typed device that does not derive from :class:`Device`)."""
@@ -419,14 +439,18 @@ def run_loop(
     meta = loop_metadata(rate, duration, realtime, m, getattr(device, "simulated", False),
                          metadata)
     writer = open_writer(log, columns, units, meta)
-    # One record is one struct.pack_into call at a byte offset of a preallocated block, with
+    # One record is written in place at a byte offset of a preallocated block: the device's
+    # diagnostics (its last columns) by the device before it advances (write_diag: a simulated
+    # device copies them from its period array), then the rest by one struct.pack_into with
     # every value unpacked in place, written inline below (a function call per record costs
-    # more; a bytes object per record costs an allocation); the diagnostics come as one flat
-    # tuple (cheaper than unpacking the diagnostics dict key by key). The blocks' rows go to
-    # the writer before each flush (RecordBlocks).
+    # more; a bytes object per record costs an allocation). The blocks' rows go to the writer
+    # before each flush (RecordBlocks).
     records = RecordBlocks(writer, records=n_steps)
-    pack_into = records.pack_into
     size = records.size
+    n_head = len(columns) - n_diag
+    pack_into = struct.Struct(("" if sys.byteorder == "little" else "<") + f"{n_head}d").pack_into
+    diag_at = 8 * n_head
+    write_diag = _diagnostics_writer(device, diag, n_diag)
     block = records.block
     block_end = records.end
     off = 0
@@ -498,7 +522,10 @@ def run_loop(
                 if out is None:
                     out = nan_output
             send(torques)
-            d = diag()
+            try:
+                write_diag(block, off + diag_at)  # the period's diagnostics, before advancing
+            except struct.error as exc:
+                raise _changed_size(k, exc, layout, m) from exc
             advance(dt)
             end = clock()
             comp = end - now
@@ -509,12 +536,9 @@ def run_loop(
                           *o.contact_force, *o.total_force, o.in_contact, o.penetration,
                           o.fk_residual, o.fk_iterations, *lengths, *velocities,
                           *o.desired_cable_velocities, *o.torques_unsaturated, *o.torques,
-                          *torques, moded.mode, *d)
+                          *torques, moded.mode)
             except struct.error as exc:
-                raise DeviceError(
-                    f"step {k}: a diagnostics value or reading changed size ({exc}); expected "
-                    f"the layout {layout} and {m} cables"
-                ) from exc
+                raise _changed_size(k, exc, layout, m) from exc
             off += size
             computes[k] = comp
             if realtime:
@@ -599,6 +623,14 @@ def run_loop(
         path=("fused" if runner is not None and runner.periods else "per-period"),
         path_note="" if runner is not None else why_not,
         simulated=bool(getattr(device, "simulated", False)),
+    )
+
+
+def _changed_size(k: int, exc: struct.error, layout: Any, m: int) -> DeviceError:
+    """The loop's error for a record whose values do not fit its columns."""
+    return DeviceError(
+        f"step {k}: a diagnostics value or reading changed size ({exc}); expected "
+        f"the layout {layout} and {m} cables"
     )
 
 

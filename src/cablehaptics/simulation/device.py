@@ -248,6 +248,14 @@ class SimulatedDevice(Device):
         full = (*plant_layout, ("commanded_torques", m), ("sensor_true_force", 3))
         self._diag_layout = full
         self._build_diagnostics = _dict_builder(tuple(plant_layout), self._d0)
+        # diagnostics_into: the plant's values in the period array (a kernel plant's report),
+        # as bytes, then the commanded torques and the rest of the report packed
+        at = lay.report + self._d0
+        self._plant_view = memoryview(io).cast("B")[8 * at : 8 * (at + n_plant)]
+        self._plant_bytes = 8 * n_plant
+        self._pack_tail = struct.Struct(f"{m + 3}d").pack_into
+        self._into: memoryview | None = None
+        self._into_of: Any = None
         self._sample_now()
 
     # ------------------------------------------------------------------ Device interface
@@ -411,6 +419,23 @@ class SimulatedDevice(Device):
             r = self._rep
             values = self._values = r[self._d0 : self._d1] + self._commanded + r[self._d1 :]
         return values
+
+    def diagnostics_into(self, buffer: Any, offset: int) -> None:
+        """Write :meth:`diagnostics_values` as native float64 into ``buffer`` at byte
+        ``offset`` (the loop's log record): with a period kernel the plant's values are one
+        copy of their bytes in the period array (the report holds them as the kernel wrote
+        them), then the commanded torques and the sensor's true force are packed; the same
+        bytes as packing :meth:`diagnostics_values`."""
+        if not self._kernel:
+            values = self.diagnostics_values()
+            struct.pack_into(f"{len(values)}d", buffer, offset, *values)
+            return
+        if buffer is not self._into_of:  # a byte view of the caller's block, once per block
+            self._into = memoryview(buffer).cast("B")
+            self._into_of = buffer
+        end = offset + self._plant_bytes
+        self._into[offset:end] = self._plant_view
+        self._pack_tail(buffer, end, *self._commanded, *self._rep[self._d1 :])  # sensor state
 
     def diagnostics_layout(self) -> tuple[tuple[str, int], ...]:
         """``(key, size)`` of each :meth:`diagnostics` signal in order (size 0: a scalar), the
