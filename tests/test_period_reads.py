@@ -176,3 +176,60 @@ def test_diagnostics_into_writes_the_packed_diagnostics_values(plant):
         assert block[row, 2 : 2 + n].tobytes() == want
         assert np.all(block[row, :2] == -7.0) and np.all(block[row, 2 + n :] == -7.0)
         dev.advance(DT)
+
+
+class _Wrapper:
+    """A duck-typed device that delegates everything to a simulated one but its force reading
+    or its flat diagnostics (the loop must record these, not the wrapped device's)."""
+
+    def __init__(self, device, what):
+        self._device, self._what = device, what
+
+    def __getattr__(self, name):
+        if name == self._what:
+            return getattr(self, "_own_" + name)
+        return getattr(self._device, name)
+
+    def _own_read_force(self):
+        x, y, z = self._device.read_force()
+        return (x + 2.0, y, z)
+
+    def _own_diagnostics_values(self):
+        d = self._device.diagnostics_values()
+        return (d[0] + 1.0, *d[1:])
+
+
+@pytest.mark.parametrize("what", ["read_force", "diagnostics_values"])
+def test_the_loop_records_a_wrappers_own_reads_and_diagnostics(what):
+    import numpy as np
+
+    from cablehaptics.experiments.scenarios import build_session
+    from cablehaptics.runtime import run_loop
+
+    runs = []
+    for wrap in (False, True):
+        s = build_session("box_sphere")
+        dev = _Wrapper(s.device, what) if wrap else s.device
+        runs.append(run_loop(dev, s.controller, duration=0.05, supervisor=s.supervisor,
+                             fused=False).log)
+    plain, wrapped = runs
+    if what == "diagnostics_values":  # the same run, its first diagnostic raised by 1
+        first = plain.columns[plain.columns.index("supervisor_mode") + 1]
+        np.testing.assert_array_equal(wrapped[first], plain[first] + 1.0)
+        np.testing.assert_array_equal(wrapped["p_x"], plain["p_x"])
+    else:  # the controller got the wrapper's force from the first period on
+        assert wrapped["f_sensor_x"][0] == plain["f_sensor_x"][0] + 2.0
+
+
+def test_a_subclass_with_its_own_diagnostics_gets_them_into_the_record():
+    import numpy as np
+
+    class Scaled(SimulatedDevice):
+        def diagnostics_values(self):
+            return tuple(2.0 * v for v in super().diagnostics_values())
+
+    dev = Scaled(ch.paper_device(), seed=4)
+    n = len(dev.diagnostics_values())
+    block = np.zeros((1, n))
+    dev.diagnostics_into(block, 0)
+    np.testing.assert_array_equal(block[0], dev.diagnostics_values())

@@ -304,11 +304,12 @@ def _diagnostics_writer(
 ) -> Callable[[Any, int], None]:
     """``write(buffer, offset)``: the period's diagnostics into the log record at byte
     ``offset``, as the log's float64: the device's own ``diagnostics_into`` (a simulated
-    device copies them from its period array) on a little-endian machine, else one pack of
-    ``diag()`` (the flat diagnostics) that raises ``struct.error`` if they are not ``n_diag``
-    values."""
+    device copies them from its period array) on a little-endian machine, else (a device
+    without one, or a wrapper that only delegates it) one pack of ``diag()`` (the flat
+    diagnostics) that raises ``struct.error`` if they are not ``n_diag`` values."""
     into = getattr(device, "diagnostics_into", None)
-    if into is not None and sys.byteorder == "little":
+    # only the device's own (a wrapper that delegates it would bypass its own diagnostics)
+    if getattr(into, "__self__", None) is device and sys.byteorder == "little":
         return into  # type: ignore[no-any-return]
     pack = struct.Struct(f"<{n_diag}d").pack_into
 
@@ -320,9 +321,11 @@ def _diagnostics_writer(
 
 def _sampler(device: Any) -> Callable[[], tuple[Any, Any, Any, Any]]:
     """The device's ``read_sample`` (time, lengths, rates and force in one call), or one that
-    makes the four calls (for a duck-typed device that does not derive from :class:`Device`)."""
+    makes the four calls (for a duck-typed device that does not derive from :class:`Device`,
+    or a wrapper that only delegates ``read_sample`` to the device it wraps)."""
     sample = getattr(device, "read_sample", None)
-    if sample is not None:
+    # only the device's own (a wrapper that delegates it would bypass its own reads)
+    if getattr(sample, "__self__", None) is device:
         return sample  # type: ignore[no-any-return]
     dev_time = device.time
     read_l = device.read_cable_lengths

@@ -256,6 +256,12 @@ class SimulatedDevice(Device):
         self._pack_tail = struct.Struct(f"{m + 3}d").pack_into
         self._into: memoryview | None = None
         self._into_of: Any = None
+        self._pack_values = struct.Struct(
+            f"{sum(max(size, 1) for _, size in full)}d").pack_into
+        self._diagnostics_packed = not self._kernel or any(
+            getattr(cls, name) is not getattr(SimulatedDevice, name)
+            for name in ("diagnostics_values", "diagnostics")
+        )
         self._sample_now()
 
     # ------------------------------------------------------------------ Device interface
@@ -425,10 +431,15 @@ class SimulatedDevice(Device):
         ``offset`` (the loop's log record): with a period kernel the plant's values are one
         copy of their bytes in the period array (the report holds them as the kernel wrote
         them), then the commanded torques and the sensor's true force are packed; the same
-        bytes as packing :meth:`diagnostics_values`."""
-        if not self._kernel:
-            values = self.diagnostics_values()
-            struct.pack_into(f"{len(values)}d", buffer, offset, *values)
+        bytes as packing :meth:`diagnostics_values` (which it does without a period kernel,
+        or when a subclass overrides it).
+
+        Raises:
+            struct.error: If the buffer is too small, or an overriding ``diagnostics_values``
+                does not give the values of :meth:`diagnostics_layout`.
+        """
+        if self._diagnostics_packed:  # no period kernel, or a subclass's own diagnostics
+            self._pack_values(buffer, offset, *self.diagnostics_values())
             return
         if buffer is not self._into_of:  # a byte view of the caller's block, once per block
             self._into = memoryview(buffer).cast("B")
