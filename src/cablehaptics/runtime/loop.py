@@ -6,8 +6,9 @@ One period k of :func:`run_loop` is::
     supervisor.check_inputs(...)                              (NaN, stale, saturated, jumps)
     out = controller.step(lengths, rates, force)              (admittance control, eq. 15-28)
     torques = supervisor.command(t, out)                      (workspace, slack, saturation, modes)
-    device.command_torques(torques); diagnostics = device.diagnostics()
-    device.advance(dt); log one record
+    device.command_torques(torques)
+    the device's diagnostics into the period's record (diagnostics_into, or diagnostics_values)
+    device.advance(dt); the rest of the record
     real time only: wait for the absolute deadline t0 + (k + 1) dt (sleep, then spin)
 
 In simulation (``realtime=False``) the loop steps as fast as it can and is deterministic: nothing
