@@ -63,6 +63,8 @@ __all__ = ["FAULTS", "PLANTS", "RIGID_BACKENDS", "Fault", "ScheduledFault", "Sim
 #: The fault names a simulated device can inject (:data:`cablehaptics.faults.INJECTABLE_FAULTS`).
 FAULTS = INJECTABLE_FAULTS
 _NAN3 = (math.nan, math.nan, math.nan)
+#: The reads :meth:`SimulatedDevice.read_sample` gives in one call.
+_READS = ("time", "read_cable_lengths", "read_cable_velocities", "read_force")
 
 
 @dataclass
@@ -233,6 +235,10 @@ class SimulatedDevice(Device):
         self._held_lengths: dict[int, float] = {}  # encoder_freeze: cable -> frozen length
         self._held_torques: dict[int, float] = {}  # torque_ignored: cable -> stuck torque
         self._closed = False
+        cls = type(self)
+        self._reads_overridden = any(
+            getattr(cls, name) is not getattr(SimulatedDevice, name) for name in _READS
+        )
         # report slices: lengths, velocities, force reading, plant diagnostics, sensor state
         self._f = lay.force
         # the report tuple always holds the plant's values (spliced in without a kernel)
@@ -242,6 +248,20 @@ class SimulatedDevice(Device):
         full = (*plant_layout, ("commanded_torques", m), ("sensor_true_force", 3))
         self._diag_layout = full
         self._build_diagnostics = _dict_builder(tuple(plant_layout), self._d0)
+        # diagnostics_into: the plant's values in the period array (a kernel plant's report),
+        # as bytes, then the commanded torques and the rest of the report packed
+        at = lay.report + self._d0
+        self._plant_view = memoryview(io).cast("B")[8 * at : 8 * (at + n_plant)]
+        self._plant_bytes = 8 * n_plant
+        self._pack_tail = struct.Struct(f"{m + 3}d").pack_into
+        self._into: memoryview | None = None
+        self._into_of: Any = None
+        self._pack_values = struct.Struct(
+            f"{sum(max(size, 1) for _, size in full)}d").pack_into
+        self._diagnostics_packed = not self._kernel or any(
+            getattr(cls, name) is not getattr(SimulatedDevice, name)
+            for name in ("diagnostics_values", "diagnostics")
+        )
         self._sample_now()
 
     # ------------------------------------------------------------------ Device interface
@@ -283,25 +303,43 @@ class SimulatedDevice(Device):
                     return tuple(math.copysign(lim, v) for v in reading)  # type: ignore[return-value]
         return reading
 
+    def read_sample(
+        self,
+    ) -> tuple[float, tuple[float, ...], tuple[float, ...], tuple[float, float, float]]:
+        """This period's ``(time, lengths, velocities, force)`` in one call (what the control
+        loop reads): the values of :meth:`time`, :meth:`read_cable_lengths`,
+        :meth:`read_cable_velocities` and :meth:`read_force`, the lengths and rates as tuples
+        (slices of the period's report); a subclass that overrides one of those four gets
+        the interface's :meth:`Device.read_sample`, which calls them."""
+        if self._reads_overridden:
+            return Device.read_sample(self)
+        r = self._rep
+        m = self._m
+        f = self._f
+        force = self.read_force() if self._sensor_faults else r[f : self._d0]
+        return self._plant.time, r[:m], r[m:f], force
+
     def command_torques(self, torques: Sequence[float]) -> None:
         """Command winding torques tau_i [N m] (positive pulls), held over the next period.
 
-        The drives deliver them clipped to +-``actuator.max_torque``.
+        The drives deliver them clipped to +-``actuator.max_torque``. A tuple (what the
+        supervisor and the controller give) is kept as it is, any other sequence becomes a
+        tuple of floats; either way ``diagnostics()["commanded_torques"]`` is the same numbers.
 
         Raises:
-            DeviceError: If the number of torques is wrong or one is not finite.
+            DeviceError: If the number of torques is wrong or one is not a finite number.
         """
         if len(torques) != self._m:
             raise DeviceError(
                 f"command_torques: got {len(torques)} torques: expected {self._m} [N m]"
             )
         try:
-            commanded = tuple(map(float, torques))
+            commanded = torques if type(torques) is tuple else tuple(map(float, torques))
+            s = float(sum(commanded))  # a TypeError for a non-number (or a complex) in a tuple
         except (TypeError, ValueError):
             raise DeviceError(
                 f"command_torques: torques {list(torques)!r}: expected {self._m} numbers [N m]"
             ) from None
-        s = sum(commanded)
         if s - s != 0.0:  # a nan or inf (or an overflowing sum)
             for i, t in enumerate(commanded):
                 if not math.isfinite(t):
@@ -327,7 +365,11 @@ class SimulatedDevice(Device):
         pending = self._pending
         if pending:
             self._apply_due_faults(end, cuts=False)
-        self._sensor.draw()
+        sensor = self._sensor
+        if sensor.remaining:  # ForceSensor.draw inline: the next reading's noise is reserved
+            sensor.remaining -= 1
+        else:
+            sensor.draw()
         io = self._io
         if self._kernel:
             hand_at = self._hand_at
@@ -383,6 +425,28 @@ class SimulatedDevice(Device):
             r = self._rep
             values = self._values = r[self._d0 : self._d1] + self._commanded + r[self._d1 :]
         return values
+
+    def diagnostics_into(self, buffer: Any, offset: int) -> None:
+        """Write :meth:`diagnostics_values` as native float64 into ``buffer`` at byte
+        ``offset`` (the loop's log record): with a period kernel the plant's values are one
+        copy of their bytes in the period array (the report holds them as the kernel wrote
+        them), then the commanded torques and the sensor's true force are packed; the same
+        bytes as packing :meth:`diagnostics_values` (which it does without a period kernel,
+        or when a subclass overrides it).
+
+        Raises:
+            struct.error: If the buffer is too small, or an overriding ``diagnostics_values``
+                does not give the values of :meth:`diagnostics_layout`.
+        """
+        if self._diagnostics_packed:  # no period kernel, or a subclass's own diagnostics
+            self._pack_values(buffer, offset, *self.diagnostics_values())
+            return
+        if buffer is not self._into_of:  # a byte view of the caller's block, once per block
+            self._into = memoryview(buffer).cast("B")
+            self._into_of = buffer
+        end = offset + self._plant_bytes
+        self._into[offset:end] = self._plant_view
+        self._pack_tail(buffer, end, *self._commanded, *self._rep[self._d1 :])  # sensor state
 
     def diagnostics_layout(self) -> tuple[tuple[str, int], ...]:
         """``(key, size)`` of each :meth:`diagnostics` signal in order (size 0: a scalar), the
