@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .problem import CalibrationProblem
-from .schur import ReducedNormalEquations, vector_dot, vector_norm
+from .schur import block_terms, vector_dot, vector_norm
 
 __all__ = [
     "DENSE_CONDITION_LIMIT",
@@ -25,7 +25,15 @@ __all__ = [
 DENSE_CONDITION_LIMIT = 2_000_000
 
 
-def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64]) -> float:
+def jacobian_condition_number(
+    problem: CalibrationProblem,
+    x: NDArray[np.float64],
+    *,
+    kernels: str = "numpy",
+    blocks=None,
+    terms=None,
+    normal_equations=None,
+) -> float:
     """2-norm condition number of the gauge-reduced Jacobian H at x (eqs. 13-14), unweighted.
 
     H has n m rows and 4m + 3n - 6 columns (the six prescribed anchor components removed, which
@@ -36,14 +44,21 @@ def jacobian_condition_number(problem: CalibrationProblem, x: NDArray[np.float64
     Lanczos (:func:`largest_eigenvalue`, numpy only): lambda_max on H^T H applied through its
     blocks (V, W_j, U_j), and 1 / lambda_min as the largest eigenvalue of (H^T H)^-1 applied
     through the pose-eliminated solver, so no n-sized factorisation is formed.
+
+    ``kernels`` chooses the implementation of the per-pose algebra (``"numpy"`` or
+    ``"compiled"``). A caller that has them at x may pass ``blocks`` (from
+    :func:`~cablehaptics.calibration.schur.block_terms`), their ``terms`` (e, g, c) and the
+    unweighted ``normal_equations``, which are then not formed again.
     """
-    e, g, c = problem.terms(x)
+    if blocks is None:
+        blocks = block_terms(problem, kernels)
+    e, g, c = blocks.terms(x) if terms is None else terms
     rows, cols = problem.n_poses * problem.n_cables, problem.n_parameters
     if rows * cols <= DENSE_CONDITION_LIMIT:
-        h = problem.dense_jacobian_from_terms(g, c)
+        h = problem.dense_jacobian_from_terms(blocks.pose_major_g(g), blocks.pose_major(c))
         s = np.linalg.svd(h, compute_uv=False)
         return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    ne = ReducedNormalEquations(problem, e, g, c)
+    ne = blocks.normal_equations(e, g, c) if normal_equations is None else normal_equations
     G, n = ne.n_geometry, problem.n_poses
     normal = ne.matvec  # H^T H v through its blocks, without H
 

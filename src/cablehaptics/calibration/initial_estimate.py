@@ -37,13 +37,27 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._jit import HAVE_NUMBA
+from .. import _jit
 from ..errors import CalibrationError, ConfigurationError
-from ..kinematics._kernels import poses_forward_kinematics
 from .gauge import Gauge
 from .schur import apply_3x3, gram_3x3, inverse_3x3
 
 __all__ = ["VISIT_POINTS", "InitialEstimate", "initial_estimate", "initial_positions"]
+
+
+
+def __getattr__(name: str):
+    # ``HAVE_NUMBA`` (PEP 562), found out when first asked, so that importing this module does
+    # not import numba (the tests set it to choose the compiled or the numpy formulation).
+    if name == "HAVE_NUMBA":
+        return _jit.HAVE_NUMBA
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _have_numba() -> bool:
+    flag = globals().get("HAVE_NUMBA")
+    return _jit.HAVE_NUMBA if flag is None else bool(flag)
+
 
 VisitPoint = Literal["attachment", "handle"]
 #: The visit conventions offered.
@@ -256,11 +270,17 @@ def initial_positions(
     *,
     iterations: int = 10,
     tol: float = 1e-9,
+    kernels: str = "numpy",
 ) -> NDArray[np.float64]:
     """Forward kinematics of many poses at once: least-squares p_j from cable lengths.
 
     Vectorised over poses: the exact linear solution of the differences of squared lengths, then
     Gauss-Newton on |p - b_i| - rho_i with b_i = a_i - r_i.
+
+    ``kernels="numpy"`` (default) runs
+    :func:`~cablehaptics.calibration.arrowhead.poses_forward_kinematics`, each pose stopping
+    where the compiled kernel stops; ``"compiled"`` runs the kinematics' numba kernel
+    (``poses_forward_kinematics``) where numba is installed, else a lockstep numpy iteration.
 
     Args:
         anchors: Anchors a_i in the base frame [m], shape (m, 3).
@@ -268,16 +288,25 @@ def initial_positions(
         lengths: Cable lengths rho_ij [m], shape (n, m).
         iterations: Gauss-Newton iteration limit.
         tol: Stop when every step is below this [m].
+        kernels: ``"numpy"`` or ``"compiled"`` (see above).
 
     Returns:
         Platform positions p_j in the base frame [m], shape (n, 3).
     """
     b = np.asarray(anchors, dtype=float) - np.asarray(attachments, dtype=float)
     rho = np.asarray(lengths, dtype=float)
+    if kernels == "numpy":
+        from .arrowhead import poses_forward_kinematics
+
+        return poses_forward_kinematics(b, rho, iterations=iterations, tol=tol)
+    if kernels != "compiled":
+        raise ConfigurationError("kernels", kernels, "one of ['numpy', 'compiled']")
     a = 2.0 * (b[1:] - b[0])
     sq = np.einsum("ij,ij->i", b, b)
     pinv = np.linalg.pinv(a)
-    if HAVE_NUMBA:  # one compiled pass over the poses: the kinematics' own Gauss-Newton kernel
+    if _have_numba():  # one compiled pass over the poses: the kinematics' own Gauss-Newton kernel
+        from ..kinematics._kernels import poses_forward_kinematics
+
         out = np.empty((rho.shape[0], 3))
         poses_forward_kinematics(np.ascontiguousarray(rho), np.ascontiguousarray(b.ravel()),
                                  b.shape[0], np.ascontiguousarray(pinv.ravel()), sq, tol,

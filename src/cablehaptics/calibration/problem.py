@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._jit import HAVE_NUMBA
+from .. import _jit
 from ..errors import CalibrationError, ConfigurationError
 from .gauge import Gauge
 
@@ -34,6 +34,19 @@ if TYPE_CHECKING:
     import scipy.sparse as sp
 
 __all__ = ["RESIDUALS", "CalibrationProblem", "minimum_poses"]
+
+
+def __getattr__(name: str):
+    # ``HAVE_NUMBA`` (PEP 562), found out when first asked, so that importing this module does
+    # not import numba (the tests set it to choose the compiled or the numpy terms).
+    if name == "HAVE_NUMBA":
+        return _jit.HAVE_NUMBA
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _have_numba() -> bool:
+    flag = globals().get("HAVE_NUMBA")
+    return _jit.HAVE_NUMBA if flag is None else bool(flag)
 
 Residual = Literal["length", "squared"]
 #: The residuals offered, the maximum-likelihood one first (the default).
@@ -111,7 +124,7 @@ class CalibrationProblem:
         self.fixed_anchors = np.where(self.free_anchor_mask, 0.0, fixed)
         self.n_geometry = int(self.free_anchor_mask.sum()) + m
         self.n_parameters = self.n_geometry + 3 * self.n_poses
-        self._build_structure()
+        self._structure: tuple | None = None  # the sparsity of H, built when first needed
 
     # ------------------------------------------------------------------ layout
     def pack(
@@ -155,7 +168,7 @@ class CalibrationProblem:
         """
         anchors, rho0, positions = self.unpack(x)
         b = anchors - self.attachments
-        if HAVE_NUMBA:  # one compiled pass, no (n, m, 3) temporaries
+        if _have_numba():  # one compiled pass, no (n, m, 3) temporaries
             from ._schur_kernels import residual_terms
 
             n, m = self.measurements.shape
@@ -208,45 +221,52 @@ class CalibrationProblem:
         """H assembled from the per-row derivatives of :meth:`terms`."""
         import scipy.sparse as sp  # imported here: only the TRF method and diagnostics need H
 
+        entry_mask, indices, indptr = self._sparsity()
         full = np.concatenate([-g, c[..., None], g], axis=2)  # (n, m, 7): a_i, rho_i0, p_j
-        data = full[:, self._entry_mask].ravel()
+        data = full[:, entry_mask].ravel()
         return sp.csr_matrix(
-            (data, self._indices, self._indptr), shape=(self.n_poses * self.n_cables,
-                                                       self.n_parameters)
+            (data, indices, indptr), shape=(self.n_poses * self.n_cables, self.n_parameters)
         )
 
     def dense_jacobian_from_terms(
         self, g: NDArray[np.float64], c: NDArray[np.float64]
     ) -> NDArray[np.float64]:
         """:meth:`jacobian_from_terms` as a dense array (the same entries, no scipy.sparse)."""
+        entry_mask, indices, indptr = self._sparsity()
         full = np.concatenate([-g, c[..., None], g], axis=2)
         rows = self.n_poses * self.n_cables
         h = np.zeros((rows, self.n_parameters))
-        h[np.repeat(np.arange(rows), np.diff(self._indptr)), self._indices] = (
-            full[:, self._entry_mask].ravel()
-        )
+        h[np.repeat(np.arange(rows), np.diff(indptr)), indices] = full[:, entry_mask].ravel()
         return h
 
     def jacobian_sparsity(self) -> sp.csr_matrix:
         """The 0/1 sparsity pattern of H, for finite-difference Jacobians (``jac_sparsity``)."""
         import scipy.sparse as sp
 
-        ones = np.ones(self._indices.shape)
+        _entry_mask, indices, indptr = self._sparsity()
+        ones = np.ones(indices.shape)
         return sp.csr_matrix(
-            (ones, self._indices, self._indptr),
+            (ones, indices, indptr),
             shape=(self.n_poses * self.n_cables, self.n_parameters),
         )
 
-    def _build_structure(self) -> None:
+    def _sparsity(self) -> tuple:
+        """``(entry_mask (m, 7), indices, indptr)`` of H in CSR form, made on first use (the
+        pose-eliminated solver never needs them)."""
+        if self._structure is None:
+            self._structure = self._build_structure()
+        return self._structure
+
+    def _build_structure(self) -> tuple:
         m, n = self.n_cables, self.n_poses
         k = int(self.free_anchor_mask.sum())
         col_a = -np.ones((m, 3), dtype=np.int64)
         col_a[self.free_anchor_mask] = np.arange(k)
         # Row (j, i) holds, in column order: the free components of a_i, rho_i0, then p_j.
-        self._entry_mask = np.concatenate(
+        entry_mask = np.concatenate(
             [self.free_anchor_mask, np.ones((m, 4), dtype=bool)], axis=1
         )  # (m, 7)
-        per_row = self._entry_mask.sum(axis=1)
+        per_row = entry_mask.sum(axis=1)
         first_pose, is_pose = [], []
         for i in range(m):
             cols = np.concatenate(
@@ -256,5 +276,6 @@ class CalibrationProblem:
             is_pose.append(np.arange(len(cols)) >= len(cols) - 3)
         one = np.concatenate(first_pose)
         shift = 3 * np.concatenate(is_pose).astype(np.int64)
-        self._indices = (one[None, :] + shift[None, :] * np.arange(n)[:, None]).ravel()
-        self._indptr = np.concatenate([[0], np.cumsum(np.tile(per_row, n))])
+        indices = (one[None, :] + shift[None, :] * np.arange(n)[:, None]).ravel()
+        indptr = np.concatenate([[0], np.cumsum(np.tile(per_row, n))])
+        return entry_mask, indices, indptr

@@ -26,16 +26,18 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import HAVE_NUMBA
+from .. import _jit
 from ..errors import CalibrationError, ConfigurationError
-from . import _schur_kernels as kernels
 from .problem import CalibrationProblem
 
 __all__ = [
+    "KERNELS",
     "LOSSES",
     "BlockSolveResult",
+    "CompiledTerms",
     "ReducedNormalEquations",
     "apply_3x3",
+    "block_terms",
     "gram_3x3",
     "inverse_3x3",
     "loss_cost",
@@ -47,6 +49,78 @@ __all__ = [
 
 #: Loss functions accepted (the names of scipy's ``least_squares``).
 LOSSES: tuple[str, ...] = ("linear", "soft_l1", "huber", "cauchy")
+#: The implementations of the per-pose algebra: ``"numpy"`` (cable-major numpy,
+#: :mod:`.arrowhead`; no numba, so no compiler start-up) and ``"compiled"`` (the numba kernels of
+#: :mod:`._schur_kernels` on pose-major arrays, or their numpy formulation without numba).
+KERNELS: tuple[str, ...] = ("numpy", "compiled")
+
+
+def __getattr__(name: str):
+    # ``HAVE_NUMBA`` (PEP 562), found out when first asked: importing this module does not
+    # import numba (the tests set it to choose the compiled or the numpy formulation).
+    if name == "HAVE_NUMBA":
+        return _jit.HAVE_NUMBA
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _have_numba() -> bool:
+    flag = globals().get("HAVE_NUMBA")
+    return _jit.HAVE_NUMBA if flag is None else bool(flag)
+
+
+def _kernels():
+    from . import _schur_kernels
+
+    return _schur_kernels
+
+
+class CompiledTerms:
+    """The pose-major layout of :meth:`CalibrationProblem.terms` and
+    :class:`ReducedNormalEquations` (the numba kernels where numba is installed), behind the
+    interface of :class:`~cablehaptics.calibration.arrowhead.CableMajorTerms`."""
+
+    def __init__(self, problem: CalibrationProblem) -> None:
+        self.problem = problem
+
+    def terms(self, x: NDArray[np.float64]):
+        """``(e (n, m), g (n, m, 3), c (n, m))``, as :meth:`CalibrationProblem.terms`."""
+        return self.problem.terms(x)
+
+    def normal_equations(self, e, g, c, weights=None) -> ReducedNormalEquations:
+        """:class:`ReducedNormalEquations` of these terms (weights pose-major, (n, m))."""
+        return ReducedNormalEquations(self.problem, e, g, c, weights)
+
+    def length_residuals(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Length residuals [m], pose-major (n, m)."""
+        return self.problem.length_residuals(x)
+
+    @staticmethod
+    def pose_major(values: NDArray[np.float64] | None) -> NDArray[np.float64] | None:
+        """Per-residual values (e, c, weights) of this layout as (n, m): already so."""
+        return values
+
+    @staticmethod
+    def pose_major_g(g: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The derivatives g of this layout as (n, m, 3): already so."""
+        return g
+
+    @staticmethod
+    def from_pose_major(values: NDArray[np.float64] | None) -> NDArray[np.float64] | None:
+        """Per-residual values given as (n, m) in this layout: unchanged."""
+        return values
+
+
+def block_terms(problem: CalibrationProblem, kernels: str = "numpy"):
+    """The terms and normal equations of ``problem`` by the implementation ``kernels``
+    (one of :data:`KERNELS`): a :class:`~cablehaptics.calibration.arrowhead.CableMajorTerms`
+    or a :class:`CompiledTerms`."""
+    if kernels == "numpy":
+        from .arrowhead import CableMajorTerms
+
+        return CableMajorTerms(problem)
+    if kernels == "compiled":
+        return CompiledTerms(problem)
+    raise ConfigurationError("kernels", kernels, f"one of {list(KERNELS)}")
 
 
 def loss_cost(e: NDArray[np.float64], loss: str, f_scale: float) -> float:
@@ -109,7 +183,7 @@ class ReducedNormalEquations:
         self.n_geometry = len(sel)
         self._factor: tuple | None = None
         self._factor_damping: float | None = None
-        self._compiled = HAVE_NUMBA
+        self._compiled = _have_numba()
         if self._compiled:
             # One pass over the poses in a kernel (no (n, m, G) temporaries).
             slots = -np.ones((m, 4), dtype=np.int64)
@@ -121,7 +195,7 @@ class ReducedNormalEquations:
             self.b_geometry = np.zeros(G)
             self.b_poses = np.empty((n, 3))
             w = weights if weights is not None else e
-            kernels.normal_blocks(
+            _kernels().normal_blocks(
                 np.ascontiguousarray(e), np.ascontiguousarray(g), np.ascontiguousarray(c),
                 np.ascontiguousarray(w), weights is not None, slots, self.V, self.W, self.U,
                 self.b_geometry, self.b_poses,
@@ -149,6 +223,10 @@ class ReducedNormalEquations:
     def gradient_norm(self) -> float:
         """Infinity norm of the gradient H^T Q e."""
         return float(max(np.abs(self.b_geometry).max(), np.abs(self.b_poses).max()))
+
+    def diagonal(self) -> NDArray[np.float64]:
+        """diag(H^T Q H) in the order of the parameter vector (geometry, then x, y, z per pose)."""
+        return np.concatenate([np.diag(self.V), np.diagonal(self.U, axis1=1, axis2=2).ravel()])
 
     def _factorise(self, damping: float) -> None:
         if self._factor is not None and self._factor_damping == damping:
@@ -203,7 +281,7 @@ class ReducedNormalEquations:
         s = np.array(V)
         u_inv = np.empty_like(self.U)
         y = np.empty_like(self.W)
-        bad = kernels.schur_eliminate(self.U, self.W, damping, floor, u_inv, y, s)
+        bad = _kernels().schur_eliminate(self.U, self.W, damping, floor, u_inv, y, s)
         if bad >= 0:
             raise CalibrationError(
                 f"pose {bad} is not determined by its cable lengths (singular 3 x 3 block "
@@ -241,11 +319,11 @@ class ReducedNormalEquations:
         if self._compiled:
             rp = np.ascontiguousarray(rhs_poses, dtype=float)
             reduced = np.empty(G)
-            kernels.schur_reduce_rhs(y_flat.reshape(G, -1, 3), np.asarray(rhs_geometry, float),
+            _kernels().schur_reduce_rhs(y_flat.reshape(G, -1, 3), np.asarray(rhs_geometry, float),
                                      rp, reduced)
             xg = _cholesky_solve(chol, reduced)
             xp = np.empty_like(rp)
-            kernels.schur_back_substitute(u_inv, self.W, xg, rp, xp)
+            _kernels().schur_back_substitute(u_inv, self.W, xg, rp, xp)
             return xg, xp
         xg = _cholesky_solve(chol, rhs_geometry - y_flat @ rhs_poses.ravel())
         wx = (xg @ self.W.reshape(G, -1)).reshape(-1, 3)  # W_j^T xg, (n, 3)
@@ -259,7 +337,7 @@ class ReducedNormalEquations:
         if self._compiled:
             out = np.empty(G + vp.size)
             out_p = out[G:].reshape(-1, 3)
-            kernels.normal_matvec(self.V, self.W, self.U, vg, vp, out[:G], out_p)
+            _kernels().normal_matvec(self.V, self.W, self.U, vg, vp, out[:G], out_p)
             return out
         wflat = self.W.reshape(G, -1)
         out_g = self.V @ vg + wflat @ vp.ravel()
@@ -396,6 +474,7 @@ def solve_schur(
     gtol: float = 1e-12,
     max_iterations: int = 100,
     progress: Callable[[int, float], None] | None = None,
+    kernels: str = "numpy",
 ) -> BlockSolveResult:
     """Minimise the calibration cost by Levenberg-Marquardt with the poses eliminated.
 
@@ -410,9 +489,12 @@ def solve_schur(
         gtol: Stop when the gradient's infinity norm is below ``gtol`` times the cost's scale.
         max_iterations: Limit on Levenberg-Marquardt steps.
         progress: Called as ``progress(iteration, cost)`` after each accepted step.
+        kernels: The implementation of the per-pose algebra, one of :data:`KERNELS` (the same
+            iterates to rounding).
     """
+    blocks = block_terms(problem, kernels)
     x = np.array(x0, dtype=float)
-    e, g, c = problem.terms(x)
+    e, g, c = blocks.terms(x)
     cost = loss_cost(e, loss, f_scale)
     nfev = 1
     damping = 1e-4
@@ -420,7 +502,7 @@ def solve_schur(
     status = 0
     iterations = 0
     while iterations < max_iterations:
-        ne = ReducedNormalEquations(problem, e, g, c, loss_weights(e, loss, f_scale))
+        ne = blocks.normal_equations(e, g, c, loss_weights(e, loss, f_scale))
         if ne.gradient_norm <= gtol * max(1.0, 2.0 * cost):
             status = 1
             break
@@ -435,14 +517,12 @@ def solve_schur(
                 continue
             step = np.concatenate([dg, dp.ravel()])
             x_new = x + step
-            e_new, g_new, c_new = problem.terms(x_new)
+            e_new, g_new, c_new = blocks.terms(x_new)
             nfev += 1
             cost_new = loss_cost(e_new, loss, f_scale)
             # Predicted reduction of the damped Gauss-Newton model (Nielsen's gain ratio).
             b = np.concatenate([ne.b_geometry, ne.b_poses.ravel()])
-            diag = np.concatenate(
-                [np.diag(ne.V), np.diagonal(ne.U, axis1=1, axis2=2).ravel()]
-            )  # the Marquardt scaling of the damped step
+            diag = ne.diagonal()  # the Marquardt scaling of the damped step
             predicted = 0.5 * vector_dot(step, damping * diag * step - b)
             actual = cost - cost_new
             if np.isfinite(cost_new) and actual > 0.0:

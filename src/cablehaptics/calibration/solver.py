@@ -33,10 +33,10 @@ from .gauge import Gauge
 from .initial_estimate import initial_estimate, initial_positions
 from .problem import RESIDUALS, CalibrationProblem, minimum_poses
 from .result import CalibrationResult
-from .schur import LOSSES, loss_weights, solve_schur
-from .uncertainty import geometry_covariance, geometry_std
+from .schur import KERNELS, LOSSES, block_terms, loss_weights, solve_schur
+from .uncertainty import covariance_from_blocks, geometry_std
 
-__all__ = ["METHODS", "calibrate"]
+__all__ = ["KERNELS", "METHODS", "calibrate"]
 
 #: Methods accepted by :func:`calibrate`.
 METHODS: tuple[str, ...] = ("schur", "trf")
@@ -70,6 +70,7 @@ def calibrate(
     progress: Callable[[int, float], None] | None = None,
     raise_on_failure: bool = True,
     frame_anchors: ArrayLike | None = None,
+    kernels: Literal["numpy", "compiled"] = "numpy",
 ) -> CalibrationResult:
     """Identify the anchors a_i and the initial lengths rho_i0 from encoder readings alone.
 
@@ -104,6 +105,12 @@ def calibrate(
             (for example the device file's): the problem is solved in ``gauge`` and the result is
             then moved by the rigid motion that best aligns its anchors to these
             (:func:`~cablehaptics.calibration.alignment.align_result`). ``None``: the gauge's frame.
+        kernels: The implementation of the per-pose algebra (the starting poses, the blocks of
+            H^T H and their elimination, the covariance and the condition number):
+            ``"numpy"`` (default; cable-major numpy, :mod:`~cablehaptics.calibration.arrowhead`,
+            which never imports numba) or ``"compiled"`` (the numba kernels of
+            :mod:`~cablehaptics.calibration._schur_kernels`). Both give the same estimate to
+            rounding (the tests compare them).
 
     Returns:
         The :class:`CalibrationResult`, in the gauge's frame or that of ``frame_anchors``.
@@ -138,6 +145,8 @@ def calibrate(
         raise ConfigurationError("method", method, f"one of {list(METHODS)}")
     if loss not in LOSSES:
         raise ConfigurationError("loss", loss, f"one of {list(LOSSES)}")
+    if kernels not in KERNELS:
+        raise ConfigurationError("kernels", kernels, f"one of {list(KERNELS)}")
     if f_scale is None:
         f_scale = _DEFAULT_F_SCALE[residual]
     elif not 0.0 < f_scale < np.inf:
@@ -171,7 +180,7 @@ def calibrate(
         )
 
     problem = CalibrationProblem(d, r, a0, gauge=gauge, residual=residual)
-    p0 = initial_positions(a0, r, d + rho0[None, :])
+    p0 = initial_positions(a0, r, d + rho0[None, :], kernels=kernels)
     x0 = problem.pack(a0, rho0, p0)
     chosen = method
     if chosen == "trf":
@@ -182,7 +191,7 @@ def calibrate(
     else:
         sol = solve_schur(
             problem, x0, loss=loss, f_scale=f_scale, ftol=tolerance, xtol=tolerance,
-            max_iterations=max_iterations, progress=progress,
+            max_iterations=max_iterations, progress=progress, kernels=kernels,
         )
         x, cost, status, message, nfev = sol.x, sol.cost, sol.status, sol.message, sol.nfev
         converged = sol.success
@@ -197,7 +206,7 @@ def calibrate(
         )
     result = _result(
         problem, x, cost, status, message, nfev, converged, chosen, loss, f_scale, noise_std,
-        condition_number, outlier_probability,
+        condition_number, outlier_probability, kernels,
     )
     if frame_anchors is not None:
         result = align_result(result, _reference(frame_anchors, m), r)
@@ -250,23 +259,36 @@ def _solve_trf(problem, x0, loss, f_scale, tolerance, max_iterations, progress):
 
 
 def _result(problem, x, cost, status, message, nfev, converged, method, loss, f_scale, noise_std,
-            want_condition, outlier_probability) -> CalibrationResult:
+            want_condition, outlier_probability, kernels) -> CalibrationResult:
     anchors, rho0, positions = problem.unpack(x)
-    e = problem.residuals(x).reshape(problem.n_poses, problem.n_cables)
-    e_len = problem.length_residuals(x)
+    # The terms and the normal equations at x, formed once for the residuals, the covariance
+    # and the condition number.
+    blocks = block_terms(problem, kernels)
+    terms = blocks.terms(x)
+    e = blocks.pose_major(terms[0])
+    if problem.residual == "length":
+        e_len = np.array(e)
+    else:
+        e_len = blocks.pose_major(blocks.length_residuals(x))
     dof = problem.n_poses * problem.n_cables - problem.n_parameters
     if noise_std is None:
-        sigma = float(np.sqrt(np.sum(e_len**2) / dof)) if dof > 0 else float("nan")
+        sigma = float(np.sqrt(np.einsum("ij,ij->", e_len, e_len) / dof)) if dof > 0 else float(
+            "nan")
     else:
         sigma = float(noise_std)
-    weights = loss_weights(e, loss, f_scale)
+    weights = loss_weights(terms[0], loss, f_scale)
+    ne = blocks.normal_equations(*terms, weights)
     if np.isfinite(sigma):
-        cov, pose_std = geometry_covariance(problem, x, sigma, weights)
+        cov, pose_std = covariance_from_blocks(problem, x, sigma, blocks, ne, terms,
+                                               blocks.pose_major(weights))
     else:
         cov = np.full((problem.n_geometry, problem.n_geometry), np.nan)
         pose_std = np.full((problem.n_poses, 3), np.nan)
     anchor_std, rho0_std = geometry_std(problem, cov)
-    cond = jacobian_condition_number(problem, x) if want_condition else None
+    cond = None
+    if want_condition:  # of the unweighted H
+        cond = jacobian_condition_number(problem, x, blocks=blocks, terms=terms,
+                                         normal_equations=ne if weights is None else None)
     return CalibrationResult(
         anchors=anchors,
         initial_lengths=np.array(rho0),
@@ -276,8 +298,8 @@ def _result(problem, x, cost, status, message, nfev, converged, method, loss, f_
         position_std=pose_std,
         residuals=e,
         length_residuals=e_len,
-        rms_residual=float(np.sqrt(np.mean(e**2))),
-        rms_length_residual=float(np.sqrt(np.mean(e_len**2))),
+        rms_residual=float(np.sqrt(np.einsum("ij,ij->", e, e) / e.size)),
+        rms_length_residual=float(np.sqrt(np.einsum("ij,ij->", e_len, e_len) / e_len.size)),
         noise_std=sigma,
         geometry_covariance=cov,
         condition_number=cond,

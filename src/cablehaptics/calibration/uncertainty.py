@@ -23,9 +23,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from .gauge import Gauge
 from .problem import CalibrationProblem
-from .schur import ReducedNormalEquations, inverse_3x3
+from .schur import block_terms, inverse_3x3
 
-__all__ = ["cramer_rao_covariance", "geometry_covariance", "geometry_std"]
+__all__ = ["covariance_from_blocks", "cramer_rao_covariance", "geometry_covariance",
+           "geometry_std"]
 
 
 def geometry_covariance(
@@ -33,6 +34,8 @@ def geometry_covariance(
     x: NDArray[np.float64],
     noise_std: float,
     weights: NDArray[np.float64] | None = None,
+    *,
+    kernels: str = "numpy",
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Covariance of the free geometry parameters, and the pose standard deviations.
 
@@ -41,14 +44,24 @@ def geometry_covariance(
         x: Parameter vector at which to evaluate (the solution, or the truth for the bound).
         noise_std: Standard deviation sigma of the length-measurement noise [m].
         weights: Robust-loss weights Q, shape (n, m), or ``None``.
+        kernels: The implementation of the per-pose algebra (``"numpy"`` or ``"compiled"``).
 
     Returns:
         ``(covariance (G, G), position_std (n, 3))``; G = 4m - 6, geometry in the order of x.
         The pose standard deviations use the classical sigma_u^2 diag(A^-1) with sigma_u the
         RMS residual standard deviation the noise model implies.
     """
-    e, g, c = problem.terms(x)
-    ne = ReducedNormalEquations(problem, e, g, c, weights)
+    blocks = block_terms(problem, kernels)
+    e, g, c = blocks.terms(x)
+    ne = blocks.normal_equations(e, g, c, blocks.from_pose_major(weights))
+    return covariance_from_blocks(problem, x, noise_std, blocks, ne, (e, g, c),
+                                  None if weights is None else np.asarray(weights, float))
+
+
+def covariance_from_blocks(problem, x, noise_std, blocks, ne, terms, weights=None):
+    """:func:`geometry_covariance` from normal equations ``ne`` already formed at x from
+    ``terms`` = (e, g, c) in the layout of ``blocks`` (see
+    :func:`~cablehaptics.calibration.schur.block_terms`), with the weights pose-major (n, m)."""
     G = ne.n_geometry
     s_inv = ne.geometry_covariance()
     if weights is None and problem.residual == "length":
@@ -57,6 +70,8 @@ def geometry_covariance(
         pose_var = ne.pose_variances(s_inv) * noise_std**2
         return noise_std**2 * s_inv, np.sqrt(np.maximum(pose_var, 0.0))
     # Columns of A^-1 for the geometry unit vectors: xg = S^-1 e_k, xp_j = -U_j^-1 W_j^T xg.
+    e, g, c = terms
+    e, g, c = blocks.pose_major(e), blocks.pose_major_g(g), blocks.pose_major(c)
     u_inv, _det = inverse_3x3(ne.U)
     wt = ne.W.transpose(1, 2, 0)  # (n, 3, G): W_j^T
     xp = -np.matmul(np.matmul(u_inv, wt), s_inv[None])  # (n, 3, G)
@@ -126,5 +141,5 @@ def cramer_rao_covariance(
     lengths = np.linalg.norm(p[:, None, :] - b[None, :, :], axis=2)
     problem = CalibrationProblem(lengths - rho0, r, a, gauge=gauge, residual="length")
     x = problem.pack(a, rho0, p)
-    e, g, c = problem.terms(x)
-    return noise_std**2 * ReducedNormalEquations(problem, e, g, c).geometry_covariance()
+    blocks = block_terms(problem)
+    return noise_std**2 * blocks.normal_equations(*blocks.terms(x)).geometry_covariance()

@@ -74,6 +74,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--method", choices=("schur", "trf"), default="schur",
                    help="schur: pose-eliminated Levenberg-Marquardt (default); trf: scipy "
                    "least_squares")
+    p.add_argument("--kernels", choices=("numpy", "compiled"), default="numpy",
+                   help="numpy: the cable-major numpy algebra, which starts at once (default); "
+                   "compiled: the numba kernels, which first load numba and its compiler")
     p.add_argument("--loss", choices=("linear", "soft_l1", "huber", "cauchy"), default="linear")
     p.add_argument("--f-scale", type=float, default=None,
                    help="robust-loss soft margin [m] (length residual) or [m^2] (squared)")
@@ -147,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
         loss=args.loss,
         f_scale=args.f_scale,
         progress=progress,
+        kernels=args.kernels,
         **nominal,
     )
     if show and time.perf_counter() - start > 0.5:
