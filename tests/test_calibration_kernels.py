@@ -140,9 +140,9 @@ def test_compiled_forward_kinematics_of_many_poses_equals_numpy(monkeypatch):
     data = synthesize(spec, 500, seed=4, noise_std=5e-4)
     lengths = data.measurements + spec.initial_lengths
     args = (spec.mechanism.anchors, data.attachments, lengths)
-    fast = initial_positions(*args)
+    fast = initial_positions(*args, kernels="compiled")
     monkeypatch.setattr(initial_module, "HAVE_NUMBA", False)
-    slow = initial_positions(*args)
+    slow = initial_positions(*args, kernels="compiled")
     np.testing.assert_allclose(fast, slow, atol=1e-9)
 
 

@@ -49,7 +49,7 @@ FK_QUADRATIC_EE = 1e-8
 FK_MIN_DET = 1e-14
 
 
-def _chunks(n: int, size: int = CHUNK):
+def _chunks(n: int, size: int):
     """Slices of ``size`` poses covering 0..n."""
     return [slice(s, min(s + size, n)) for s in range(0, n, size)]
 
@@ -59,10 +59,12 @@ class CableMajorTerms:
 
     Args:
         problem: The calibration problem (its measurements, attachments, gauge and residual).
+        chunk: Poses per chunk of every pass over the poses (see :data:`CHUNK`).
     """
 
-    def __init__(self, problem: CalibrationProblem) -> None:
+    def __init__(self, problem: CalibrationProblem, chunk: int = CHUNK) -> None:
         self.problem = problem
+        self.chunk = int(chunk)
         self.n_poses = problem.n_poses
         self.n_cables = problem.n_cables
         self.measurements = np.ascontiguousarray(problem.measurements.T)  # (m, n) [m]
@@ -87,7 +89,7 @@ class CableMajorTerms:
         g = np.empty((3, m, n))
         c = np.empty((m, n))
         p = positions.T
-        for s in _chunks(n):
+        for s in _chunks(n, self.chunk):
             vx = p[0, s] - bx
             vy = p[1, s] - by
             vz = p[2, s] - bz
@@ -120,7 +122,7 @@ class CableMajorTerms:
         b = anchors - self.problem.attachments
         p = positions.T
         out = np.empty((self.n_cables, self.n_poses))
-        for s in _chunks(self.n_poses):
+        for s in _chunks(self.n_poses, self.chunk):
             sq = np.zeros((self.n_cables, s.stop - s.start))
             for k in range(3):
                 d = p[k, s][None, :] - b[:, k : k + 1]
@@ -183,7 +185,7 @@ class CableMajorNormalEquations:
         self.selection = sel = terms.selection
         self.n_geometry = len(sel)
         self.g = g
-        self.chunks = _chunks(n)
+        self.chunks = _chunks(n, terms.chunk)
         #: Weighted local derivatives w_ij (-g_ij, c_ij) of e_ij along (a_i, rho_i0), (m, 4, n).
         self.wf = wf = np.empty((m, 4, n))
         #: The six distinct entries (xx, xy, xz, yy, yz, zz) of every U_j, (6, n).
@@ -435,6 +437,7 @@ def poses_forward_kinematics(
     *,
     iterations: int = 10,
     tol: float = 1e-9,
+    chunk: int = CHUNK,
 ) -> NDArray[np.float64]:
     """Forward kinematics of many poses at once, every pose as the compiled kernel does it.
 
@@ -449,6 +452,7 @@ def poses_forward_kinematics(
         lengths: Cable lengths rho_ij [m], shape (n, m).
         iterations: Gauss-Newton iteration limit.
         tol: Convergence threshold on the step length [m].
+        chunk: Poses per chunk (see :data:`CHUNK`).
 
     Returns:
         Platform positions p_j in the base frame [m], shape (n, 3).
@@ -462,7 +466,7 @@ def poses_forward_kinematics(
     bt = np.ascontiguousarray(b.T)[:, :, None]  # (3, m, 1)
     tol2 = tol * tol
     out = np.empty((n, 3))
-    for s in _chunks(n):
+    for s in _chunks(n, chunk):
         rho = np.ascontiguousarray(lengths[s].T)  # (m, chunk)
         r2 = rho * rho
         p = pinv @ ((sq[1:] - sq[0])[:, None] - (r2[1:] - r2[0]))  # (3, chunk)
