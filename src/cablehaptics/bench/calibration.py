@@ -12,19 +12,35 @@ Measured on synthetic data of the paper's device (0.5 mm noise, quantisation, st
   (solve only, which favours the baseline); only at n = 30, since at n = 1,000 each Jacobian
   costs 3,010 residual evaluations and each step a dense SVD of a 4,000 x 3,010 matrix.
 - ``calibration_s_baseline_lbfgsb``: L-BFGS-B on the cost with finite-difference gradients, n = 30.
+- ``calibration_s_compiled``: the same call with ``kernels="compiled"`` (the numba kernels; the
+  default is the numpy cable-major algebra), in the same process, so both run warm.
 - ``calibration_peak_mb_100000``: peak resident memory [MB] (``VmHWM`` of
   ``/proc/self/status``; ``ru_maxrss`` would include the benchmark process's image, which Linux
   keeps across the child's exec) of a fresh subprocess that generates the n = 100,000 data and
   calibrates it (interpreter and data included).
+- ``calibrate_cli_s`` / ``calibrate_cli_s_baseline`` (medians over the repeats, with ``_p99``;
+  ``calibrate_cli_s_ratio`` = baseline / new), ``calibrate_cli_peak_mb`` / ``..._baseline``
+  (the largest over the repeats): the whole command
+  ``cablehaptics calibrate MEASUREMENTS.csv --visits VISITS.csv --out result.json`` as a user
+  calls it, each run a fresh interpreter on the CSV files that ``synth-calibration`` writes (n =
+  100,000; n = 10,000 with ``quick``), timed around ``subprocess.run``. The baseline is the same
+  command with ``--kernels compiled`` (the numba route that was the default before), the two
+  runs interleaved, after one warm-up run of each (so numba's on-disk cache is filled, and the
+  baseline pays only numba's import and start-up, as a user's second run would).
+  ``calibrate_cli_same_result``: whether both wrote the same anchors and initial lengths (to
+  1e-12 m). (The ``startup`` topic times the default command alone, for the target row.)
 """
 
 from __future__ import annotations
 
+import json
 import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -63,6 +79,43 @@ def _peak_memory_mb(n: int) -> float:
     return float(out.stdout.strip().splitlines()[-1]) / 1024.0  # Linux reports KiB
 
 
+def _whole_command(n: int, repeats: int) -> dict[str, Any]:
+    """Time ``cablehaptics calibrate`` of n poses, default against ``--kernels compiled``."""
+    from .startup import _timed  # a fresh interpreter per run, with its own peak memory
+
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="cablehaptics-bench-calibrate-") as tmp:
+        data = Path(tmp) / f"n{n}"
+        _timed(["synth-calibration", "--poses", str(n), "--seed", "1", str(data)])
+        common = ["calibrate", str(data / "measurements.csv"), "--visits",
+                  str(data / "visits.csv"), "--quiet", "--out"]
+        routes = {"new": [], "baseline": ["--kernels", "compiled"]}
+        times: dict[str, list[float]] = {k: [] for k in routes}
+        peaks: dict[str, list[float]] = {k: [] for k in routes}
+        for k in range(repeats + 1):  # the first round warms the caches
+            for name, extra in routes.items():
+                seconds, peak = _timed([*common, str(Path(tmp) / f"{name}.json"), *extra])
+                if k:
+                    times[name].append(seconds)
+                    peaks[name].append(peak)
+        new = json.loads((Path(tmp) / "new.json").read_text())
+        old = json.loads((Path(tmp) / "baseline.json").read_text())
+    same = all(np.allclose(new[key], old[key], rtol=0, atol=1e-12)
+               for key in ("anchors", "initial_lengths"))
+    key = str(n)
+    out["calibrate_cli_s"] = {key: statistics.median(times["new"])}
+    out["calibrate_cli_s_p99"] = {key: float(np.percentile(times["new"], 99))}
+    out["calibrate_cli_s_baseline"] = {key: statistics.median(times["baseline"])}
+    out["calibrate_cli_s_baseline_p99"] = {key: float(np.percentile(times["baseline"], 99))}
+    out["calibrate_cli_s_ratio"] = {
+        key: out["calibrate_cli_s_baseline"][key] / out["calibrate_cli_s"][key]}
+    out["calibrate_cli_peak_mb"] = {key: max(peaks["new"])}
+    out["calibrate_cli_peak_mb_baseline"] = {key: max(peaks["baseline"])}
+    out["calibrate_cli_same_result"] = bool(same)
+    out["calibrate_cli_repeats"] = repeats
+    return out
+
+
 def run(quick: bool) -> dict[str, Any]:
     """Run the calibration benchmark; ``quick`` skips n = 100,000 and uses fewer repeats."""
     spec = paper_device()
@@ -70,11 +123,16 @@ def run(quick: bool) -> dict[str, Any]:
     repeats = {30: 5, 1000: 3, 10000: 1, 100000: 1} if quick else {
         30: 21, 1000: 7, 10000: 3, 100000: 3}
     data = {n: synthesize(spec, n, seed=1, noise_std=5e-4) for n in sizes}
-    out: dict[str, Any] = {"calibration_s": {}, "calibration_s_trf": {}}
+    out: dict[str, Any] = {"calibration_s": {}, "calibration_s_compiled": {},
+                           "calibration_s_trf": {}}
     for n in sizes:
         d = data[n]
         out["calibration_s"][str(n)] = _median_time(
             lambda d=d: calibrate(d.measurements, d.attachments, visits=d.visits), repeats[n]
+        )
+        out["calibration_s_compiled"][str(n)] = _median_time(
+            lambda d=d: calibrate(d.measurements, d.attachments, visits=d.visits,
+                                  kernels="compiled"), repeats[n]
         )
         if n <= 10000:
             out["calibration_s_trf"][str(n)] = _median_time(
@@ -113,6 +171,7 @@ def run(quick: bool) -> dict[str, Any]:
     else:
         out["calibration_peak_mb_100000"] = _peak_memory_mb(100000)
         out["calibration_note"] = f"repeats per n: {repeats}"
+    out.update(_whole_command(10_000 if quick else 100_000, 3 if quick else 5))
     out["calibration_bench_process_maxrss_mb"] = (
         resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     )
