@@ -11,9 +11,9 @@ numpy calls on long contiguous vectors, with no compiled kernel and therefore no
   six distinct entries), inverted by their adjugates;
 - the coupling block W_j (G x 3) is never stored: its row for cable i's local parameter a
   (a_ix, a_iy, a_iz, rho_i0) is w_ij f_ija g_ij^T, with f_ij = (-g_ij, c_ij) the local
-  derivative of e_ij. So W_j U_j^-1 W_j^T has the entries wf_ija P_jik wf_jkb, where
-  P_jik = g_ij^T U_j^-1 g_kj is an m x m matrix per pose, and the elimination sum over the poses
-  is, for each cable i, one product of a (4, n) by an (n, 4m) matrix.
+  derivative of e_ij. With U_j^-1 = L_j L_j^T (a 3 x 3 Cholesky factor per pose, six vectors),
+  W_j U_j^-1 W_j^T = K_j K_j^T, where K_j's row for (i, a) is wf_ija z_ij^T, z_ij = L_j^T g_ij;
+  so the elimination sum over the poses of a chunk is three (G, chunk) x (chunk, G) products.
 
 Memory is O(n m) floats (a few (m, m, n) and (m, 4, n) arrays), about 60 MB at n = 100,000 and
 m = 4, against the (G, n, 3) coupling blocks of the compiled route.
@@ -36,9 +36,9 @@ __all__ = ["CableMajorNormalEquations", "CableMajorTerms", "poses_forward_kinema
 
 
 #: Poses per chunk: every pass over the poses works on chunks whose temporaries stay in the CPU's
-#: cache (a (3, m, CHUNK) array of floats is 200 kB at m = 4), rather than on n-sized temporaries,
+#: cache (a (3, m, CHUNK) array of floats is 390 kB at m = 4), rather than on n-sized temporaries,
 #: whose allocation and memory traffic cost several times their arithmetic.
-CHUNK = 2048
+CHUNK = 4096
 
 
 #: The forward kinematics' stopping rules, those of :mod:`cablehaptics.kinematics._kernels`
@@ -265,8 +265,10 @@ class CableMajorNormalEquations:
             dv = np.diag(V)
             V = V + np.diag(damping * np.maximum(dv, 1e-12 * max(float(dv.max()), 1e-300)))
         m, n = self.n_cables, self.n_poses
+        sel = self.selection
+        cable = sel // 4
         inverse = np.empty((6, n))
-        elimination = np.zeros((4 * m, 4 * m))
+        elimination = np.zeros((len(sel), len(sel)))
         for s in self.chunks:
             a11, a12, a13, a22, a23, a33 = u[:, s]
             if damping > 0.0:
@@ -293,19 +295,27 @@ class CableMajorNormalEquations:
             np.multiply(a11 * a33 - a13 * a13, inv_det, out=inv[3])
             np.multiply(a12 * a13 - a11 * a23, inv_det, out=inv[4])
             np.multiply(a11 * a22 - a12 * a12, inv_det, out=inv[5])
-            gc = self.g[:, :, s]
-            h = _apply_symmetric(inv, gc)  # h_ij = U_j^-1 g_ij, (3, m, chunk)
-            # P_jik = h_ij . g_kj, (m, m, chunk)
-            p = h[0][:, None, :] * gc[0][None]
-            p += h[1][:, None, :] * gc[1][None]
-            p += h[2][:, None, :] * gc[2][None]
-            wfc = self.wf[:, :, s]
-            flat = wfc.reshape(4 * m, -1)
-            for i in range(m):
-                right = (p[i][:, None, :] * wfc).reshape(4 * m, -1)
-                elimination[4 * i : 4 * i + 4] += flat[4 * i : 4 * i + 4] @ right.T
-        sel = self.selection
-        s_matrix = V - elimination[np.ix_(sel, sel)]
+            # W_j U_j^-1 W_j^T = K_j K_j^T with K_j = W_j L_j, U_j^-1 = L_j L_j^T (Cholesky):
+            # the row of K_j for cable i's parameter a is wf_ija z_ij^T, z_ij = L_j^T g_ij.
+            l11 = np.sqrt(inv[0])
+            l21 = inv[1] / l11
+            l31 = inv[2] / l11
+            l22 = np.sqrt(np.maximum(inv[3] - l21 * l21, 0.0))
+            l32 = (inv[4] - l31 * l21) / l22
+            l33 = np.sqrt(np.maximum(inv[5] - l31 * l31 - l32 * l32, 0.0))
+            gx, gy, gz = self.g[:, :, s]
+            z = np.empty((3, m, s.stop - s.start))
+            np.multiply(l11, gx, out=z[0])
+            z[0] += l21 * gy
+            z[0] += l31 * gz
+            np.multiply(l22, gy, out=z[1])
+            z[1] += l32 * gz
+            np.multiply(l33, gz, out=z[2])
+            rows = self.wf[:, :, s].reshape(4 * m, -1)[sel]  # (G, chunk)
+            k = rows[None] * z[:, cable]  # (3, G, chunk)
+            for t in range(3):
+                elimination += k[t] @ k[t].T
+        s_matrix = V - elimination
         s_matrix = np.triu(s_matrix) + np.triu(s_matrix, 1).T  # exactly symmetric
         try:
             chol = np.linalg.cholesky(s_matrix)
@@ -470,18 +480,20 @@ def poses_forward_kinematics(
         rho = np.ascontiguousarray(lengths[s].T)  # (m, chunk)
         r2 = rho * rho
         p = pinv @ ((sq[1:] - sq[0])[:, None] - (r2[1:] - r2[0]))  # (3, chunk)
-        active = np.ones(rho.shape[1], dtype=bool)
+        # The poses still iterating: their indices in the chunk, positions and lengths.
+        index = np.arange(rho.shape[1])
+        pa, ra = p, rho
         for _ in range(iterations):
-            v = p[:, None, :] - bt  # (3, m, chunk)
-            dist = np.sqrt(np.einsum("kin,kin->in", v, v))
+            v = pa[:, None, :] - bt  # (3, m, active)
+            ux, uy, uz = v
+            dist = np.sqrt(ux * ux + uy * uy + uz * uz)
             singular = (dist == 0.0).any(axis=0)
             with np.errstate(divide="ignore", invalid="ignore"):
-                u = v * (1.0 / dist)[None]
-            e = dist - rho
-            ux, uy, uz = u
+                v *= (1.0 / dist)[None]  # the unit vectors u_ij
+            e = dist - ra
             a11, a12, a13 = (ux * ux).sum(axis=0), (ux * uy).sum(axis=0), (ux * uz).sum(axis=0)
             a22, a23, a33 = (uy * uy).sum(axis=0), (uy * uz).sum(axis=0), (uz * uz).sum(axis=0)
-            g = (u * e[None]).sum(axis=1)  # (3, chunk)
+            g = (v * e[None]).sum(axis=1)  # (3, active)
             ee = (e * e).sum(axis=0)
             c11 = a22 * a33 - a23 * a23
             c12 = a13 * a23 - a12 * a33
@@ -494,12 +506,17 @@ def poses_forward_kinematics(
                            (a11 * a33 - a13 * a13) * inv_det, (a12 * a13 - a11 * a23) * inv_det,
                            (a11 * a22 - a12 * a12) * inv_det)
                 step = -_apply_symmetric(inverse, g)
-            moving = active & ~singular
-            p = np.where(moving[None], p + step, p)
             step2 = (step * step).sum(axis=0)
             done = (step2 <= tol2) | ((step2 <= FK_QUADRATIC_STEP2) & (ee <= FK_QUADRATIC_EE * m))
-            active &= ~(singular | done)
-            if not active.any():
+            if singular.any():  # a singular pose keeps its iterate, as in the kernel
+                step[:, singular] = 0.0
+            pa = pa + step
+            p[:, index] = pa
+            keep = ~(singular | done)
+            if keep.all():
+                continue
+            if not keep.any():
                 break
+            index, pa, ra = index[keep], pa[:, keep], ra[:, keep]
         out[s] = p.T
     return out
