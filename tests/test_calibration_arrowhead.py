@@ -166,7 +166,8 @@ def test_forward_kinematics_of_many_poses(m):
 def test_noise_free_simulated_device_is_recovered(residual):
     spec = paper_device()
     data = synthesize(spec, 400, seed=7, **EXACT)
-    result = calibrate(data.measurements, data.attachments, visits=data.visits, residual=residual)
+    result = calibrate(data.measurements, data.attachments, visits=data.visits, residual=residual,
+                       kernels="numpy")
     assert result.method == "schur" and result.converged
     np.testing.assert_allclose(result.anchors, data.anchors, rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.initial_lengths, data.initial_lengths, rtol=0, atol=1e-9)
@@ -186,7 +187,8 @@ def test_six_cable_device_with_nominal_start_is_recovered():
     a[~gauge.free_mask(6)] = 0.0  # exact up to rounding
     lengths = np.linalg.norm(p[:, None] - (a - r)[None], axis=2)
     start = a + np.where(gauge.free_mask(6), 0.02, 0.0)
-    result = calibrate(lengths - rho0, r, anchors=start, initial_lengths=rho0 + 0.01)
+    result = calibrate(lengths - rho0, r, anchors=start, initial_lengths=rho0 + 0.01,
+                       kernels="numpy")
     np.testing.assert_allclose(result.anchors, a, rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.initial_lengths, rho0, rtol=0, atol=1e-9)
 
@@ -198,7 +200,7 @@ def test_numpy_and_compiled_routes_give_the_same_calibration(n, loss, residual):
     data = synthesize(paper_device(), n, seed=2, noise_std=5e-4)
     args = (data.measurements, data.attachments)
     kw = dict(visits=data.visits, loss=loss, residual=residual)
-    fast = calibrate(*args, **kw)
+    fast = calibrate(*args, kernels="numpy", **kw)
     ref = calibrate(*args, kernels="compiled", **kw)
     assert fast.status == ref.status
     # The same iterates up to rounding: the estimate agrees to far below its own std (about
@@ -218,6 +220,17 @@ def test_numpy_and_compiled_routes_give_the_same_calibration(n, loss, residual):
     np.testing.assert_allclose(fast.position_std, ref.position_std, rtol=1e-8)
     assert fast.condition_number == pytest.approx(ref.condition_number, rel=1e-8)
     np.testing.assert_array_equal(fast.outlier_poses, ref.outlier_poses)
+
+
+def test_auto_kernels_are_compiled_only_once_numba_is_loaded(monkeypatch):
+    import numba  # noqa: F401 (loaded: its start-up is paid)
+
+    assert schur.resolve_kernels("auto") == "compiled"
+    monkeypatch.delitem(sys.modules, "numba")
+    assert schur.resolve_kernels("auto") == "numpy"
+    assert isinstance(schur.block_terms(_problem(4, 20)[0]), arrowhead.CableMajorTerms)
+    for kernels in ("numpy", "compiled"):
+        assert schur.resolve_kernels(kernels) == kernels
 
 
 def test_bad_kernels_argument_is_refused():

@@ -12,8 +12,10 @@ Measured on synthetic data of the paper's device (0.5 mm noise, quantisation, st
   (solve only, which favours the baseline); only at n = 30, since at n = 1,000 each Jacobian
   costs 3,010 residual evaluations and each step a dense SVD of a 4,000 x 3,010 matrix.
 - ``calibration_s_baseline_lbfgsb``: L-BFGS-B on the cost with finite-difference gradients, n = 30.
-- ``calibration_s_compiled``: the same call with ``kernels="compiled"`` (the numba kernels; the
-  default is the numpy cable-major algebra), in the same process, so both run warm.
+- ``calibration_s_numpy`` and ``calibration_s_compiled``: the same call with ``kernels="numpy"``
+  (the cable-major numpy algebra) and ``kernels="compiled"`` (the numba kernels), in the same
+  process, so both run warm. The default, ``kernels="auto"``, is the compiled one here, since
+  this process has numba loaded, and the numpy one in a fresh process (the command below).
 - ``calibration_peak_mb_100000``: peak resident memory [MB] (``VmHWM`` of
   ``/proc/self/status``; ``ru_maxrss`` would include the benchmark process's image, which Linux
   keeps across the child's exec) of a fresh subprocess that generates the n = 100,000 data and
@@ -123,17 +125,18 @@ def run(quick: bool) -> dict[str, Any]:
     repeats = {30: 5, 1000: 3, 10000: 1, 100000: 1} if quick else {
         30: 21, 1000: 7, 10000: 3, 100000: 3}
     data = {n: synthesize(spec, n, seed=1, noise_std=5e-4) for n in sizes}
-    out: dict[str, Any] = {"calibration_s": {}, "calibration_s_compiled": {},
-                           "calibration_s_trf": {}}
+    out: dict[str, Any] = {"calibration_s": {}, "calibration_s_numpy": {},
+                           "calibration_s_compiled": {}, "calibration_s_trf": {}}
     for n in sizes:
         d = data[n]
         out["calibration_s"][str(n)] = _median_time(
             lambda d=d: calibrate(d.measurements, d.attachments, visits=d.visits), repeats[n]
         )
-        out["calibration_s_compiled"][str(n)] = _median_time(
-            lambda d=d: calibrate(d.measurements, d.attachments, visits=d.visits,
-                                  kernels="compiled"), repeats[n]
-        )
+        for kernels in ("numpy", "compiled"):
+            out[f"calibration_s_{kernels}"][str(n)] = _median_time(
+                lambda d=d, k=kernels: calibrate(d.measurements, d.attachments, visits=d.visits,
+                                                 kernels=k), repeats[n]
+            )
         if n <= 10000:
             out["calibration_s_trf"][str(n)] = _median_time(
                 lambda d=d: calibrate(d.measurements, d.attachments, visits=d.visits,

@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _jit
 from ..errors import CalibrationError, ConfigurationError
 from .gauge import Gauge
-from .schur import apply_3x3, gram_3x3, inverse_3x3
+from .schur import apply_3x3, gram_3x3, inverse_3x3, resolve_kernels
 
 __all__ = ["VISIT_POINTS", "InitialEstimate", "initial_estimate", "initial_positions"]
 
@@ -280,7 +280,8 @@ def initial_positions(
     ``kernels="numpy"`` (default) runs
     :func:`~cablehaptics.calibration.arrowhead.poses_forward_kinematics`, each pose stopping
     where the compiled kernel stops; ``"compiled"`` runs the kinematics' numba kernel
-    (``poses_forward_kinematics``) where numba is installed, else a lockstep numpy iteration.
+    (``poses_forward_kinematics``) where numba is installed, else a lockstep numpy iteration;
+    ``"auto"`` is one of them (:func:`~cablehaptics.calibration.schur.resolve_kernels`).
 
     Args:
         anchors: Anchors a_i in the base frame [m], shape (m, 3).
@@ -288,19 +289,17 @@ def initial_positions(
         lengths: Cable lengths rho_ij [m], shape (n, m).
         iterations: Gauss-Newton iteration limit.
         tol: Stop when every step is below this [m].
-        kernels: ``"numpy"`` or ``"compiled"`` (see above).
+        kernels: ``"numpy"``, ``"compiled"`` or ``"auto"`` (see above).
 
     Returns:
         Platform positions p_j in the base frame [m], shape (n, 3).
     """
     b = np.asarray(anchors, dtype=float) - np.asarray(attachments, dtype=float)
     rho = np.asarray(lengths, dtype=float)
-    if kernels == "numpy":
+    if resolve_kernels(kernels) == "numpy":
         from .arrowhead import poses_forward_kinematics
 
         return poses_forward_kinematics(b, rho, iterations=iterations, tol=tol)
-    if kernels != "compiled":
-        raise ConfigurationError("kernels", kernels, "one of ['numpy', 'compiled']")
     a = 2.0 * (b[1:] - b[0])
     sq = np.einsum("ij,ij->i", b, b)
     pinv = np.linalg.pinv(a)

@@ -20,6 +20,7 @@ weights are rho'(z), whose fixed point is a stationary point of the robust cost
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -42,6 +43,7 @@ __all__ = [
     "inverse_3x3",
     "loss_cost",
     "loss_weights",
+    "resolve_kernels",
     "solve_schur",
     "vector_dot",
     "vector_norm",
@@ -50,9 +52,25 @@ __all__ = [
 #: Loss functions accepted (the names of scipy's ``least_squares``).
 LOSSES: tuple[str, ...] = ("linear", "soft_l1", "huber", "cauchy")
 #: The implementations of the per-pose algebra: ``"numpy"`` (cable-major numpy,
-#: :mod:`.arrowhead`; no numba, so no compiler start-up) and ``"compiled"`` (the numba kernels of
-#: :mod:`._schur_kernels` on pose-major arrays, or their numpy formulation without numba).
-KERNELS: tuple[str, ...] = ("numpy", "compiled")
+#: :mod:`.arrowhead`; no numba, so no compiler start-up), ``"compiled"`` (the numba kernels of
+#: :mod:`._schur_kernels` on pose-major arrays, or their numpy formulation without numba) and
+#: ``"auto"`` (see :func:`resolve_kernels`).
+KERNELS: tuple[str, ...] = ("auto", "numpy", "compiled")
+
+
+def resolve_kernels(kernels: str) -> str:
+    """``"numpy"`` or ``"compiled"`` for one of :data:`KERNELS`.
+
+    ``"auto"`` is ``"compiled"`` when numba is already imported in this process (its import and
+    start-up, about half a second, are paid, and the compiled kernels are then about 1.5 times
+    faster than the numpy algebra at 100,000 poses and twice as fast at 30), and ``"numpy"``
+    otherwise, so that a command or a fresh session never starts numba for a calibration.
+    """
+    if kernels == "auto":
+        return "compiled" if sys.modules.get("numba") is not None and _have_numba() else "numpy"
+    if kernels not in KERNELS:
+        raise ConfigurationError("kernels", kernels, f"one of {list(KERNELS)}")
+    return kernels
 
 
 def __getattr__(name: str):
@@ -114,6 +132,7 @@ def block_terms(problem: CalibrationProblem, kernels: str = "numpy"):
     """The terms and normal equations of ``problem`` by the implementation ``kernels``
     (one of :data:`KERNELS`): a :class:`~cablehaptics.calibration.arrowhead.CableMajorTerms`
     or a :class:`CompiledTerms`."""
+    kernels = resolve_kernels(kernels)
     if kernels == "numpy":
         from .arrowhead import CableMajorTerms
 

@@ -33,7 +33,7 @@ from .gauge import Gauge
 from .initial_estimate import initial_estimate, initial_positions
 from .problem import RESIDUALS, CalibrationProblem, minimum_poses
 from .result import CalibrationResult
-from .schur import KERNELS, LOSSES, block_terms, loss_weights, solve_schur
+from .schur import KERNELS, LOSSES, block_terms, loss_weights, resolve_kernels, solve_schur
 from .uncertainty import covariance_from_blocks, geometry_std
 
 __all__ = ["KERNELS", "METHODS", "calibrate"]
@@ -70,7 +70,7 @@ def calibrate(
     progress: Callable[[int, float], None] | None = None,
     raise_on_failure: bool = True,
     frame_anchors: ArrayLike | None = None,
-    kernels: Literal["numpy", "compiled"] = "numpy",
+    kernels: Literal["auto", "numpy", "compiled"] = "auto",
 ) -> CalibrationResult:
     """Identify the anchors a_i and the initial lengths rho_i0 from encoder readings alone.
 
@@ -107,10 +107,12 @@ def calibrate(
             (:func:`~cablehaptics.calibration.alignment.align_result`). ``None``: the gauge's frame.
         kernels: The implementation of the per-pose algebra (the starting poses, the blocks of
             H^T H and their elimination, the covariance and the condition number):
-            ``"numpy"`` (default; cable-major numpy, :mod:`~cablehaptics.calibration.arrowhead`,
-            which never imports numba) or ``"compiled"`` (the numba kernels of
-            :mod:`~cablehaptics.calibration._schur_kernels`). Both give the same estimate to
-            rounding (the tests compare them).
+            ``"numpy"`` (cable-major numpy, :mod:`~cablehaptics.calibration.arrowhead`, which
+            never imports numba), ``"compiled"`` (the numba kernels of
+            :mod:`~cablehaptics.calibration._schur_kernels`) or ``"auto"`` (default: compiled
+            if numba is already imported in this process, else numpy; see
+            :func:`~cablehaptics.calibration.schur.resolve_kernels`). Both give the same
+            estimate to rounding (the tests compare them).
 
     Returns:
         The :class:`CalibrationResult`, in the gauge's frame or that of ``frame_anchors``.
@@ -147,6 +149,7 @@ def calibrate(
         raise ConfigurationError("loss", loss, f"one of {list(LOSSES)}")
     if kernels not in KERNELS:
         raise ConfigurationError("kernels", kernels, f"one of {list(KERNELS)}")
+    kernels = resolve_kernels(kernels)
     if f_scale is None:
         f_scale = _DEFAULT_F_SCALE[residual]
     elif not 0.0 < f_scale < np.inf:

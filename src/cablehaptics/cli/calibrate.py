@@ -74,9 +74,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--method", choices=("schur", "trf"), default="schur",
                    help="schur: pose-eliminated Levenberg-Marquardt (default); trf: scipy "
                    "least_squares")
-    p.add_argument("--kernels", choices=("numpy", "compiled"), default="numpy",
-                   help="numpy: the cable-major numpy algebra, which starts at once (default); "
-                   "compiled: the numba kernels, which first load numba and its compiler")
+    p.add_argument("--kernels", choices=("auto", "numpy", "compiled"), default="auto",
+                   help="numpy: the cable-major numpy algebra, which starts at once; compiled: "
+                   "the numba kernels, which first load numba and its compiler (about 0.5 s); "
+                   "auto: compiled only if numba is already loaded, so numpy for this command "
+                   "(default: %(default)s)")
     p.add_argument("--loss", choices=("linear", "soft_l1", "huber", "cauchy"), default="linear")
     p.add_argument("--f-scale", type=float, default=None,
                    help="robust-loss soft margin [m] (length residual) or [m^2] (squared)")
