@@ -242,29 +242,34 @@ class _BlockReader:
             ) from None
 
     def first_line(self) -> tuple[list[str], int] | None:
-        """The first non-blank line split into cells, and its physical line number."""
+        """The first non-blank line split into cells, and its physical line number.
+
+        Lines are looked at one by one, and the rest of the block goes back, undecoded, in front
+        of the stream (decoding, splitting and re-encoding a whole block of a large file cost
+        more than parsing its header).
+        """
         while True:
             raw = self._raw_block()
             if raw is None:
                 return None
             if self.line == 0 and raw.startswith(_BOM):
                 raw = raw[len(_BOM) :]
-            text = self._decode(raw)
-            lines = text.split("\n")[:-1]
-            for k, line in enumerate(lines):
-                if line.strip().strip(","):
-                    rest = "\n".join(lines[k + 1 :])
-                    self.pending = (rest + "\n").encode() + self.pending if rest else self.pending
-                    self.line += k + 1
+            start = 0
+            while start < len(raw):
+                end = raw.index(b"\n", start)  # every block ends with a line break
+                text = self._decode(raw[start:end])
+                self.line += 1
+                start = end + 1
+                if text.strip().strip(","):
+                    self.pending = raw[start:] + self.pending
                     try:
-                        return next(csv.reader([line.rstrip("\r")])), self.line
+                        return next(csv.reader([text.rstrip("\r")])), self.line
                     except csv.Error:  # a bare carriage return or a NUL in the line
                         raise ConfigurationError(
-                            f"line {self.line}", line[:80],
+                            f"line {self.line}", text[:80],
                             "a CSV line without a bare carriage return or NUL byte in it",
                             source=self.source,
                         ) from None
-            self.line += len(lines)
 
     def blocks(self):
         """Yield ``(first physical line number, text)`` of the remaining blocks."""
