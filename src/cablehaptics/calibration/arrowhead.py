@@ -106,9 +106,7 @@ class CableMajorTerms:
                 continue
             dist = np.sqrt(sq)
             np.subtract(dist, measured, out=e[:, s])
-            with np.errstate(divide="ignore"):
-                inv = np.divide(1.0, dist)
-            inv[dist == 0.0] = 0.0
+            inv = np.divide(1.0, dist, out=np.zeros_like(dist), where=dist > 0.0)
             np.multiply(vx, inv, out=g[0, :, s])
             np.multiply(vy, inv, out=g[1, :, s])
             np.multiply(vz, inv, out=g[2, :, s])
@@ -315,8 +313,7 @@ class CableMajorNormalEquations:
             k = rows[None] * z[:, cable]  # (3, G, chunk)
             for t in range(3):
                 elimination += k[t] @ k[t].T
-        s_matrix = V - elimination
-        s_matrix = np.triu(s_matrix) + np.triu(s_matrix, 1).T  # exactly symmetric
+        s_matrix = V - elimination  # symmetric to rounding; the Cholesky reads its lower half
         try:
             chol = np.linalg.cholesky(s_matrix)
         except np.linalg.LinAlgError as exc:
