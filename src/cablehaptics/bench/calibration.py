@@ -120,6 +120,12 @@ def _whole_command(n: int, repeats: int) -> dict[str, Any]:
 
 def run(quick: bool) -> dict[str, Any]:
     """Run the calibration benchmark; ``quick`` skips n = 100,000 and uses fewer repeats."""
+    from .. import _jit
+
+    # numba loaded, as the topics before this one leave it in a full run, so that the default
+    # (kernels="auto") is the compiled route here whether or not this topic runs alone; the
+    # numpy route, a fresh session's default, is timed beside it (calibration_s_numpy).
+    _jit.HAVE_NUMBA  # noqa: B018 (loads numba)
     spec = paper_device()
     sizes = _SIZES[:-1] if quick else _SIZES
     repeats = {30: 5, 1000: 3, 10000: 1, 100000: 1} if quick else {
