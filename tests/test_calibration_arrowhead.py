@@ -266,3 +266,17 @@ def test_command_imports_no_numba_and_equals_the_compiled_route(tmp_path, capsys
     assert exc.value.code == 2
     assert "--kernels" in capsys.readouterr().err
     assert not (tmp_path / "c.json").exists()
+
+
+def test_blank_lines_after_the_header_are_no_data_and_no_warning(tmp_path):
+    import warnings
+
+    from cablehaptics.calibration.data import read_measurements
+
+    path = tmp_path / "m.csv"
+    path.write_text("d_rho_1,d_rho_2,d_rho_3,d_rho_4\n\n\r\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_measurements(path, 4).shape == (0, 4)
+    path.write_text("d_rho_1,d_rho_2,d_rho_3,d_rho_4\n\n1,2,3,4\n\n")
+    np.testing.assert_array_equal(read_measurements(path, 4), [[1.0, 2.0, 3.0, 4.0]])

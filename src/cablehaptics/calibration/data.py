@@ -41,6 +41,7 @@ import csv
 import io
 import math
 import re
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -398,10 +399,14 @@ def _parse_blocks(reader, layout, max_rows, source, units, header_line) -> NDArr
 
 def _parse_block(text, layout, source, units, rows_before, first_line) -> NDArray[np.float64]:
     try:
-        values = np.loadtxt(
-            io.StringIO(text), delimiter=",", usecols=layout.usecols, ndmin=2, dtype=float,
-            comments=None, quotechar='"',
-        )
+        with warnings.catch_warnings():
+            # A block of blank lines (after the header, say) is no data, which is no error here;
+            # numpy would print a UserWarning for it.
+            warnings.simplefilter("ignore", UserWarning)
+            values = np.loadtxt(
+                io.StringIO(text), delimiter=",", usecols=layout.usecols, ndmin=2, dtype=float,
+                comments=None, quotechar='"',
+            )
     except ValueError:
         return _parse_exact(text, layout, source, units, rows_before)
     if values.shape[0] and '"' not in text:
