@@ -141,18 +141,8 @@ def _loop(hardware: Any, duration: float, parts: list | None = None) -> dict[str
     session = build_session("box_sphere", hardware=hardware,
                             supervisor_options={"overrun_limit": 10 ** 9})
     device = session.device
-    if parts is not None:  # each period: advance's wall time, the drives' wait, the sensor's
-        advance = device.advance
-        drives = device.drives
-        clock = time.perf_counter
-
-        def timed_advance(dt: float) -> None:
-            t0 = clock()
-            advance(dt)
-            parts.append((clock() - t0, getattr(drives, "last_wait_time", 0.0),
-                          device.sensor_time))
-
-        device.advance = timed_advance
+    if parts is not None:
+        _instrument(device, parts)
     res = run_session(session, None, duration=duration, realtime=True)
     t = res.timing
     out: dict[str, Any] = {
@@ -163,6 +153,57 @@ def _loop(hardware: Any, duration: float, parts: list | None = None) -> dict[str
         out["lateness"] = res.log["lateness"]
         out["compute"] = res.log["compute_time"]
     return out
+
+
+def _instrument(device: Any, parts: list) -> None:
+    """Time the device's two spans of each period with the wall clock and the process's CPU
+    clock: the reads (``read_cable_lengths`` .. ``read_force``, which the loop calls back to
+    back) and the command (``command_torques``, the diagnostics, ``advance``, also back to
+    back). Appends per period ``(wall, cpu, advance, drives_wait, sensor_time)`` [s]:
+    ``wall`` the two spans' wall time; ``cpu`` the CPU time the controller's process (every
+    thread of it: the drivers' receiver and heartbeat threads too) used within them, each
+    span's clamped to its wall time; ``advance`` the wall time of ``advance`` alone and
+    ``drives_wait``, ``sensor_time`` the drivers' own wall-clock waits (the former split, kept
+    for comparison). Whatever the process runs within the spans is the drivers' code (the
+    device layer, the CAN and RDT drivers, python-can's transport, their system calls); the
+    rest of the spans' wall time the process was not running: blocked on the wire (the
+    emulator's answer), or waiting for a CPU."""
+    wall = time.perf_counter
+    cpu = time.process_time
+    drives = device.drives
+    read_l, read_f = device.read_cable_lengths, device.read_force
+    send, advance = device.command_torques, device.advance
+    mark = [0.0, 0.0, 0.0, 0.0]
+
+    def timed_read_l() -> Any:
+        mark[0] = wall()
+        mark[1] = cpu()
+        return read_l()
+
+    def timed_read_f() -> Any:
+        r = read_f()
+        c, w = cpu(), wall()
+        mark[2] = w - mark[0]
+        mark[3] = min(c - mark[1], mark[2])
+        return r
+
+    def timed_send(torques: Any) -> None:
+        mark[0] = wall()
+        mark[1] = cpu()
+        send(torques)
+
+    def timed_advance(dt: float) -> None:
+        t0 = wall()
+        advance(dt)
+        c, w = cpu(), wall()
+        span = w - mark[0]
+        parts.append((mark[2] + span, mark[3] + min(c - mark[1], span), w - t0,
+                      getattr(drives, "last_wait_time", 0.0), device.sensor_time))
+
+    device.read_cable_lengths = timed_read_l
+    device.read_force = timed_read_f
+    device.command_torques = timed_send
+    device.advance = timed_advance
 
 
 def _replay(late: Any, measured: Any, work: Any, dt: float) -> int:
@@ -191,18 +232,21 @@ def _replay(late: Any, measured: Any, work: Any, dt: float) -> int:
 
 def _attribute(hw: dict[str, Any], parts: list, step_times: list[float], dt: float
                ) -> dict[str, float]:
-    """The overruns of the hardware loop split into the drivers' code, the wire and the rest
+    """The overruns of the hardware loop split into the drivers' code, the wait and the rest
     (see the module docstring)."""
     import numpy as np
+
+    from ..runtime.stalls import poisson_interval
 
     late = np.asarray(hw["lateness"], dtype=float)
     work = np.asarray(hw["compute"], dtype=float)
     n = min(len(late), len(work), len(parts))
     late, work = late[:n], work[:n]
-    adv = np.array([p[0] for p in parts[:n]])
-    wire = np.array([p[1] + p[2] for p in parts[:n]])
-    code = np.maximum(0.0, adv - wire)
-    rest = work - adv
+    p = np.asarray(parts[:n], dtype=float).reshape(-1, 5)
+    dev, code = p[:, 0], p[:, 1]
+    wait = dev - code
+    rest = work - dev
+    adv, old_wire = p[:, 2], p[:, 3] + p[:, 4]
     over = np.nonzero(late[1:] + work[1:] > dt)[0] + 1
     us = 1e6
 
@@ -211,23 +255,49 @@ def _attribute(hw: dict[str, Any], parts: list, step_times: list[float], dt: flo
 
     replayed = _replay(late, work, work, dt)
     without_code = _replay(late, work, work - code, dt)
-    without_wire = _replay(late, work, work - wire, dt)
+    without_wait = _replay(late, work, work - wait, dt)
+    # the former split: wall time in advance less the drivers' own waits (python-can's
+    # parsing and the sensor thread's counted as wire, the reads outside advance as rest)
+    old_code = np.maximum(0.0, adv - old_wire)
+    from_code = float(replayed - without_code)
+    lo, hi = poisson_interval(int(from_code))
     steps = np.asarray(step_times, dtype=float)
     return {
         "hw_overruns_replayed": float(replayed),
         "hw_overruns_without_driver_code": float(without_code),
-        "hw_overruns_without_wire_wait": float(without_wire),
-        "hw_overruns_from_driver_code": float(hw["overruns"]) - float(without_code),
+        "hw_overruns_without_wait": float(without_wait),
+        "hw_overruns_from_driver_code": from_code,
+        "hw_overruns_from_driver_code_low95": lo,
+        "hw_overruns_from_driver_code_high95": hi,
+        "hw_overruns_from_driver_code_former_split": float(
+            replayed - _replay(late, work, work - old_code, dt)),
         "hw_overrun_work_us_median": med(work[over]),
         "hw_overrun_driver_code_us_median": med(code[over]),
-        "hw_overrun_wire_wait_us_median": med(wire[over]),
+        "hw_overrun_wait_us_median": med(wait[over]),
         "hw_overrun_rest_us_median": med(rest[over]),
         "hw_driver_code_us_median": med(code),
-        "hw_wire_wait_us_median": med(wire),
+        "hw_driver_code_us_p99": float(np.percentile(code, 99)) * us if n else math.nan,
+        "hw_driver_code_former_split_us_median": med(old_code),
+        "hw_wait_us_median": med(wait),
+        "hw_rest_us_median": med(rest),
         "hw_emulator_step_us_median": med(steps),
         "hw_emulator_step_us_p99": float(np.percentile(steps, 99)) * us if len(steps)
         else math.nan,
     }
+
+
+def emulator_loop(duration: float) -> tuple[dict[str, Any], dict[str, float]]:
+    """The session paced at 1 kHz for ``duration`` [s] against ``cablehaptics emulate`` in
+    another process, after a 0.2 s run that takes the start-up costs; returns the loop's
+    timing and its attribution (:func:`_attribute`)."""
+    from ..emulator.server import EmulatorProcess
+
+    with tempfile.TemporaryDirectory() as tmp, EmulatorProcess(tmp) as emu:
+        _loop(emu.hardware, 0.2)  # start-up (imports, caches) excluded
+        parts: list = []
+        hw = _loop(emu.hardware, duration, parts)
+        steps = emu.request(cmd="step_times")["step_times"]
+    return hw, _attribute(hw, parts, steps, 1e-3)
 
 
 def run(quick: bool = True) -> dict[str, Any]:
@@ -252,14 +322,8 @@ def run(quick: bool = True) -> dict[str, Any]:
                                                + codec["socketcand_recv_parse_us"])
     duration = 3.0 if quick else 10.0
     try:
-        from ..emulator.server import EmulatorProcess
-
-        with tempfile.TemporaryDirectory() as tmp, EmulatorProcess(tmp) as emu:
-            _loop(emu.hardware, 0.2)  # start-up (imports, caches) excluded
-            parts: list = []
-            hw = _loop(emu.hardware, duration, parts)
-            steps = emu.request(cmd="step_times")["step_times"]
-        out.update(_attribute(hw, parts, steps, 1e-3))
+        hw, attribution = emulator_loop(duration)
+        out.update(attribution)
     except Exception as exc:  # the report says why instead of losing the other numbers
         out["hw_loop_error"] = f"{type(exc).__name__}: {exc}"
         hw = {"lateness_us_p99": math.nan, "overruns": math.nan, "overrun_fraction": math.nan,
