@@ -159,7 +159,8 @@ def open_bus(
 ) -> Any:
     """Open a python-can bus.
 
-    ``socketcand`` connects over TCP (host, port) with TCP_NODELAY; ``socketcan`` and the other
+    ``socketcand`` connects over TCP (host, port) with TCP_NODELAY, through the lean raw-mode
+    client :class:`~cablehaptics.drivers.socketcand_bus.SocketcandBus`; ``socketcan`` and the other
     hardware interfaces take the channel and bit rate; ``virtual`` is the in-process bus of unit
     tests. ``udp_multicast`` is refused: it leaves the loopback interface.
 
@@ -210,10 +211,9 @@ def open_bus(
 
 def _connect(can: Any, kwargs: dict[str, Any]) -> Any:
     if kwargs["interface"] == "socketcand":
-        # python-can's socketcand client retries connect() for 10 s in a busy loop when nobody
-        # listens; probe once first so that a missing server is reported at once.
-        import socket
+        # the lean raw-mode client (one write per period, one parse per read; see
+        # socketcand_bus), a python-can bus like python-can's own socketcand interface
+        from .socketcand_bus import SocketcandBus
 
-        with socket.create_connection((kwargs["host"], kwargs["port"]), timeout=2.0):
-            pass
+        return SocketcandBus(kwargs["channel"], kwargs["host"], kwargs["port"])
     return can.Bus(**kwargs)

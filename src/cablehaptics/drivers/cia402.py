@@ -424,6 +424,11 @@ class _Codec:
         self._rpdo_prefix = [f"< send {_RPDO1 + nid:03X} 2 " for nid in config.node_ids]
         self._sync_text = "< send 080 0  >"
         self._heartbeat_text = f"< send {0x700 + config.controller_id:03X} 1 5 >"
+        # encode_text's format: every RPDO's two bytes in hex, the SYNC (and the heartbeat)
+        self._text = "".join(f"< send {_RPDO1 + nid:03X} 2 %x %x >"
+                             for nid in config.node_ids) + self._sync_text
+        self._text_beat = self._text + self._heartbeat_text
+        self._args = [0] * (2 * n)
         self._pack = struct.Struct("<h").pack_into
         self._unpack = struct.Struct("<ih" if config.torque_actual == "tpdo1"
                                      else "<ii").unpack_from
@@ -444,6 +449,28 @@ class _Codec:
             p = lim if p > lim else -lim if p < -lim else p
             sent[i] = p
             pack(msg.data, 0, p)
+
+    def encode_text(self, torques: Sequence[float], heartbeat: bool) -> str:
+        """:meth:`encode` and :meth:`socketcand_text` in one pass, without the frames'
+        :class:`can.Message` objects (the socketcand fast path): the period's RPDOs, SYNC (and
+        heartbeat) as one socketcand command string."""
+        if len(torques) != self.n:
+            raise ValueError(f"{len(torques)} torques for {self.n} drives")
+        sent = self.sent
+        to = self.to_permille
+        limit = self.limit
+        args = self._args
+        for i in range(self.n):
+            v = torques[i] * to[i]
+            if not -1e9 < v < 1e9:  # also NaN
+                raise ValueError(f"torque of drive {i} = {torques[i]!r} is not finite")
+            p = round(v)
+            lim = limit[i]
+            p = lim if p > lim else -lim if p < -lim else p
+            sent[i] = p
+            args[2 * i] = p & 0xFF
+            args[2 * i + 1] = (p >> 8) & 0xFF
+        return (self._text_beat if heartbeat else self._text) % tuple(args)
 
     def socketcand_text(self, heartbeat: bool) -> str:
         """The period's RPDOs, SYNC (and heartbeat) as one socketcand command string, for one
@@ -466,14 +493,19 @@ class _Codec:
         """
         if msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
             return 0
-        slot = self.slot.get(msg.arbitration_id)
+        return self.decode_frame(msg.arbitration_id, msg.data, pos, vel, sw, seen)
+
+    def decode_frame(self, cob: int, data: Any, pos: list[int], vel: list[int], sw: list[int],
+                     seen: list[int]) -> int:
+        """:meth:`decode` of a standard data frame given as its COB-ID and data bytes (an
+        identifier that is no 11-bit COB-ID of the drives is ignored)."""
+        slot = self.slot.get(cob)
         if slot is None:
             return 0
         kind, i = slot
-        data = msg.data
         if kind == 0:
             if len(data) != self.len1:
-                raise _bad_frame(self.ids[i], msg.arbitration_id, data,
+                raise _bad_frame(self.ids[i], cob, data,
                                  f"{self.len1} bytes (TPDO1: {self.what1})")
             if self.torque_in_1:
                 pos[i], self.tq[i] = self._unpack(data, 0)
@@ -484,7 +516,7 @@ class _Codec:
             return int(new)
         if kind == 1:
             if len(data) != self.len2:
-                raise _bad_frame(self.ids[i], msg.arbitration_id, data,
+                raise _bad_frame(self.ids[i], cob, data,
                                  f"{self.len2} bytes (TPDO2: {self.what2})")
             if self.statusword:
                 sw[i] = data[0] | data[1] << 8
@@ -495,7 +527,7 @@ class _Codec:
             return int(new)
         if kind == 2:
             if len(data) != 8:
-                raise _bad_frame(self.ids[i], msg.arbitration_id, data, "an 8-byte EMCY")
+                raise _bad_frame(self.ids[i], cob, data, "an 8-byte EMCY")
             code = data[0] | data[1] << 8
             if code == 0:
                 return 0
@@ -558,6 +590,7 @@ class Cia402Drives(ReelDriveDriver):
         self._nodes: list[Any] = []
         self._codec: _Codec | None = None
         self._batch: Any = None
+        self._lean = False  # the bus has the lean socketcand fast path (read_frames)
         self._stale = False  # a period timed out: drain its late frames first
         self._loop_hb = config.loop_heartbeat
         self._cycling = False  # the cyclic exchange owns the bus (canopen's notifier stopped)
@@ -576,6 +609,9 @@ class Cia402Drives(ReelDriveDriver):
         self._vel = [0] * n
         self._sw = [0] * n
         self._seen = [0] * n
+        self._pending = False  # a SYNC sent whose answers are not taken yet
+        self._deadline = 0.0  # [s] time.monotonic() by which they must have arrived
+        self._start_time = 0.0  # [s] wall time of the last start_cycle
 
     # ------------------------------------------------------------------ bring-up
     def open(self) -> None:
@@ -659,7 +695,10 @@ class Cia402Drives(ReelDriveDriver):
             rated.append(r)
             limits.append(lim)
         self._codec = _Codec(cfg, rated, limits, can)
-        # socketcand: one TCP write per period (python-can's own writer, all frames at once)
+        # socketcand: one TCP write per period, all frames at once, and one parse of every
+        # frame that arrived per read (the lean client); python-can's own socketcand bus: its
+        # writer, all frames at once
+        self._lean = callable(getattr(self._bus, "read_frames", None))
         self._batch = getattr(self._bus, "_tcp_send", None) if cfg.interface == "socketcand" \
             else None
         net.nmt.send_command(0x01)  # start, all nodes
@@ -858,14 +897,30 @@ class Cia402Drives(ReelDriveDriver):
 
     # ------------------------------------------------------------------ cyclic exchange
     def cycle(self, torques: Sequence[float]) -> DriveFeedback:
-        """One period: RPDO1 torques to every drive, SYNC, then every drive's TPDO(s).
+        """One period: RPDO1 torques to every drive, SYNC, then every drive's TPDO(s)
+        (:meth:`start_cycle` then :meth:`finish_cycle`).
 
         Raises:
             DriverTimeoutError: A drive's TPDO did not arrive within ``sync_timeout``.
             DriverIOError: An EMCY, a malformed TPDO, a rebooted drive, or a bus failure.
         """
-        clock = time.perf_counter
-        t_start = clock()
+        self.start_cycle(torques)
+        return self.finish_cycle()
+
+    def start_cycle(self, torques: Sequence[float]) -> None:
+        """The first half of :meth:`cycle`: the RPDO1 torques to every drive and the SYNC
+        (and the controller's heartbeat when due), in one write; returns without waiting for
+        the drives' answers, which :meth:`finish_cycle` takes (the caller may work meanwhile;
+        the drives sample their positions at the SYNC, so the feedback is the same whenever it
+        is taken). A pending exchange is finished first.
+
+        Raises:
+            DriverIOError: Not enabled, a non-finite torque, or a bus failure.
+            DriverTimeoutError, DriverIOError: From finishing a pending exchange.
+        """
+        if self._pending:
+            self.finish_cycle()
+        t_start = time.perf_counter()
         codec = self._codec
         if codec is None or not self._enabled:
             raise DriverIOError("cycle() before enable()", device=self.name,
@@ -873,28 +928,38 @@ class Cia402Drives(ReelDriveDriver):
         if not self._cycling:
             self._enter_cycling()
         self._loop_beats = True
+        now = time.monotonic()
+        beat = self._loop_hb and now >= self._hb_due
+        lean = self._lean
         try:
-            codec.encode(torques)
+            if lean:
+                text = codec.encode_text(torques, beat)
+            else:
+                codec.encode(torques)
         except ValueError as exc:
             raise DriverIOError(str(exc), device=self.name, address=self.address,
                                 expected=f"{self.n_drives} finite torques [N m]") from exc
         bus = self._bus
         seen = self._seen
-        pos, vel, sw = self._pos, self._vel, self._sw
-        now = time.monotonic()
-        waited = 0.0
         try:
             if self._stale:  # after a timeout: late TPDOs of that period must not count here
-                while (old := bus.recv(0.0)) is not None:
-                    codec.decode(old, pos, vel, sw, seen)
+                pos, vel, sw = self._pos, self._vel, self._sw
+                if lean:
+                    while old_frames := bus.read_frames(0.0):
+                        for cob, data in old_frames:
+                            codec.decode_frame(cob, data, pos, vel, sw, seen)
+                else:
+                    while (old := bus.recv(0.0)) is not None:
+                        codec.decode(old, pos, vel, sw, seen)
                 self._stale = False
             for i in range(len(seen)):
                 seen[i] = 0
-            beat = self._loop_hb and now >= self._hb_due
             if beat:
                 self._hb_due = now + self._hb_period
             with self._send_lock:
-                if self._batch is not None:
+                if lean:
+                    bus.send_text(text)
+                elif self._batch is not None:
                     self._batch(codec.socketcand_text(beat))
                 else:
                     for msg in codec.rpdo:
@@ -902,8 +967,45 @@ class Cia402Drives(ReelDriveDriver):
                     bus.send(codec.sync)
                     if beat:
                         bus.send(codec.heartbeat)
-            deadline = time.monotonic() + self.config.sync_timeout
-            got = 0
+        except DriverError:
+            raise
+        except Exception as exc:  # python-can errors
+            raise DriverIOError(f"CAN bus failed ({type(exc).__name__}: {exc})",
+                                device=self.name, address=self.address) from exc
+        self._deadline = time.monotonic() + self.config.sync_timeout
+        self._pending = True
+        self._start_time = time.perf_counter() - t_start
+
+    @property
+    def pending(self) -> bool:
+        """Whether a SYNC was sent whose answers :meth:`finish_cycle` has not taken yet."""
+        return self._pending
+
+    def finish_cycle(self) -> DriveFeedback:
+        """The second half of :meth:`cycle`: every drive's TPDO(s) of the last SYNC, within
+        ``sync_timeout`` of it; the drives' feedback.
+
+        Raises:
+            DriverIOError: No SYNC pending (no :meth:`start_cycle`), an EMCY, a malformed TPDO,
+                a rebooted drive, or a bus failure.
+            DriverTimeoutError: A drive's TPDO did not arrive within ``sync_timeout``.
+        """
+        clock = time.perf_counter
+        t_start = clock()
+        if not self._pending:
+            raise DriverIOError("finish_cycle() without start_cycle()", device=self.name,
+                                address=self.address, expected="start_cycle() first")
+        self._pending = False
+        codec = self._codec
+        bus = self._bus
+        seen = self._seen
+        pos, vel, sw = self._pos, self._vel, self._sw
+        deadline = self._deadline
+        lean = self._lean
+        decode_frame = codec.decode_frame
+        waited = 0.0
+        got = 0
+        try:
             while got < codec.expected:
                 now = time.monotonic()
                 if self._loop_hb and now >= self._hb_due:  # a long wait keeps beating
@@ -915,6 +1017,16 @@ class Cia402Drives(ReelDriveDriver):
                 if wait > left:
                     wait = left
                 t_wait = clock()
+                if lean:
+                    frames = bus.read_frames(wait if wait > 0.0 else 0.0)
+                    waited += clock() - t_wait
+                    if not frames:
+                        if left <= 0.0:
+                            break
+                        continue
+                    for cob, data in frames:
+                        got += decode_frame(cob, data, pos, vel, sw, seen)
+                    continue
                 msg = bus.recv(wait if wait > 0.0 else 0.0)
                 waited += clock() - t_wait
                 if msg is None:
@@ -923,8 +1035,10 @@ class Cia402Drives(ReelDriveDriver):
                     continue
                 got += codec.decode(msg, pos, vel, sw, seen)
         except DriverError:
+            self._stale = True
             raise
         except Exception as exc:  # python-can errors
+            self._stale = True
             raise DriverIOError(f"CAN bus failed ({type(exc).__name__}: {exc})",
                                 device=self.name, address=self.address) from exc
         if got < codec.expected:
@@ -938,9 +1052,10 @@ class Cia402Drives(ReelDriveDriver):
                 expected=f"every drive's feedback within {self.config.sync_timeout * 1e3:g} ms")
         self.stats["cycles"] += 1
         fb = codec.feedback(pos, vel, sw)
-        #: The last cycle's wall time [s] and the part of it spent in the bus's receive (waiting
-        #: for the drives' frames, and the transport's own parsing of them).
-        self.last_cycle_time, self.last_wait_time = clock() - t_start, waited
+        #: The last cycle's wall time [s] (its two halves) and the part of it spent in the
+        #: bus's receive (waiting for the drives' frames, and the transport's own parsing of
+        #: them).
+        self.last_cycle_time, self.last_wait_time = self._start_time + clock() - t_start, waited
         return fb
 
     def _enter_cycling(self) -> None:
@@ -952,6 +1067,9 @@ class Cia402Drives(ReelDriveDriver):
         self._hb_due = 0.0
 
     def _leave_cycling(self) -> None:
+        if self._pending:  # its answers are no longer taken: a later cycle drains them
+            self._pending = False
+            self._stale = True
         if not self._cycling:
             return
         import can

@@ -16,6 +16,9 @@
     torque_periods = 3          # last two commands by more, this many periods running, is
                                 # stuck: every drive is quick-stopped (when the drives report
                                 # their torque: CiA 402 torque actual 0x6077)
+    pipeline = true             # send torques + SYNC at the end of a period and take the
+                                # answers at the next one's readings (the wait on the wire
+                                # overlaps the sleep; same readings); false: wait in advance
     home = "activation"         # encoder offsets taken at activation with the handle held at
                                 # home, or the path of a home file written by `cablehaptics home`
     initial_lengths = [...]     # rho_i0 at home [m]; default: the device file's
@@ -77,6 +80,7 @@ class HardwareConfig:
     source: str | None = None
     torque_tolerance: float | None = None
     torque_periods: int = 3
+    pipeline: bool = True
 
     @classmethod
     def from_table(cls, table: Table, *, reel_radius: float = 0.02, rate: float = 1000.0
@@ -103,6 +107,7 @@ class HardwareConfig:
                                   exclusive_minimum=True)
                      if table.has("torque_tolerance") else None)
         periods = table.integer("torque_periods", 3, minimum=1)
+        pipeline = _boolean(table, "pipeline", True)
         home = table.string("home", "activation")
         rho0 = None
         if table.has("initial_lengths"):
@@ -122,7 +127,7 @@ class HardwareConfig:
         table.finish()
         return cls(realtime, lockstep, timeout, velocity, ramp, home, rho0, sensor_type,
                    drive_type, sensor_cfg, drive_cfg, table.source,
-                   torque_tolerance=tolerance, torque_periods=periods)
+                   torque_tolerance=tolerance, torque_periods=periods, pipeline=pipeline)
 
     def build_drivers(self) -> tuple[Any, Any]:
         """New (unopened) sensor and drive drivers of this configuration."""

@@ -80,6 +80,13 @@ class HardwareDevice(Device):
             command that counts as following it [N m]; ``None``: 2 % of the device's largest
             torque (0.04 N m, 2 N of tension on the paper device).
         torque_periods: Periods running over the tolerance that make a drive stuck.
+        pipeline: Send each period's torques and SYNC in :meth:`advance` and take the
+            drives' answers (and the sensor's record) at the next reading, so that the wait
+            for the wire overlaps the loop's sleep until the next period (the drives sample
+            at the SYNC: the readings are the same as with ``False``, which waits in
+            :meth:`advance`). Used when the drive driver has ``start_cycle`` /
+            ``finish_cycle`` (CiA 402); otherwise every exchange is whole in
+            :meth:`advance`.
 
     Raises:
         ConfigurationError: On a bad option.
@@ -103,6 +110,7 @@ class HardwareDevice(Device):
         ramp_time: float = 0.2,
         torque_tolerance: float | None = None,
         torque_periods: int = 3,
+        pipeline: bool = True,
     ) -> None:
         from dataclasses import replace
 
@@ -157,6 +165,8 @@ class HardwareDevice(Device):
                 torque_periods < 1):
             raise ConfigurationError("torque_periods", torque_periods, "an integer >= 1")
         self.torque_periods = torque_periods
+        self.pipeline = bool(pipeline) and callable(getattr(drives, "start_cycle", None))
+        self._pending = False  # advance sent a SYNC whose answers are not taken yet
         self._torque_over = [0] * m
         self._torque_prev: tuple[float, ...] = self._zero
         #: The torque check's record: ``checked`` periods, ``largest_residual`` [N m] (the
@@ -190,7 +200,7 @@ class HardwareDevice(Device):
                   realtime=cfg.realtime, sensor_lockstep=cfg.sensor_lockstep,
                   sensor_timeout=cfg.sensor_timeout, velocity=cfg.velocity,
                   ramp_time=cfg.ramp_time, torque_tolerance=cfg.torque_tolerance,
-                  torque_periods=cfg.torque_periods)
+                  torque_periods=cfg.torque_periods, pipeline=cfg.pipeline)
         dev.source = cfg.source
         dev.activate_on_first_use = True
         if not defer_connect:
@@ -317,6 +327,7 @@ class HardwareDevice(Device):
         and quick stop take over); it is recorded in :attr:`errors`."""
         if self.state != "active":
             return
+        self._finish()
         self.state = "deactivating"
         start = self._sent
         n = max(1, round(self.ramp_time / self.dt))
@@ -448,6 +459,8 @@ class HardwareDevice(Device):
         """
         if self.state != "active":
             self._first_use("read_cable_lengths")
+        if self._pending:
+            self._finish()
         return list(self._lengths)
 
     def read_cable_velocities(self) -> list[float]:
@@ -458,6 +471,8 @@ class HardwareDevice(Device):
         """
         if self.state != "active":
             self._first_use("read_cable_velocities")
+        if self._pending:
+            self._finish()
         return list(self._rates)
 
     def read_force(self) -> tuple[float, float, float]:
@@ -468,6 +483,8 @@ class HardwareDevice(Device):
         """
         if self.state != "active":
             self._first_use("read_force")
+        if self._pending:
+            self._finish()
         return self._force
 
     def command_torques(self, torques: Sequence[float]) -> None:
@@ -500,8 +517,27 @@ class HardwareDevice(Device):
         if abs(dt - self.dt) > 1e-9 * self.dt:
             raise DeviceError(f"advance: dt = {dt!r} s: expected the control period "
                               f"{self.dt!r} s")
+        if self._pending:  # nobody read the last period's answers: take them first
+            self._finish()
         cmd = self._command
         t0 = time.perf_counter()
+        if self.pipeline:
+            self._steps += 1
+            if self._drive_fault is None:
+                self._sent = cmd
+                try:
+                    self.drives.start_cycle(cmd)  # type: ignore[attr-defined]
+                except DriverError as exc:
+                    self._drive_fault = f"drive {exc}"
+                    self._lengths = self._rates = (_NAN,) * self._m
+                    self.quick_stop()
+                else:
+                    self._pending = True
+                    self._wait = time.perf_counter() - t0
+                    return
+            self._read_sensor()
+            self._wait = time.perf_counter() - t0
+            return
         if self._drive_fault is None:
             self._sent = cmd
             try:
@@ -522,6 +558,30 @@ class HardwareDevice(Device):
         self.sensor_time = t2 - t1
         self._steps += 1
 
+    def _finish(self) -> None:
+        """Take the answers of the SYNC that :meth:`advance` sent (``pipeline``): the drives'
+        feedback, then the sensor's record; a driver error becomes a latched drive fault and
+        a quick stop, as in :meth:`advance`."""
+        if not self._pending:
+            return
+        self._pending = False
+        t0 = time.perf_counter()
+        try:
+            fb = self.drives.finish_cycle()  # type: ignore[attr-defined]
+        except DriverError as exc:
+            if self._drive_fault is None:
+                self._drive_fault = f"drive {exc}"
+        else:
+            self._take(fb)
+        if self._drive_fault is not None:
+            self._lengths = self._rates = (_NAN,) * self._m
+            self.quick_stop()
+        t1 = time.perf_counter()
+        self._read_sensor()
+        t2 = time.perf_counter()
+        self._wait += t2 - t0
+        self.sensor_time = t2 - t1
+
     def time(self) -> float:
         """Periods since activation times dt [s] (activates a device opened by
         :meth:`from_config` on its first call)."""
@@ -538,6 +598,7 @@ class HardwareDevice(Device):
             self._drive_fault = "drive quick stop commanded (a motor ignored its torque)"
         self._lengths = self._rates = (_NAN,) * self._m
         self._sent = self._zero
+        self._pending = False  # its answers are not waited for (the driver drains them)
         if self.state in ("active", "deactivating"):
             try:
                 self.drives.quick_stop()
@@ -545,13 +606,18 @@ class HardwareDevice(Device):
                 self.errors.append(str(exc))
 
     def fault(self) -> str | None:
-        """The latched drive fault, else the current sensor fault, else ``None``."""
+        """The latched drive fault, else the current sensor fault, else ``None`` (after the
+        answers of a pending exchange are taken)."""
+        if self._pending:
+            self._finish()
         return self._drive_fault or self._sensor_fault
 
     def diagnostics(self) -> dict[str, object]:
         """``commanded_torques`` (m) [N m]: the torques last sent to the drives;
         ``exchange_time`` [s]: the last period's wall time in the drive and sensor exchange
-        (mostly waiting on the wire); ``sensor_sequence``: the record's sequence number."""
+        (mostly waiting on the wire; with ``pipeline``, the sending in :meth:`advance` and
+        the taking of the answers at the next reading); ``sensor_sequence``: the record's
+        sequence number."""
         return {"commanded_torques": self._sent, "exchange_time": self._wait,
                 "sensor_sequence": float(self._seq)}
 
