@@ -40,3 +40,42 @@ def test_replay_reproduces_the_schedule_and_its_counterfactuals():
         _late, truth = _loop(work - less, jitter)
         assert _replay(late, work, work - less, DT) == truth
     assert _replay(late, work, work - wire, DT) < over
+
+
+def test_overrun_episodes_and_the_code_s_share_against_brute_force():
+    from cablehaptics.bench.hardware import _episodes, _replay_periods
+
+    rng = np.random.default_rng(5)
+    n = 3000
+    wire = np.where(rng.random(n) < 0.03, rng.uniform(0.5e-3, 4e-3, n), rng.uniform(0, 3e-4, n))
+    code = rng.uniform(1e-4, 4e-4, n)
+    jitter = rng.exponential(3e-5, n)
+    work = wire + code
+    late, _ = _loop(work, jitter)
+
+    def brute(w):  # the overrun periods of the brute-force schedule
+        end, over = 0.0, np.zeros(n, dtype=bool)
+        for k in range(n):
+            start = max(k * DT, end) + jitter[k]
+            end = start + w[k]
+            over[k] = k > 0 and end > (k + 1) * DT
+        return over
+
+    np.testing.assert_array_equal(_replay_periods(late, work, work, DT), brute(work))
+    free = brute(work - code)
+    np.testing.assert_array_equal(_replay_periods(late, work, work - code, DT), free)
+    over = brute(work)
+    runs, k = [], 1
+    while k < n:  # maximal runs of consecutive overruns, by hand
+        if over[k]:
+            j = k
+            while j < n and over[j]:
+                j += 1
+            runs.append((k, j))
+            k = j
+        else:
+            k += 1
+    assert _episodes(over) == runs and len(runs) > 20
+    assert not (free & ~over).any()  # removing work removes overruns, never adds one
+    code_only = [r for r in runs if not free[r[0]:r[1]].any()]
+    assert 0 < len(code_only) < len(runs)

@@ -212,6 +212,11 @@ def _replay(late: Any, measured: Any, work: Any, dt: float) -> int:
     k overruns when its start lateness plus its work exceeds dt; the next one starts at its
     slot plus its jitter, or when this one ended. The first period (which sets the schedule)
     is not counted."""
+    return int(_replay_periods(late, measured, work, dt).sum())
+
+
+def _replay_periods(late: Any, measured: Any, work: Any, dt: float) -> Any:
+    """:func:`_replay`'s overruns, as a boolean per period (the first one False)."""
     import numpy as np
 
     late = np.asarray(late, dtype=float)
@@ -221,13 +226,26 @@ def _replay(late: Any, measured: Any, work: Any, dt: float) -> int:
     # each wake-up's jitter beyond the lag the period before left
     behind = np.maximum(0.0, late[:-1] + measured[:-1] - dt)
     jitter = np.maximum(0.0, late[1:] - behind)
-    count, lag = 0, 0.0
+    over = np.zeros(n, dtype=bool)
+    lag = 0.0
     for k in range(1, n):
         start = lag + jitter[k - 1]
-        if start + work[k] > dt:
-            count += 1
-        lag = max(0.0, start + work[k] - dt)
-    return count
+        end = start + work[k]
+        if end > dt:
+            over[k] = True
+            lag = end - dt
+        else:
+            lag = 0.0
+    return over
+
+
+def _episodes(over: Any) -> list[tuple[int, int]]:
+    """The maximal runs of consecutive overrun periods, as ``(first, last + 1)``."""
+    import numpy as np
+
+    edges = np.diff(np.concatenate(([0], over.astype(np.int8), [0])))
+    return list(zip(np.nonzero(edges == 1)[0].tolist(), np.nonzero(edges == -1)[0].tolist(),
+                    strict=True))
 
 
 def _attribute(hw: dict[str, Any], parts: list, step_times: list[float], dt: float
@@ -253,9 +271,17 @@ def _attribute(hw: dict[str, Any], parts: list, step_times: list[float], dt: flo
     def med(x: Any) -> float:
         return float(np.median(x)) * us if len(x) else math.nan
 
-    replayed = _replay(late, work, work, dt)
-    without_code = _replay(late, work, work - code, dt)
+    over_all = _replay_periods(late, work, work, dt)
+    over_free = _replay_periods(late, work, work - code, dt)
+    replayed = int(over_all.sum())
+    without_code = int(over_free.sum())
     without_wait = _replay(late, work, work - wait, dt)
+    # a stall of many periods makes a run of overruns while the loop catches up: the runs
+    # (episodes) are the independent events; one is the code's when none of its periods
+    # overruns without the code
+    episodes = _episodes(over_all)
+    code_episodes = sum(1 for a, b in episodes if not over_free[a:b].any())
+    e_lo, e_hi = poisson_interval(code_episodes)
     # the former split: wall time in advance less the drivers' own waits (python-can's
     # parsing and the sensor thread's counted as wire, the reads outside advance as rest)
     old_code = np.maximum(0.0, adv - old_wire)
@@ -269,6 +295,11 @@ def _attribute(hw: dict[str, Any], parts: list, step_times: list[float], dt: flo
         "hw_overruns_from_driver_code": from_code,
         "hw_overruns_from_driver_code_low95": lo,
         "hw_overruns_from_driver_code_high95": hi,
+        "hw_overrun_episodes": float(len(episodes)),
+        "hw_overrun_episodes_from_driver_code": float(code_episodes),
+        "hw_overrun_episodes_from_driver_code_low95": e_lo,
+        "hw_overrun_episodes_from_driver_code_high95": e_hi,
+        "hw_overrun_episode_longest": float(max((b - a for a, b in episodes), default=0)),
         "hw_overruns_from_driver_code_former_split": float(
             replayed - _replay(late, work, work - old_code, dt)),
         "hw_overrun_work_us_median": med(work[over]),
@@ -324,6 +355,7 @@ def run(quick: bool = True) -> dict[str, Any]:
     try:
         hw, attribution = emulator_loop(duration)
         out.update(attribution)
+        out["hw_loop_periods"] = hw["steps"]
     except Exception as exc:  # the report says why instead of losing the other numbers
         out["hw_loop_error"] = f"{type(exc).__name__}: {exc}"
         hw = {"lateness_us_p99": math.nan, "overruns": math.nan, "overrun_fraction": math.nan,
