@@ -258,6 +258,9 @@ class HardwareDevice(Device):
         """
         if self.state != "new":
             raise DeviceError(f"configure: the device is {self.state}, expected new")
+        if self.sensor_lockstep and callable(getattr(self.sensor, "receive_in_caller", None)):
+            # the loop waits for every record: no receiver thread to hand each one over
+            self.sensor.receive_in_caller()
         self.sensor.open()
         self.drives.open()
         if self.drives.n_drives != self._m:

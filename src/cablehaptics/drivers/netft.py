@@ -14,7 +14,9 @@ No maintained Python library speaks RDT, so this module is the client, written f
   [counts/(N m)] from the configuration (they differ per transducer).
 
 :class:`NetFtSensor` keeps a background receiver thread that parses every datagram and keeps
-only the newest record. From ``rdt_sequence`` it counts lost datagrams (gaps) and out-of-order
+only the newest record (or, after :meth:`NetFtSensor.receive_in_caller`, as the hardware device
+does in lock-step with the emulator, takes them in the caller's thread inside its reads and
+waits). From ``rdt_sequence`` it counts lost datagrams (gaps) and out-of-order
 ones (late or duplicated; a late datagram that fills a counted gap is taken back from ``lost``),
 modulo 2^32. A late datagram never replaces a newer record. Datagrams that are not exactly 36
 bytes, or come from another address than the configured sensor, are counted as ``bad`` and never
@@ -49,6 +51,7 @@ address of the route to the sensor: 127.0.0.1 for an emulator on loopback).
 from __future__ import annotations
 
 import math
+import select
 import socket
 import struct
 import threading
@@ -371,6 +374,9 @@ class NetFtSensor(ForceSensorDriver):
 
     def __init__(self, config: NetFtConfig, *, clock=time.monotonic) -> None:
         self.config = config
+        #: Receive in a background thread (the default), or in the caller's thread inside
+        #: :meth:`read`, :meth:`wait_newer` and :meth:`bias` (:meth:`receive_in_caller`).
+        self.receiver_thread = True
         self.address = f"{config.host}:{config.port}"
         self._clock = clock
         self._sock: socket.socket | None = None
@@ -397,6 +403,21 @@ class NetFtSensor(ForceSensorDriver):
         self._force_offset = (0.0, 0.0, 0.0)  # sensor frame [N]
         self._torque_offset = (0.0, 0.0, 0.0)  # sensor frame [N m]
         self.biased = False
+
+    def receive_in_caller(self) -> None:
+        """Take the datagrams in the caller's thread instead of a background one (before
+        :meth:`open`): for a caller that waits for each record anyway (lock-step with the
+        emulator, :meth:`wait_newer` every period), a second thread only adds a hand-over per
+        record (the interpreter lock, an event) on the caller's critical path. Every datagram
+        is still parsed and counted; only the newest record is kept.
+
+        Raises:
+            DriverIOError: The sensor is already open.
+        """
+        if self._sock is not None:
+            raise DriverIOError("receive_in_caller() after open()", device=self.name,
+                                address=self.address, expected="before open()")
+        self.receiver_thread = False
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -429,7 +450,7 @@ class NetFtSensor(ForceSensorDriver):
             if cfg.local_host is not None:
                 sock.bind((cfg.local_host, 0))
             sock.connect(peer)
-            sock.settimeout(0.05)
+            sock.settimeout(0.05 if self.receiver_thread else 0.0)
         except OSError as exc:
             sock.close()
             raise DriverInitializationError(
@@ -439,8 +460,10 @@ class NetFtSensor(ForceSensorDriver):
         self._sock = sock
         self._peer = (peer[0], peer[1])
         self._running = True
-        self._thread = threading.Thread(target=self._receive, name="netft-rdt", daemon=True)
-        self._thread.start()
+        if self.receiver_thread:
+            self._thread = threading.Thread(target=self._receive, name="netft-rdt",
+                                            daemon=True)
+            self._thread.start()
         try:
             self._send(CMD_START_STREAMING, 0)
             self._collect(1, cfg.connect_timeout, "the first RDT record", after=-1)
@@ -518,6 +541,8 @@ class NetFtSensor(ForceSensorDriver):
         ``fault`` is ``"stale"`` before the first record, ``"status"``, ``"saturated"`` or
         ``None`` (see the module docstring).
         """
+        if not self.receiver_thread and self._sock is not None:
+            self._drain()
         newest = self._newest
         if newest is None:
             return WrenchReading((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, -1, "stale", 0)
@@ -534,6 +559,8 @@ class NetFtSensor(ForceSensorDriver):
 
     def _wait_newest(self, sequence: int, timeout: float) -> _Newest:
         deadline = time.monotonic() + timeout
+        if not self.receiver_thread:
+            return self._wait_newest_here(sequence, deadline, timeout)
         while True:
             for _ in range(2):  # check, clear the event, check again, then wait
                 newest = self._newest
@@ -548,6 +575,42 @@ class NetFtSensor(ForceSensorDriver):
                     f"no record after sequence {sequence}", device=self.name,
                     address=self.address, expected=f"a record within {timeout:g} s")
             self._arrived.wait(remaining)
+
+    def _wait_newest_here(self, sequence: int, deadline: float, timeout: float) -> _Newest:
+        """:meth:`_wait_newest` receiving in the caller's thread."""
+        sock = self._sock
+        while True:
+            if sock is not None:
+                self._drain()
+            newest = self._newest
+            if newest is not None and (
+                sequence < 0 or sequence_delta(newest.record.rdt_sequence, sequence) > 0
+            ):
+                return newest
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or sock is None:
+                raise DriverTimeoutError(
+                    f"no record after sequence {sequence}", device=self.name,
+                    address=self.address, expected=f"a record within {timeout:g} s")
+            try:
+                select.select((sock,), (), (), remaining)
+            except (OSError, ValueError):  # closed meanwhile: the next pass times out
+                sock = None
+
+    def _drain(self) -> None:
+        """Ingest every datagram waiting on the socket (caller-thread receiving)."""
+        sock = self._sock
+        clock = self._clock
+        while True:
+            try:
+                data = sock.recv(RECORD_SIZE + 64)  # type: ignore[union-attr]
+            except BlockingIOError:
+                return
+            except OSError as exc:  # ICMP unreachable (nobody listening yet), closed socket
+                self._stats["errors"] += 1
+                self._last_error = str(exc)
+                return
+            self.ingest(data, clock())
 
     def statistics(self) -> dict[str, int]:
         """Counters since construction: ``received`` (valid records), ``lost`` (gaps in

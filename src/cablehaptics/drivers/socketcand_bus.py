@@ -212,6 +212,24 @@ class SocketcandBus(can.BusABC):
         self.send_text(f"< send {ident} {len(data):X} {' '.join(f'{b:x}' for b in data)} >")
 
     def shutdown(self) -> None:
-        """Close the connection."""
+        """Close the connection gracefully: end the sending side (the server reads every
+        frame sent before the end), read what the server still sends until it closes too
+        (at most 0.5 s), then close. A socket closed with unread data sends a reset instead,
+        on which the server's system may discard frames it has not read yet (the last zero
+        torques)."""
         super().shutdown()
-        self._sock.close()
+        sock = self._sock
+        try:
+            sock.shutdown(socket.SHUT_WR)
+            deadline = time.monotonic() + 0.5
+            sock.settimeout(0.05)
+            while time.monotonic() < deadline:
+                try:
+                    if not sock.recv(65536):
+                        break
+                except TimeoutError:
+                    continue
+        except OSError:
+            pass
+        finally:
+            sock.close()
