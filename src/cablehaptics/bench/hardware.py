@@ -11,9 +11,13 @@ Keys (``run(quick)``):
   reading, the check of the drives' torque reports) measured with drivers that return at once.
   Its parts: ``cia402_codec_us``, ``netft_us``, ``device_layer_us``;
   ``cia402_codec_torque_actual_us`` is the codec with the torque actual value in TPDO1.
-- ``driver_cost_socketcand_us_median``: the same plus what the socketcand transport adds (the
-  frames' text out, python-can's parsing of the 4 frames in); a SocketCAN or PCAN interface has
-  its own per-frame cost instead.
+- ``driver_cost_socketcand_us_median``: the same on the driver's socketcand fast path, the
+  emulator's (and a rig's with a socketcand daemon) mapping (torque actual in TPDO1): the
+  RPDOs' text in one pass, the lean client's parsing of the 4 frames' text and their decoding
+  (``cia402_lean_socketcand_us``), plus the Net F/T and the device layer;
+  ``driver_cost_python_can_socketcand_us_median`` the former route (the codec, then the text,
+  then python-can's parser with a ``can.Message`` per frame). A SocketCAN or PCAN interface
+  has its own per-frame cost instead. None of these counts the system calls.
 - ``hw_loop_lateness_us_p99``, ``hw_loop_overruns``, ``hw_loop_overrun_fraction``,
   ``hw_loop_compute_us_median``: ``cablehaptics run --hardware`` paced at 1 kHz (3 s quick,
   10 s full) against ``cablehaptics emulate`` in another process on 127.0.0.1 (compute includes
@@ -21,23 +25,37 @@ Keys (``run(quick)``):
   the controller waits for); ``sim_loop_lateness_us_p99``, ``sim_loop_overruns``,
   ``sim_loop_compute_us_median``: the same session paced on the simulated device, in the same
   run.
-- The overruns of the loop against the emulator, attributed. Each period's work splits into
-  the drivers' own code (``HardwareDevice.advance`` minus the two waits below: encoding,
-  decoding, the device layer), the wait on the wire (the CiA 402 driver's time in the bus's
-  receive, for the drives' frames and the transport's parsing of them, plus the wait for the
-  sensor's record), and the rest (controller, supervisor, log); the emulator's own physics
-  step per period is reported beside (``hw_emulator_step_us_median``, ``..._p99``: part of
-  the wait). Medians over the overrun periods: ``hw_overrun_work_us_median``,
-  ``hw_overrun_driver_code_us_median``, ``hw_overrun_wire_wait_us_median``,
-  ``hw_overrun_rest_us_median``; over all periods ``hw_driver_code_us_median``,
-  ``hw_wire_wait_us_median``. Then the loop's schedule is replayed with the measured wake-up
-  jitter and each period's work less one part (a period starts at its slot or when the one
-  before ended, whichever is later; it overruns when start lateness + work > the period):
-  ``hw_overruns_without_driver_code`` (the drivers' code taking no time),
-  ``hw_overruns_without_wire_wait`` (an instant wire and emulator) and
-  ``hw_overruns_from_driver_code`` = ``hw_loop_overruns`` minus the first: the overruns the
-  drivers' own code adds (the target is none). ``hw_overruns_replayed`` is the replay of the
-  measured work (equals ``hw_loop_overruns`` when the replay is faithful).
+- The overruns of the loop against the emulator, attributed. The device's calls of each
+  period form two spans (the reads, back to back at the period's start; the command, the
+  diagnostics and ``advance``, back to back at its end), timed with the wall clock and the
+  process's CPU clock (:func:`_instrument`). The CPU time the controller's process used inside
+  them is the drivers' own code (the device layer, the CiA 402 and Net F/T drivers, the
+  socketcand client, their system calls, their threads); the rest of their wall time the
+  process did not run: the wait (for the emulator's answer over the wire, or for a CPU on
+  the loaded machine). The rest of the period's work is the controller, the supervisor and
+  the log. With the pipelined exchange the wait sits in the reads (the answers to the SYNC
+  the last period sent); with the waiting one in ``advance``. Medians over the overrun
+  periods: ``hw_overrun_work_us_median``, ``hw_overrun_driver_code_us_median``,
+  ``hw_overrun_wait_us_median``, ``hw_overrun_rest_us_median``; over all periods
+  ``hw_driver_code_us_median`` (and ``_p99``), ``hw_wait_us_median``, ``hw_rest_us_median``;
+  the emulator's own physics step per period ``hw_emulator_step_us_median``, ``..._p99``
+  (part of the wait). Then the loop's schedule is replayed with the measured wake-up jitter
+  and each period's work less one part (a period starts at its slot or when the one before
+  ended, whichever is later; it overruns when start lateness + work > the period):
+  ``hw_overruns_replayed`` (the measured work: equals ``hw_loop_overruns`` when the replay is
+  faithful), ``hw_overruns_without_driver_code``, ``hw_overruns_without_wait``, and
+  ``hw_overruns_from_driver_code``: the overrun periods that make their deadline when the
+  drivers' code takes no time (removing work never adds an overrun, so this is the replayed
+  count less the one without the code), with its exact Poisson interval (``_low95``,
+  ``_high95``). A stall of many periods makes a run of overruns while the loop catches up, so
+  the periods are not independent events: ``hw_overrun_episodes`` counts the runs of
+  consecutive overruns, ``hw_overrun_episodes_from_driver_code`` those none of whose periods
+  overruns without the drivers' code (with its interval), ``hw_overrun_episode_longest`` the
+  longest. ``hw_overruns_from_driver_code_former_split`` and
+  ``hw_driver_code_former_split_us_median`` are the former split (``advance``'s wall time
+  less the drivers' own wall-clock waits), which counted python-can's parsing and the sensor
+  thread's work as wire, the reads outside ``advance`` as rest, and the time another process
+  held the CPU inside ``advance`` as code.
 """
 
 from __future__ import annotations
@@ -348,9 +366,14 @@ def run(quick: bool = True) -> dict[str, Any]:
     out["netft_us"] = netft
     out["device_layer_us"] = layer
     out["driver_cost_us_median"] = codec["codec_us"] + netft + layer
-    out["driver_cost_socketcand_us_median"] = (out["driver_cost_us_median"]
-                                               + codec["socketcand_send_text_us"]
-                                               + codec["socketcand_recv_parse_us"])
+    # the driver's socketcand fast path: RPDO text in one pass, the lean client's parser
+    lean = benchmark_codec(4, periods, torque_actual="tpdo1")["lean_socketcand_us"]
+    out["cia402_lean_socketcand_us"] = lean
+    out["driver_cost_socketcand_us_median"] = lean + netft + layer
+    # the same through python-can's socketcand client (its parser, a Message per frame)
+    out["driver_cost_python_can_socketcand_us_median"] = (out["driver_cost_us_median"]
+                                                          + codec["socketcand_send_text_us"]
+                                                          + codec["socketcand_recv_parse_us"])
     duration = 3.0 if quick else 10.0
     try:
         hw, attribution = emulator_loop(duration)

@@ -91,6 +91,8 @@ TARGETS: tuple[Target, ...] = (
            "us"),
     Target("hw_overruns_from_driver_code", 0.0, True,
            "overruns against the emulator caused by the drivers' own code", ""),
+    Target("hw_overrun_episodes_from_driver_code", 0.0, True,
+           "overrun episodes against the emulator caused by the drivers' own code", ""),
     Target("mesh_query_us_median.20480", 3.0, True, "mesh query in the step, 20k triangles", "us"),
     Target("mesh_query_us_median.100000", 3.0, True, "mesh query in the step, 100k tri.", "us"),
     Target("felt_ratio.100000", 0.9, False, "felt / virtual stiffness, 100 kN/m wall", ""),

@@ -1217,12 +1217,19 @@ def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5,
     ``torque_actual = "tpdo1"`` times the 6-byte TPDO1 with the torque actual value (and the
     feedback's torque tuples) instead.
 
+    ``lean_socketcand_us`` is the whole codec of the driver's socketcand fast path instead
+    (:meth:`_Codec.encode_text`, the lean client's :func:`~.socketcand_bus.parse_frames` of
+    the ``n_drives`` frames' text, :meth:`_Codec.decode_frame`, the feedback).
+
     Returns:
-        ``codec_us``, ``socketcand_send_text_us``, ``socketcand_recv_parse_us``: medians over
-        ``repeats`` runs of the per-period cost [us]; ``n_drives``, ``periods``.
+        ``codec_us``, ``socketcand_send_text_us``, ``socketcand_recv_parse_us``,
+        ``lean_socketcand_us``: medians over ``repeats`` runs of the per-period cost [us];
+        ``n_drives``, ``periods``.
     """
     import can
     from can.interfaces.socketcand import socketcand as sc
+
+    from .socketcand_bus import parse_frames
 
     cfg = Cia402Config(node_ids=tuple(range(1, n_drives + 1)),
                        counts_per_turn=(16384,) * n_drives,
@@ -1236,7 +1243,8 @@ def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5,
     pos, vel, sw, seen = [0] * n_drives, [0] * n_drives, [0] * n_drives, [0] * n_drives
     texts = [f"< frame {m.arbitration_id:03X} 1.000000 {bytes(m.data).hex()} >" for m in rx]
     clock = time.perf_counter
-    codec_runs, send_runs, recv_runs = [], [], []
+    codec_runs, send_runs, recv_runs, lean_runs = [], [], [], []
+    text = "".join(texts)
     for _ in range(repeats):
         t0 = clock()
         for _ in range(periods):
@@ -1256,7 +1264,19 @@ def benchmark_codec(n_drives: int = 4, periods: int = 2000, *, repeats: int = 5,
             for t in texts:
                 sc.convert_ascii_message_to_can_message(t)
         recv_runs.append((clock() - t0) / periods * 1e6)
+        t0 = clock()
+        for _ in range(periods):
+            codec.encode_text(torques, False).encode("ascii")
+            for i in range(n_drives):
+                seen[i] = 0
+            frames: list = []
+            parse_frames(text, frames)
+            for cob, data in frames:
+                codec.decode_frame(cob, data, pos, vel, sw, seen)
+            codec.feedback(pos, vel, sw)
+        lean_runs.append((clock() - t0) / periods * 1e6)
     return {"codec_us": statistics.median(codec_runs),
             "socketcand_send_text_us": statistics.median(send_runs),
             "socketcand_recv_parse_us": statistics.median(recv_runs),
+            "lean_socketcand_us": statistics.median(lean_runs),
             "n_drives": n_drives, "periods": periods}
