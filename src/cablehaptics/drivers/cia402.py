@@ -13,6 +13,15 @@ object per period), single-threaded, SYNC-driven:
    (INTEGER16, per mille of 0x6076; 6 bytes, no drive velocity); optionally TPDO2: statusword
    0x6041 (``statusword_pdo = true``) and/or torque actual 0x6077 (``torque_actual = "tpdo2"``).
 
+:meth:`Cia402Drives.cycle` is the period whole; :meth:`Cia402Drives.start_cycle` (1 and 2,
+one write) and :meth:`Cia402Drives.finish_cycle` (3) are its halves, so that a caller can work
+or sleep while the drives answer (the pipelined exchange of
+:class:`~cablehaptics.drivers.hardware_device.HardwareDevice`): the drives sample at the SYNC,
+so the feedback is the same whenever it is taken. On ``interface = "socketcand"`` the bus is the
+lean raw-mode client (:mod:`.socketcand_bus`): the period's RPDO text is built in one pass
+(:meth:`_Codec.encode_text`) and every frame that arrived is parsed in one pass per read,
+without a ``can.Message`` per frame.
+
 The torque actual value is the drive's own measure of the torque it produces; the feedback
 carries it beside the torque sent (after quantisation and clamping), and
 :class:`~cablehaptics.drivers.hardware_device.HardwareDevice` stops every drive when one does
