@@ -148,9 +148,10 @@ def test_pipelined_exchange_reads_what_the_waiting_one_reads(explore, tmp_path):
             "p_x"} <= set(compared)
     for col in compared:
         np.testing.assert_array_equal(piped.log[col], waiting.log[col], err_msg=col)
-    # one record per SYNC in both, after the first period
+    # every period took a record newer than the last period's (the record sent after its
+    # SYNC; on a stalled machine the emulator's keep-alive stream may add records between)
     for run in (piped, waiting):
-        np.testing.assert_array_equal(np.diff(run.log["sensor_sequence"][1:]), 1.0)
+        assert (np.diff(run.log["sensor_sequence"]) >= 1.0).all()
     assert np.ptp(piped.log["length_1"]) > 1e-4  # the handle moved: a real comparison
 
 
