@@ -11,9 +11,13 @@ Keys (``run(quick)``):
   reading, the check of the drives' torque reports) measured with drivers that return at once.
   Its parts: ``cia402_codec_us``, ``netft_us``, ``device_layer_us``;
   ``cia402_codec_torque_actual_us`` is the codec with the torque actual value in TPDO1.
-- ``driver_cost_socketcand_us_median``: the same plus what the socketcand transport adds (the
-  frames' text out, python-can's parsing of the 4 frames in); a SocketCAN or PCAN interface has
-  its own per-frame cost instead.
+- ``driver_cost_socketcand_us_median``: the same on the driver's socketcand fast path, the
+  emulator's (and a rig's with a socketcand daemon) mapping (torque actual in TPDO1): the
+  RPDOs' text in one pass, the lean client's parsing of the 4 frames' text and their decoding
+  (``cia402_lean_socketcand_us``), plus the Net F/T and the device layer;
+  ``driver_cost_python_can_socketcand_us_median`` the former route (the codec, then the text,
+  then python-can's parser with a ``can.Message`` per frame). A SocketCAN or PCAN interface
+  has its own per-frame cost instead. None of these counts the system calls.
 - ``hw_loop_lateness_us_p99``, ``hw_loop_overruns``, ``hw_loop_overrun_fraction``,
   ``hw_loop_compute_us_median``: ``cablehaptics run --hardware`` paced at 1 kHz (3 s quick,
   10 s full) against ``cablehaptics emulate`` in another process on 127.0.0.1 (compute includes
@@ -21,23 +25,37 @@ Keys (``run(quick)``):
   the controller waits for); ``sim_loop_lateness_us_p99``, ``sim_loop_overruns``,
   ``sim_loop_compute_us_median``: the same session paced on the simulated device, in the same
   run.
-- The overruns of the loop against the emulator, attributed. Each period's work splits into
-  the drivers' own code (``HardwareDevice.advance`` minus the two waits below: encoding,
-  decoding, the device layer), the wait on the wire (the CiA 402 driver's time in the bus's
-  receive, for the drives' frames and the transport's parsing of them, plus the wait for the
-  sensor's record), and the rest (controller, supervisor, log); the emulator's own physics
-  step per period is reported beside (``hw_emulator_step_us_median``, ``..._p99``: part of
-  the wait). Medians over the overrun periods: ``hw_overrun_work_us_median``,
-  ``hw_overrun_driver_code_us_median``, ``hw_overrun_wire_wait_us_median``,
-  ``hw_overrun_rest_us_median``; over all periods ``hw_driver_code_us_median``,
-  ``hw_wire_wait_us_median``. Then the loop's schedule is replayed with the measured wake-up
-  jitter and each period's work less one part (a period starts at its slot or when the one
-  before ended, whichever is later; it overruns when start lateness + work > the period):
-  ``hw_overruns_without_driver_code`` (the drivers' code taking no time),
-  ``hw_overruns_without_wire_wait`` (an instant wire and emulator) and
-  ``hw_overruns_from_driver_code`` = ``hw_loop_overruns`` minus the first: the overruns the
-  drivers' own code adds (the target is none). ``hw_overruns_replayed`` is the replay of the
-  measured work (equals ``hw_loop_overruns`` when the replay is faithful).
+- The overruns of the loop against the emulator, attributed. The device's calls of each
+  period form two spans (the reads, back to back at the period's start; the command, the
+  diagnostics and ``advance``, back to back at its end), timed with the wall clock and the
+  process's CPU clock (:func:`_instrument`). The CPU time the controller's process used inside
+  them is the drivers' own code (the device layer, the CiA 402 and Net F/T drivers, the
+  socketcand client, their system calls, their threads); the rest of their wall time the
+  process did not run: the wait (for the emulator's answer over the wire, or for a CPU on
+  the loaded machine). The rest of the period's work is the controller, the supervisor and
+  the log. With the pipelined exchange the wait sits in the reads (the answers to the SYNC
+  the last period sent); with the waiting one in ``advance``. Medians over the overrun
+  periods: ``hw_overrun_work_us_median``, ``hw_overrun_driver_code_us_median``,
+  ``hw_overrun_wait_us_median``, ``hw_overrun_rest_us_median``; over all periods
+  ``hw_driver_code_us_median`` (and ``_p99``), ``hw_wait_us_median``, ``hw_rest_us_median``;
+  the emulator's own physics step per period ``hw_emulator_step_us_median``, ``..._p99``
+  (part of the wait). Then the loop's schedule is replayed with the measured wake-up jitter
+  and each period's work less one part (a period starts at its slot or when the one before
+  ended, whichever is later; it overruns when start lateness + work > the period):
+  ``hw_overruns_replayed`` (the measured work: equals ``hw_loop_overruns`` when the replay is
+  faithful), ``hw_overruns_without_driver_code``, ``hw_overruns_without_wait``, and
+  ``hw_overruns_from_driver_code``: the overrun periods that make their deadline when the
+  drivers' code takes no time (removing work never adds an overrun, so this is the replayed
+  count less the one without the code), with its exact Poisson interval (``_low95``,
+  ``_high95``). A stall of many periods makes a run of overruns while the loop catches up, so
+  the periods are not independent events: ``hw_overrun_episodes`` counts the runs of
+  consecutive overruns, ``hw_overrun_episodes_from_driver_code`` those none of whose periods
+  overruns without the drivers' code (with its interval), ``hw_overrun_episode_longest`` the
+  longest. ``hw_overruns_from_driver_code_former_split`` and
+  ``hw_driver_code_former_split_us_median`` are the former split (``advance``'s wall time
+  less the drivers' own wall-clock waits), which counted python-can's parsing and the sensor
+  thread's work as wire, the reads outside ``advance`` as rest, and the time another process
+  held the CPU inside ``advance`` as code.
 """
 
 from __future__ import annotations
@@ -141,18 +159,8 @@ def _loop(hardware: Any, duration: float, parts: list | None = None) -> dict[str
     session = build_session("box_sphere", hardware=hardware,
                             supervisor_options={"overrun_limit": 10 ** 9})
     device = session.device
-    if parts is not None:  # each period: advance's wall time, the drives' wait, the sensor's
-        advance = device.advance
-        drives = device.drives
-        clock = time.perf_counter
-
-        def timed_advance(dt: float) -> None:
-            t0 = clock()
-            advance(dt)
-            parts.append((clock() - t0, getattr(drives, "last_wait_time", 0.0),
-                          device.sensor_time))
-
-        device.advance = timed_advance
+    if parts is not None:
+        _instrument(device, parts)
     res = run_session(session, None, duration=duration, realtime=True)
     t = res.timing
     out: dict[str, Any] = {
@@ -165,12 +173,68 @@ def _loop(hardware: Any, duration: float, parts: list | None = None) -> dict[str
     return out
 
 
+def _instrument(device: Any, parts: list) -> None:
+    """Time the device's two spans of each period with the wall clock and the process's CPU
+    clock: the reads (``read_cable_lengths`` .. ``read_force``, which the loop calls back to
+    back) and the command (``command_torques``, the diagnostics, ``advance``, also back to
+    back). Appends per period ``(wall, cpu, advance, drives_wait, sensor_time)`` [s]:
+    ``wall`` the two spans' wall time; ``cpu`` the CPU time the controller's process (every
+    thread of it: the drivers' receiver and heartbeat threads too) used within them, each
+    span's clamped to its wall time; ``advance`` the wall time of ``advance`` alone and
+    ``drives_wait``, ``sensor_time`` the drivers' own wall-clock waits (the former split, kept
+    for comparison). Whatever the process runs within the spans is the drivers' code (the
+    device layer, the CAN and RDT drivers, python-can's transport, their system calls); the
+    rest of the spans' wall time the process was not running: blocked on the wire (the
+    emulator's answer), or waiting for a CPU."""
+    wall = time.perf_counter
+    cpu = time.process_time
+    drives = device.drives
+    read_l, read_f = device.read_cable_lengths, device.read_force
+    send, advance = device.command_torques, device.advance
+    mark = [0.0, 0.0, 0.0, 0.0]
+
+    def timed_read_l() -> Any:
+        mark[0] = wall()
+        mark[1] = cpu()
+        return read_l()
+
+    def timed_read_f() -> Any:
+        r = read_f()
+        c, w = cpu(), wall()
+        mark[2] = w - mark[0]
+        mark[3] = min(c - mark[1], mark[2])
+        return r
+
+    def timed_send(torques: Any) -> None:
+        mark[0] = wall()
+        mark[1] = cpu()
+        send(torques)
+
+    def timed_advance(dt: float) -> None:
+        t0 = wall()
+        advance(dt)
+        c, w = cpu(), wall()
+        span = w - mark[0]
+        parts.append((mark[2] + span, mark[3] + min(c - mark[1], span), w - t0,
+                      getattr(drives, "last_wait_time", 0.0), device.sensor_time))
+
+    device.read_cable_lengths = timed_read_l
+    device.read_force = timed_read_f
+    device.command_torques = timed_send
+    device.advance = timed_advance
+
+
 def _replay(late: Any, measured: Any, work: Any, dt: float) -> int:
     """Overruns of the loop's fixed-rate schedule if the periods' works were ``work`` [s],
     given the measured start latenesses and works [s] (their wake-up jitter is kept): period
     k overruns when its start lateness plus its work exceeds dt; the next one starts at its
     slot plus its jitter, or when this one ended. The first period (which sets the schedule)
     is not counted."""
+    return int(_replay_periods(late, measured, work, dt).sum())
+
+
+def _replay_periods(late: Any, measured: Any, work: Any, dt: float) -> Any:
+    """:func:`_replay`'s overruns, as a boolean per period (the first one False)."""
     import numpy as np
 
     late = np.asarray(late, dtype=float)
@@ -180,54 +244,109 @@ def _replay(late: Any, measured: Any, work: Any, dt: float) -> int:
     # each wake-up's jitter beyond the lag the period before left
     behind = np.maximum(0.0, late[:-1] + measured[:-1] - dt)
     jitter = np.maximum(0.0, late[1:] - behind)
-    count, lag = 0, 0.0
+    over = np.zeros(n, dtype=bool)
+    lag = 0.0
     for k in range(1, n):
         start = lag + jitter[k - 1]
-        if start + work[k] > dt:
-            count += 1
-        lag = max(0.0, start + work[k] - dt)
-    return count
+        end = start + work[k]
+        if end > dt:
+            over[k] = True
+            lag = end - dt
+        else:
+            lag = 0.0
+    return over
+
+
+def _episodes(over: Any) -> list[tuple[int, int]]:
+    """The maximal runs of consecutive overrun periods, as ``(first, last + 1)``."""
+    import numpy as np
+
+    edges = np.diff(np.concatenate(([0], over.astype(np.int8), [0])))
+    return list(zip(np.nonzero(edges == 1)[0].tolist(), np.nonzero(edges == -1)[0].tolist(),
+                    strict=True))
 
 
 def _attribute(hw: dict[str, Any], parts: list, step_times: list[float], dt: float
                ) -> dict[str, float]:
-    """The overruns of the hardware loop split into the drivers' code, the wire and the rest
+    """The overruns of the hardware loop split into the drivers' code, the wait and the rest
     (see the module docstring)."""
     import numpy as np
+
+    from ..runtime.stalls import poisson_interval
 
     late = np.asarray(hw["lateness"], dtype=float)
     work = np.asarray(hw["compute"], dtype=float)
     n = min(len(late), len(work), len(parts))
     late, work = late[:n], work[:n]
-    adv = np.array([p[0] for p in parts[:n]])
-    wire = np.array([p[1] + p[2] for p in parts[:n]])
-    code = np.maximum(0.0, adv - wire)
-    rest = work - adv
+    p = np.asarray(parts[:n], dtype=float).reshape(-1, 5)
+    dev, code = p[:, 0], p[:, 1]
+    wait = dev - code
+    rest = work - dev
+    adv, old_wire = p[:, 2], p[:, 3] + p[:, 4]
     over = np.nonzero(late[1:] + work[1:] > dt)[0] + 1
     us = 1e6
 
     def med(x: Any) -> float:
         return float(np.median(x)) * us if len(x) else math.nan
 
-    replayed = _replay(late, work, work, dt)
-    without_code = _replay(late, work, work - code, dt)
-    without_wire = _replay(late, work, work - wire, dt)
+    over_all = _replay_periods(late, work, work, dt)
+    over_free = _replay_periods(late, work, work - code, dt)
+    replayed = int(over_all.sum())
+    without_code = int(over_free.sum())
+    without_wait = _replay(late, work, work - wait, dt)
+    # a stall of many periods makes a run of overruns while the loop catches up: the runs
+    # (episodes) are the independent events; one is the code's when none of its periods
+    # overruns without the code
+    episodes = _episodes(over_all)
+    code_episodes = sum(1 for a, b in episodes if not over_free[a:b].any())
+    e_lo, e_hi = poisson_interval(code_episodes)
+    # the former split: wall time in advance less the drivers' own waits (python-can's
+    # parsing and the sensor thread's counted as wire, the reads outside advance as rest)
+    old_code = np.maximum(0.0, adv - old_wire)
+    from_code = float(replayed - without_code)
+    lo, hi = poisson_interval(int(from_code))
     steps = np.asarray(step_times, dtype=float)
     return {
         "hw_overruns_replayed": float(replayed),
         "hw_overruns_without_driver_code": float(without_code),
-        "hw_overruns_without_wire_wait": float(without_wire),
-        "hw_overruns_from_driver_code": float(hw["overruns"]) - float(without_code),
+        "hw_overruns_without_wait": float(without_wait),
+        "hw_overruns_from_driver_code": from_code,
+        "hw_overruns_from_driver_code_low95": lo,
+        "hw_overruns_from_driver_code_high95": hi,
+        "hw_overrun_episodes": float(len(episodes)),
+        "hw_overrun_episodes_from_driver_code": float(code_episodes),
+        "hw_overrun_episodes_from_driver_code_low95": e_lo,
+        "hw_overrun_episodes_from_driver_code_high95": e_hi,
+        "hw_overrun_episode_longest": float(max((b - a for a, b in episodes), default=0)),
+        "hw_overruns_from_driver_code_former_split": float(
+            replayed - _replay(late, work, work - old_code, dt)),
         "hw_overrun_work_us_median": med(work[over]),
         "hw_overrun_driver_code_us_median": med(code[over]),
-        "hw_overrun_wire_wait_us_median": med(wire[over]),
+        "hw_overrun_wait_us_median": med(wait[over]),
         "hw_overrun_rest_us_median": med(rest[over]),
         "hw_driver_code_us_median": med(code),
-        "hw_wire_wait_us_median": med(wire),
+        "hw_driver_code_us_p99": float(np.percentile(code, 99)) * us if n else math.nan,
+        "hw_driver_code_former_split_us_median": med(old_code),
+        "hw_wait_us_median": med(wait),
+        "hw_rest_us_median": med(rest),
         "hw_emulator_step_us_median": med(steps),
         "hw_emulator_step_us_p99": float(np.percentile(steps, 99)) * us if len(steps)
         else math.nan,
     }
+
+
+def emulator_loop(duration: float) -> tuple[dict[str, Any], dict[str, float]]:
+    """The session paced at 1 kHz for ``duration`` [s] against ``cablehaptics emulate`` in
+    another process, after a 0.2 s run that takes the start-up costs; returns the loop's
+    timing and its attribution (:func:`_attribute`)."""
+    from ..emulator.server import EmulatorProcess
+
+    with tempfile.TemporaryDirectory() as tmp, EmulatorProcess(tmp) as emu:
+        _loop(emu.hardware, 0.2)  # start-up (imports, caches) excluded
+        parts: list = []
+        hw = _loop(emu.hardware, duration, parts)
+        steps = emu.request(cmd="step_times")["step_times"]
+    return hw, _attribute(hw, parts, steps, 1e-3)
 
 
 def run(quick: bool = True) -> dict[str, Any]:
@@ -247,19 +366,19 @@ def run(quick: bool = True) -> dict[str, Any]:
     out["netft_us"] = netft
     out["device_layer_us"] = layer
     out["driver_cost_us_median"] = codec["codec_us"] + netft + layer
-    out["driver_cost_socketcand_us_median"] = (out["driver_cost_us_median"]
-                                               + codec["socketcand_send_text_us"]
-                                               + codec["socketcand_recv_parse_us"])
+    # the driver's socketcand fast path: RPDO text in one pass, the lean client's parser
+    lean = benchmark_codec(4, periods, torque_actual="tpdo1")["lean_socketcand_us"]
+    out["cia402_lean_socketcand_us"] = lean
+    out["driver_cost_socketcand_us_median"] = lean + netft + layer
+    # the same through python-can's socketcand client (its parser, a Message per frame)
+    out["driver_cost_python_can_socketcand_us_median"] = (out["driver_cost_us_median"]
+                                                          + codec["socketcand_send_text_us"]
+                                                          + codec["socketcand_recv_parse_us"])
     duration = 3.0 if quick else 10.0
     try:
-        from ..emulator.server import EmulatorProcess
-
-        with tempfile.TemporaryDirectory() as tmp, EmulatorProcess(tmp) as emu:
-            _loop(emu.hardware, 0.2)  # start-up (imports, caches) excluded
-            parts: list = []
-            hw = _loop(emu.hardware, duration, parts)
-            steps = emu.request(cmd="step_times")["step_times"]
-        out.update(_attribute(hw, parts, steps, 1e-3))
+        hw, attribution = emulator_loop(duration)
+        out.update(attribution)
+        out["hw_loop_periods"] = hw["steps"]
     except Exception as exc:  # the report says why instead of losing the other numbers
         out["hw_loop_error"] = f"{type(exc).__name__}: {exc}"
         hw = {"lateness_us_p99": math.nan, "overruns": math.nan, "overrun_fraction": math.nan,
