@@ -110,14 +110,25 @@ def _invalidate_stale_kernels(package: Path) -> None:
 
 
 def maybe_jit(func: F) -> F:
-    """Compile ``func`` with ``numba.njit(cache=True)`` when numba is available."""
+    """Compile ``func`` with ``numba.njit(cache=True, error_model="numpy")`` when numba is
+    available.
+
+    ``error_model="numpy"``: a float division by zero gives IEEE inf or nan, as numpy does, and
+    raises nothing. numba's default (``"python"``) guards every division with a test that raises
+    ``ZeroDivisionError``; such a division can then neither be removed when its result is unused
+    nor moved out of a loop, and the guards cost branches in every sub-step. Numerically the
+    two models are the same floats; only a division by zero differs, and the kernels test their
+    divisors (a zero span, a singular matrix) or their results' finiteness explicitly. No
+    ``fastmath``: the kernels' floats are the plain IEEE operations in source order, the same
+    in every caller, which the fused path's bit-for-bit contract needs.
+    """
     plain = getattr(_PLAINING, "module", None)
     if plain is not None and getattr(func, "__module__", None) == plain:
         return func
     numba = _load_numba()
     if numba is None:
         return func
-    return numba.njit(cache=True, fastmath=False)(func)  # type: ignore[return-value]
+    return numba.njit(cache=True, fastmath=False, error_model="numpy")(func)  # type: ignore[return-value]
 
 
 def plain_kernels(module: str) -> ModuleType:
