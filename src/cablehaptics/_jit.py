@@ -86,7 +86,7 @@ def _fingerprint(package: Path) -> str:
     digest = hashlib.sha256()
     for path in sorted(package.rglob("*.py")):
         source = path.read_bytes()
-        if b"@maybe_jit" in source:
+        if b"@maybe_jit" in source or path == package / "_jit.py":  # and how they compile
             digest.update(str(path.relative_to(package)).encode())
             digest.update(source)
     return digest.hexdigest()
