@@ -21,6 +21,8 @@ __all__ = [
     "cable_pull",
     "damped_tension",
     "drum_drive",
+    "hand_force",
+    "hand_spans",
     "hand_spring_force",
     "handle_readout",
     "kernel_scalars",
@@ -197,6 +199,38 @@ def reel_step(state, th, om, drive, inertia, viscous, coulomb, dt):
 
 
 @maybe_jit
+def hand_spans(inputs, h0):
+    """The hand's target over the period, read once per kernel call for :func:`hand_force`:
+    the start x0 (3), v0 (3) and the spans x1 - x0 (3), v1 - v0 (3) of ``inputs[h0:h0 + 12]``
+    (the layout of :func:`hand_spring_force`; in force mode the forces' start and span), base
+    frame [m, m/s or N]: 12 floats."""
+    return (
+        inputs[h0], inputs[h0 + 1], inputs[h0 + 2],
+        inputs[h0 + 3], inputs[h0 + 4], inputs[h0 + 5],
+        inputs[h0 + 6] - inputs[h0], inputs[h0 + 7] - inputs[h0 + 1],
+        inputs[h0 + 8] - inputs[h0 + 2], inputs[h0 + 9] - inputs[h0 + 3],
+        inputs[h0 + 10] - inputs[h0 + 4], inputs[h0 + 11] - inputs[h0 + 5],
+    )  # fmt: skip
+
+
+@maybe_jit
+def hand_force(mode, s, x0, y0, z0, u0, v0, w0, dx, dy, dz, du, dv, dw, kx, ky, kz, bx, by, bz,
+               px, py, pz, vx, vy, vz):
+    """:func:`hand_spring_force` on the target's start and spans of :func:`hand_spans` (the
+    same floats: x0 + s (x1 - x0) is the same sum either way), scalars only, so that a sub-step
+    loop reads its inputs once and numba inlines it."""
+    if mode == 1.0:
+        return (
+            kx * ((x0 + s * dx) - px) + bx * ((u0 + s * du) - vx),
+            ky * ((y0 + s * dy) - py) + by * ((v0 + s * dv) - vy),
+            kz * ((z0 + s * dz) - pz) + bz * ((w0 + s * dw) - vz),
+        )
+    if mode == 2.0:
+        return x0 + s * dx, y0 + s * dy, z0 + s * dz
+    return (0.0, 0.0, 0.0)
+
+
+@maybe_jit
 def hand_spring_force(mode, s, inputs, h0, kx, ky, kz, bx, by, bz, px, py, pz, vx, vy, vz):
     """The hand's force on the handle without its inertia, base frame [N] (a 3-tuple).
 
@@ -208,22 +242,8 @@ def hand_spring_force(mode, s, inputs, h0, kx, ky, kz, bx, by, bz, px, py, pz, v
         kx, ky, kz: Arm stiffness per base axis [N/m]; bx, by, bz: damping [N s/m].
         px, py, pz: Handle position [m]; vx, vy, vz: its velocity [m/s], base frame.
     """
-    if mode == 1.0:
-        tx = inputs[h0] + s * (inputs[h0 + 6] - inputs[h0])
-        ty = inputs[h0 + 1] + s * (inputs[h0 + 7] - inputs[h0 + 1])
-        tz = inputs[h0 + 2] + s * (inputs[h0 + 8] - inputs[h0 + 2])
-        wx = inputs[h0 + 3] + s * (inputs[h0 + 9] - inputs[h0 + 3])
-        wy = inputs[h0 + 4] + s * (inputs[h0 + 10] - inputs[h0 + 4])
-        wz = inputs[h0 + 5] + s * (inputs[h0 + 11] - inputs[h0 + 5])
-        return (
-            kx * (tx - px) + bx * (wx - vx),
-            ky * (ty - py) + by * (wy - vy),
-            kz * (tz - pz) + bz * (wz - vz),
-        )
-    if mode == 2.0:
-        return (
-            inputs[h0] + s * (inputs[h0 + 6] - inputs[h0]),
-            inputs[h0 + 1] + s * (inputs[h0 + 7] - inputs[h0 + 1]),
-            inputs[h0 + 2] + s * (inputs[h0 + 8] - inputs[h0 + 2]),
-        )
-    return (0.0, 0.0, 0.0)
+    x0, y0, z0, u0, v0, w0, dx, dy, dz, du, dv, dw = hand_spans(inputs, h0)
+    return hand_force(
+        mode, s, x0, y0, z0, u0, v0, w0, dx, dy, dz, du, dv, dw, kx, ky, kz, bx, by, bz,
+        px, py, pz, vx, vy, vz,
+    )

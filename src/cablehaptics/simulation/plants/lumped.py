@@ -61,7 +61,8 @@ from ..kernels.substep import (
     _ZETA,
     cable_pull,
     drum_drive,
-    hand_spring_force,
+    hand_force,
+    hand_spans,
     handle_readout,
     kernel_scalars,
     load_translation,
@@ -112,6 +113,8 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
     ax = 0.0
     ay = 0.0
     az = 0.0
+    # the hand's target over the period (the inputs do not change within the call)
+    hx0, hy0, hz0, hu0, hv0, hw0, hdx, hdy, hdz, hdu, hdv, hdw = hand_spans(inputs, m)
     for k in range(nsub):
         s = (k + 0.5) / nsub
         fx = 0.0
@@ -136,13 +139,15 @@ def lumped_substeps(state, cables, params, inputs, outputs, m, nsub):
                     fy -= tension * uy
                     fz -= tension * uz
             outputs[i] = tension
-            drive = drum_drive(tension, el, radius, ea, inputs[i])
+            torque = inputs[i]
+            drive = drum_drive(tension, el, radius, ea, torque)
             outputs[d0 + i] = drive
-            work_k -= inputs[i] * reel_step(
+            work_k -= torque * reel_step(
                 state, th0 + i, om0 + i, drive, inertia, viscous, coulomb, dt
             ) * dt
-        gx, gy, gz = hand_spring_force(
-            mode, s, inputs, m, kx, ky, kz, bx_, by_, bz_, px, py, pz, vx, vy, vz
+        gx, gy, gz = hand_force(
+            mode, s, hx0, hy0, hz0, hu0, hv0, hw0, hdx, hdy, hdz, hdu, hdv, hdw,
+            kx, ky, kz, bx_, by_, bz_, px, py, pz, vx, vy, vz,
         )
         ax = (fx + gx) * inv_mass
         ay = (fy + gy) * inv_mass

@@ -51,7 +51,8 @@ from ..kernels.period import begin_period, end_period, unpack_buffer
 from ..kernels.substep import (
     cable_pull,
     drum_drive,
-    hand_spring_force,
+    hand_force,
+    hand_spans,
     handle_readout,
     kernel_scalars,
     load_translation,
@@ -200,6 +201,8 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
     ax = 0.0
     ay = 0.0
     az = 0.0
+    # the hand's target over the period (the inputs do not change within the call)
+    hx0, hy0, hz0, hu0, hv0, hw0, hdx, hdy, hdz, hdu, hdv, hdw = hand_spans(inputs, m)
     for k in range(nsub):
         s = (k + 0.5) / nsub
         # R from q
@@ -244,8 +247,9 @@ def rigid_substeps(state, cables, params, inputs, outputs, m, nsub):
                     tz += ex * gy_ - ey * gx_
             outputs[i] = tension
             outputs[d0 + i] = drum_drive(tension, el, radius, ea, inputs[i])
-        gx, gy, gz = hand_spring_force(
-            mode, s, inputs, m, kx, ky, kz, bx_, by_, bz_, px, py, pz, vx, vy, vz
+        gx, gy, gz = hand_force(
+            mode, s, hx0, hy0, hz0, hu0, hv0, hw0, hdx, hdy, hdz, hdu, hdv, hdw,
+            kx, ky, kz, bx_, by_, bz_, px, py, pz, vx, vy, vz,
         )
         ax = (fx + gx) * inv_mass
         ay = (fy + gy) * inv_mass
