@@ -587,9 +587,16 @@ def fk_stage(lengths, prm, state, out):
     x0 = state[S_X]
     y0 = state[S_X + 1]
     z0 = state[S_X + 2]
-    rho = stretch_lengths(lengths, prm, state)
+    m = int(prm[P_M])
+    t0, u0 = stretch_base(m)
+    if prm[t0] != 0.0 and state[u0 + 2 * m] != 0.0:
+        rho = stretch_lengths(lengths, prm, state)
+    else:  # what stretch_lengths does with the compensation off (without a call's cost)
+        for i in range(m):
+            state[u0 + m + i] = lengths[i]
+        rho = state[u0 + m : u0 + 2 * m]
     x, y, z, rms, iterations, status = gauss_newton_fk(
-        rho, prm, P_ANCHORS, int(prm[P_M]), x0 + x0 - state[S_PX],
+        rho, prm, P_ANCHORS, m, x0 + x0 - state[S_PX],
         y0 + y0 - state[S_PX + 1], z0 + z0 - state[S_PX + 2], prm[P_FK_TOL],
         int(prm[P_FK_MAX]), True, state, S_INV,
     )
@@ -770,10 +777,11 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
     raw = O_CABLES + m
     torques = O_CABLES + 2 * m
     tensions = O_CABLES + 3 * m
-    stretch_update(
-        prm, state, out, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt, vx, vy,
-        vz,
-    )
+    if prm[stretch_base(m)[0]] != 0.0:  # the compensation is on (stretch_update's own test)
+        stretch_update(
+            prm, state, out, fsx, fsy, fsz, (vx - vx0) / dt, (vy - vy0) / dt, (vz - vz0) / dt,
+            vx, vy, vz,
+        )
     for i in range(m):
         u = S_UNITS + 3 * i
         out[desired + i] = state[u] * vx + state[u + 1] * vy + state[u + 2] * vz
