@@ -130,3 +130,24 @@ def test_compiled_kernels_divide_by_zero_as_ieee():
     plain = plain_kernels("cablehaptics.simulation.cable")
     with pytest.raises(ZeroDivisionError):
         plain.cable_elastic_tension(1.0, 0.0, 2.0e4)
+
+
+def test_a_borrowed_view_is_the_same_memory():
+    """``fused._borrow.borrowed``: reads and writes go to the caller's array, slices too."""
+    import numba
+
+    from cablehaptics.fused._borrow import borrowed
+
+    @numba.njit(cache=False)
+    def fill(a, b):
+        v = borrowed(a)
+        w = borrowed(b)
+        tail = v[2:]
+        for i in range(tail.shape[0]):
+            tail[i] = 10.0 * i + w[i, 1]
+        return v.shape[0], v[0]
+
+    a = np.arange(6.0)
+    b = np.arange(12.0).reshape(6, 2)
+    assert fill(a, b) == (6, 0.0)
+    np.testing.assert_array_equal(a, [0.0, 1.0, 1.0, 13.0, 25.0, 37.0])

@@ -55,6 +55,7 @@ from ..simulation.kernels.period import (
 from ..simulation.plants.lumped import lumped_period
 from ..simulation.plants.rigid_body import rigid_period
 from ..simulation.sensor import NOISE_BLOCK, SENSOR_NEXT, SENSOR_NOISE
+from ._borrow import borrowed
 
 __all__ = [
     "DONE",
@@ -129,6 +130,27 @@ def closed_loop_periods(
     Returns:
         ``(periods run, noise readings left, noise blocks used, how it ended)``.
     """
+    # every array as a borrowed view (no reference counting in the calls below; _borrow)
+    buf = borrowed(buf)
+    io = borrowed(io)
+    noise = borrowed(noise)
+    prm = borrowed(prm)
+    scene = borrowed(scene)
+    cstate = borrowed(cstate)
+    cout = borrowed(cout)
+    vel = borrowed(vel)
+    sup = borrowed(sup)
+    facets = borrowed(facets)
+    box = borrowed(box)
+    last_l = borrowed(last_l)
+    last_f = borrowed(last_f)
+    last_d = borrowed(last_d)
+    commanded = borrowed(commanded)
+    rec = borrowed(rec)
+    follow_c = borrowed(follow_c)
+    follow_s = borrowed(follow_s)
+    follow_from = borrowed(follow_from)
+    follow_new = borrowed(follow_new)
     r0 = int(io[IO_REPORT])
     s0 = int(io[IO_SENSOR])
     n_plant = int(io[IO_DIAGNOSTICS])
