@@ -606,9 +606,20 @@ class AdmittanceController:
     @property
     def tension_estimate(self) -> NDArray[np.float64]:
         """The stretch compensation's low-passed tension estimate [N], shape (m,)
-        (:func:`._kernels.stretch_update`)."""
+        (:func:`._kernels.stretch_update`); settable between steps (m finite floats), for an
+        estimate from outside the step (:mod:`.stretch_observer`)."""
         u0 = K.S_UNITS + 3 * self._m
         return np.array(self._state[u0 : u0 + self._m], dtype=float)
+
+    @tension_estimate.setter
+    def tension_estimate(self, values: ArrayLike) -> None:
+        # An estimate from outside (control.stretch_observer), set between steps: the next
+        # step's forward kinematics uses it, then the step's filter moves it as usual.
+        t = [float(v) for v in np.asarray(values, dtype=float).ravel()]
+        if len(t) != self._m or not all(math.isfinite(v) for v in t):
+            raise ConfigurationError("tension_estimate", values, f"{self._m} finite tensions [N]")
+        u0 = K.S_UNITS + 3 * self._m
+        self._state[u0 : u0 + self._m] = t
 
     @property
     def spec(self) -> DeviceSpec:

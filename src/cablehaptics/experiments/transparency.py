@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import CableHapticsError
+from ..errors import CableHapticsError, ConfigurationError
 from .metrics import felt_stiffness, port_energy
 
 __all__ = [
@@ -43,6 +43,8 @@ _GAP = 0.002
 _FORCES = (10.0, 30.0)
 _RAMP = 0.15
 _HOLD = 0.35
+#: Where the compensation's tension estimate may come from (``tension_source``).
+_TENSION_SOURCES = ("filter", "observer", "truth")
 
 
 @dataclass(frozen=True)
@@ -104,6 +106,7 @@ def measure_felt_stiffness(
     energy_tolerance: float = 0.01,
     ripple_tolerance: float = 2.0e-5,
     seed: int = 0,
+    tension_source: str = "filter",
 ) -> FeltStiffness:
     """Press 10 N then 30 N into a floor of stiffness K_w; the felt and rendered stiffness.
 
@@ -119,11 +122,20 @@ def measure_felt_stiffness(
         energy_tolerance: Passivity observer tolerance [J].
         ripple_tolerance: Largest RMS height ripple in the last hold counted as still [m].
         seed: Sensor noise seed.
+        tension_source: Where the stretch compensation's tension estimate comes from:
+            ``"filter"`` (the controller's own, the sensor's static distribution low-passed),
+            ``"observer"`` (the drum-equation Kalman filter of
+            :class:`~cablehaptics.control.stretch_observer.DrumTensionObserver`, set before
+            every step) or ``"truth"`` (the plant's true tensions: not a controller, the bound
+            of what any estimate can give). The last two turn the compensation on.
     """
     from ..environment import Plane, Scene
     from ..simulation import HandModel, SimulatedDevice
     from .recording import record_closed_loop
 
+    if tension_source not in _TENSION_SOURCES:
+        raise ConfigurationError("tension_source", tension_source,
+                                 f"one of {list(_TENSION_SOURCES)}")
     nominal = _paper_device()
     start = nominal.home_position()
     floor_z = float(start[2]) - _GAP
@@ -150,8 +162,12 @@ def measure_felt_stiffness(
         # device's own when its cables are the nominal ones)
         spec = (device.spec if true_spec is nominal
                 else replace(nominal, initial_lengths=device.spec.initial_lengths))
-        ctrl = AdmittanceController(spec, scene, **(controller_options or {}))
+        options = dict(controller_options or {})
+        if tension_source != "filter":
+            options["stretch_compensation"] = True
+        ctrl = AdmittanceController(spec, scene, **options)
         ctrl.reset(start)
+        ctrl = _with_tension_source(ctrl, device, tension_source)
 
         def stop(t: np.ndarray, position: np.ndarray, penetration: np.ndarray) -> np.ndarray:
             far = np.abs(position[:, 2] - floor_z) > 0.2
@@ -184,6 +200,43 @@ def measure_felt_stiffness(
         stiffness, felt, rendered, felt / stiffness, bool(stable), min_energy,
         float(np.nanmin(rec.tensions)), fk_error, ripple,
     )
+
+
+class _SourcedController:
+    """A controller whose tension estimate is set from outside before every step (the
+    ``tension_source`` of :func:`measure_felt_stiffness`); it runs period by period."""
+
+    def __init__(self, ctrl: Any, estimate: Any) -> None:
+        self._ctrl = ctrl
+        self._estimate = estimate
+
+    def step(self, lengths, rates, force):  # noqa: ANN001, ANN201 (the controller's step)
+        self._ctrl.tension_estimate = self._estimate(lengths)
+        out = self._ctrl.step(lengths, rates, force)
+        self._torques = out.torques
+        return out
+
+
+def _with_tension_source(ctrl: Any, device: Any, source: str) -> Any:
+    """``ctrl``, or a wrapper setting its tension estimate from ``source`` every period."""
+    if source == "filter":
+        return ctrl
+    if source == "truth":
+        return _SourcedController(ctrl, lambda lengths: device.diagnostics()["tensions"])
+    from ..control.stretch_observer import DrumTensionObserver
+
+    observer = DrumTensionObserver(ctrl.spec, ctrl.dt)
+    observer.reset(device.read_cable_lengths(), ctrl.tension_estimate)
+    wrapper = _SourcedController(ctrl, None)
+    wrapper._torques = None
+
+    def estimate(lengths):  # noqa: ANN001, ANN202
+        if wrapper._torques is None:  # the first period: nothing commanded yet
+            return observer.tensions
+        return observer.update(lengths, wrapper._torques)
+
+    wrapper._estimate = estimate
+    return wrapper
 
 
 def felt_stiffness_table(stiffnesses, **options: Any) -> list[dict[str, Any]]:
