@@ -210,7 +210,7 @@ class _SourcedController:
         self._ctrl = ctrl
         self._estimate = estimate
 
-    def step(self, lengths, rates, force):  # noqa: ANN001, ANN201 (the controller's step)
+    def step(self, lengths, rates, force):
         self._ctrl.tension_estimate = self._estimate(lengths)
         out = self._ctrl.step(lengths, rates, force)
         self._torques = out.torques
@@ -230,7 +230,7 @@ def _with_tension_source(ctrl: Any, device: Any, source: str) -> Any:
     wrapper = _SourcedController(ctrl, None)
     wrapper._torques = None
 
-    def estimate(lengths):  # noqa: ANN001, ANN202
+    def estimate(lengths):
         if wrapper._torques is None:  # the first period: nothing commanded yet
             return observer.tensions
         return observer.update(lengths, wrapper._torques)

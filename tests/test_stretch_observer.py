@@ -1,0 +1,127 @@
+"""The model-based tension estimate and the linearised loop of the stretch compensation
+(issue 13, round 3), against independent truth: the plant's true tensions, and the closed-loop
+simulation that the linear analysis must predict (stable or not, with the exact handle position
+fed to the compensation)."""
+
+import numpy as np
+import pytest
+
+from cablehaptics.control import AdmittanceController, DrumTensionObserver, linearised_loop
+from cablehaptics.control.stretch_observer import stable_share
+from cablehaptics.device.spec import paper_device
+from cablehaptics.environment import Plane, Scene, builtin_scene
+from cablehaptics.errors import ConfigurationError
+from cablehaptics.experiments.transparency import measure_felt_stiffness
+from cablehaptics.kinematics import directional_stiffness, holding_tensions, structure_stiffness
+from cablehaptics.simulation import HandModel, SimulatedDevice
+
+
+def _k_z(spec):
+    p = spec.home_position()
+    weight = (spec.platform.mass + spec.sensor.handle_mass) * 9.81
+    t = holding_tensions(spec.mechanism, p, (0.0, 0.0, -weight), spec.actuator.min_tension)
+    return directional_stiffness(structure_stiffness(spec.mechanism, p, t,
+                                                     spec.cable_stiffness_ea), (0, 0, 1))
+
+
+def test_the_drum_observer_tracks_the_true_tensions_without_the_filters_bias():
+    """In the press test (10 N then 30 N on a 50 kN/m floor), fed only the encoder lengths and
+    the torques commanded, the observer's estimate is unbiased against the plant's true
+    tensions, where the sensor-based filtered estimate is biased (the platform's inertia and the
+    dead band it leaves out)."""
+    spec = paper_device()
+    start = spec.home_position()
+    wall = Plane((0, 0, start[2] - 0.002), (0, 0, 1), stiffness=5e4, damping=50.0)
+    hand = HandModel.pushing([(0, (0, 0, 0)), (0.15, (0, 0, -10)), (0.5, (0, 0, -10)),
+                              (0.65, (0, 0, -30)), (1.0, (0, 0, -30))])
+    device = SimulatedDevice(spec, hand=hand, start_position=start, seed=0)
+    ctrl = AdmittanceController(device.spec, Scene([wall], mass=0.5, damping=4.0),
+                                stretch_compensation=True)
+    ctrl.reset(start)
+    observer = DrumTensionObserver(device.spec)
+    observer.reset(device.read_cable_lengths(), ctrl.tension_estimate)
+    torques = None
+    seen, filtered, truth = [], [], []
+    for _ in range(1000):
+        lengths = device.read_cable_lengths()
+        seen.append(observer.update(lengths, torques) if torques is not None
+                    else observer.tensions)
+        filtered.append(ctrl.tension_estimate)
+        truth.append(device.diagnostics()["tensions"])
+        out = ctrl.step(lengths, device.read_cable_velocities(), device.read_force())
+        device.command_torques(out.torques)
+        torques = out.torques
+        device.advance(1e-3)
+    seen, filtered, truth = map(np.array, (seen, filtered, truth))
+    assert np.ptp(truth[:, 3]) > 25.0  # the tensions really swing
+    err = seen - truth
+    assert np.abs(err.mean(axis=0)).max() < 0.2
+    assert np.sqrt((err**2).mean(axis=0)).max() < 1.2
+    assert np.abs((filtered - truth).mean(axis=0)).max() > 1.0
+
+
+def test_the_observer_gain_is_the_steady_state_kalman_gain():
+    """The gain solves the Riccati equation: one more predict-correct cycle of the covariance
+    leaves it unchanged (a fixed point), checked by iterating the filter's recursion."""
+    spec = paper_device()
+    obs = DrumTensionObserver(spec, tension_rate=500.0)
+    k1 = obs.gain
+    a, dt = obs._a, 1e-3
+    g = np.array([dt**2 / (2 * obs._mr), dt / obs._mr, 1.0])
+    q = 500.0**2 * dt * np.outer(g, g)
+    count = 2 * np.pi * spec.reel.radius / spec.reel.encoder_counts_per_turn
+    r = count**2 / 12
+    p = np.eye(3)
+    for _ in range(20000):
+        pm = a @ p @ a.T + q
+        k = pm[:, 0] / (pm[0, 0] + r)
+        p = pm - np.outer(k, pm[0])
+    np.testing.assert_allclose(k1, k, rtol=1e-6)
+    with pytest.raises(ConfigurationError, match="tension_rate"):
+        DrumTensionObserver(spec, tension_rate=0.0)
+
+
+def test_exact_compensation_is_stable_below_the_structure_stiffness_only_as_predicted():
+    """The prediction of the linearised loop, tested in the lumped simulation with the plant's
+    TRUE tensions fed to the compensation (what a perfect observer would give): a 10 kN/m wall
+    (below K_z, 24 kN/m) stable and felt as asked, a 20 kN/m wall unstable, in both."""
+    spec = paper_device()
+    assert linearised_loop(spec, 1.0e4, estimate="truth").stable
+    assert not linearised_loop(spec, 2.0e4, estimate="truth").stable
+    low = measure_felt_stiffness(1.0e4, tension_source="truth")
+    high = measure_felt_stiffness(2.0e4, tension_source="truth")
+    assert low.stable and low.ratio > 0.97
+    assert not high.stable and high.min_energy < -0.1
+
+
+def test_no_share_of_exact_compensation_is_stable_and_felt_much_stiffer_than_the_structure():
+    """The bound: for each wall, the largest share of the exact stretch the linearised press
+    allows leaves the wall in series with the rest of the compliance; that is never felt much
+    stiffer than K_z, so 0.9 of 100 kN/m (90 kN/m) is out of reach of any estimate."""
+    spec = paper_device()
+    k_z = _k_z(spec)
+    assert 2.0e4 < k_z < 3.0e4
+    for k_w in (2.0e4, 5.0e4, 1.0e5):
+        s = stable_share(spec, k_w, estimate="truth", steps=25)
+        felt = 1.0 / (1.0 / k_w + (1.0 - s) / k_z)
+        assert felt < 1.1 * k_z
+    # without compensation the analysis finds the default loop stable up to 100 kN/m
+    assert linearised_loop(spec, 1.0e5, estimate="none").stable
+    assert not linearised_loop(spec, 1.0e5, estimate="filter", hand="impedance").stable
+
+
+def test_bad_inputs_are_refused():
+    spec = paper_device()
+    ctrl = AdmittanceController(spec, builtin_scene("free"), stretch_compensation=True)
+    with pytest.raises(ConfigurationError, match="tension_estimate"):
+        ctrl.tension_estimate = [1.0, 2.0]
+    with pytest.raises(ConfigurationError, match="tension_estimate"):
+        ctrl.tension_estimate = [1.0, 2.0, float("nan"), 3.0]
+    ctrl.tension_estimate = [10.0, 20.0, 30.0, 40.0]
+    np.testing.assert_array_equal(ctrl.tension_estimate, [10.0, 20.0, 30.0, 40.0])
+    with pytest.raises(ConfigurationError, match="tension_source"):
+        measure_felt_stiffness(1e4, tension_source="oracle")
+    with pytest.raises(ConfigurationError, match="estimate"):
+        linearised_loop(spec, 1e4, estimate="kalman")
+    with pytest.raises(ConfigurationError, match="hand"):
+        linearised_loop(spec, 1e4, hand="soft")
