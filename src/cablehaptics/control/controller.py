@@ -343,6 +343,10 @@ class AdmittanceController:
             measurements are in docs/transparency.md.
         stretch_guard_tolerance: Energy [J] the guard lets the compensation take beyond the
             observed budget.
+        stretch_filter_order: The tension estimate's low-pass: 1 (one first-order stage at
+            ``stretch_filter_hz``) or 2 (two such stages in cascade, critically damped; far
+            less gain at the hand-on-wall and platform-on-cable modes for the same settling
+            time; ``control._observer_kernels``, docs/transparency.md).
 
     Raises:
         ConfigurationError: If a parameter is out of range.
@@ -368,6 +372,7 @@ class AdmittanceController:
         tracking_floor: bool | None = None,
         stretch_guard: bool = False,
         stretch_guard_tolerance: float = 0.005,
+        stretch_filter_order: int = 1,
     ) -> None:
         if not isinstance(spec, DeviceSpec):
             raise ConfigurationError("spec", spec, "a DeviceSpec")
@@ -418,13 +423,14 @@ class AdmittanceController:
         stretch[3:3] = [2.0 if tracking_floor else 0.0,
                         FLOOR_GAIN]
         stretch += self._guard_parameters(stretch_guard, stretch_guard_tolerance)
+        stretch.append(float(self._filter_order(stretch_filter_order)))
         # The stretch block (and its guard) from T0, the floor's block the last FF_PARAMS.
         self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch
                                  + self._floor_parameters(tracking_floor))
         # The controller's own copy: the world step keeps the proxy and moving objects in it.
         self._scene_data = _copy(scene.packed)
         self._state = float_buffer(
-            [0.0] * (K.S_UNITS + 6 * m + 1 + K.GUARD_SIZE + K.FF_STATE)
+            [0.0] * (K.S_UNITS + 6 * m + 1 + K.GUARD_SIZE + m + K.FF_STATE)
         )
         self._reset_stretch()
         self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
@@ -570,6 +576,13 @@ class AdmittanceController:
         self._stretch_guard = enabled
         return [1.0 if enabled else 0.0, tol]
 
+    def _filter_order(self, order) -> int:
+        """The tension filter's number of first-order stages (``stretch_filter_order``)."""
+        if isinstance(order, bool) or order not in (1, 2):
+            raise ConfigurationError("stretch_filter_order", order, "1 or 2")
+        self._stretch_order = int(order)
+        return self._stretch_order
+
     def _reset_stretch(self) -> None:
         """Start the tension estimate at the encoder-initialisation tensions."""
         m = self._m
@@ -578,6 +591,8 @@ class AdmittanceController:
         self._state[u0 + 2 * m] = 0.0
         g0 = u0 + 3 * m + 1
         self._state[g0 : g0 + K.GUARD_SIZE] = [0.0] * K.GUARD_SIZE
+        # the filter's first stage (two stages, control._observer_kernels)
+        self._state[g0 + K.GUARD_SIZE : g0 + K.GUARD_SIZE + m] = self._t0
 
     # ------------------------------------------------------------------ parameters and state
     @property
@@ -589,6 +604,11 @@ class AdmittanceController:
     def stretch_ea(self) -> float:
         """EA_c [N] the stretch compensation uses."""
         return self._stretch_ea
+
+    @property
+    def stretch_filter_order(self) -> int:
+        """The number of first-order stages of the tension estimate's low-pass (1 or 2)."""
+        return self._stretch_order
 
     @property
     def stretch_guard(self) -> bool:

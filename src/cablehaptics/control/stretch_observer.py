@@ -198,9 +198,11 @@ def linearised_loop(
     estimate: str = "filter",
     share: float = 1.0,
     filter_hz: float = 10.0,
+    filter_order: int = 1,
     ea_factor: float = 1.0,
     ea_margin: float = 1.02,
     hand: str = "force",
+    drum_damping: float = 0.0,
     dt: float = 1e-3,
 ) -> LoopPrediction:
     """The stretch compensation's loop, linearised on the vertical axis at home.
@@ -228,9 +230,13 @@ def linearised_loop(
             gives).
         share: The share of the estimated stretch applied (0: none, 1: all).
         filter_hz: The low-pass of ``"filter"`` [Hz].
+        filter_order: 1, or 2 for two such first-order stages in cascade (critically damped).
         ea_factor: True EA / the spec's.
         ea_margin: The controller's EA_c / the spec's EA.
         hand: ``"force"`` (the press test's force source) or ``"impedance"`` (the strike's).
+        drum_damping: c_a [N s/m]: the drums also get c_a (p_dot - x_r_dot), damping the
+            stretch rate from the exact platform velocity (full-state feedback with a perfect
+            observer; 0 in the controller).
         dt: Control period [s].
     """
     from scipy.linalg import expm
@@ -267,10 +273,11 @@ def linearised_loop(
     aug[:5, 5:] = b
     e = expm(aug * dt)
     ad, bd = e[:5, :5], e[:5, 5:]
-    # closed loop X = (z, v, x_r of the last period, the filtered stretch)
-    n = 8
+    # closed loop X = (z, v, x_r of the last period, the filter's two stages)
+    n = 9
     eye = np.eye(n)
-    p, _pd, xr, _xrd, fs, vm, xrp, sh = eye
+    p, pd, xr, xrd, fs, vm, xrp, sh, sh2 = eye
+    sh2_next = 0.0 * sh2
     rate_c = (model_damping + damping) / mass
     decay = math.exp(-rate_c * dt)
     gain = -math.expm1(-rate_c * dt) / (rate_c * mass)
@@ -280,14 +287,18 @@ def linearised_loop(
         stretch, sh_next = share * fs / k_zc, 0.0 * sh
     elif estimate == "filter":
         alpha = -math.expm1(-2.0 * math.pi * filter_hz * dt)
-        stretch, sh_next = share * sh, sh + alpha * (fs / k_zc - sh)
+        sh_next = sh + alpha * (fs / k_zc - sh)
+        stretch = share * sh
+        if filter_order == 2:
+            sh2_next = sh2 + alpha * (sh - sh2)
+            stretch = share * sh2
     else:
         stretch, sh_next = 0.0 * p, 0.0 * sh
     x_hat = xr + stretch
     v_next = decay * vm + gain * (fs - stiffness * x_hat)
     inertial = min(1.0, 2.0e5 * mass / stiffness) if stiffness > 0 else 1.0
     u = (-fs + inertial * (v["m_pl"] + v["m_d"]) * (v_next - vm) / dt
-         + v["b_v"] * (v_next - (xr - xrp) / dt))
+         + v["b_v"] * (v_next - (xr - xrp) / dt) + drum_damping * (pd - xrd))
     acl = np.zeros((n, n))
     bcl = np.zeros(n)
     acl[:5] = ad @ eye[:5] + np.outer(bd[:, 0], u)
@@ -295,6 +306,7 @@ def linearised_loop(
     acl[5] = v_next
     acl[6] = xr
     acl[7] = sh_next
+    acl[8] = sh2_next
     poles = np.linalg.eigvals(acl)
     worst = poles[np.argmax(np.abs(poles))]
     radius = float(abs(worst))
