@@ -27,8 +27,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="hardware TOML file: run the demo on that device (see docs/hardware.md)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--stretch-compensation", action="store_true",
-                   help="turn the controller's cable-stretch compensation on (off by default)")
+    p.add_argument("--stretch-compensation", action=argparse.BooleanOptionalAction,
+                   default=None, help="the controller's cable-stretch compensation (on by default; "
+                   "--no-stretch-compensation turns it off)")
     p.set_defaults(func=_run)
 
 
@@ -41,8 +42,8 @@ def _run(args: argparse.Namespace) -> int:
         summary = run_demo(args.out, duration=args.duration, plant=args.plant,
                            figures=not args.no_figures, progress=bar,
                            hardware=args.hardware,
-                           controller_options=({"stretch_compensation": True}
-                                               if args.stretch_compensation else None))
+                           controller_options=(None if args.stretch_compensation is None else
+                                               {"stretch_compensation": args.stretch_compensation}))
     finally:
         if bar is not None:
             bar.close()

@@ -36,8 +36,10 @@ def register(subparsers) -> None:
     parser.add_argument("--out", required=True, help="output directory")
     parser.add_argument("--force", action="store_true",
                         help="write into a directory that holds another kind of output")
-    parser.add_argument("--stretch-compensation", action="store_true",
-                        help="controllers with the cable-stretch compensation (off by default)")
+    parser.add_argument("--stretch-compensation", action=argparse.BooleanOptionalAction,
+                        default=None,
+                        help="the controller's cable-stretch compensation (on by default; "
+                             "--no-stretch-compensation turns it off)")
     parser.set_defaults(func=_run)
 
 
@@ -47,7 +49,8 @@ def _run(args: argparse.Namespace) -> int:
     from ..experiments.target import experiment_run
 
     plant = simulated_plant(args.hardware, args.plant)
-    options = {"stretch_compensation": True} if args.stretch_compensation else None
+    options = (None if args.stretch_compensation is None
+               else {"stretch_compensation": args.stretch_compensation})
     with experiment_run(args.out, "experiment", device=args.device, scene=args.scene,
                         dask=args.dask, workers=args.workers, force=args.force,
                         warn=lambda text: _warn(args, text)) as executor:

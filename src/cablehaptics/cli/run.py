@@ -40,8 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="hardware TOML file ([hardware] section): run on that device backend "
                         "instead of the simulated device (see docs/hardware.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--stretch-compensation", action="store_true",
-                   help="turn the controller's cable-stretch compensation on (off by default)")
+    p.add_argument("--stretch-compensation", action=argparse.BooleanOptionalAction,
+                   default=None, help="the controller's cable-stretch compensation (on by default; "
+                   "--no-stretch-compensation turns it off)")
     p.add_argument("--view", action="store_true",
                    help="show the run live in the browser (on 127.0.0.1; the 'viewer' extra); "
                         "with --hand live, drag the hand there yourself")
@@ -65,11 +66,12 @@ def _run(args: argparse.Namespace) -> int:
         print(format_summary(result.summary()))
         print(f"log: {args.out}")
         return 0
+    stretch = args.stretch_compensation
     session = build_session(args.scene, device=args.device, hand=hand, plant=args.plant,
                             dt=1.0 / args.rate if args.rate > 0 else args.rate, seed=args.seed,
                             hardware=args.hardware,
-                            controller_options=({"stretch_compensation": True}
-                                                if args.stretch_compensation else None))
+                            controller_options=(None if stretch is None
+                                                else {"stretch_compensation": stretch}))
     from ..device.scene_fit import scene_fit_warnings
 
     for text in scene_fit_warnings(session.scene, session.spec):

@@ -125,9 +125,15 @@ _O_DEPTH = K.O_DEPTH
 _O_RMS = K.O_RMS
 _O_ITER = K.O_ITER
 
-#: Default cut-off of the stretch compensation's tension low-pass [Hz] (below the ~55 Hz
-#: platform-on-cables mode of the paper device; 20-40 Hz works).
-STRETCH_FILTER_HZ = 10.0
+#: Default cut-off of each stage of the stretch compensation's tension low-pass [Hz]. With the
+#: default two stages (:data:`STRETCH_FILTER_ORDER`), 5 Hz is the fastest measured at which every
+#: Z-width strike of 20-200 kN/m (c_w 20-100 N s/m) stays passive and still on both plants, and
+#: the press settles within its holds (felt 0.93 of 100 kN/m); 6-7 Hz leaves 60-160 um
+#: oscillations after a strike, and one stage at 10 Hz gives 0.1-2 J back
+#: (docs/transparency.md, "Two stages").
+STRETCH_FILTER_HZ = 5.0
+#: Default number of first-order stages of that low-pass (:mod:`._observer_kernels`).
+STRETCH_FILTER_ORDER = 2
 #: Default EA_c / EA of the stretch compensation: compensating with EA scaled up by this safety
 #: factor under-compensates slightly, the safe side (over-compensation is non-passive).
 STRETCH_EA_MARGIN = 1.02
@@ -313,14 +319,15 @@ class AdmittanceController:
             user's force and the platform's weight (the force feed-forward's distribution),
             low-passed at ``stretch_filter_hz``, and its length is scaled by 1 + t / EA_c from
             the free length the encoders imply (their initialisation at ``initial_tensions``).
-            Needs the ``static`` feed-forward and ``spec.initial_lengths``. Off by default: it
-            makes walls felt as stiff as asked under a steady push (0.93 at 100 kN/m instead of
-            0.20), but a stiff hand striking a wall (the Z-width map's strike) turns it active
-            (the estimate's lag against the hand's stiffness; measured in the docs).
-        stretch_filter_hz: Cut-off of the tension estimate's first-order low-pass [Hz].
+            Needs the ``static`` feed-forward and ``spec.initial_lengths``. ``None`` (the
+            default) turns it on wherever it can run (the ``static`` feed-forward and initial
+            lengths), ``False`` off. With the default filter (two stages at 5 Hz) walls are felt
+            as stiff as asked (0.93 of 100 kN/m instead of 0.19) and the Z-width strikes stay
+            passive; measured in docs/transparency.md.
+        stretch_filter_hz: Cut-off of each stage of the tension estimate's low-pass [Hz].
         stretch_ea: EA_c [N] the compensation uses; ``None`` for ``spec.cable_stiffness_ea``
             times :data:`STRETCH_EA_MARGIN`. Under-estimating EA over-compensates, which is not
-            passive (see ``docs/stretch.md``); identify it with ``cablehaptics identify``.
+            passive (see ``docs/transparency.md``); identify it with ``cablehaptics identify``.
         initial_tensions: The cable tensions [N], m floats, when the encoders were initialised at
             the pose of ``spec.initial_lengths``; ``None`` for the least-total tensions >=
             ``actuator.min_tension`` that hold the platform's weight there
@@ -365,14 +372,14 @@ class AdmittanceController:
         max_torque: float | None = None,
         fk_tolerance: float = 1e-4,
         fk_max_iterations: int = 20,
-        stretch_compensation: bool = False,
+        stretch_compensation: bool | None = None,
         stretch_filter_hz: float = STRETCH_FILTER_HZ,
         stretch_ea: float | None = None,
         initial_tensions: Sequence[float] | None = None,
         tracking_floor: bool | None = None,
         stretch_guard: bool = False,
         stretch_guard_tolerance: float = 0.005,
-        stretch_filter_order: int = 1,
+        stretch_filter_order: int = STRETCH_FILTER_ORDER,
     ) -> None:
         if not isinstance(spec, DeviceSpec):
             raise ConfigurationError("spec", spec, "a DeviceSpec")
@@ -527,8 +534,10 @@ class AdmittanceController:
         spec = self._spec
         m = self._m
         rho0 = spec.initial_lengths
+        if enabled is None:  # the default: on wherever it can run
+            enabled = bool(static) and rho0 is not None
         if not isinstance(enabled, bool):
-            raise ConfigurationError("stretch_compensation", enabled, "True or False")
+            raise ConfigurationError("stretch_compensation", enabled, "True, False or None")
         elif enabled and not static:
             raise ConfigurationError(
                 "stretch_compensation", enabled,

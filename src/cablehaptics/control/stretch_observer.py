@@ -16,11 +16,17 @@ lag-free, model-based estimate would do better:
   the device's admittance predict stability and passivity. With ``estimate="truth"`` the
   compensation is fed the exact handle position (the best any observer can give).
 
-What the analysis says, and the simulation confirms (``tests/test_stretch_observer.py``): fed
-the exact position, the loop is stable only for walls up to about the structure's stiffness K_z
-(24 kN/m along z at home); above it, the drums act on the handle through the cable spring (a
-non-collocated loop), and no estimate, however exact, makes the compensated wall stable. The
-largest stable share of the compensation leaves a felt stiffness of about K_z or less.
+What the analysis says, and the simulation confirms (``tests/test_stretch_observer.py``,
+docs/transparency.md):
+
+- fed the exact handle position (a perfect, lag-free observer), the loop is stable only for walls
+  up to about the structure's stiffness K_z (24 kN/m along z at home). Above it the drums act on
+  the handle through the cable spring (a non-collocated loop) and the correction arrives in
+  anti-phase across the platform-on-cable mode: a better estimate brings the loop closer to
+  that one, not away from it;
+- what the wall needs instead is an estimate with little gain at the loop's modes (the hand on
+  the wall at 10-20 Hz, the platform on the cables at 40-60 Hz) that still settles within the
+  press test's hold: two first-order stages in cascade at 5 Hz (``stretch_filter_order=2``).
 """
 
 from __future__ import annotations
