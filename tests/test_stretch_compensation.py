@@ -18,7 +18,10 @@ from cablehaptics.kinematics import (
 )
 
 TOLERANCE = 0.01  # [J], the Z-width map's passivity-observer tolerance
-ON = {"stretch_compensation": True}
+ON = {"stretch_compensation": True}  # the default filter: two stages at 5 Hz
+#: The round-2 filter (one first-order stage at 10 Hz), which the tests below still document.
+ONE_STAGE = {"stretch_compensation": True, "stretch_filter_hz": 10.0, "stretch_filter_order": 1}
+OFF = {"stretch_compensation": False}
 
 
 def _structure_z():
@@ -32,7 +35,7 @@ def _structure_z():
 
 def test_without_compensation_the_wall_is_felt_in_series_with_the_structure():
     # issue 13: 16.3 kN/m felt for a 50 kN/m wall; the series formula with K_z ~ 24 kN/m
-    r = measure_felt_stiffness(5.0e4)  # the default: no compensation
+    r = measure_felt_stiffness(5.0e4, controller_options=OFF)
     assert r.stable
     assert r.rendered == pytest.approx(5.0e4, rel=0.02)  # the controller renders what it is asked
     assert r.felt == pytest.approx(series_stiffness(5.0e4, _structure_z()), rel=0.05)
@@ -60,12 +63,22 @@ def test_ea_under_estimated_by_30_percent_stays_stable():
     assert r.ratio > 1.0
 
 
-def test_force_reversals_keep_forward_kinematics_within_1_mm():
-    on = measure_force_reversal(20.0, controller_options=ON)
-    off = measure_force_reversal(20.0)
+def test_force_reversals_keep_forward_kinematics_within_1_mm_with_one_fast_stage():
+    on = measure_force_reversal(20.0, controller_options=ONE_STAGE)
+    off = measure_force_reversal(20.0, controller_options=OFF)
     assert on.stable and off.stable
     assert on.max_fk_error < 1.0e-3 < off.max_fk_error
     assert on.min_tension >= 2.5
+
+
+def test_force_reversals_with_the_default_filter():
+    """Measured, not the target: the default's two 5 Hz stages lag a 0.1 s reversal more than
+    one 10 Hz stage (forward kinematics 1.1 mm off at 20 N, docs/transparency.md), still
+    closer to the true handle than no compensation."""
+    on = measure_force_reversal(20.0)
+    off = measure_force_reversal(20.0, controller_options=OFF)
+    assert on.stable and on.min_tension >= 2.5
+    assert on.max_fk_error < 0.8 * off.max_fk_error
 
 
 def test_free_space_motion_is_unchanged():
@@ -123,7 +136,19 @@ def test_kernel_length_correction_inverts_the_cable_model():
 def test_configuration_errors():
     spec = paper_device()
     scene = builtin_scene("free")
-    assert not AdmittanceController(spec, scene).stretch_compensation  # off by default
+    assert AdmittanceController(spec, scene).stretch_compensation  # on by default
+    assert AdmittanceController(spec, scene).stretch_filter_order == 2
+    assert not AdmittanceController(spec, scene, **OFF).stretch_compensation
+    # on by default only where it can run: not with the paper's law, nor without initial lengths
+    assert not AdmittanceController(spec, scene, feedforward="none").stretch_compensation
+    from dataclasses import replace
+
+    bare = replace(spec, initial_lengths=None)
+    assert not AdmittanceController(bare, scene).stretch_compensation
+    with pytest.raises(ConfigurationError, match="stretch_compensation"):
+        AdmittanceController(bare, scene, **ON)
+    with pytest.raises(ConfigurationError, match="stretch_filter_order"):
+        AdmittanceController(spec, scene, stretch_filter_order=3)
     with pytest.raises(ConfigurationError, match="stretch_compensation"):
         AdmittanceController(spec, scene, feedforward="none", stretch_compensation=True)
     with pytest.raises(ConfigurationError, match="initial_tensions"):
@@ -132,9 +157,10 @@ def test_configuration_errors():
         AdmittanceController(spec, scene, stretch_filter_hz=0.0)
 
 
-def test_the_compensation_is_active_against_a_striking_stiff_hand():
-    """Why it is off by default: the Z-width strike (impedance hand, 0.25 m/s into a 50 kN/m
-    wall, then pressing) gives energy with it, none without."""
+def test_one_fast_stage_is_active_against_a_striking_stiff_hand_the_default_is_not():
+    """Why the round-2 filter stayed off: the Z-width strike (impedance hand, 0.25 m/s into a
+    50 kN/m wall, then pressing) gives energy with one 10 Hz stage, none without compensation
+    and none with the default's two 5 Hz stages."""
     from cablehaptics.environment import Plane, Scene
     from cablehaptics.experiments.metrics import port_energy
     from cablehaptics.experiments.recording import record_closed_loop
@@ -144,14 +170,15 @@ def test_the_compensation_is_active_against_a_striking_stiff_hand():
     start = paper_device().home_position()
     wall_z = float(start[2]) - 0.02
     least = {}
-    for on in (True, False):
+    for on, options in (("one", ONE_STAGE), ("default", ON), (False, OFF)):
         wall = Plane((0, 0, wall_z), (0, 0, 1), stiffness=5e4, damping=50.0)
         hand = HandModel.following([(0.0, (0, 0, 0)), (0.1, (0, 0, 0)), (0.4, (0, 0, -0.05))],
                                    relative=True)
         rig = build_session(Scene([wall], mass=0.5, damping=4.0), hand=hand,
-                            start_position=start, controller_options={"stretch_compensation": on})
+                            start_position=start, controller_options=options)
         rec = record_closed_loop(rig.device, rig.controller, 1.0, dt=1e-3)
         energy = port_energy(rec.time, rec.hand_force, rec.true_velocity)
         least[on] = float((energy[250:] - energy[250]).min())
     assert least[False] > -TOLERANCE
-    assert least[True] < -10 * TOLERANCE
+    assert least["default"] > -TOLERANCE
+    assert least["one"] < -10 * TOLERANCE

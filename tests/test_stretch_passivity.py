@@ -16,8 +16,10 @@ from cablehaptics.experiments.transparency import measure_felt_stiffness
 from cablehaptics.kinematics import directional_stiffness, holding_tensions, structure_stiffness
 from cablehaptics.simulation import HandModel
 
-GUARDED = {"stretch_compensation": True, "stretch_guard": True}
-UNGUARDED = {"stretch_compensation": True}
+# the round-2 guard and filter (one first-order stage at 10 Hz), which these tests document
+GUARDED = {"stretch_compensation": True, "stretch_guard": True, "stretch_filter_hz": 10.0,
+           "stretch_filter_order": 1}
+UNGUARDED = {"stretch_compensation": True, "stretch_filter_hz": 10.0, "stretch_filter_order": 1}
 
 
 def _strike(options, stiffness=1.0e5, damping=50.0, duration=0.6, fused=None, observe=False):

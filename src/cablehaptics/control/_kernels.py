@@ -20,13 +20,14 @@ after the blocks above, so that the fixed indices do not move: in ``prm`` from
 ``T0 = P_ANCHORS + 3 m`` (:func:`stretch_base`): the on flag, 1 / EA_c [1/N], the low-pass
 coefficient, the tracking torque floor's flag and gain (in units of K_p), the m free-length
 offsets c_i [m], then the handle mass m_h [kg], the dead band [N], the guard's flag and its
-energy tolerance [J], the number of filter stages (1 or 2, :mod:`._observer_kernels`); in
+energy tolerance [J], the number of filter stages (1 or 2, :mod:`._observer_kernels`) and
+the two-stage filter's no-force share's low-pass coefficient; in
 ``state`` from ``U0 = S_UNITS + 3 m``: the m low-passed tension estimates [N], the m corrected
 lengths [m] forward kinematics solves for, a flag (1 once a step has completed since the reset,
 :func:`torque_floor`), m floats of scratch, then the passivity observer's and guard's
-``GUARD_SIZE`` floats (``G_*``, :func:`stretch_observe`), then the filter's m first-stage
-values [N]. All of it is in ``state``, which the fused path saves and restores whole for a
-rollback.
+``GUARD_SIZE`` floats (``G_*``, :func:`stretch_observe`), then the two-stage filter's 4 m
+floats (:func:`._observer_kernels.cascade_update`). All of it is in ``state``, which the fused
+path saves and restores whole for a rollback.
 """
 
 from __future__ import annotations
@@ -353,9 +354,13 @@ def stretch_update(prm, state, out, fsx, fsy, fsz, ax, ay, az, vx, vy, vz):
         if work > 0.0 and work > budget:
             beta = alpha * max(budget, 0.0) / work
     state[stretch_base(m)[1] + 3 * m + 1 + G_BETA] = beta
-    # one first-order stage, or two in cascade (prm[T0 + 9 + m], control._observer_kernels)
-    cascade_update(state, u0, u0 + 3 * m + 1 + GUARD_SIZE, scratch, m, alpha, beta,
-                   prm[t0 + 9 + m])
+    # one first-order stage, or two in cascade on the user's share (prm[T0 + 9 + m]; its 4 m
+    # floats after the guard's; control._observer_kernels), with t*_0 the target at no force
+    c0 = u0 + 3 * m + 1 + GUARD_SIZE
+    if prm[t0 + 9 + m] >= 2.0:
+        static_tensions(prm, state, S_UNITS, state, S_INV, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, state,
+                        c0 + 2 * m)
+    cascade_update(state, u0, c0, scratch, m, alpha, beta, prm[t0 + 9 + m], prm[t0 + 10 + m])
 
 
 @maybe_jit

@@ -6,10 +6,10 @@ arguments, so that this module needs nothing of :mod:`._kernels`.
 
 The filter. With one stage (the round-2 compensation) the estimate t moves toward the target
 tensions t* by t <- t + beta (t* - t), a first-order low-pass (beta = alpha, or less under the
-passivity guard). With two stages, a first stage s <- s + alpha (t* - s) feeds the estimate,
-t <- t + beta (s - t): two first-order low-passes in cascade, a critically damped second-order
-filter. At the same settling time it has far less gain at the 10-60 Hz modes the compensation
-must not feed (the hand on the wall, the platform on the cables): the linearised loop
+passivity guard). With two stages, the user's share of the target goes through two first-order
+low-passes in cascade, a critically damped second-order filter (:func:`cascade_update`). At the
+same settling time it has far less gain at the 10-60 Hz modes the compensation must not feed
+(the hand on the wall, the platform on the cables): the linearised loop
 (:func:`.stretch_observer.linearised_loop`) and docs/transparency.md.
 """
 
@@ -19,24 +19,40 @@ from .._jit import maybe_jit
 
 
 @maybe_jit
-def cascade_update(state, estimate0, stage0, target0, m, alpha, beta, stages):
+def cascade_update(state, estimate0, stage0, target0, m, alpha, beta, stages, gamma):
     """One period of the tension filter, in place in ``state``.
+
+    One stage: t <- t + beta (t* - t). Two stages: the target splits into the tensions that
+    hold the platform with no user force at this pose, t*_0 (the weight and the pretension's
+    distribution; a function of the measured pose, outside the loop through the hand and the
+    wall), and the user's share t*_u = t* - t*_0. Only the user's share is filtered, by two
+    stages in cascade, s <- s + alpha (t*_u - s) and u <- u + beta (s - u); the estimate is
+    t = t*_0 + u. Filtering t*_0 too lags the pose: in a bouncing ball's contacts that lag
+    shifted forward kinematics with the platform's velocity and raised the apexes by up to 15 %.
 
     Args:
         state: The controller's state buffer.
         estimate0: Offset of the m tension estimates t [N] (what forward kinematics uses).
-        stage0: Offset of the m first-stage values s [N] (used with two stages).
+        stage0: Offset of the filter's 4 m floats: the first stage s, the filtered user's share
+            u, t*_0 of this period [N] (the caller writes it there) and its low-passed value.
         target0: Offset of the m target tensions t* [N] of this period.
         m: Number of cables.
         alpha: The first stage's coefficient, 1 - exp(-2 pi f_c dt).
-        beta: The estimate's coefficient (alpha, or the guard's share of it).
+        beta: The second stage's (alpha, or the guard's share of it).
         stages: 1 or 2 (as a float from the parameter buffer).
+        gamma: The coefficient of t*_0's own first-order low-pass (two stages; 1: none), whose
+            value is the 4th block of m floats at ``stage0``.
     """
     if stages >= 2.0:
         for i in range(m):
+            base = state[stage0 + 3 * m + i]
+            base += gamma * (state[stage0 + 2 * m + i] - base)
+            state[stage0 + 3 * m + i] = base
             s = state[stage0 + i]
-            state[estimate0 + i] += beta * (s - state[estimate0 + i])
-            state[stage0 + i] = s + alpha * (state[target0 + i] - s)
+            u = state[stage0 + m + i] + beta * (s - state[stage0 + m + i])
+            state[stage0 + m + i] = u
+            state[stage0 + i] = s + alpha * (state[target0 + i] - base - s)
+            state[estimate0 + i] = base + u
     else:
         for i in range(m):
             state[estimate0 + i] += beta * (state[target0 + i] - state[estimate0 + i])

@@ -134,6 +134,10 @@ _O_ITER = K.O_ITER
 STRETCH_FILTER_HZ = 5.0
 #: Default number of first-order stages of that low-pass (:mod:`._observer_kernels`).
 STRETCH_FILTER_ORDER = 2
+#: Cut-off [Hz] of the first-order low-pass of the two-stage filter's no-force share (the
+#: weight and the pretension's distribution at the measured pose), which the user's force does
+#: not drive.
+STRETCH_POSE_FILTER_HZ = 10.0
 #: Default EA_c / EA of the stretch compensation: compensating with EA scaled up by this safety
 #: factor under-compensates slightly, the safe side (over-compensation is non-passive).
 STRETCH_EA_MARGIN = 1.02
@@ -148,11 +152,12 @@ FLOOR_GAIN = 3.0
 #: damping), 0.7 makes it active at 100-200 kN/m, 0.3 leaves the demo at 1.35 N; 0.55 keeps
 #: the demo at 3.5-4.5 N over five noise seeds and the strike passive.
 FLOOR_COMPLIANCE_SHARE = 0.55
-#: The same share with the stretch compensation on, whose corrected lengths already hold the
-#: low-passed stretch. Measured (lumped and rigid): 0 leaves the rigid bounce's second apex
-#: 5.6 % low, 0.5 counts the stretch twice and a false ``encoder_frozen`` stopped the demo
-#: (the hand held a drum still while the model asked it to wind in), 0.25 does neither.
-FLOOR_COMPLIANCE_SHARE_COMPENSATED = 0.25
+#: The same share with the stretch compensation on. With the round-2 filter (one stage at
+#: 10 Hz) 0.25 was best (0.5 counted the stretch twice: a false ``encoder_frozen`` stopped the
+#: demo). The default filter's two 5 Hz stages show forward kinematics little of a contact
+#: onset's stretch, so the floor needs the uncompensated share again: measured (lumped, seed 0)
+#: 0.25 leaves the demo at 0.46 N, 0.4 at 1.88 N, 0.55 at 3.4 N with the bounce within 2.8 %.
+FLOOR_COMPLIANCE_SHARE_COMPENSATED = 0.55
 
 #: w^2 [1/s^2] of the inertial feed-forward's contact limit (:func:`._kernels.inertial_share`):
 #: in a contact stiffer than K_c = w^2 m_p it follows only w^2 m_p / K_c of the model's
@@ -431,13 +436,14 @@ class AdmittanceController:
                         FLOOR_GAIN]
         stretch += self._guard_parameters(stretch_guard, stretch_guard_tolerance)
         stretch.append(float(self._filter_order(stretch_filter_order)))
+        stretch.append(-math.expm1(-2.0 * math.pi * STRETCH_POSE_FILTER_HZ * self._dt))
         # The stretch block (and its guard) from T0, the floor's block the last FF_PARAMS.
         self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch
                                  + self._floor_parameters(tracking_floor))
         # The controller's own copy: the world step keeps the proxy and moving objects in it.
         self._scene_data = _copy(scene.packed)
         self._state = float_buffer(
-            [0.0] * (K.S_UNITS + 6 * m + 1 + K.GUARD_SIZE + m + K.FF_STATE)
+            [0.0] * (K.S_UNITS + 6 * m + 1 + K.GUARD_SIZE + 4 * m + K.FF_STATE)
         )
         self._reset_stretch()
         self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
@@ -600,8 +606,11 @@ class AdmittanceController:
         self._state[u0 + 2 * m] = 0.0
         g0 = u0 + 3 * m + 1
         self._state[g0 : g0 + K.GUARD_SIZE] = [0.0] * K.GUARD_SIZE
-        # the filter's first stage (two stages, control._observer_kernels)
-        self._state[g0 + K.GUARD_SIZE : g0 + K.GUARD_SIZE + m] = self._t0
+        # the two-stage filter's user share starts at zero, its no-force share at t0
+        # (control._observer_kernels)
+        c0 = g0 + K.GUARD_SIZE
+        self._state[c0 : c0 + 3 * m] = [0.0] * (3 * m)
+        self._state[c0 + 3 * m : c0 + 4 * m] = self._t0
 
     # ------------------------------------------------------------------ parameters and state
     @property
