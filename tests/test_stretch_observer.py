@@ -125,3 +125,85 @@ def test_bad_inputs_are_refused():
         linearised_loop(spec, 1e4, estimate="kalman")
     with pytest.raises(ConfigurationError, match="hand"):
         linearised_loop(spec, 1e4, hand="soft")
+
+
+def test_the_two_stage_filter_is_two_first_order_low_passes_in_cascade():
+    """The kernel against scipy's lfilter of the same two first-order stages: a no-force share
+    t*_0 (low-passed at its own rate) plus the user's share t* - t*_0 through both stages."""
+    from scipy.signal import lfilter
+
+    from cablehaptics.control._observer_kernels import cascade_update
+
+    m, n = 2, 400
+    alpha, gamma = 0.03, 0.06
+    rng = np.random.default_rng(5)
+    base = np.cumsum(rng.normal(size=(n, m)), axis=0)  # t*_0, every period
+    target = base + 10.0 * (np.arange(n)[:, None] > 50) + rng.normal(size=(n, m))
+    e0, c0, g0 = 0, m, 5 * m  # the estimates, the filter's 4 m floats, the targets
+    state = np.zeros(g0 + m)
+    state[c0 + 3 * m : c0 + 4 * m] = base[0]
+    seen = []
+    for k in range(n):
+        state[c0 + 2 * m : c0 + 3 * m] = base[k]
+        state[g0 : g0 + m] = target[k]
+        cascade_update(state, e0, c0, g0, m, alpha, alpha, 2.0, gamma)
+        seen.append(state[e0 : e0 + m].copy())
+    seen = np.array(seen)
+    # truth, y[k] = y[k-1] + a (x[k] - y[k-1]) as lfilter: the no-force share low-passed, the
+    # rest through a first stage and (one period later) a second
+    slow = lfilter([gamma], [1.0, gamma - 1.0], base, axis=0,
+                   zi=((1.0 - gamma) * base[0])[None, :])[0]
+    first = lfilter([alpha], [1.0, alpha - 1.0], target - slow, axis=0)
+    user = lfilter([alpha], [1.0, alpha - 1.0], np.vstack([np.zeros((1, m)), first[:-1]]),
+                   axis=0)
+    np.testing.assert_allclose(seen, slow + user, atol=1e-9)
+    # one stage is the round-2 filter: t <- t + beta (t* - t)
+    state[:] = 0.0
+    state[g0 : g0 + m] = 1.0
+    cascade_update(state, e0, c0, g0, m, alpha, 0.5, 1.0, gamma)
+    np.testing.assert_allclose(state[e0 : e0 + m], 0.5)
+
+
+@pytest.mark.parametrize("stiffness, damping, least", [(1.0e5, 50.0, 0.9), (2.0e5, 20.0, 0.8)])
+def test_the_defaults_strike_passively_and_are_felt_as_stiff_as_asked(stiffness, damping, least):
+    """The Z-width map's cell on the defaults (compensation on, two 5 Hz stages): the strike
+    stable and passive (passivity observer on the true port), the press felt as asked."""
+    from cablehaptics.experiments.stability import _strike
+
+    run = _strike({"plant": "lumped", "stiffness": stiffness, "damping": damping, "mass": 0.5,
+                   "duration": 1.5, "window": 0.25, "seed": 0, "energy_tolerance": 0.01,
+                   "oscillation_tolerance": 2e-5, "model_damping": 4.0})
+    assert run["reason"] == "stable", run
+    assert run["felt_stable"] and run["felt_ratio"] >= least
+    assert run["min_energy"] >= -0.01
+
+
+def test_the_linearised_loop_predicts_which_filter_the_strike_tolerates():
+    """The prediction that chose the default, against the simulation's verdicts (the test above
+    and tests/test_stretch_compensation.py): one 10 Hz stage unstable in the strike at
+    100 kN/m, two 5 Hz stages stable in the strike and the press."""
+    spec = paper_device()
+    assert not linearised_loop(spec, 1.0e5, estimate="filter", filter_hz=10.0,
+                               hand="impedance").stable
+    for hand in ("force", "impedance"):
+        assert linearised_loop(spec, 1.0e5, estimate="filter", filter_hz=5.0, filter_order=2,
+                               hand=hand).stable
+
+
+def test_fused_and_per_period_paths_agree_bit_for_bit_on_the_defaults():
+    from cablehaptics.experiments.recording import record_closed_loop
+    from cablehaptics.experiments.scenarios import build_session
+
+    start = paper_device().home_position()
+    runs = []
+    for fused in (None, False):
+        wall = Plane((0, 0, float(start[2]) - 0.02), (0, 0, 1), stiffness=1e5, damping=50.0)
+        hand = HandModel.following([(0.0, (0, 0, 0)), (0.1, (0, 0, 0)), (0.4, (0, 0, -0.05))],
+                                   relative=True)
+        rig = build_session(Scene([wall], mass=0.5, damping=4.0), hand=hand,
+                            start_position=start)
+        assert rig.controller.stretch_compensation
+        runs.append(record_closed_loop(rig.device, rig.controller, 0.5, dt=1e-3, fused=fused))
+    for name in ("position", "true_position", "torques", "tensions"):
+        np.testing.assert_array_equal(getattr(runs[0], name), getattr(runs[1], name),
+                                      err_msg=name)

@@ -25,10 +25,12 @@ def cascade_update(state, estimate0, stage0, target0, m, alpha, beta, stages, ga
     One stage: t <- t + beta (t* - t). Two stages: the target splits into the tensions that
     hold the platform with no user force at this pose, t*_0 (the weight and the pretension's
     distribution; a function of the measured pose, outside the loop through the hand and the
-    wall), and the user's share t*_u = t* - t*_0. Only the user's share is filtered, by two
-    stages in cascade, s <- s + alpha (t*_u - s) and u <- u + beta (s - u); the estimate is
-    t = t*_0 + u. Filtering t*_0 too lags the pose: in a bouncing ball's contacts that lag
-    shifted forward kinematics with the platform's velocity and raised the apexes by up to 15 %.
+    wall), and the user's share. t*_0 has a first-order low-pass of its own,
+    b <- b + gamma (t*_0 - b) (10 Hz by default); the user's share t* - b goes through two
+    stages in cascade, s <- s + alpha (t* - b - s) and u <- u + beta (s - u); the estimate is
+    t = b + u. Measured on the bouncing ball (no user force; lumped plant): t*_0 through the two
+    5 Hz stages as well raised the apexes by up to 15 %, t*_0 unfiltered lowered them by up
+    to 5.7 %, b at 10 Hz leaves them within 2.8 % of the ideal ball.
 
     Args:
         state: The controller's state buffer.
