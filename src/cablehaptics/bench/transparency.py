@@ -2,11 +2,12 @@
 
 For each wall stiffness K_w of the grid, the press test of
 :func:`cablehaptics.experiments.transparency.measure_felt_stiffness` (a force hand pressing 10 N
-then 30 N into a floor) with the defaults a new user gets (the stretch compensation off) and with
-the opt-in compensation, and the series prediction 1 / (1 / K_w + 1 / K_z) from the structure
-stiffness along z at home. Keys: ``felt_ratio.<K>`` (the defaults, felt / virtual: the headline),
-``felt_ratio_compensated.<K>`` (``stretch_compensation=True``; its baseline
-``felt_ratio_compensated_baseline.<K>`` is the defaults' value), ``series_ratio.<K>`` (the
+then 30 N into a floor) with the defaults a new user gets (the stretch compensation on since
+round 3), with the compensation asked for, and the series prediction 1 / (1 / K_w + 1 / K_z)
+from the structure stiffness along z at home. Keys: ``felt_ratio.<K>`` (the defaults, felt /
+virtual: the headline), ``felt_ratio_compensated.<K>`` (``stretch_compensation=True``; its
+baseline ``felt_ratio_compensated_baseline.<K>`` is the uncompensated value,
+``stretch_compensation=False``), ``series_ratio.<K>`` (the
 prediction for the uncompensated device), ``felt_stable.<K>`` and ``felt_stable_compensated.<K>``,
 and ``structure_stiffness_z`` [N/m]. These are simulated physics, not
 timings: the machine's load does not change them.
@@ -43,12 +44,13 @@ def run(quick: bool) -> dict[str, Any]:
                            "series_ratio": {}, "felt_stable": {}, "felt_stable_compensated": {}}
     for k in walls:
         key = f"{k:g}"
+        default = measure_felt_stiffness(k)  # the defaults: the compensation on (round 3)
         on = measure_felt_stiffness(k, controller_options={"stretch_compensation": True})
-        off = measure_felt_stiffness(k)
-        out["felt_ratio"][key] = off.ratio
+        off = measure_felt_stiffness(k, controller_options={"stretch_compensation": False})
+        out["felt_ratio"][key] = default.ratio
         out["felt_ratio_compensated"][key] = on.ratio
         out["felt_ratio_compensated_baseline"][key] = off.ratio
         out["series_ratio"][key] = series_stiffness(k, kz) / k
-        out["felt_stable"][key] = bool(off.stable)
+        out["felt_stable"][key] = bool(default.stable)
         out["felt_stable_compensated"][key] = bool(on.stable)
     return out
