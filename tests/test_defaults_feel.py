@@ -140,6 +140,7 @@ def test_without_the_compliance_term_the_demo_slackens(monkeypatch):
     import cablehaptics.control.controller as C
 
     monkeypatch.setattr(C, "FLOOR_COMPLIANCE_SHARE", 0.0)
+    monkeypatch.setattr(C, "FLOOR_COMPLIANCE_SHARE_COMPENSATED", 0.0)  # the compensation is on
     rig = build_session("box_sphere")
     rec = record_closed_loop(rig.device, rig.controller, rig.duration, dt=rig.dt)
     assert float(np.nanmin(rec.tensions)) < 0.5 * rig.spec.actuator.min_tension

@@ -175,7 +175,8 @@ def test_the_defaults_strike_passively_and_are_felt_as_stiff_as_asked(stiffness,
                    "oscillation_tolerance": 2e-5, "model_damping": 4.0})
     assert run["reason"] == "stable", run
     assert run["felt_stable"] and run["felt_ratio"] >= least
-    assert run["min_energy"] >= -0.01
+    # passive by the map's criterion: no more back than 10 mJ plus the model's kinetic energy
+    assert run["min_energy"] >= -(0.01 + run["energy_allowance"])
 
 
 def test_the_linearised_loop_predicts_which_filter_the_strike_tolerates():
