@@ -352,7 +352,8 @@ class AdmittanceController:
             (:func:`._kernels.stretch_update`). It cuts the energy a striking hand gets back
             many times over and leaves the static felt stiffness as it is, but the estimate can
             stall where no energy flows (force reversals), so it is off by default; the
-            measurements are in docs/transparency.md.
+            measurements are in docs/transparency.md. With two filter stages it scales the
+            second stage's step.
         stretch_guard_tolerance: Energy [J] the guard lets the compensation take beyond the
             observed budget.
         stretch_filter_order: The tension estimate's low-pass: 1 (one first-order stage at
@@ -652,7 +653,8 @@ class AdmittanceController:
     @tension_estimate.setter
     def tension_estimate(self, values: ArrayLike) -> None:
         # An estimate from outside (control.stretch_observer), set between steps: the next
-        # step's forward kinematics uses it, then the step's filter moves it as usual.
+        # step's forward kinematics uses it; then the step's filter moves it (one stage) or
+        # writes its own over it (two stages).
         t = [float(v) for v in np.asarray(values, dtype=float).ravel()]
         if len(t) != self._m or not all(math.isfinite(v) for v in t):
             raise ConfigurationError("tension_estimate", values, f"{self._m} finite tensions [N]")

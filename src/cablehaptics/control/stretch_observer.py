@@ -120,11 +120,13 @@ class DrumTensionObserver:
 
     def reset(self, lengths: ArrayLike, tensions: ArrayLike) -> None:
         """Start at rest at the encoder lengths [m] with the tensions [N] (m floats each)."""
-        lengths = np.asarray(lengths, dtype=float)
-        tensions = np.asarray(tensions, dtype=float)
-        if lengths.shape != (self._m,) or tensions.shape != (self._m,):
-            raise ConfigurationError("lengths/tensions", (lengths, tensions),
-                                     f"{self._m} floats each")
+        values = {}
+        for name, v in (("lengths", lengths), ("tensions", tensions)):
+            a = np.asarray(v, dtype=float)
+            if a.shape != (self._m,) or not np.all(np.isfinite(a)):
+                raise ConfigurationError(name, v, f"{self._m} finite floats")
+            values[name] = a
+        lengths, tensions = values["lengths"], values["tensions"]
         self._x[:, 0] = lengths
         self._x[:, 1] = 0.0
         self._x[:, 2] = tensions
