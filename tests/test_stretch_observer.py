@@ -208,3 +208,22 @@ def test_fused_and_per_period_paths_agree_bit_for_bit_on_the_defaults():
     for name in ("position", "true_position", "torques", "tensions"):
         np.testing.assert_array_equal(getattr(runs[0], name), getattr(runs[1], name),
                                       err_msg=name)
+
+
+@pytest.mark.parametrize("command", [["run", "--scene", "free"], ["demo", "--out", "x"],
+                                     ["experiment", "bounce", "--out", "x"]])
+def test_the_commands_take_the_compensation_flag_both_ways(command):
+    from cablehaptics.cli.main import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(command).stretch_compensation is None  # the controller's default
+    assert parser.parse_args([*command, "--no-stretch-compensation"]).stretch_compensation is False
+    assert parser.parse_args([*command, "--stretch-compensation"]).stretch_compensation is True
+
+
+def test_the_observer_refuses_bad_start_values():
+    obs = DrumTensionObserver(paper_device())
+    with pytest.raises(ConfigurationError, match="lengths"):
+        obs.reset([1.0, 1.0], [10.0] * 4)
+    with pytest.raises(ConfigurationError, match="tensions"):
+        obs.reset([1.0] * 4, [10.0, float("nan"), 10.0, 10.0])
