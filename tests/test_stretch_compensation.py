@@ -75,7 +75,7 @@ def test_force_reversals_with_the_default_filter():
     """Measured, not the target: the default's two 5 Hz stages lag a 0.1 s reversal more than
     one 10 Hz stage (forward kinematics 1.1 mm off at 20 N, docs/transparency.md), still
     closer to the true handle than no compensation."""
-    on = measure_force_reversal(20.0)
+    on = measure_force_reversal(20.0, controller_options=ON)
     off = measure_force_reversal(20.0, controller_options=OFF)
     assert on.stable and on.min_tension >= 2.5
     assert on.max_fk_error < 0.8 * off.max_fk_error
@@ -136,15 +136,16 @@ def test_kernel_length_correction_inverts_the_cable_model():
 def test_configuration_errors():
     spec = paper_device()
     scene = builtin_scene("free")
-    assert AdmittanceController(spec, scene).stretch_compensation  # on by default
-    assert AdmittanceController(spec, scene).stretch_filter_order == 2
-    assert not AdmittanceController(spec, scene, **OFF).stretch_compensation
-    # on by default only where it can run: not with the paper's law, nor without initial lengths
-    assert not AdmittanceController(spec, scene, feedforward="none").stretch_compensation
+    assert not AdmittanceController(spec, scene).stretch_compensation  # off by default
+    assert AdmittanceController(spec, scene, **ON).stretch_filter_order == 2
+    # None: on only where it can run, not with the paper's law, nor without initial lengths
+    auto = {"stretch_compensation": None}
+    assert AdmittanceController(spec, scene, **auto).stretch_compensation
+    assert not AdmittanceController(spec, scene, feedforward="none", **auto).stretch_compensation
     from dataclasses import replace
 
     bare = replace(spec, initial_lengths=None)
-    assert not AdmittanceController(bare, scene).stretch_compensation
+    assert not AdmittanceController(bare, scene, **auto).stretch_compensation
     with pytest.raises(ConfigurationError, match="stretch_compensation"):
         AdmittanceController(bare, scene, **ON)
     with pytest.raises(ConfigurationError, match="stretch_filter_order"):

@@ -165,14 +165,16 @@ def test_the_two_stage_filter_is_two_first_order_low_passes_in_cascade():
 
 
 @pytest.mark.parametrize("stiffness, damping, least", [(1.0e5, 50.0, 0.9), (2.0e5, 20.0, 0.8)])
-def test_the_defaults_strike_passively_and_are_felt_as_stiff_as_asked(stiffness, damping, least):
-    """The Z-width map's cell on the defaults (compensation on, two 5 Hz stages): the strike
-    stable and passive (passivity observer on the true port), the press felt as asked."""
+def test_the_two_stages_strike_passively_and_are_felt_as_stiff_as_asked(stiffness, damping, least):
+    """The Z-width map's cell with the compensation on (its default filter, two 5 Hz stages):
+    the strike stable and passive (passivity observer on the true port), the press felt as
+    asked."""
     from cablehaptics.experiments.stability import _strike
 
     run = _strike({"plant": "lumped", "stiffness": stiffness, "damping": damping, "mass": 0.5,
                    "duration": 1.5, "window": 0.25, "seed": 0, "energy_tolerance": 0.01,
-                   "oscillation_tolerance": 2e-5, "model_damping": 4.0})
+                   "oscillation_tolerance": 2e-5, "model_damping": 4.0,
+                   "controller_options": {"stretch_compensation": True}})
     assert run["reason"] == "stable", run
     assert run["felt_stable"] and run["felt_ratio"] >= least
     # passive by the map's criterion: no more back than 10 mJ plus the model's kinetic energy
@@ -191,7 +193,7 @@ def test_the_linearised_loop_predicts_which_filter_the_strike_tolerates():
                                hand=hand).stable
 
 
-def test_fused_and_per_period_paths_agree_bit_for_bit_on_the_defaults():
+def test_fused_and_per_period_paths_agree_bit_for_bit_with_two_stages():
     from cablehaptics.experiments.recording import record_closed_loop
     from cablehaptics.experiments.scenarios import build_session
 
@@ -202,8 +204,9 @@ def test_fused_and_per_period_paths_agree_bit_for_bit_on_the_defaults():
         hand = HandModel.following([(0.0, (0, 0, 0)), (0.1, (0, 0, 0)), (0.4, (0, 0, -0.05))],
                                    relative=True)
         rig = build_session(Scene([wall], mass=0.5, damping=4.0), hand=hand,
-                            start_position=start)
-        assert rig.controller.stretch_compensation
+                            start_position=start,
+                            controller_options={"stretch_compensation": True})
+        assert rig.controller.stretch_filter_order == 2
         runs.append(record_closed_loop(rig.device, rig.controller, 0.5, dt=1e-3, fused=fused))
     for name in ("position", "true_position", "torques", "tensions"):
         np.testing.assert_array_equal(getattr(runs[0], name), getattr(runs[1], name),

@@ -28,8 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--stretch-compensation", action=argparse.BooleanOptionalAction,
-                   default=None, help="the controller's cable-stretch compensation (on by default; "
-                   "--no-stretch-compensation turns it off)")
+                   default=None,
+                   help="the controller's cable-stretch compensation (off by default)")
     p.set_defaults(func=_run)
 
 

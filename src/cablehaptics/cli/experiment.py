@@ -38,8 +38,7 @@ def register(subparsers) -> None:
                         help="write into a directory that holds another kind of output")
     parser.add_argument("--stretch-compensation", action=argparse.BooleanOptionalAction,
                         default=None,
-                        help="the controller's cable-stretch compensation (on by default; "
-                             "--no-stretch-compensation turns it off)")
+                        help="the controller's cable-stretch compensation (off by default)")
     parser.set_defaults(func=_run)
 
 

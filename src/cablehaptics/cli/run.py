@@ -41,8 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "instead of the simulated device (see docs/hardware.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--stretch-compensation", action=argparse.BooleanOptionalAction,
-                   default=None, help="the controller's cable-stretch compensation (on by default; "
-                   "--no-stretch-compensation turns it off)")
+                   default=None,
+                   help="the controller's cable-stretch compensation (off by default)")
     p.add_argument("--view", action="store_true",
                    help="show the run live in the browser (on 127.0.0.1; the 'viewer' extra); "
                         "with --hand live, drag the hand there yourself")

@@ -268,6 +268,10 @@ def stretch_lengths(lengths, prm, state):
         sx = state[S_INV] * gx + state[S_INV + 1] * gy + state[S_INV + 2] * gz
         sy = state[S_INV + 1] * gx + state[S_INV + 3] * gy + state[S_INV + 4] * gz
         sz = state[S_INV + 2] * gx + state[S_INV + 4] * gy + state[S_INV + 5] * gz
+        # a failed forward kinematics (non-finite lengths) leaves a non-finite J in the
+        # scratch: correct nothing this step, so that the next good lengths solve again
+        if not abs(sx) + abs(sy) + abs(sz) < math.inf:
+            return state[u0 + m : u0 + 2 * m]
         for i in range(m):
             u = S_UNITS + 3 * i
             state[u0 + m + i] += state[u] * sx + state[u + 1] * sy + state[u + 2] * sz

@@ -324,11 +324,12 @@ class AdmittanceController:
             user's force and the platform's weight (the force feed-forward's distribution),
             low-passed at ``stretch_filter_hz``, and its length is scaled by 1 + t / EA_c from
             the free length the encoders imply (their initialisation at ``initial_tensions``).
-            Needs the ``static`` feed-forward and ``spec.initial_lengths``. ``None`` (the
-            default) turns it on wherever it can run (the ``static`` feed-forward and initial
-            lengths), ``False`` off. With the default filter (two stages at 5 Hz) walls are felt
-            as stiff as asked (0.93 of 100 kN/m instead of 0.19) and the Z-width strikes stay
-            passive; measured in docs/transparency.md.
+            Needs the ``static`` feed-forward and ``spec.initial_lengths``; ``None`` turns it on
+            wherever it can run. Off by default: with the default filter (two stages at 5 Hz)
+            walls are felt as stiff as asked (0.92 of 100 kN/m instead of 0.19) and the
+            Z-width strikes at 20-200 kN/m, c_w 20-100 stay passive, but a 2 kg model on a
+            20 kN/m wall without damping rings in a limit cycle, and a free push drifts
+            sideways more (docs/transparency.md).
         stretch_filter_hz: Cut-off of each stage of the tension estimate's low-pass [Hz].
         stretch_ea: EA_c [N] the compensation uses; ``None`` for ``spec.cable_stiffness_ea``
             times :data:`STRETCH_EA_MARGIN`. Under-estimating EA over-compensates, which is not
@@ -378,7 +379,7 @@ class AdmittanceController:
         max_torque: float | None = None,
         fk_tolerance: float = 1e-4,
         fk_max_iterations: int = 20,
-        stretch_compensation: bool | None = None,
+        stretch_compensation: bool | None = False,
         stretch_filter_hz: float = STRETCH_FILTER_HZ,
         stretch_ea: float | None = None,
         initial_tensions: Sequence[float] | None = None,
