@@ -230,3 +230,21 @@ def test_the_observer_refuses_bad_start_values():
         obs.reset([1.0, 1.0], [10.0] * 4)
     with pytest.raises(ConfigurationError, match="tensions"):
         obs.reset([1.0] * 4, [10.0, float("nan"), 10.0, 10.0])
+
+
+def test_one_non_finite_length_does_not_stop_the_compensated_controller():
+    """A failed forward kinematics leaves a non-finite J in the scratch; the compensation's
+    range-space correction must not carry it into the next good step (before the fix every
+    later step failed too)."""
+    from cablehaptics.errors import KinematicsError
+
+    spec = paper_device()
+    ctrl = AdmittanceController(spec, builtin_scene("free"), stretch_compensation=True)
+    lengths = list(spec.initial_lengths)
+    for _ in range(3):
+        ctrl.step(lengths, [0.0] * 4, (0.0, 0.0, -5.0))
+    with pytest.raises(KinematicsError):
+        ctrl.step([float("nan"), *lengths[1:]], [0.0] * 4, (0.0, 0.0, -5.0))
+    out = ctrl.step(lengths, [0.0] * 4, (0.0, 0.0, -5.0))
+    assert np.all(np.isfinite(out.position))
+    assert np.linalg.norm(np.array(out.position) - spec.home_position()) < 1e-3

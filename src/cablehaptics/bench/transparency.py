@@ -2,8 +2,8 @@
 
 For each wall stiffness K_w of the grid, the press test of
 :func:`cablehaptics.experiments.transparency.measure_felt_stiffness` (a force hand pressing 10 N
-then 30 N into a floor) with the defaults a new user gets (the stretch compensation on since
-round 3), with the compensation asked for, and the series prediction 1 / (1 / K_w + 1 / K_z)
+then 30 N into a floor) with the defaults a new user gets (the stretch compensation off), with
+the opt-in compensation, and the series prediction 1 / (1 / K_w + 1 / K_z)
 from the structure stiffness along z at home. Keys: ``felt_ratio.<K>`` (the defaults, felt /
 virtual: the headline), ``felt_ratio_compensated.<K>`` (``stretch_compensation=True``; its
 baseline ``felt_ratio_compensated_baseline.<K>`` is the uncompensated value,
@@ -44,7 +44,7 @@ def run(quick: bool) -> dict[str, Any]:
                            "series_ratio": {}, "felt_stable": {}, "felt_stable_compensated": {}}
     for k in walls:
         key = f"{k:g}"
-        default = measure_felt_stiffness(k)  # the defaults: the compensation on (round 3)
+        default = measure_felt_stiffness(k)  # the defaults a new user gets
         on = measure_felt_stiffness(k, controller_options={"stretch_compensation": True})
         off = measure_felt_stiffness(k, controller_options={"stretch_compensation": False})
         out["felt_ratio"][key] = default.ratio
