@@ -127,9 +127,19 @@ _O_DEPTH = K.O_DEPTH
 _O_RMS = K.O_RMS
 _O_ITER = K.O_ITER
 
-#: Default cut-off of the stretch compensation's tension low-pass [Hz] (below the ~55 Hz
-#: platform-on-cables mode of the paper device; 20-40 Hz works).
-STRETCH_FILTER_HZ = 10.0
+#: Default cut-off of each stage of the stretch compensation's tension low-pass [Hz]. With the
+#: default two stages (:data:`STRETCH_FILTER_ORDER`), 5 Hz is the fastest measured at which every
+#: Z-width strike of 20-200 kN/m (c_w 20-100 N s/m) stays passive and still on both plants, and
+#: the press settles within its holds (felt 0.93 of 100 kN/m); 6-7 Hz leaves 60-160 um
+#: oscillations after a strike, and one stage at 10 Hz gives 0.1-2 J back
+#: (docs/transparency.md, "Two stages").
+STRETCH_FILTER_HZ = 5.0
+#: Default number of first-order stages of that low-pass (:mod:`._observer_kernels`).
+STRETCH_FILTER_ORDER = 2
+#: Cut-off [Hz] of the first-order low-pass of the two-stage filter's no-force share (the
+#: weight and the pretension's distribution at the measured pose), which the user's force does
+#: not drive.
+STRETCH_POSE_FILTER_HZ = 10.0
 #: Default EA_c / EA of the stretch compensation: compensating with EA scaled up by this safety
 #: factor under-compensates slightly, the safe side (over-compensation is non-passive).
 STRETCH_EA_MARGIN = 1.02
@@ -144,11 +154,12 @@ FLOOR_GAIN = 3.0
 #: damping), 0.7 makes it active at 100-200 kN/m, 0.3 leaves the demo at 1.35 N; 0.55 keeps
 #: the demo at 3.5-4.5 N over five noise seeds and the strike passive.
 FLOOR_COMPLIANCE_SHARE = 0.55
-#: The same share with the stretch compensation on, whose corrected lengths already hold the
-#: low-passed stretch. Measured (lumped and rigid): 0 leaves the rigid bounce's second apex
-#: 5.6 % low, 0.5 counts the stretch twice and a false ``encoder_frozen`` stopped the demo
-#: (the hand held a drum still while the model asked it to wind in), 0.25 does neither.
-FLOOR_COMPLIANCE_SHARE_COMPENSATED = 0.25
+#: The same share with the stretch compensation on. With the round-2 filter (one stage at
+#: 10 Hz) 0.25 was best (0.5 counted the stretch twice: a false ``encoder_frozen`` stopped the
+#: demo). The default filter's two 5 Hz stages show forward kinematics little of a contact
+#: onset's stretch, so the floor needs the uncompensated share again: measured (lumped, seed 0)
+#: 0.25 leaves the demo at 0.46 N, 0.4 at 1.88 N, 0.55 at 3.4 N with the bounce within 2.8 %.
+FLOOR_COMPLIANCE_SHARE_COMPENSATED = 0.55
 
 #: w^2 [1/s^2] of the inertial feed-forward's contact limit (:func:`._kernels.inertial_share`):
 #: in a contact stiffer than K_c = w^2 m_p it follows only w^2 m_p / K_c of the model's
@@ -315,14 +326,16 @@ class AdmittanceController:
             user's force and the platform's weight (the force feed-forward's distribution),
             low-passed at ``stretch_filter_hz``, and its length is scaled by 1 + t / EA_c from
             the free length the encoders imply (their initialisation at ``initial_tensions``).
-            Needs the ``static`` feed-forward and ``spec.initial_lengths``. Off by default: it
-            makes walls felt as stiff as asked under a steady push (0.93 at 100 kN/m instead of
-            0.20), but a stiff hand striking a wall (the Z-width map's strike) turns it active
-            (the estimate's lag against the hand's stiffness; measured in the docs).
-        stretch_filter_hz: Cut-off of the tension estimate's first-order low-pass [Hz].
+            Needs the ``static`` feed-forward and ``spec.initial_lengths``; ``None`` turns it on
+            wherever it can run. Off by default: with the default filter (two stages at 5 Hz)
+            walls are felt as stiff as asked (0.92 of 100 kN/m instead of 0.19) and the
+            Z-width strikes at 20-200 kN/m, c_w 20-100 stay passive, but a 2 kg model on a
+            20 kN/m wall without damping rings in a limit cycle, and a free push drifts
+            sideways more (docs/transparency.md).
+        stretch_filter_hz: Cut-off of each stage of the tension estimate's low-pass [Hz].
         stretch_ea: EA_c [N] the compensation uses; ``None`` for ``spec.cable_stiffness_ea``
             times :data:`STRETCH_EA_MARGIN`. Under-estimating EA over-compensates, which is not
-            passive (see ``docs/stretch.md``); identify it with ``cablehaptics identify``.
+            passive (see ``docs/transparency.md``); identify it with ``cablehaptics identify``.
         initial_tensions: The cable tensions [N], m floats, when the encoders were initialised at
             the pose of ``spec.initial_lengths``; ``None`` for the least-total tensions >=
             ``actuator.min_tension`` that hold the platform's weight there
@@ -342,9 +355,14 @@ class AdmittanceController:
             (:func:`._kernels.stretch_update`). It cuts the energy a striking hand gets back
             many times over and leaves the static felt stiffness as it is, but the estimate can
             stall where no energy flows (force reversals), so it is off by default; the
-            measurements are in docs/transparency.md.
+            measurements are in docs/transparency.md. With two filter stages it scales the
+            second stage's step.
         stretch_guard_tolerance: Energy [J] the guard lets the compensation take beyond the
             observed budget.
+        stretch_filter_order: The tension estimate's low-pass: 1 (one first-order stage at
+            ``stretch_filter_hz``) or 2 (two such stages in cascade, critically damped; far
+            less gain at the hand-on-wall and platform-on-cable modes for the same settling
+            time; ``control._observer_kernels``, docs/transparency.md).
 
     Raises:
         ConfigurationError: If a parameter is out of range.
@@ -363,13 +381,14 @@ class AdmittanceController:
         max_torque: float | None = None,
         fk_tolerance: float = 1e-4,
         fk_max_iterations: int = 20,
-        stretch_compensation: bool = False,
+        stretch_compensation: bool | None = False,
         stretch_filter_hz: float = STRETCH_FILTER_HZ,
         stretch_ea: float | None = None,
         initial_tensions: Sequence[float] | None = None,
         tracking_floor: bool | None = None,
         stretch_guard: bool = False,
         stretch_guard_tolerance: float = 0.005,
+        stretch_filter_order: int = STRETCH_FILTER_ORDER,
     ) -> None:
         if not isinstance(spec, DeviceSpec):
             raise ConfigurationError("spec", spec, "a DeviceSpec")
@@ -420,13 +439,15 @@ class AdmittanceController:
         stretch[3:3] = [2.0 if tracking_floor else 0.0,
                         FLOOR_GAIN]
         stretch += self._guard_parameters(stretch_guard, stretch_guard_tolerance)
+        stretch.append(float(self._filter_order(stretch_filter_order)))
+        stretch.append(-math.expm1(-2.0 * math.pi * STRETCH_POSE_FILTER_HZ * self._dt))
         # The stretch block (and its guard) from T0, the floor's block the last FF_PARAMS.
         self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch
                                  + self._floor_parameters(tracking_floor))
         # The controller's own copy: the world step keeps the proxy and moving objects in it.
         self._scene_data = _copy(scene.packed)
         self._state = float_buffer(
-            [0.0] * (K.S_UNITS + 6 * m + 1 + K.GUARD_SIZE + K.FF_STATE)
+            [0.0] * (K.S_UNITS + 6 * m + 1 + K.GUARD_SIZE + 4 * m + K.FF_STATE)
         )
         self._reset_stretch()
         self._out = float_buffer([0.0] * (K.O_CABLES + 4 * m))
@@ -537,8 +558,10 @@ class AdmittanceController:
         spec = self._spec
         m = self._m
         rho0 = spec.initial_lengths
+        if enabled is None:  # the default: on wherever it can run
+            enabled = bool(static) and rho0 is not None
         if not isinstance(enabled, bool):
-            raise ConfigurationError("stretch_compensation", enabled, "True or False")
+            raise ConfigurationError("stretch_compensation", enabled, "True, False or None")
         elif enabled and not static:
             raise ConfigurationError(
                 "stretch_compensation", enabled,
@@ -586,6 +609,13 @@ class AdmittanceController:
         self._stretch_guard = enabled
         return [1.0 if enabled else 0.0, tol]
 
+    def _filter_order(self, order) -> int:
+        """The tension filter's number of first-order stages (``stretch_filter_order``)."""
+        if isinstance(order, bool) or order not in (1, 2):
+            raise ConfigurationError("stretch_filter_order", order, "1 or 2")
+        self._stretch_order = int(order)
+        return self._stretch_order
+
     def _reset_stretch(self) -> None:
         """Start the tension estimate at the encoder-initialisation tensions."""
         m = self._m
@@ -594,6 +624,11 @@ class AdmittanceController:
         self._state[u0 + 2 * m] = 0.0
         g0 = u0 + 3 * m + 1
         self._state[g0 : g0 + K.GUARD_SIZE] = [0.0] * K.GUARD_SIZE
+        # the two-stage filter's user share starts at zero, its no-force share at t0
+        # (control._observer_kernels)
+        c0 = g0 + K.GUARD_SIZE
+        self._state[c0 : c0 + 3 * m] = [0.0] * (3 * m)
+        self._state[c0 + 3 * m : c0 + 4 * m] = self._t0
 
     # ------------------------------------------------------------------ parameters and state
     @property
@@ -605,6 +640,11 @@ class AdmittanceController:
     def stretch_ea(self) -> float:
         """EA_c [N] the stretch compensation uses."""
         return self._stretch_ea
+
+    @property
+    def stretch_filter_order(self) -> int:
+        """The number of first-order stages of the tension estimate's low-pass (1 or 2)."""
+        return self._stretch_order
 
     @property
     def stretch_guard(self) -> bool:
@@ -622,9 +662,21 @@ class AdmittanceController:
     @property
     def tension_estimate(self) -> NDArray[np.float64]:
         """The stretch compensation's low-passed tension estimate [N], shape (m,)
-        (:func:`._kernels.stretch_update`)."""
+        (:func:`._kernels.stretch_update`); settable between steps (m finite floats), for an
+        estimate from outside the step (:mod:`.stretch_observer`)."""
         u0 = K.S_UNITS + 3 * self._m
         return np.array(self._state[u0 : u0 + self._m], dtype=float)
+
+    @tension_estimate.setter
+    def tension_estimate(self, values: ArrayLike) -> None:
+        # An estimate from outside (control.stretch_observer), set between steps: the next
+        # step's forward kinematics uses it; then the step's filter moves it (one stage) or
+        # writes its own over it (two stages).
+        t = [float(v) for v in np.asarray(values, dtype=float).ravel()]
+        if len(t) != self._m or not all(math.isfinite(v) for v in t):
+            raise ConfigurationError("tension_estimate", values, f"{self._m} finite tensions [N]")
+        u0 = K.S_UNITS + 3 * self._m
+        self._state[u0 : u0 + self._m] = t
 
     @property
     def spec(self) -> DeviceSpec:
