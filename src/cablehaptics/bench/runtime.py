@@ -5,7 +5,9 @@ Keys (``run(quick)``):
 - ``sim_lumped_realtime_factor``: device time / wall time of the whole closed loop on the
   per-period ``Device`` path (``run_loop(..., fused=False)``: simulated lumped device,
   admittance controller, supervisor, in-memory log) on the box-and-sphere scene with
-  the exploring hand, after start-up; ``sim_rigid_realtime_factor`` the same on the rigid plant
+  the exploring hand, after start-up: the median of 5 runs of 12 s (2 s when quick), each in a
+  fresh session, with every run's factor in ``sim_lumped_realtime_factor_runs``;
+  ``sim_rigid_realtime_factor`` the same on the rigid plant
   (NaN, with ``sim_rigid_error``, if that plant is unavailable).
 - ``loop_lateness_us_p99`` and ``loop_overrun_fraction``: the real-time loop at 1 kHz for 10 s
   (quick) or 60 s, driving the same closed loop with the runtime's defaults (sleep, then an
@@ -54,18 +56,29 @@ def _session(plant: str = "lumped", rate: float = 1000.0) -> Any:
     return build_session("box_sphere", plant=plant, dt=1.0 / rate)
 
 
-def _sim_factor(plant: str, duration: float) -> float:
-    """The per-period ``Device`` path (``fused=False``; the fused one is :mod:`.simulation`'s)."""
+def _sim_factor(plant: str, duration: float, repeats: int = 1) -> tuple[float, list[float]]:
+    """The per-period ``Device`` path (``fused=False``; the fused one is :mod:`.simulation`'s):
+    the median real-time factor of ``repeats`` runs of ``duration / repeats`` each, in fresh
+    sessions of one process, and every run's factor.
+
+    One long run is at the mercy of one placement: runs of the same work in fresh processes
+    differ by about 15 % on this VM, so the headline is a median, with the runs beside it.
+    """
+    import statistics
+
     from ..runtime import run_loop
 
     session = _session(plant)
     # start-up: the first period (JIT warm-up, caches) is excluded by a short run first
     run_loop(session.device, session.controller, duration=0.05, supervisor=session.supervisor,
              fused=False)
-    session = _session(plant)
-    res = run_loop(session.device, session.controller, duration=duration,
-                   supervisor=session.supervisor, fused=False)
-    return res.timing.realtime_factor
+    factors = []
+    for _ in range(repeats):
+        session = _session(plant)
+        res = run_loop(session.device, session.controller, duration=duration / repeats,
+                       supervisor=session.supervisor, fused=False)
+        factors.append(res.timing.realtime_factor)
+    return statistics.median(factors), factors
 
 
 def _relative_sleep_drift(duration: float, rate: float = 1000.0) -> float:
@@ -323,9 +336,11 @@ def run(quick: bool) -> dict[str, Any]:
     results: dict[str, Any] = {}
     results["loop_overhead_us_median"] = _overhead(False, 20000)
     results["loop_overhead_us_supervised"] = _overhead(True, 20000)
-    results["sim_lumped_realtime_factor"] = _sim_factor("lumped", sim_duration)
+    factor, runs = _sim_factor("lumped", sim_duration, repeats=5)
+    results["sim_lumped_realtime_factor"] = factor
+    results["sim_lumped_realtime_factor_runs"] = runs
     try:
-        results["sim_rigid_realtime_factor"] = _sim_factor("rigid", 2.0 if quick else 10.0)
+        results["sim_rigid_realtime_factor"] = _sim_factor("rigid", 2.0 if quick else 10.0)[0]
     except Exception as exc:  # the rigid plant is optional (MuJoCo extra)
         results["sim_rigid_realtime_factor"] = math.nan
         results["sim_rigid_error"] = f"{type(exc).__name__}: {exc}"
