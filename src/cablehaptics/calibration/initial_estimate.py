@@ -37,8 +37,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .. import _jit
 from ..errors import CalibrationError, ConfigurationError
+from ._numba_switch import lazy_switch
 from .gauge import Gauge
 from .schur import apply_3x3, gram_3x3, inverse_3x3, resolve_kernels
 
@@ -46,17 +46,8 @@ __all__ = ["VISIT_POINTS", "InitialEstimate", "initial_estimate", "initial_posit
 
 
 
-def __getattr__(name: str):
-    # ``HAVE_NUMBA`` (PEP 562), found out when first asked, so that importing this module does
-    # not import numba (the tests set it to choose the compiled or the numpy formulation).
-    if name == "HAVE_NUMBA":
-        return _jit.HAVE_NUMBA
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def _have_numba() -> bool:
-    flag = globals().get("HAVE_NUMBA")
-    return _jit.HAVE_NUMBA if flag is None else bool(flag)
+# HAVE_NUMBA, found out when first asked (importing this module does not import numba)
+__getattr__, _have_numba = lazy_switch(globals())
 
 
 VisitPoint = Literal["attachment", "handle"]

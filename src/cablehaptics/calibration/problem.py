@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .. import _jit
 from ..errors import CalibrationError, ConfigurationError
+from ._numba_switch import lazy_switch
 from .gauge import Gauge
 
 if TYPE_CHECKING:
@@ -36,17 +36,8 @@ if TYPE_CHECKING:
 __all__ = ["RESIDUALS", "CalibrationProblem", "minimum_poses"]
 
 
-def __getattr__(name: str):
-    # ``HAVE_NUMBA`` (PEP 562), found out when first asked, so that importing this module does
-    # not import numba (the tests set it to choose the compiled or the numpy terms).
-    if name == "HAVE_NUMBA":
-        return _jit.HAVE_NUMBA
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def _have_numba() -> bool:
-    flag = globals().get("HAVE_NUMBA")
-    return _jit.HAVE_NUMBA if flag is None else bool(flag)
+# HAVE_NUMBA, found out when first asked (importing this module does not import numba)
+__getattr__, _have_numba = lazy_switch(globals())
 
 Residual = Literal["length", "squared"]
 #: The residuals offered, the maximum-likelihood one first (the default).

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _jit
 from ..errors import CalibrationError, ConfigurationError
+from ._numba_switch import lazy_switch
 from .problem import CalibrationProblem
 
 __all__ = [
@@ -73,17 +73,8 @@ def resolve_kernels(kernels: str) -> str:
     return kernels
 
 
-def __getattr__(name: str):
-    # ``HAVE_NUMBA`` (PEP 562), found out when first asked: importing this module does not
-    # import numba (the tests set it to choose the compiled or the numpy formulation).
-    if name == "HAVE_NUMBA":
-        return _jit.HAVE_NUMBA
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def _have_numba() -> bool:
-    flag = globals().get("HAVE_NUMBA")
-    return _jit.HAVE_NUMBA if flag is None else bool(flag)
+# HAVE_NUMBA, found out when first asked (importing this module does not import numba)
+__getattr__, _have_numba = lazy_switch(globals())
 
 
 def _kernels():
