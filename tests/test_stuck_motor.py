@@ -541,6 +541,8 @@ rated_torque = 0.667
         ("torque_periods = 0", "", "hardware.torque_periods"),
         ("torque_periods = 2.5", "", "hardware.torque_periods"),
         ("", "torque_actual = \"tpdo3\"", "hardware.drives.torque_actual"),
+        ("pipeline = \"yes\"", "", "hardware.pipeline"),
+        ("pipeline = 1", "", "hardware.pipeline"),
     ],
 )
 def test_bad_stuck_motor_keys_are_one_line_exit_2_and_no_run(tmp_path, capsys, top, drives,
