@@ -531,9 +531,7 @@ class HardwareDevice(Device):
                 try:
                     self.drives.start_cycle(cmd)  # type: ignore[attr-defined]
                 except DriverError as exc:
-                    self._drive_fault = f"drive {exc}"
-                    self._lengths = self._rates = (_NAN,) * self._m
-                    self.quick_stop()
+                    self._stop_on_drive_fault(exc)
                 else:
                     self._pending = True
                     self._wait = time.perf_counter() - t0
@@ -546,12 +544,11 @@ class HardwareDevice(Device):
             try:
                 fb = self.drives.cycle(cmd)
             except DriverError as exc:
-                self._drive_fault = f"drive {exc}"
+                self._stop_on_drive_fault(exc)
             else:
                 self._take(fb)
-            if self._drive_fault is not None:
-                self._lengths = self._rates = (_NAN,) * self._m
-                self.quick_stop()
+                if self._drive_fault is not None:
+                    self._stop_on_drive_fault()
         t1 = time.perf_counter()
         self._read_sensor()
         t2 = time.perf_counter()
@@ -560,6 +557,15 @@ class HardwareDevice(Device):
         #: ``sensor_lockstep``, mostly the wait for the record sent after the SYNC).
         self.sensor_time = t2 - t1
         self._steps += 1
+
+    def _stop_on_drive_fault(self, exc: DriverError | None = None) -> None:
+        """Latch a drive fault and stop: ``exc``'s, unless a fault is latched already (the
+        first one is kept); the lengths and rates become NaN (the supervisor asks
+        :meth:`fault`) and every drive quick-stops."""
+        if exc is not None and self._drive_fault is None:
+            self._drive_fault = f"drive {exc}"
+        self._lengths = self._rates = (_NAN,) * self._m
+        self.quick_stop()
 
     def _finish(self) -> None:
         """Take the answers of the SYNC that :meth:`advance` sent (``pipeline``): the drives'
@@ -572,13 +578,11 @@ class HardwareDevice(Device):
         try:
             fb = self.drives.finish_cycle()  # type: ignore[attr-defined]
         except DriverError as exc:
-            if self._drive_fault is None:
-                self._drive_fault = f"drive {exc}"
+            self._stop_on_drive_fault(exc)
         else:
             self._take(fb)
-        if self._drive_fault is not None:
-            self._lengths = self._rates = (_NAN,) * self._m
-            self.quick_stop()
+            if self._drive_fault is not None:
+                self._stop_on_drive_fault()
         t1 = time.perf_counter()
         self._read_sensor()
         t2 = time.perf_counter()
