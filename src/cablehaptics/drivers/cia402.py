@@ -437,6 +437,8 @@ class _Codec:
         self._text = "".join(f"< send {_RPDO1 + nid:03X} 2 %x %x >"
                              for nid in config.node_ids) + self._sync_text
         self._text_beat = self._text + self._heartbeat_text
+        self._btext = self._text.encode("ascii")
+        self._btext_beat = self._text_beat.encode("ascii")
         self._args = [0] * (2 * n)
         self._pack = struct.Struct("<h").pack_into
         self._unpack = struct.Struct("<ih" if config.torque_actual == "tpdo1"
@@ -463,6 +465,16 @@ class _Codec:
         """:meth:`encode` and :meth:`socketcand_text` in one pass, without the frames'
         :class:`can.Message` objects (the socketcand fast path): the period's RPDOs, SYNC (and
         heartbeat) as one socketcand command string."""
+        return (self._text_beat if heartbeat else self._text) % self._fill(torques)
+
+    def encode_bytes(self, torques: Sequence[float], heartbeat: bool) -> bytes:
+        """:meth:`encode_text` formatted straight into ASCII bytes (the same characters),
+        ready for the socket without an encoding pass."""
+        return (self._btext_beat if heartbeat else self._btext) % self._fill(torques)
+
+    def _fill(self, torques: Sequence[float]) -> tuple[int, ...]:
+        """The torques [N m] in per mille (rounded, clamped; kept in ``sent``) as the RPDOs'
+        bytes, low then high, for the text's ``%x`` fields."""
         if len(torques) != self.n:
             raise ValueError(f"{len(torques)} torques for {self.n} drives")
         sent = self.sent
@@ -479,7 +491,7 @@ class _Codec:
             sent[i] = p
             args[2 * i] = p & 0xFF
             args[2 * i + 1] = (p >> 8) & 0xFF
-        return (self._text_beat if heartbeat else self._text) % tuple(args)
+        return tuple(args)
 
     def socketcand_text(self, heartbeat: bool) -> str:
         """The period's RPDOs, SYNC (and heartbeat) as one socketcand command string, for one
@@ -940,15 +952,16 @@ class Cia402Drives(ReelDriveDriver):
         now = time.monotonic()
         beat = self._loop_hb and now >= self._hb_due
         lean = self._lean
+        bus = self._bus
         try:
             if lean:
-                text = codec.encode_text(torques, beat)
+                text = (codec.encode_bytes(torques, beat) if bus.fast
+                        else codec.encode_text(torques, beat))
             else:
                 codec.encode(torques)
         except ValueError as exc:
             raise DriverIOError(str(exc), device=self.name, address=self.address,
                                 expected=f"{self.n_drives} finite torques [N m]") from exc
-        bus = self._bus
         seen = self._seen
         try:
             if self._stale:  # after a timeout: late TPDOs of that period must not count here
@@ -967,7 +980,10 @@ class Cia402Drives(ReelDriveDriver):
                 self._hb_due = now + self._hb_period
             with self._send_lock:
                 if lean:
-                    bus.send_text(text)
+                    if bus.fast:
+                        bus.send_bytes(text)
+                    else:
+                        bus.send_text(text)
                 elif self._batch is not None:
                     self._batch(codec.socketcand_text(beat))
                 else:

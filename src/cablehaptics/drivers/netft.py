@@ -377,6 +377,13 @@ class NetFtSensor(ForceSensorDriver):
         #: Receive in a background thread (the default), or in the caller's thread inside
         #: :meth:`read`, :meth:`wait_newer` and :meth:`bias` (:meth:`receive_in_caller`).
         self.receiver_thread = True
+        #: The caller's-thread receive path: ``True`` (the default) takes each datagram into
+        #: a preallocated buffer (``recv_into``) and keeps the record's fields until the
+        #: socket is empty, making one record object per drain; ``False`` is the former route
+        #: (a ``bytes`` and a record per datagram through :meth:`ingest`), kept reachable for
+        #: the benchmark's A/B. Both keep the same record and the same counts.
+        self.fast = True
+        self._rx = bytearray(RECORD_SIZE + 64)
         self.address = f"{config.host}:{config.port}"
         self._clock = clock
         self._sock: socket.socket | None = None
@@ -599,6 +606,9 @@ class NetFtSensor(ForceSensorDriver):
 
     def _drain(self) -> None:
         """Ingest every datagram waiting on the socket (caller-thread receiving)."""
+        if self.fast:
+            self._drain_fast()
+            return
         sock = self._sock
         clock = self._clock
         while True:
@@ -611,6 +621,63 @@ class NetFtSensor(ForceSensorDriver):
                 self._last_error = str(exc)
                 return
             self.ingest(data, clock())
+
+    def _drain_fast(self) -> None:
+        """:meth:`_drain` as :meth:`ingest` per datagram, with the newest record's fields kept
+        as the unpacked tuple until the socket is empty (one receive into the preallocated
+        buffer per datagram, one record object per drain, the arrival time taken once after
+        the last receive)."""
+        sock = self._sock
+        buf = self._rx
+        unpack = RECORD.unpack_from
+        stats = self._stats
+        newest = self._newest
+        cur = newest.record if newest is not None else None
+        top = None  # the newest record's fields, when a datagram of this drain replaced it
+        ft_moved = False
+        while True:
+            try:
+                n = sock.recv_into(buf)  # type: ignore[union-attr]
+            except BlockingIOError:
+                break
+            except OSError as exc:  # ICMP unreachable (nobody listening yet), closed socket
+                stats["errors"] += 1
+                self._last_error = str(exc)
+                break
+            if n != RECORD_SIZE:
+                stats["bad"] += 1
+                continue
+            rec = unpack(buf)
+            stats["received"] += 1
+            if cur is None:
+                cur = top = rec
+                ft_moved = True
+                continue
+            seq = rec[0]
+            old = cur[0]
+            delta = (seq - old) % _U32
+            if delta >= 1 << 31:
+                delta -= _U32
+            if delta <= 0:
+                stats["out_of_order"] += 1
+                if seq in self._missing:
+                    del self._missing[seq]
+                    stats["lost"] -= 1
+                continue
+            if delta > 1:
+                stats["lost"] += delta - 1
+                missing = self._missing
+                for k in range(1, min(delta, _MISSING_WINDOW + 1)):
+                    missing[(old + k) % _U32] = None
+                while len(missing) > _MISSING_WINDOW:
+                    del missing[next(iter(missing))]
+            if rec[1] != cur[1]:
+                ft_moved = True
+            cur = top = rec
+        if top is not None:
+            now = self._clock()
+            self._newest = _Newest(RdtRecord._make(top), now,
+                                   now if ft_moved or newest is None else newest.ft_stamp)
 
     def statistics(self) -> dict[str, int]:
         """Counters since construction: ``received`` (valid records), ``lost`` (gaps in
