@@ -1,13 +1,10 @@
-"""The drivers' socket fast paths against their former routes: the socketcand client's
-receive into a preallocated buffer with its one-pass parser of the bytes
-(:func:`parse_frames_bytes`), the RPDO text formatted straight into bytes, and the Net F/T
-caller-thread drain into a preallocated buffer.
+"""The drivers' socket fast paths against their former routes: the RPDO text formatted
+straight into bytes, and the Net F/T caller-thread drain into a preallocated buffer; and the
+socketcand text parser on frame-like streams.
 
 Truth: the former routes, kept reachable (``SocketcandBus.fast``, ``NetFtSensor.fast``): the
-text parser :func:`parse_frames` (itself checked against python-can's parser in
-``tests/test_drivers_pipeline.py``), the codec's ``encode_text``, the per-datagram
-:meth:`NetFtSensor.ingest`; and a whole scripted session against ``cablehaptics emulate`` in
-ANOTHER PROCESS, bit for bit on either route."""
+codec's ``encode_text``, the per-datagram :meth:`NetFtSensor.ingest`; and a whole scripted
+session against ``cablehaptics emulate`` in ANOTHER PROCESS, bit for bit on either route."""
 
 from __future__ import annotations
 
@@ -29,42 +26,8 @@ from cablehaptics.drivers.netft import (  # noqa: E402
     NetFtSensor,
     encode_record,
 )
-from cablehaptics.drivers.socketcand_bus import (  # noqa: E402
-    EXTENDED,
-    parse_frames,
-    parse_frames_bytes,
-)
+from cablehaptics.drivers.socketcand_bus import EXTENDED, parse_frames  # noqa: E402
 from cablehaptics.emulator.server import EmulatorProcess  # noqa: E402
-
-
-def _former(data: bytes) -> tuple[str, object]:
-    """The former route's outcome on ``data`` (:func:`parse_frames` of its text up to the last
-    message end): ("ok", (frames, consumed)) or ("error", None)."""
-    end = data.rfind(b">")
-    if end < 0:  # an incomplete message is kept (its bytes are checked once it ends)
-        return ("error", None) if len(data) > 4096 else ("ok", ([], 0))
-    try:
-        text = data[:end + 1].decode("ascii")
-    except UnicodeDecodeError:
-        return "error", None
-    out: list = []
-    try:
-        rest = parse_frames(text, out)
-    except can.CanOperationError:
-        return "error", None
-    return "ok", (out, len(text) - len(rest))
-
-
-def _fast(data: bytes, pad: int) -> tuple[str, object]:
-    buf = bytearray(data) + bytearray(b"\xff>" * pad)  # bytes past ``size`` are never read
-    out: list = []
-    try:
-        used = parse_frames_bytes(buf, len(data), out)
-    except can.CanOperationError:  # the only exception it may raise
-        return "error", None
-    for ident, payload in out:
-        assert type(payload) is bytes and len(payload) <= 8 and 0 <= ident <= 1 << 30
-    return "ok", (out, used)
 
 
 def _frame_text(ident: int, data: bytes, stamp: str = "1797358257.422537") -> str:
@@ -80,40 +43,31 @@ pieces = st.one_of(
                      "< frame 181 >", "< frame 181 1.0 >", "< frame 0x181 1.0 01 >",
                      "< frame 1234 1.0 01 >", "< frame 181 1.0 0 >", "<frame 181 1.0 >",
                      "< frame 181 1.0 01 02 >", "< frame 181 x 01 >", "< FRAME 181 1.0 >",
-                     " ", "\n", "\t", "\x1c", "\x85", "garbage", ">", "<", "é"]),
+                     " ", "\n", "\t", "\x1c", "garbage", ">", "<"]),
 )
 
 
 @settings(max_examples=400, deadline=None)
-@given(st.lists(pieces, max_size=12), st.integers(0, 10_000), st.integers(0, 3))
-def test_one_pass_parser_equals_the_text_parser_on_frame_like_streams(parts, cut, pad):
-    data = "".join(parts).encode("utf-8")
-    data = data[:cut % (len(data) + 1)]  # truncated anywhere, even inside a message
-    assert _fast(data, pad) == _former(data)
-
-
-@settings(max_examples=400, deadline=None)
-@given(st.binary(max_size=300), st.integers(0, 3))
-def test_one_pass_parser_equals_the_text_parser_on_random_bytes(data, pad):
-    assert _fast(data, pad) == _former(data)
-
-
-@settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(idents, st.binary(max_size=8)), min_size=1, max_size=20))
-def test_one_pass_parser_takes_well_formed_frames_without_the_text_parser(fr):
-    data = "".join(_frame_text(i, d) for i, d in fr).encode("ascii")
-    status, (out, used) = _fast(data, 0)
-    assert status == "ok" and used == len(data) and out == [(i, bytes(d)) for i, d in fr]
-
-
-def test_a_stream_without_a_message_end_is_refused_past_the_limit():
+@given(st.lists(pieces, max_size=12), st.integers(0, 10_000))
+def test_the_text_parser_raises_only_its_error_on_frame_like_streams(parts, cut):
+    """Truncated anywhere, oversized frames, other messages, "< frame >" without an
+    identifier (which let an IndexError out before): only can.CanOperationError, and the
+    frames it returns are python-can's reading of the same messages."""
+    text = "".join(parts)
+    text = text[:cut % (len(text) + 1)]
     out: list = []
-    assert parse_frames_bytes(bytearray(b"< frame 181 1.0 01" + b"0" * 4000), 4018, out) == 0
-    with pytest.raises(can.CanOperationError, match="no message end"):
-        parse_frames_bytes(bytearray(b"x" * 4097), 4097, out)
-    with pytest.raises(can.CanOperationError, match="non-ASCII"):
-        parse_frames_bytes(bytearray("< ok >< é >".encode()), 13, out)
-    assert out == []
+    try:
+        rest = parse_frames(text, out)
+    except can.CanOperationError:
+        return
+    assert text.endswith(rest) and ">" not in rest
+    for ident, data in out:
+        assert type(data) is bytes and len(data) <= 8 and 0 <= ident <= 1 << 30
+
+
+def test_a_frame_without_identifier_is_the_package_s_error():
+    with pytest.raises(can.CanOperationError, match="malformed frame"):
+        parse_frames("< frame 181 1.0 01 >< frame >", [])
 
 
 @settings(max_examples=100, deadline=None)

@@ -34,17 +34,15 @@ This module imports python-can; it is imported only by :func:`.canbus.open_bus`.
 
 from __future__ import annotations
 
-import re
 import select
 import socket
 import time
-from binascii import unhexlify
 from collections import deque
 from typing import Any
 
 import can
 
-__all__ = ["SocketcandBus", "parse_frames", "parse_frames_bytes"]
+__all__ = ["SocketcandBus", "parse_frames"]
 
 #: A 29-bit identifier is returned by :meth:`SocketcandBus.read_frames` with this bit set (so
 #: that it never equals an 11-bit CANopen COB-ID).
@@ -64,7 +62,7 @@ def parse_frames(text: str, out: Any) -> str:
     """
     end = text.rfind(">")
     if end < 0:
-        if len(text) > _NO_END_LIMIT:
+        if len(text) > 4096:
             raise can.CanOperationError(f"socketcand: no message end in {text[:60]!r}...")
         return text
     append = out.append
@@ -80,7 +78,7 @@ def parse_frames(text: str, out: Any) -> str:
                 ident = fields[2]
                 cob = int(ident, 16)
                 data = bytes.fromhex(fields[4]) if len(fields) > 4 else b""
-            except (ValueError, IndexError):  # "< frame >": no identifier
+            except (ValueError, IndexError):  # IndexError: "< frame >", no identifier
                 raise can.CanOperationError(
                     f"socketcand: malformed frame {piece!r}>") from None
             if len(data) > 8 or len(fields) > 5 or not 0 <= cob < EXTENDED:
@@ -89,55 +87,6 @@ def parse_frames(text: str, out: Any) -> str:
         elif kind == "error":
             append((ERROR_FRAME, b""))
     return text[end + 1:]
-
-
-#: Longest text without a message end before the stream counts as garbage [characters].
-_NO_END_LIMIT = 4096
-#: The receive buffer [bytes]: more than a period's frames at any rate (a frame's text is
-#: at most 51 bytes), and more than _NO_END_LIMIT.
-_RX_SIZE = 65536
-# The fast path's grammar: a run of well-formed ``< frame ID SEC.USEC DATA >`` messages (ID 3
-# hex digits, or 8 below 0x20000000; DATA 0 to 8 hex byte pairs), ASCII whitespace between the
-# fields. Anything else (other messages, error frames, other spellings) goes to
-# :func:`parse_frames`, which the fast path equals wherever both apply.
-_W = rb"[ \t\n\r\x0b\x0c]"
-_ONE = (rb"<" + _W + rb"+frame" + _W + rb"+([0-9A-Fa-f]{3}|[01][0-9A-Fa-f]{7})" + _W
-        + rb"+[0-9]+\.[0-9]+(?:" + _W + rb"+((?:[0-9A-Fa-f]{2}){1,8}))?" + _W + rb"*>")
-_FRAME_RE = re.compile(_ONE)
-_FRAMES_RE = re.compile(rb"(?:" + _W + rb"*" + _ONE + rb")*")
-
-
-def parse_frames_bytes(buf: Any, size: int, out: Any) -> int:
-    """:func:`parse_frames` of the first ``size`` bytes of ``buf`` (bytes-like, e.g. a
-    receive buffer): appends the same ``(id, data)`` pairs and returns how many bytes it
-    consumed (up to and including the last ``>``; the rest is an incomplete message). A run of
-    well-formed frames is parsed in one pass of a compiled pattern, without decoding the text;
-    anything else by :func:`parse_frames`.
-
-    Raises:
-        can.CanOperationError: As :func:`parse_frames`, and for non-ASCII bytes before the
-            last message end.
-    """
-    end = buf.rfind(b">", 0, size)
-    if end < 0:
-        if size > _NO_END_LIMIT:
-            raise can.CanOperationError(
-                f"socketcand: no message end in {bytes(buf[:60])!r}...")
-        return 0
-    end += 1
-    if _FRAMES_RE.fullmatch(buf, 0, end) is not None:
-        append = out.append
-        for ident, data in _FRAME_RE.findall(buf, 0, end):
-            cob = int(ident, 16)
-            append((cob | EXTENDED if len(ident) == 8 else cob, unhexlify(data)))
-        return end
-    try:
-        text = bytes(buf[:end]).decode("ascii")
-    except UnicodeDecodeError:
-        raise can.CanOperationError(
-            f"socketcand: non-ASCII data {bytes(buf[:40])!r}") from None
-    parse_frames(text, out)
-    return end
 
 
 class SocketcandBus(can.BusABC):
@@ -158,14 +107,10 @@ class SocketcandBus(can.BusABC):
         self._sock = socket.create_connection((host, port), timeout=timeout)
         self._buf = ""
         self._frames: deque[tuple[int, bytes]] = deque()
-        #: The receive path: ``True`` (the default) receives into a preallocated buffer and
-        #: parses the bytes in one pass (:func:`parse_frames_bytes`); ``False`` is the former
-        #: route (a new ``bytes`` per receive, decoded, then :func:`parse_frames`), kept
-        #: reachable for the benchmark's A/B. Both give the same frames.
+        #: The period's frames are written as bytes the codec formatted (``True``, the
+        #: default, :meth:`send_bytes`) or as text encoded here (``False``, the former route,
+        #: kept for the benchmark's A/B). The same bytes reach the wire either way.
         self.fast = True
-        self._rx = bytearray(_RX_SIZE)
-        self._rx_view = memoryview(self._rx)
-        self._rx_len = 0  # bytes of an incomplete message at the start of _rx
         try:
             self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._expect("< hi >", timeout)
@@ -177,8 +122,6 @@ class SocketcandBus(can.BusABC):
         except BaseException:
             self._sock.close()
             raise
-        self._keep(self._buf.encode("ascii", "replace"))
-        self._buf = ""
         self.channel = channel
         self.channel_info = f"socketcand {host}:{port} {channel}"
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
@@ -204,10 +147,13 @@ class SocketcandBus(can.BusABC):
         Raises:
             can.CanOperationError: The connection failed.
         """
-        self.send_bytes(text.encode("ascii"))
+        try:
+            self._sock.sendall(text.encode("ascii"))
+        except OSError as exc:
+            raise can.CanOperationError(f"socketcand: send failed ({exc})") from exc
 
-    def send_bytes(self, data: Any) -> None:
-        """:meth:`send_text` of commands already encoded (ASCII bytes), in one TCP write.
+    def send_bytes(self, data: bytes) -> None:
+        """:meth:`send_text` of commands already encoded as ASCII bytes (no encoding pass).
 
         Raises:
             can.CanOperationError: The connection failed.
@@ -216,16 +162,6 @@ class SocketcandBus(can.BusABC):
             self._sock.sendall(data)
         except OSError as exc:
             raise can.CanOperationError(f"socketcand: send failed ({exc})") from exc
-
-    def _keep(self, data: bytes) -> None:
-        """Put received bytes in front of the receive buffer's unparsed rest (the handshake's
-        leftover; the former route's rest when the route changes)."""
-        n = len(data)
-        if n:
-            if self._rx_len + n > _RX_SIZE:
-                raise can.CanOperationError("socketcand: receive buffer overflow")
-            self._rx[self._rx_len:self._rx_len + n] = data
-            self._rx_len += n
 
     def read_frames(self, timeout: float | None) -> list[tuple[int, bytes]]:
         """Every complete frame received and not yet taken, as ``(id, data)`` (see
@@ -239,61 +175,6 @@ class SocketcandBus(can.BusABC):
         if self._frames:
             out.extend(self._frames)
             self._frames.clear()
-        if not self.fast:
-            return self._read_frames_former(out, timeout)
-        sock = self._sock
-        rx = self._rx
-        view = self._rx_view
-        have = self._rx_len
-        while True:
-            try:
-                n = sock.recv_into(view[have:], 0, socket.MSG_DONTWAIT)
-            except BlockingIOError:
-                if out:
-                    return out
-                try:
-                    ready = select.select((sock,), (), (), timeout)[0]
-                except (OSError, ValueError) as exc:
-                    raise can.CanOperationError(f"socketcand: receive failed ({exc})") from exc
-                if not ready:
-                    return out
-                timeout = 0.0
-                continue
-            except OSError as exc:
-                raise can.CanOperationError(f"socketcand: receive failed ({exc})") from exc
-            if not n:
-                raise can.CanOperationError("socketcand: the server closed the connection")
-            have += n
-            try:
-                used = parse_frames_bytes(rx, have, out)
-            except can.CanOperationError:
-                self._rx_len = 0  # the garbage is not parsed again
-                raise
-            if used:
-                have -= used
-                if have:
-                    rx[:have] = rx[used:used + have]
-            elif have == _RX_SIZE:  # cannot happen: parse_frames_bytes raised before
-                raise can.CanOperationError("socketcand: receive buffer overflow")
-            self._rx_len = have
-            if out:
-                return out
-
-    def _read_frames_former(self, out: list[tuple[int, bytes]],
-                            timeout: float | None) -> list[tuple[int, bytes]]:
-        """:meth:`read_frames` on the former route (``fast = False``)."""
-        if self._rx_len:  # what the fast route left unparsed
-            self._buf += self._rx[:self._rx_len].decode("ascii", "replace")
-            self._rx_len = 0
-        try:
-            return self._read_frames_former_loop(out, timeout)
-        finally:  # the rest back to the fast route's buffer, whichever route reads next
-            if self._buf:
-                rest, self._buf = self._buf, ""
-                self._keep(rest.encode("ascii", "replace"))
-
-    def _read_frames_former_loop(self, out: list[tuple[int, bytes]],
-                                 timeout: float | None) -> list[tuple[int, bytes]]:
         sock = self._sock
         while True:
             try:
