@@ -349,6 +349,102 @@ def emulator_loop(duration: float) -> tuple[dict[str, Any], dict[str, float]]:
     return hw, _attribute(hw, parts, steps, 1e-3)
 
 
+#: The socket steps timed by :func:`socket_steps`: the drives' ``start_cycle`` (the period's
+#: RPDO text and its TCP write to socketcand), their ``finish_cycle`` (the TCP receive of the
+#: answers, their parse and decoding) and the sensor's wait for the record sent after the SYNC
+#: (its UDP receive, the record and its conversion).
+SOCKET_STEPS = ("tcp_send", "tcp_receive", "udp_receive")
+
+
+def _time_socket_steps(device: Any, steps: dict[str, list[int]]) -> None:
+    """Wrap the device's three socket steps (:data:`SOCKET_STEPS`) with the thread's CPU
+    clock; appends each call's CPU time [ns] to ``steps[name]``."""
+    cpu = time.thread_time_ns
+
+    def timed(fn: Any, out: list[int]) -> Any:
+        def call(*args: Any) -> Any:
+            c0 = cpu()
+            try:
+                return fn(*args)
+            finally:
+                out.append(cpu() - c0)
+        return call
+
+    drives = device.drives
+    drives.start_cycle = timed(drives.start_cycle, steps.setdefault("tcp_send", []))
+    drives.finish_cycle = timed(drives.finish_cycle, steps.setdefault("tcp_receive", []))
+    if device._wait_newer is not None:
+        device._wait_newer = timed(device._wait_newer, steps.setdefault("udp_receive", []))
+
+
+def _route_session(hardware: Any, duration: float, fast: bool) -> dict[str, Any]:
+    """One session against the emulator on the socket fast paths (``fast``) or the former
+    routes (``SocketcandBus.fast``, ``NetFtSensor.fast``), with its socket steps timed and its
+    overruns attributed (:func:`_attribute`)."""
+    from ..experiments.scenarios import build_session, run_session
+
+    session = build_session("box_sphere", hardware=hardware,
+                            supervisor_options={"overrun_limit": 10 ** 9})
+    device = session.device
+    bus = getattr(device.drives, "_bus", None)
+    if bus is not None and hasattr(bus, "fast"):
+        bus.fast = fast
+    if hasattr(device.sensor, "fast"):
+        device.sensor.fast = fast
+    steps: dict[str, list[int]] = {}
+    _time_socket_steps(device, steps)
+    parts: list = []
+    _instrument(device, parts)
+    res = run_session(session, None, duration=duration, realtime=True)
+    hw = {"lateness": res.log["lateness"], "compute": res.log["compute_time"]}
+    out: dict[str, Any] = dict(_attribute(hw, parts, [], 1e-3))
+    out["overruns"] = float(res.timing.overruns)
+    import numpy as np
+
+    for name in SOCKET_STEPS:
+        v = np.asarray(steps.get(name, ()), dtype=float) * 1e-3
+        out[f"{name}_us_median"] = float(np.median(v)) if len(v) else math.nan
+        out[f"{name}_us_p99"] = float(np.percentile(v, 99)) if len(v) else math.nan
+    return out
+
+
+def socket_steps(duration: float, runs: int) -> dict[str, Any]:
+    """The per-period CPU of each socket step on the fast paths and on the former routes, in
+    ``runs`` pairs of sessions of ``duration`` [s] against one emulator in another process,
+    alternating which route goes first; per route the median over its runs of each run's
+    median and p99 [us], of the drivers' code per period, of the overrun periods and of the
+    overrun episodes from the drivers' code, and every run's values (the spread)."""
+    from ..emulator.server import EmulatorProcess
+
+    from pathlib import Path
+
+    per: dict[str, list[dict[str, Any]]] = {"fast": [], "former": []}
+    with tempfile.TemporaryDirectory() as tmp, EmulatorProcess(tmp) as emu:
+        # a longer SDO timeout for the many session starts on a loaded machine (configuration
+        # only: the cyclic exchange is the same)
+        hardware = Path(tmp) / "hardware_ab.toml"
+        hardware.write_text(emu.hardware.read_text().replace(
+            "[hardware.drives]\n", "[hardware.drives]\nsdo_timeout = 2.0\n", 1))
+        _loop(hardware, 0.2)  # start-up (imports, caches) excluded
+        for r in range(runs):
+            for fast in ((True, False) if r % 2 == 0 else (False, True)):
+                per["fast" if fast else "former"].append(
+                    _route_session(hardware, duration, fast))
+    out: dict[str, Any] = {"socket_ab_runs": float(runs), "socket_ab_duration_s": duration}
+    keys = [f"{n}_us_{q}" for n in SOCKET_STEPS for q in ("median", "p99")]
+    keys += ["hw_driver_code_us_median", "overruns", "hw_overruns_from_driver_code",
+             "hw_overrun_episodes", "hw_overrun_episodes_from_driver_code"]
+    for route, rows in per.items():
+        for key in keys:
+            vals = [row[key] for row in rows]
+            name = key.removeprefix("hw_")
+            short = name if name.startswith(SOCKET_STEPS) else f"loop_{name}"
+            finite = [v for v in vals if not math.isnan(v)]
+            out[f"socket_{route}_{short}"] = statistics.median(finite) if finite else math.nan
+            out[f"socket_{route}_{short}_runs"] = " ".join(f"{v:.4g}" for v in vals)
+    return out
+
+
 def run(quick: bool = True) -> dict[str, Any]:
     """The hardware benchmarks (see the module docstring)."""
     from ..drivers.cia402 import benchmark_codec
@@ -383,6 +479,10 @@ def run(quick: bool = True) -> dict[str, Any]:
         out["hw_loop_error"] = f"{type(exc).__name__}: {exc}"
         hw = {"lateness_us_p99": math.nan, "overruns": math.nan, "overrun_fraction": math.nan,
               "compute_us_median": math.nan, "steps": math.nan, "stopped_by": None}
+    try:
+        out.update(socket_steps(1.5 if quick else 4.0, 3 if quick else 4))
+    except Exception as exc:  # the report says why instead of losing the other numbers
+        out["socket_ab_error"] = f"{type(exc).__name__}: {exc}"
     sim = _loop(None, duration)
     for key in ("lateness_us_p99", "overruns", "overrun_fraction", "compute_us_median"):
         out[f"hw_loop_{key}"] = hw[key]

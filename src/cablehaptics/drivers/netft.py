@@ -399,6 +399,8 @@ class NetFtSensor(ForceSensorDriver):
         self._r = tuple(tuple(float(v) for v in row) for row in r)
         self._cpf = float(config.counts_per_force)
         self._cpt = float(config.counts_per_torque)
+        self._stale_time = config.stale_time
+        self._limits = (config.force_limit, config.torque_limit)
         self._weight = (0.0, 0.0, -config.handle_mass * GRAVITY)  # w, base frame [N]
         c = config.handle_com
         rc = _mat_vec(self._r, c)  # the centre of mass in the base frame [m]
@@ -562,6 +564,13 @@ class NetFtSensor(ForceSensorDriver):
         Raises:
             DriverTimeoutError: None arrived within ``timeout`` [s].
         """
+        if self.fast and not self.receiver_thread and self._sock is not None:
+            # the usual case in lock-step, in one call: the record is already in the socket
+            self._drain_fast()
+            newest = self._newest
+            if newest is not None and (sequence < 0 or sequence_delta(
+                    newest.record.rdt_sequence, sequence) > 0):
+                return self._convert(newest, self._clock())
         return self._convert(self._wait_newest(sequence, timeout), self._clock())
 
     def _wait_newest(self, sequence: int, timeout: float) -> _Newest:
@@ -690,15 +699,14 @@ class NetFtSensor(ForceSensorDriver):
         cpf, cpt = self._cpf, self._cpt
         fx, fy, fz = rec.fx / cpf, rec.fy / cpf, rec.fz / cpf
         tx, ty, tz = rec.tx / cpt, rec.ty / cpt, rec.tz / cpt
-        cfg = self.config
-        stale_time = cfg.stale_time
+        stale_time = self._stale_time
+        flim, tlim = self._limits
         if now - newest.stamp > stale_time or now - newest.ft_stamp > stale_time:
             fault: str | None = "stale"
         elif rec.status != 0:
             fault = "status"
-        elif (abs(fx) >= cfg.force_limit or abs(fy) >= cfg.force_limit
-              or abs(fz) >= cfg.force_limit or abs(tx) >= cfg.torque_limit
-              or abs(ty) >= cfg.torque_limit or abs(tz) >= cfg.torque_limit):
+        elif (abs(fx) >= flim or abs(fy) >= flim or abs(fz) >= flim
+              or abs(tx) >= tlim or abs(ty) >= tlim or abs(tz) >= tlim):
             fault = "saturated"
         else:
             fault = None
