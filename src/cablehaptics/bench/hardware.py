@@ -56,6 +56,18 @@ Keys (``run(quick)``):
   less the drivers' own wall-clock waits), which counted python-can's parsing and the sensor
   thread's work as wire, the reads outside ``advance`` as rest, and the time another process
   held the CPU inside ``advance`` as code.
+- The socket steps, on the fast paths and on the former routes in the same run
+  (:func:`socket_steps`: pairs of 1.5 s sessions, 3 quick or 4 full of 4 s, against one
+  emulator, alternating which route goes first): the thread CPU clock around each of
+  :data:`SOCKET_STEPS` per period, ``socket_{fast,former}_{tcp_send,tcp_receive,
+  udp_receive}_us_{median,p99}`` (the median over the runs of each run's median and p99),
+  and per route ``socket_{route}_loop_driver_code_us_median``, ``..._loop_overruns``,
+  ``..._loop_overruns_from_driver_code``, ``..._loop_overrun_episodes`` and
+  ``..._loop_overrun_episodes_from_driver_code`` (the attribution above, per run); each key's
+  ``_runs`` twin lists every run's value (the spread). The fast paths are the Net F/T
+  caller-thread drain into a preallocated buffer (``NetFtSensor.fast``) and the period's
+  frames formatted straight into bytes (``SocketcandBus.fast``); the CAN receive is the same
+  on both routes.
 """
 
 from __future__ import annotations
@@ -414,9 +426,9 @@ def socket_steps(duration: float, runs: int) -> dict[str, Any]:
     alternating which route goes first; per route the median over its runs of each run's
     median and p99 [us], of the drivers' code per period, of the overrun periods and of the
     overrun episodes from the drivers' code, and every run's values (the spread)."""
-    from ..emulator.server import EmulatorProcess
-
     from pathlib import Path
+
+    from ..emulator.server import EmulatorProcess
 
     per: dict[str, list[dict[str, Any]]] = {"fast": [], "former": []}
     with tempfile.TemporaryDirectory() as tmp, EmulatorProcess(tmp) as emu:
