@@ -360,6 +360,7 @@ def run_loop(
     skip_missed: bool = False,
     cpu: int | str | None = None,
     idle_latency_us: int | None = 0,
+    steer_irqs: bool = False,
 ) -> RunResult:
     """Run the closed loop for ``duration`` seconds at ``rate``.
 
@@ -389,9 +390,13 @@ def run_loop(
             instead of running the missed periods back to back until the schedule has caught
             up (the default, deadlines never move).
         cpu: Real time only: the CPU to pin the loop to (``None``, the default: not pinned;
-            ``"auto"``: the last one when there are two or more, :func:`.pacing.loop_cpu`).
+            ``"auto"``: the last one when there are two or more; ``"quiet"``: the one with the
+            fewest device interrupts that cannot be moved; :func:`.pacing.loop_cpu`).
         idle_latency_us: Real time only: the CPU wake-up latency limit held during the run
             (``/dev/cpu_dma_latency``; 0: idle CPUs poll) [us], or ``None`` to leave it.
+        steer_irqs: Real time only: move the movable device interrupts off the loop's CPU
+            for the run and put them back after (root only; the record is
+            ``TimingStats.irq_steering``; :class:`.pacing.RealtimeOptions`).
         fused: The fused simulation path (:mod:`cablehaptics.fused`): ``None`` (the default)
             uses it when it can (a simulated run, not real time, of a simulated device on a
             numba plant and an ``AdmittanceController``), ``False`` never, ``True`` requires
@@ -413,7 +418,8 @@ def run_loop(
     """
     duration = _positive_finite("duration", duration)
     rate = _positive_finite("rate", rate)
-    rt_options = RealtimeOptions(spin_time, priority, cpu, idle_latency_us)
+    rt_options = RealtimeOptions(spin_time, priority, cpu, idle_latency_us,
+                                 steer_irqs=steer_irqs)
     rt_options.check(1.0 / rate)
     n_steps = round(duration * rate)
     if n_steps < 1:

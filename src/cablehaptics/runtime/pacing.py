@@ -38,6 +38,9 @@ __all__ = [
 
 #: ``cpu="auto"``: pin to :func:`loop_cpu` when there are two CPUs or more.
 AUTO = "auto"
+#: ``cpu="quiet"``: pin to the CPU with the fewest device interrupts that cannot be moved off
+#: it (:func:`cablehaptics.runtime.irqs.quiet_cpu_ranking`).
+QUIET = "quiet"
 
 
 @dataclass(frozen=True)
@@ -55,7 +58,9 @@ class RealtimeOptions:
             Pinning pays only on a CPU that other work is kept off (``isolcpus``): on a shared
             machine with a non-preemptible kernel a pinned loop cannot escape a busy CPU,
             while an unpinned SCHED_FIFO loop wakes on whichever CPU can run it (measured in
-            ``docs/runtime.md``).
+            ``docs/runtime.md``). ``"quiet"``: the CPU this process may use that takes the
+            fewest device interrupts the kernel will not move (a managed block-device queue's,
+            :func:`cablehaptics.runtime.irqs.quiet_cpu_ranking`), claimed like ``"auto"``.
         idle_latency_us: Hold the machine's CPU wake-up latency limit
             (``/dev/cpu_dma_latency``, the PM QoS request cyclictest makes) at this value
             during the run [us]: 0 keeps idle CPUs polling instead of halting, so a sleeping
@@ -64,6 +69,12 @@ class RealtimeOptions:
         max_spin_time: The largest spin window the pacer may widen to when sleeps wake late
             [s] (:class:`Pacer`); ``None``: :func:`default_max_spin_time` with the default spin
             window, and the spin window itself (not adaptive) when ``spin_time`` is given.
+        steer_irqs: Move every movable device interrupt off the loop's CPU for the run (the
+            pinned CPU, or the one the companions leave when not pinned) and put them back
+            after (:func:`cablehaptics.runtime.irqs.steer_irqs`; root only, else reported as
+            not done). Off by default: a killed run cannot restore them (they stay on the
+            other CPUs, which is harmless), and on this VM the interrupt that dominates, the
+            disk's, is managed by the kernel and cannot be moved (``docs/runtime.md``).
     """
 
     spin_time: float | None = None
@@ -71,6 +82,7 @@ class RealtimeOptions:
     cpu: int | str | None = None
     idle_latency_us: int | None = 0
     max_spin_time: float | None = None
+    steer_irqs: bool = False
 
     def max_spin_for(self, dt: float) -> float:
         """The largest adaptive spin window [s] for the period dt [s]."""
@@ -99,9 +111,11 @@ class RealtimeOptions:
         if p is not None and (isinstance(p, bool) or not (isinstance(p, int) and 1 <= p <= 99)):
             raise ConfigurationError("priority", p, "an integer in 1..99, or None")
         c = self.cpu
-        if not (c is None or c == AUTO or (isinstance(c, int) and not isinstance(c, bool)
-                                           and c >= 0)):
-            raise ConfigurationError("cpu", c, "'auto', a CPU index >= 0, or None")
+        if not (c is None or c in (AUTO, QUIET) or (isinstance(c, int)
+                                                     and not isinstance(c, bool) and c >= 0)):
+            raise ConfigurationError("cpu", c, "'auto', 'quiet', a CPU index >= 0, or None")
+        if not isinstance(self.steer_irqs, bool):
+            raise ConfigurationError("steer_irqs", self.steer_irqs, "True or False")
         ms = self.max_spin_for(dt)
         if isinstance(self.max_spin_time, bool) or not 0 <= ms < dt:
             raise ConfigurationError("max_spin_time", self.max_spin_time,
@@ -121,12 +135,20 @@ def _allowed_cpus() -> set[int]:
 def loop_cpu(cpu: int | str | None = AUTO) -> int | None:
     """The CPU a loop asked to run on ``cpu`` is pinned to: ``"auto"`` the highest-numbered
     CPU this process may use when it may use two or more (CPU 0 takes most of the machine's
-    housekeeping interrupts), else ``None``; an index is itself; ``None`` is none."""
+    housekeeping interrupts), else ``None``; ``"quiet"`` the CPU this process may use with
+    the fewest unmovable device interrupts (two or more CPUs, else ``None``); an index is
+    itself; ``None`` is none."""
     if cpu is None:
         return None
-    if cpu == AUTO:
+    if cpu in (AUTO, QUIET):
         allowed = _allowed_cpus()
-        return max(allowed) if len(allowed) >= 2 else None
+        if len(allowed) < 2:
+            return None
+        if cpu == QUIET:
+            from .irqs import quiet_cpu_ranking
+
+            return quiet_cpu_ranking(allowed)[0]
+        return max(allowed)
     return int(cpu)
 
 
@@ -252,20 +274,29 @@ class RealtimeSession:
         self._steal0: dict[int, int] = {}
         self._after: dict[str, int] | None = None
         self._steal1: dict[int, int] = {}
+        self._irq0: dict[str, tuple[int, ...]] = {}
+        self._irq1: dict[str, tuple[int, ...]] = {}
+        #: The record of the interrupts steered off the loop's CPU
+        #: (:class:`cablehaptics.runtime.irqs.IrqSteering`), or ``None`` if not asked.
+        self.irq_steering: Any = None
 
     def start_counting(self) -> None:
+        from .irqs import read_interrupts
         from .stalls import cpu_steal_ticks, thread_usage
 
+        self._irq0 = read_interrupts()
         self._steal0 = cpu_steal_ticks()
         self._before = thread_usage()
         self.entered = time.perf_counter()
 
     def __call__(self) -> None:
         if self._after is None and self._before:
+            from .irqs import read_interrupts
             from .stalls import cpu_steal_ticks, thread_usage
 
             self._after = thread_usage()
             self._steal1 = cpu_steal_ticks()
+            self._irq1 = read_interrupts()
         while self._undo:
             try:
                 self._undo.pop()()
@@ -274,11 +305,16 @@ class RealtimeSession:
 
     def report(self) -> dict[str, Any]:
         """What was obtained (``cpu``, -1 if not pinned; ``idle_latency_us``, -1 if not held;
-        ``prefaulted`` bytes) and the
+        ``prefaulted`` bytes; ``irq_steering``, the record of the interrupts steered, when
+        asked) and the
         thread's counters over the run (``voluntary_switches``, ``involuntary_switches``,
         ``minor_faults``, ``major_faults``; -1 before ``restore()``), the steal time of the
         loop's CPU and of all CPUs [s], and ``clock_start``, ``time.perf_counter()`` when the
-        real-time settings were in place (the loop starts microseconds later) [s]."""
+        real-time settings were in place (the loop starts microseconds later) [s], and
+        ``interrupts_by_cpu``, what each CPU took during the run (CPU -> TLB shootdowns,
+        function-call and reschedule IPIs, local timer, IRQ work and device interrupts,
+        :func:`cablehaptics.runtime.irqs.interrupt_deltas`; read once before and once after,
+        nothing per period)."""
         out: dict[str, Any] = {"cpu": self.cpu, "prefaulted": self.prefaulted,
                                "idle_latency_us": self.idle_latency_us,
                                "clock_start": self.entered}
@@ -291,6 +327,13 @@ class RealtimeSession:
             out["steal_s_all"] = sum(d.values()) / tick
             out["steal_s_loop_cpu"] = d.get(self.cpu, 0) / tick if self.cpu >= 0 else \
                 out["steal_s_all"]
+        if self._irq0 and self._irq1:
+            from .irqs import interrupt_deltas
+
+            out["interrupts_by_cpu"] = {str(c): v for c, v in
+                                        interrupt_deltas(self._irq0, self._irq1).items()}
+        if self.irq_steering is not None:
+            out["irq_steering"] = self.irq_steering.to_dict()
         return out
 
 
@@ -390,6 +433,10 @@ def enter_realtime(
     cpu = loop_cpu(options.cpu)
     if cpu is not None and options.cpu == AUTO:
         cpu = _claim_cpu(rt, sorted(_allowed_cpus(), reverse=True)[:-1])
+    elif cpu is not None and options.cpu == QUIET:
+        from .irqs import quiet_cpu_ranking
+
+        cpu = _claim_cpu(rt, quiet_cpu_ranking(_allowed_cpus()))
     if cpu is not None:
         try:
             old_mask = os.sched_getaffinity(0)
@@ -419,8 +466,25 @@ def enter_realtime(
         rt.notes.append(f"libc: {exc}")
     if options.idle_latency_us is not None:
         _hold_idle_latency(rt, options.idle_latency_us)
+    if options.steer_irqs:
+        _steer_irqs(rt, rt.cpu if rt.cpu >= 0 else loop_cpu(AUTO))
     rt.start_counting()
     return rt.fifo, rt.mlock, rt
+
+
+def _steer_irqs(rt: RealtimeSession, cpu: int | None, proc: str = "/proc") -> None:
+    """Steer the movable device interrupts off ``cpu`` for the run (undone by ``rt()``)."""
+    from .irqs import steer_irqs
+
+    if cpu is None:
+        rt.notes.append("steer_irqs: no CPU to keep free (one CPU)")
+        return
+    steering = steer_irqs(cpu, proc)
+    rt.irq_steering = steering
+    if steering.note:
+        rt.notes.append(f"steer_irqs: {steering.note}")
+    if steering.changed:
+        rt._undo.append(steering.restore)
 
 
 #: Where the loops of this machine claim their CPUs (one lock file per CPU, flock'ed).

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -44,6 +44,13 @@ class TimingStats:
         clock_start: ``time.perf_counter()`` when the real-time settings were in place, just
             before the first period [s]; with the log's ``wall_time`` it places every period
             on the machine's monotonic clock (NaN in simulation).
+        interrupts_by_cpu: What each CPU took during the run (real time only; ``{}``
+            elsewhere): CPU index (a string) -> counts of TLB shootdowns (``TLB``), function-call
+            and reschedule IPIs (``CAL``, ``RES``), local timer (``LOC``), IRQ work (``IWI``)
+            and device interrupts (``device``), from ``/proc/interrupts`` before and after.
+        irq_steering: The record of the device interrupts steered off the loop's CPU
+            (``steer_irqs=True``; :meth:`cablehaptics.runtime.irqs.IrqSteering.to_dict`), or
+            ``{}``.
     """
 
     realtime: bool
@@ -73,6 +80,8 @@ class TimingStats:
     steal_s_loop_cpu: float = math.nan
     steal_s_all: float = math.nan
     clock_start: float = math.nan
+    interrupts_by_cpu: dict[str, dict[str, int]] = field(default_factory=dict)
+    irq_steering: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
