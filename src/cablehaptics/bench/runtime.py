@@ -21,6 +21,20 @@ Keys (``run(quick)``):
   deadlines paced by plain ``time.sleep`` (no spin, no SCHED_FIFO, no CPU of its own, no idle
   latency); ``loop_drift_ms_relative_sleep``: how far naive ``time.sleep(dt - elapsed)`` pacing
   drifts from the schedule in 10 s.
+- ``loop_interrupts_by_cpu``: what each CPU took during the main run (TLB shootdowns, function
+  call and reschedule IPIs, local timer, IRQ work, device interrupts; ``/proc/interrupts``
+  before and after, :func:`cablehaptics.runtime.irqs.interrupt_deltas`).
+- ``loop_irq_*`` (:func:`irq_rounds`): interleaved rounds of the defaults, the defaults with the
+  movable device interrupts steered off the loop's CPU (``steer_irqs=True``, root only;
+  ``_steered_moved`` / ``_refused`` / ``_note`` say what it did) and pinned to the CPU with the
+  fewest unmovable device interrupts (``cpu="quiet"``), 4 of 10 s (2 of 3 s quick): per arm
+  overruns, incidents, the incident ratio against the defaults with its exact interval, and
+  the interrupts per second on each CPU.
+- ``loop_pooled_*``: the overrun rate of the defaults over every run of them (the main run and
+  the defaults' rounds of ``loop_irq_*``), overruns and incidents, each with its exact 95 %
+  Poisson interval (``_low95`` / ``_high95``): the target is a rate, and pooling the runs of
+  the same settings is its honest figure; ``loop_overrun_fraction`` (the main run alone, the
+  figure of earlier rounds) stays beside it.
 - ``loop_unisolated_*``: the 1 kHz run again with SCHED_FIFO and mlockall but without the idle
   latency held (the defaults before it); ``loop_pinned_*``: again pinned to a CPU of its own
   (``cpu="auto"``, not the default).
@@ -305,6 +319,85 @@ def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
     }
 
 
+#: The arms of :func:`irq_rounds`: the defaults, the defaults with the movable device
+#: interrupts steered off the loop's CPU, and pinned to the CPU with the fewest unmovable ones.
+IRQ_ARMS: dict[str, dict[str, Any]] = {"defaults": {}, "steered": {"steer_irqs": True},
+                                       "quiet_cpu": {"cpu": "quiet"}}
+
+
+def irq_rounds(rounds: int, duration: float, first: dict[str, Any] | None = None
+               ) -> dict[str, Any]:
+    """``rounds`` rounds of :data:`IRQ_ARMS`, each a :func:`realtime_run` at 1 kHz of
+    ``duration`` [s], in A B C / C B A order; per arm (``loop_irq_<arm>_*``) the overruns,
+    incidents, periods, the overruns coinciding with a witness gap, the median of the runs'
+    p99 lateness, the interrupts each CPU took per second (median over the rounds), the
+    incident ratio against the defaults (exact 95 % interval), and what the first steered run
+    moved and could not move; and the pooled overrun rate of the defaults
+    (``loop_pooled_*``): every defaults round plus ``first`` (the main run, same settings),
+    overruns and incidents over all their periods, each with its exact 95 % Poisson interval.
+    The target is a rate: more periods of the same settings pin it down better than one run
+    (the main run's own figure stays ``loop_overrun_fraction``)."""
+    import statistics
+
+    from ..runtime.stalls import poisson_interval, rate_ratio_interval
+
+    rows: dict[str, list[dict[str, Any]]] = {a: [] for a in IRQ_ARMS}
+    for i in range(rounds):
+        order = list(IRQ_ARMS) if i % 2 == 0 else list(IRQ_ARMS)[::-1]
+        for arm in order:
+            rows[arm].append(realtime_run(1000.0, duration, **IRQ_ARMS[arm]))
+    out: dict[str, Any] = {"loop_irq_rounds": rounds, "loop_irq_duration_s": duration}
+    base_inc = sum(r["overrun_incidents"] for r in rows["defaults"])
+    base_steps = sum(r["steps"] for r in rows["defaults"])
+    for arm, runs in rows.items():
+        key = f"loop_irq_{arm}"
+        steps = sum(r["steps"] for r in runs)
+        inc = sum(r["overrun_incidents"] for r in runs)
+        out[f"{key}_overruns"] = sum(r["overruns"] for r in runs)
+        out[f"{key}_overrun_incidents"] = inc
+        out[f"{key}_overruns_machine"] = sum(r["overruns_machine"] for r in runs)
+        out[f"{key}_steps"] = steps
+        out[f"{key}_lateness_us_p99_median"] = float(statistics.median(
+            r["lateness_us_p99"] for r in runs))
+        out[f"{key}_cpu"] = [r["cpu"] for r in runs]
+        rates: dict[str, dict[str, list[float]]] = {}
+        for r in runs:
+            per_s = 1000.0 / r["steps"]
+            for cpu, kinds in r.get("interrupts_by_cpu", {}).items():
+                for kind, count in kinds.items():
+                    rates.setdefault(cpu, {}).setdefault(kind, []).append(count * per_s)
+        out[f"{key}_interrupts_per_s"] = {
+            cpu: {k: float(statistics.median(v)) for k, v in kinds.items()}
+            for cpu, kinds in rates.items()}
+        if arm != "defaults":
+            ratio, lo, hi = rate_ratio_interval(inc, steps, base_inc, base_steps)
+            out[f"{key}_incident_ratio"] = ratio
+            out[f"{key}_incident_ratio_low"] = lo
+            out[f"{key}_incident_ratio_high"] = hi
+        steering = next((r["irq_steering"] for r in runs if r.get("irq_steering")), None)
+        if steering is not None:
+            out[f"{key}_moved"] = [c[1] for c in steering["changed"]]
+            out[f"{key}_refused"] = [f"{r[1]}: {r[2]}" for r in steering["refused"]]
+            out[f"{key}_note"] = steering["note"]
+    pooled = list(rows["defaults"]) + ([first] if first else [])
+    n = sum(r["steps"] for r in pooled)
+    over = sum(r["overruns"] for r in pooled)
+    inc = sum(r["overrun_incidents"] for r in pooled)
+    lo, hi = poisson_interval(over)
+    ilo, ihi = poisson_interval(inc)
+    out.update({"loop_pooled_steps": n, "loop_pooled_overruns": over,
+                "loop_pooled_overrun_fraction": over / n if n else math.nan,
+                "loop_pooled_overrun_fraction_low95": lo / n if n else math.nan,
+                "loop_pooled_overrun_fraction_high95": hi / n if n else math.nan,
+                "loop_pooled_incidents": inc,
+                "loop_pooled_incident_rate": inc / n if n else math.nan,
+                "loop_pooled_incident_rate_low95": ilo / n if n else math.nan,
+                "loop_pooled_incident_rate_high95": ihi / n if n else math.nan,
+                "loop_pooled_overruns_machine": sum(r["overruns_machine"] for r in pooled),
+                "loop_pooled_runs": len(pooled)})
+    return out
+
+
 def sleep_overshoot(n: int, sleep_s: float = 800e-6, **options: Any) -> dict[str, float]:
     """How late ``time.sleep(sleep_s)`` wakes under the loop's real-time settings (``options``
     as :class:`~cablehaptics.runtime.pacing.RealtimeOptions`), ``n`` times: median, p99, p99.9
@@ -352,6 +445,10 @@ def run(quick: bool) -> dict[str, Any]:
     main = realtime_run(1000.0, rt_duration)
     results.update({f"loop_{k}": v for k, v in main.items()})
     results["loop_duration_s"] = rt_duration
+    # The machine's interrupts on the loop's CPU: steered off it, and the CPU that takes the
+    # fewest unmovable ones, against the defaults, in interleaved rounds; the defaults' rounds
+    # pooled with the run above for the overrun rate
+    results.update(irq_rounds(2 if quick else 4, 3.0 if quick else 10.0, main))
     # The same closed loop at 4 kHz, reported beside it (no target)
     fast = realtime_run(4000.0, rt_duration / 2)
     results.update({f"loop_4khz_{k}": v for k, v in fast.items()})

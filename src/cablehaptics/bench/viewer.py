@@ -45,7 +45,21 @@ Keys (``run(quick)``):
   snapshot write) every ``every`` periods, timed in-process on the session's own record;
 - ``view_lateness_us_p99_rounds`` (and ``_baseline``), ``view_overruns_rounds``,
   ``view_incidents_rounds``: each round's own numbers, in order;
-- ``view_rounds``, ``view_duration_s``, ``view_cpu``, ``view_viewer_cpus``, ``view_nice``.
+- ``view_rounds``, ``view_duration_s``, ``view_cpu``, ``view_viewer_cpus``, ``view_nice``;
+- the **busy arm** (``view_busy_*``): each round also runs the baseline with a plain busy loop
+  where the viewer and the browser would be (same CPUs, same nice), rounds in A B C / C B A
+  order. ``view_busy_ratio`` (busy / baseline incidents) and ``view_vs_busy_ratio`` (view /
+  busy), each with its exact 95 % interval: if filling the other CPU with nothing but a loop
+  raises the loop's incidents as much as the view does, the view's extra is the machine's
+  response to load, not the view's; ``view_busy_overruns``, ``_overrun_fraction``,
+  ``_overrun_incidents``, ``_overruns_machine``, ``_lateness_us_p99``, ``_late_incidents``;
+- per arm (suffix ``""`` the view, ``_baseline``, ``_busy``): ``view_witness_gaps_per_min``
+  (the machine's stalls seen on the other CPU), ``view_machine_incidents_per_min``,
+  ``view_incidents_per_min``, ``view_cpu_busy`` (each CPU's busy fraction, ``/proc/stat``,
+  median over rounds), ``view_interrupts_per_s`` (what each CPU took per second, by kind);
+- ``view_companion_cpu_use``: CPU seconds per second of the viewer, the browser driver and
+  each kind of Chromium process (``gpu-process`` is where SwiftShader renders each frame),
+  median over the viewed rounds.
 """
 
 from __future__ import annotations
@@ -114,10 +128,17 @@ def _witnessed(session: Any, duration: float, observer: Any = None, trace: Any =
 
     from ..experiments.scenarios import run_session
     from ..runtime.pacing import companion_cpus
-    from ..runtime.stalls import StallWitness, attribute_overruns, overrun_windows
+    from ..runtime.stalls import (
+        StallWitness,
+        attribute_overruns,
+        busy_fraction,
+        cpu_busy_ticks,
+        overrun_windows,
+    )
 
     others = companion_cpus("auto")
     witness = StallWitness(min(others) if others else None)
+    busy0 = cpu_busy_ticks()
     if trace is not None:
         from ..runtime.stalls import companion_threads
 
@@ -127,6 +148,7 @@ def _witnessed(session: Any, duration: float, observer: Any = None, trace: Any =
         res = run_session(session, None, duration=duration, realtime=True, observer=observer)
     finally:
         events = trace.stop() if trace is not None else []
+        busy = busy_fraction(busy0, cpu_busy_ticks())
         seen = witness.stop()
     t = res.timing
     log = res.log
@@ -155,12 +177,41 @@ def _witnessed(session: Any, duration: float, observer: Any = None, trace: Any =
             "overruns": t.overruns, "incidents": split.incidents, "machine": split.machine,
             "machine_incidents": split.machine_incidents, "cpu": t.cpu,
             "chance": split.machine_by_chance,
-            "witness_gaps": split.witness_gaps}
+            "witness_gaps": split.witness_gaps, "wall": t.wall_time, "busy": busy,
+            "interrupts": t.interrupts_by_cpu}
 
 
 def _baseline(duration: float, trace: Any = None) -> dict[str, Any]:
     session, _target = _session()
     return _witnessed(session, duration, trace=trace)
+
+
+#: The busy arm's companion: a plain busy loop, nothing else, for the given time [s].
+_BUSY = "import sys, time\nend = time.monotonic() + float(sys.argv[1])\n" \
+        "while time.monotonic() < end:\n    pass\n"
+
+
+def _busy(duration: float) -> dict[str, Any]:
+    """The baseline run with a plain busy loop where the viewer and the browser would be (the
+    same CPUs and nice, :func:`~cablehaptics.viewer.process.viewer_placement`): what filling
+    the other CPU does to the loop, without anything of the view."""
+    import subprocess
+    import sys
+
+    from .._lifecycle import child_setup
+    from ..viewer.process import viewer_placement
+
+    session, _target = _session()
+    placement = viewer_placement()
+    spinner = subprocess.Popen([sys.executable, "-c", _BUSY, str(duration + 5.0)],
+                               preexec_fn=child_setup(*placement))
+    try:
+        time.sleep(0.2)  # the interpreter started, the loop spinning
+        row = _witnessed(session, duration, companions=(spinner.pid,))
+    finally:
+        spinner.kill()
+        spinner.wait()
+    return row
 
 
 def _viewed(duration: float, trace: Any = None) -> dict[str, Any]:
@@ -184,8 +235,10 @@ def _viewed(duration: float, trace: Any = None) -> dict[str, Any]:
             raise RuntimeError(f"the benchmark's browser did not start: {line!r}")
         f0 = viewer.channel.frames()
         w0 = time.monotonic()
+        cpu0 = _tree_cpu((viewer.proc.pid, browser.pid))
         row = _witnessed(session, duration, observer=link, trace=trace,
                          companions=(viewer.proc.pid, browser.pid))
+        cpu1 = _tree_cpu((viewer.proc.pid, browser.pid))
         wall = time.monotonic() - w0
         f1 = viewer.channel.frames()
         out, _ = browser.communicate(timeout=120)
@@ -197,8 +250,66 @@ def _viewed(duration: float, trace: Any = None) -> dict[str, Any]:
         placement = viewer.placement
         viewer.close()
     row.update(server_hz=(f1 - f0) / wall, client_hz=client["messages_hz"],
+               cpu_use=_cpu_use(cpu0, cpu1, wall),
                viewer_cpus=sorted(placement[0]) if placement[0] else [], nice=placement[1])
     return row
+
+
+def _tree_cpu(roots: tuple[int, ...]) -> dict[int, tuple[str, float]]:
+    """CPU time so far [s] (user + system) of the processes ``roots`` and all their
+    descendants: pid -> (role, seconds). Roles: ``viewer`` (the first root), ``playwright``
+    (the second, the browser driver), Chromium's processes by ``--type=`` (``gpu-process`` is
+    where SwiftShader renders WebGL, ``renderer``, ``utility``, ``zygote``, ...), and the rest
+    by program name (``chromium`` for the browser's main process, ``node`` for playwright's
+    driver)."""
+    import os
+
+    tick = float(os.sysconf("SC_CLK_TCK"))
+    procs: dict[int, tuple[int, float]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            procs[int(entry)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / tick)
+        except (OSError, IndexError, ValueError):
+            continue
+    children: dict[int, list[int]] = {}
+    for pid, (ppid, _cpu) in procs.items():
+        children.setdefault(ppid, []).append(pid)
+    out: dict[int, tuple[str, float]] = {}
+    for n, root in enumerate(roots):
+        stack = [root]
+        while stack:
+            pid = stack.pop()
+            stack.extend(children.get(pid, []))
+            if pid not in procs:
+                continue
+            if pid == root:
+                role = "viewer" if n == 0 else "playwright"
+            else:
+                try:
+                    with open(f"/proc/{pid}/cmdline", "rb") as f:
+                        argv = f.read().split(b"\0")
+                except OSError:
+                    continue
+                kinds = [a[7:].decode(errors="replace") for a in argv if a.startswith(b"--type=")]
+                role = kinds[0] if kinds else os.path.basename(argv[0].split(b" ")[0]).decode(
+                    errors="replace")
+            out[pid] = (role, procs[pid][1])
+    return out
+
+
+def _cpu_use(before: dict[int, tuple[str, float]], after: dict[int, tuple[str, float]],
+             wall: float) -> dict[str, float]:
+    """CPU seconds per second of wall time [1] by role between two :func:`_tree_cpu`
+    readings (a process that started between them counts from 0; one that ended is lost)."""
+    out: dict[str, float] = {}
+    for pid, (role, t1) in after.items():
+        t0 = before.get(pid, (role, 0.0))[1]
+        out[role] = out.get(role, 0.0) + (t1 - t0) / wall
+    return out
 
 
 def _p99(row: dict[str, Any]) -> float:
@@ -252,13 +363,17 @@ def run(quick: bool = False) -> dict[str, Any]:
     rounds = 2 if quick else 12
     base: list[dict[str, Any]] = []
     viewed: list[dict[str, Any]] = []
+    busy: list[dict[str, Any]] = []
     _baseline(0.2)  # warm-up: kernels loaded, first-period costs paid
     for i in range(rounds):
-        # A B, then B A: a drift of the machine's load within a pair falls on both arms alike
+        # A B C, then C B A: a drift of the machine's load within a round falls on every arm
+        # alike (the baseline and the view stay neighbours, as before the busy arm)
         if i % 2 == 0:
             base.append(_baseline(duration))
             viewed.append(_viewed(duration))
+            busy.append(_busy(duration))
         else:
+            busy.append(_busy(duration))
             viewed.append(_viewed(duration))
             base.append(_baseline(duration))
 
@@ -330,9 +445,75 @@ def run(quick: bool = False) -> dict[str, Any]:
         "view_viewer_cpus": viewed[0]["viewer_cpus"],
         "view_nice": viewed[0]["nice"],
     }
+    out.update(_busy_keys(base, viewed, busy))
     out["view_incidents_needed"] = incidents_needed(1.2)
     out.update(_hook_cost())
     out.update(_traced_pair(duration))
+    return out
+
+
+def _busy_keys(base: list[dict[str, Any]], viewed: list[dict[str, Any]],
+               busy: list[dict[str, Any]]) -> dict[str, Any]:
+    """The busy arm beside the other two: its overruns, incidents, p99 lateness and witness
+    gaps; the ratios busy / baseline and view / busy (incidents, exact 95 % intervals); the
+    witness's gaps and the machine incidents per minute of each arm; the busy fraction of each
+    CPU and the interrupts each CPU took per second, per arm (medians over the rounds)."""
+    import numpy as np
+
+    from ..runtime.stalls import rate_ratio_interval
+
+    def total(rows: list[dict[str, Any]], key: str) -> float:
+        return float(sum(r[key] for r in rows))
+
+    def per_min(rows: list[dict[str, Any]], key: str) -> float:
+        wall = total(rows, "wall")
+        return 60.0 * total(rows, key) / wall if wall > 0 else math.nan
+
+    def cpu_busy(rows: list[dict[str, Any]]) -> dict[str, float]:
+        cpus = sorted({c for r in rows for c in r["busy"]})
+        return {str(c): float(statistics.median(r["busy"].get(c, math.nan) for r in rows))
+                for c in cpus}
+
+    def irq_rates(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
+        out: dict[str, dict[str, float]] = {}
+        for cpu in sorted({c for r in rows for c in r["interrupts"]}):
+            kinds = sorted({k for r in rows for k in r["interrupts"].get(cpu, {})})
+            out[cpu] = {k: float(statistics.median(r["interrupts"].get(cpu, {}).get(k, 0)
+                                                   / r["wall"] for r in rows)) for k in kinds}
+        return out
+
+    steps = {n: int(total(rows, "steps")) for n, rows in
+             (("base", base), ("view", viewed), ("busy", busy))}
+    inc = {n: int(total(rows, "incidents")) for n, rows in
+           (("base", base), ("view", viewed), ("busy", busy))}
+    b_ratio, b_lo, b_hi = rate_ratio_interval(inc["busy"], steps["busy"], inc["base"],
+                                              steps["base"])
+    vb_ratio, vb_lo, vb_hi = rate_ratio_interval(inc["view"], steps["view"], inc["busy"],
+                                                 steps["busy"])
+    lat = np.concatenate([r["lateness"] for r in busy]) if busy else np.array([math.nan])
+    out: dict[str, Any] = {
+        "view_busy_overruns": int(total(busy, "overruns")),
+        "view_busy_overrun_fraction": total(busy, "overruns") / max(steps["busy"], 1),
+        "view_busy_overrun_incidents": inc["busy"],
+        "view_busy_overruns_machine": int(total(busy, "machine")),
+        "view_busy_lateness_us_p99": float(np.percentile(lat, 99)) * 1e6,
+        "view_busy_late_incidents": int(total(busy, "late_incidents")),
+        "view_busy_steps": steps["busy"],
+        "view_busy_ratio": b_ratio, "view_busy_ratio_low": b_lo, "view_busy_ratio_high": b_hi,
+        "view_vs_busy_ratio": vb_ratio, "view_vs_busy_ratio_low": vb_lo,
+        "view_vs_busy_ratio_high": vb_hi,
+        "view_busy_incidents_rounds": [r["incidents"] for r in busy],
+    }
+    roles = sorted({k for r in viewed for k in r.get("cpu_use", {})})
+    out["view_companion_cpu_use"] = {
+        k: float(statistics.median(r.get("cpu_use", {}).get(k, 0.0) for r in viewed))
+        for k in roles}
+    for suffix, rows in (("", viewed), ("_baseline", base), ("_busy", busy)):
+        out[f"view_witness_gaps_per_min{suffix}"] = per_min(rows, "witness_gaps")
+        out[f"view_machine_incidents_per_min{suffix}"] = per_min(rows, "machine_incidents")
+        out[f"view_incidents_per_min{suffix}"] = per_min(rows, "incidents")
+        out[f"view_cpu_busy{suffix}"] = cpu_busy(rows)
+        out[f"view_interrupts_per_s{suffix}"] = irq_rates(rows)
     return out
 
 

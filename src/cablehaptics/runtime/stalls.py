@@ -46,8 +46,10 @@ __all__ = [
     "SchedTrace",
     "StallWitness",
     "attribute_overruns",
+    "busy_fraction",
     "coincident",
     "companion_threads",
+    "cpu_busy_ticks",
     "cpu_steal_ticks",
     "explain_overruns",
     "overrun_windows",
@@ -412,6 +414,35 @@ def cpu_steal_ticks(path: str = "/proc/stat") -> dict[int, int]:
                     out[int(parts[0][3:])] = int(parts[8])
     except (OSError, ValueError):
         return {}
+    return out
+
+
+def cpu_busy_ticks(path: str = "/proc/stat") -> dict[int, tuple[int, int]]:
+    """Per CPU ``(busy, total)`` [clock ticks] since boot from ``/proc/stat``: busy is every
+    field but idle and iowait (user, nice, system, irq, softirq, steal), total every field
+    (guest time is already inside user). Two readings give a CPU's busy fraction between
+    them (:func:`busy_fraction`). Empty where unavailable."""
+    out: dict[int, tuple[int, int]] = {}
+    try:
+        with open(path) as f:
+            for line in f:
+                parts = line.split()
+                if parts and parts[0].startswith("cpu") and parts[0] != "cpu" and len(parts) > 8:
+                    v = [int(x) for x in parts[1:9]]
+                    out[int(parts[0][3:])] = (sum(v) - v[3] - v[4], sum(v))
+    except (OSError, ValueError):
+        return {}
+    return out
+
+
+def busy_fraction(before: dict[int, tuple[int, int]],
+                  after: dict[int, tuple[int, int]]) -> dict[int, float]:
+    """Each CPU's busy fraction between two :func:`cpu_busy_ticks` readings (NaN where no
+    tick passed)."""
+    out: dict[int, float] = {}
+    for c, (b1, t1) in after.items():
+        b0, t0 = before.get(c, (0, 0))
+        out[c] = (b1 - b0) / (t1 - t0) if t1 > t0 else math.nan
     return out
 
 
