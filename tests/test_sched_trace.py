@@ -299,3 +299,85 @@ def test_companion_threads_are_every_thread_of_the_tree():
             os.kill(grandchild, 9)
         except (OSError, UnboundLocalError):
             pass
+
+
+def _ipi(t, cpu, comm, pid, target, callsite, callback):
+    if isinstance(target, int):
+        return _line(t, cpu, comm, pid, "ipi_send_cpu",
+                     f"cpu={target} callsite={callsite} callback={callback}")
+    return _line(t, cpu, comm, pid, "ipi_send_cpumask",
+                 f"cpumask={target} callsite={callsite} callback={callback}")
+
+
+TLB_SITE = "on_each_cpu_cond_mask+0x20/0x60"
+CALL_CB = "generic_smp_call_function_single_interrupt+0x0/0x10"
+
+
+def test_the_ipi_census_counts_senders_kinds_and_hits_on_the_running_loop():
+    from cablehaptics.runtime.stalls import ipi_census
+
+    lines = [
+        _switch(0.0010, 1, "hog", HOG, "S", "python", LOOP),          # the loop runs on CPU 1
+        _ipi(0.0011, 0, "hog", HOG, 1, TLB_SITE, CALL_CB),             # other -> loop: tlb
+        _ipi(0.0012, 1, "python", LOOP, 0, TLB_SITE, CALL_CB),         # own, to CPU 0
+        _switch(0.0013, 1, "python", LOOP, "S", "hog", HOG),           # the loop sleeps
+        _ipi(0.0014, 0, "hog", HOG, 1, "wakeup_preempt+0x90/0xa0", "0x0"),  # CPU 1 runs hog
+        _switch(0.0020, 1, "hog", HOG, "R", "python", LOOP),
+        _ipi(0.0021, 0, "viewer", VIEWER, "0-1", "smp_call_function_many_cond+0x1/0x2",
+             CALL_CB),                                                 # a call to both CPUs
+        _ipi(0.0030, 0, "hog", HOG, 1, TLB_SITE, CALL_CB),             # outside the span
+    ]
+    events = parse_sched_trace("\n".join(lines))
+    got = ipi_census(events, LOOP, span=(0.0, 0.0025))
+    assert got["own"] == {"tlb": 1}
+    assert got["others"] == {"tlb": 1, "reschedule": 1, "call": 1}
+    # hits while the loop ran on the target CPU: the hog's tlb at 1.1 ms and the viewer's call
+    # (its CPU 1 half) at 2.1 ms; the reschedule at 1.4 ms found the hog there
+    assert got["at_loop"] == {"tlb": 1, "call": 1}
+    assert got["at_loop_own"] == {}
+    assert ipi_census(events, LOOP, span=(0.0, 0.0025))["others"]["tlb"] == 1
+    assert ipi_census(events, LOOP)["others"]["tlb"] == 2
+    assert ipi_census(parse_sched_trace(_switch(0.1, 0, "a", 1, "S", "b", 2)), LOOP) == {}
+
+
+@pytest.mark.skipif(_tracefs() is None or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs root, a mounted tracefs and two CPUs")
+def test_the_kernel_shows_an_unmap_as_this_process_s_tlb_shootdown():
+    """A thread of this process spins on another CPU while the main thread maps, touches and
+    unmaps memory: the kernel must shoot down the other CPU's TLB, an IPI this process sent."""
+    import mmap
+    import threading
+
+    from cablehaptics.runtime.stalls import ipi_census
+
+    cpus = sorted(os.sched_getaffinity(0))
+    stop = threading.Event()
+
+    def spin() -> None:
+        os.sched_setaffinity(0, {cpus[1]})
+        while not stop.is_set():
+            pass
+
+    old = os.sched_getaffinity(0)
+    with SchedTrace(buffer_kb=4096) as trace:
+        if trace.error:
+            pytest.skip(trace.error)
+        spinner = threading.Thread(target=spin, daemon=True)
+        spinner.start()
+        os.sched_setaffinity(0, {cpus[0]})
+        try:
+            time.sleep(0.05)
+            trace.start()
+            for _ in range(50):
+                m = mmap.mmap(-1, 1 << 16)
+                m.write(b"x" * (1 << 16))
+                m.close()
+            events = trace.stop()
+        finally:
+            stop.set()
+            spinner.join()
+            os.sched_setaffinity(0, old)
+    if not any(e[4].startswith("ipi_send") for e in events):
+        pytest.skip("this kernel has no IPI events")
+    got = ipi_census(events, os.getpid())
+    assert got["own"].get("tlb", 0) >= 10

@@ -45,7 +45,9 @@ Keys (``run(quick)``):
   (``realtime_run(trace=True)``, root only): ``loop_traced_trace_causes`` (incidents by cause:
   ``vm_stall``, ``cpu_stall``, ``wake_latency``, ``preempted``, ``own``),
   ``_trace_holders``, ``_trace_sources`` (what the loop's CPU ran before each period: idle, a
-  companion, another process, or the loop stayed), ``_trace_error``.
+  companion, another process, or the loop stayed), ``_trace_ipis`` (the inter-processor
+  interrupts of the run by kind, sent by this process or by others, and those that reached the
+  loop while it ran, :func:`cablehaptics.runtime.stalls.ipi_census`), ``_trace_error``.
 - ``loop_sleep_overshoot_us_{median,p99,p999,max}``: how late ``time.sleep(800 us)`` wakes under
   the same settings, against ``loop_spin_window_us``, the spin window's floor at 1 kHz.
 - ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (the same keys),
@@ -263,7 +265,7 @@ def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
         import os
         from collections import Counter
 
-        from ..runtime.stalls import explain_overruns, switch_in_sources
+        from ..runtime.stalls import explain_overruns, ipi_census, switch_in_sources
 
         causes = explain_overruns(windows, log["lateness"], events, os.getpid()) if events \
             else []
@@ -274,6 +276,8 @@ def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
                    t.clock_start + np.asarray(log["wall_time"]), log["lateness"],
                    log["compute_time"], 1.0 / rate, events, os.getpid(), threads)
                if events else {},
+               "trace_ipis": ipi_census(events, os.getpid(),
+                                        (t.clock_start, t.clock_start + t.wall_time)),
                "trace_lost_events": tracer.lost, "trace_error": tracer.error}
     if seen_local is not None:
         remote = coincident(windows, seen.gaps)

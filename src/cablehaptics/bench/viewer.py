@@ -37,7 +37,9 @@ Keys (``run(quick)``):
   ``view_trace_causes`` / ``_baseline`` (incidents by cause,
   :func:`~cablehaptics.runtime.stalls.explain_overruns`), ``_holders`` (the tasks that held the
   loop's CPU), ``_sources`` (what the loop's CPU ran before each period: idle, a companion,
-  another process, or the loop stayed), ``view_trace_error``;
+  another process, or the loop stayed), ``_ipis`` (the IPIs by sender and kind, and those that
+  reached the loop while it ran, :func:`~cablehaptics.runtime.stalls.ipi_census`),
+  ``view_trace_error``;
 - ``view_update_hz_server``: frames the viewer rendered per second of the viewed runs (median),
   ``view_update_hz_client``: websocket messages the page received per second (targets >= 30);
 - ``view_snapshot_write_us_median`` / ``_p99``: the loop's cost of one snapshot write into the
@@ -160,7 +162,7 @@ def _witnessed(session: Any, duration: float, observer: Any = None, trace: Any =
     if trace is not None and events:
         from collections import Counter
 
-        from ..runtime.stalls import explain_overruns, switch_in_sources
+        from ..runtime.stalls import explain_overruns, ipi_census, switch_in_sources
 
         causes = explain_overruns(windows, log["lateness"], events, os.getpid())
         kernel = {"causes": dict(Counter(c.kind for c in causes)),
@@ -168,6 +170,8 @@ def _witnessed(session: Any, duration: float, observer: Any = None, trace: Any =
                   "sources": switch_in_sources(t.clock_start + np.asarray(log["wall_time"]),
                                                log["lateness"], log["compute_time"],
                                                session.dt, events, os.getpid(), threads),
+                  "ipis": ipi_census(events, os.getpid(),
+                                     (t.clock_start, t.clock_start + t.wall_time)),
                   "lost_events": trace.lost}
     lateness = np.asarray(log["lateness"][1:], dtype=float)
     held = lateness > LATE
@@ -557,4 +561,5 @@ def _traced_pair(duration: float) -> dict[str, Any]:
         out[f"view_trace_holders{suffix}"] = k.get("holders", {})
         out[f"view_trace_sources{suffix}"] = k.get("sources", {})
         out[f"view_trace_lost_events{suffix}"] = k.get("lost_events", 0)
+        out[f"view_trace_ipis{suffix}"] = k.get("ipis", {})
     return out

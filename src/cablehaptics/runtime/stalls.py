@@ -52,6 +52,7 @@ __all__ = [
     "cpu_busy_ticks",
     "cpu_steal_ticks",
     "explain_overruns",
+    "ipi_census",
     "overrun_windows",
     "parse_sched_trace",
     "poisson_interval",
@@ -465,6 +466,9 @@ TRACEFS = ("/sys/kernel/tracing", "/sys/kernel/debug/tracing")
 #: interrupts off) shows as a silence on that CPU.
 SCHED_EVENTS = ("sched/sched_switch", "sched/sched_waking", "irq_vectors/local_timer_entry",
                 "irq/irq_handler_entry", "irq/softirq_entry")
+#: Recorded too where the kernel has them (6.6 and later): every inter-processor interrupt
+#: sent, with its sender, its target CPUs and the kernel function that sent it.
+OPTIONAL_EVENTS = ("ipi/ipi_send_cpu", "ipi/ipi_send_cpumask")
 
 _LINE = None
 
@@ -523,6 +527,11 @@ class SchedTrace:
             self._write("buffer_size_kb", str(int(buffer_kb)))
             for event in SCHED_EVENTS:
                 self._write(f"events/{event}/enable", "1")
+            for event in OPTIONAL_EVENTS:
+                try:
+                    self._write(f"events/{event}/enable", "1")
+                except OSError:
+                    pass  # an older kernel: no IPI census (ipi_census gives {})
         except OSError as exc:
             self.error = f"tracefs {path}: {exc.strerror or exc}"
             self.close()
@@ -791,6 +800,62 @@ def switch_in_sources(
         row["periods"] += 1
         row["late"] += int(lat[k] > late)
         row["incidents"] += int(over[k] and not over[k - 1])
+    return out
+
+
+def _ipi_kind(rest: str) -> str:
+    """The kind of an IPI event: ``reschedule`` (no callback: a wake-up or preemption of the
+    target), ``tlb`` (sent through ``on_each_cpu_cond_mask``, the path of x86's TLB
+    shootdowns, ``flush_tlb_multi``), else ``call`` (another function-call IPI)."""
+    if _field(rest, "callback") in ("0x0", "(nil)", "0"):
+        return "reschedule"
+    return "tlb" if _field(rest, "callsite").startswith("on_each_cpu_cond_mask") else "call"
+
+
+def ipi_census(events: Sequence[tuple[float, int, str, int, str, str]], pid: int,
+               span: tuple[float, float] | None = None) -> dict[str, dict[str, int]]:
+    """Who sent the inter-processor interrupts of a :class:`SchedTrace` (``span``: only those
+    in ``[t0, t1]`` [s]), by kind (:func:`_ipi_kind`): ``own`` (sent by the process ``pid``),
+    ``others`` (by any other task), and ``at_loop`` / ``at_loop_own``, those that reached a
+    CPU while the thread ``pid`` (the loop, the process's main thread) was running there (the
+    last switch on that CPU before the IPI was to it): the interrupts that delayed the loop
+    directly. ``{}`` when the trace has no IPI events."""
+    tid = str(int(pid))
+    switches: dict[int, tuple[list[float], list[bool]]] = {}
+    ipis = []
+    for t, cpu, _comm, sender, name, rest in events:
+        if name == "sched_switch":
+            ts, on = switches.setdefault(cpu, ([], []))
+            ts.append(t)
+            on.append(_field(rest, "next_pid") == tid)
+        elif name in ("ipi_send_cpu", "ipi_send_cpumask") and (
+                span is None or span[0] <= t <= span[1]):
+            ipis.append((t, sender, name, rest))
+    if not ipis:
+        return {}
+    import bisect
+
+    from .irqs import parse_cpu_list
+
+    out: dict[str, dict[str, int]] = {"own": {}, "others": {}, "at_loop": {},
+                                      "at_loop_own": {}}
+    for t, sender, name, rest in ipis:
+        kind = _ipi_kind(rest)
+        own = sender == int(pid)
+        side = out["own" if own else "others"]
+        side[kind] = side.get(kind, 0) + 1
+        try:
+            targets = ({int(_field(rest, "cpu"))} if name == "ipi_send_cpu"
+                       else parse_cpu_list(_field(rest, "cpumask")))
+        except ValueError:
+            continue
+        for cpu in targets:
+            ts, on = switches.get(cpu, ([], []))
+            i = bisect.bisect_right(ts, t) - 1
+            if i >= 0 and on[i]:
+                out["at_loop"][kind] = out["at_loop"].get(kind, 0) + 1
+                if own:
+                    out["at_loop_own"][kind] = out["at_loop_own"].get(kind, 0) + 1
     return out
 
 
