@@ -345,6 +345,7 @@ def test_the_ipi_census_counts_senders_kinds_and_hits_on_the_running_loop():
 def test_the_kernel_shows_an_unmap_as_this_process_s_tlb_shootdown():
     """A thread of this process spins on another CPU while the main thread maps, touches and
     unmaps memory: the kernel must shoot down the other CPU's TLB, an IPI this process sent."""
+    import ctypes
     import mmap
     import threading
 
@@ -352,11 +353,18 @@ def test_the_kernel_shows_an_unmap_as_this_process_s_tlb_shootdown():
 
     cpus = sorted(os.sched_getaffinity(0))
     stop = threading.Event()
+    block = ctypes.create_string_buffer(8 << 20)
 
     def spin() -> None:
+        # busy in C without the GIL (a ctypes call releases it), so this thread keeps the
+        # other CPU in this process's address space while the main thread unmaps
         os.sched_setaffinity(0, {cpus[1]})
-        while not stop.is_set():
+        try:  # this thread only; the machine's other work would otherwise take the CPU
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
+        except OSError:
             pass
+        while not stop.is_set():
+            ctypes.memset(block, 0, len(block))
 
     old = os.sched_getaffinity(0)
     with SchedTrace(buffer_kb=4096) as trace:
@@ -368,7 +376,7 @@ def test_the_kernel_shows_an_unmap_as_this_process_s_tlb_shootdown():
         try:
             time.sleep(0.05)
             trace.start()
-            for _ in range(50):
+            for _ in range(200):
                 m = mmap.mmap(-1, 1 << 16)
                 m.write(b"x" * (1 << 16))
                 m.close()

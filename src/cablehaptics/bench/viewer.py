@@ -295,12 +295,14 @@ def _tree_cpu(roots: tuple[int, ...]) -> dict[int, tuple[str, float]]:
             else:
                 try:
                     with open(f"/proc/{pid}/cmdline", "rb") as f:
-                        argv = f.read().split(b"\0")
+                        # Chromium rewrites its children's command lines into one
+                        # string: split on spaces too
+                        argv = f.read().replace(b"\0", b" ").split()
                 except OSError:
                     continue
                 kinds = [a[7:].decode(errors="replace") for a in argv if a.startswith(b"--type=")]
-                role = kinds[0] if kinds else os.path.basename(argv[0].split(b" ")[0]).decode(
-                    errors="replace")
+                role = kinds[0] if kinds else (
+                    os.path.basename(argv[0]).decode(errors="replace") if argv else "?")
             out[pid] = (role, procs[pid][1])
     return out
 
@@ -357,14 +359,17 @@ def _hook_cost(samples: int = 20000) -> dict[str, float]:
             "view_link_us_p99": float(np.percentile(hook, 99)) * 1e6}
 
 
-def run(quick: bool = False) -> dict[str, Any]:
-    """The live view's effect on the real-time loop, and its update rate (see the module)."""
+def run(quick: bool = False, *, rounds: int | None = None, duration: float | None = None,
+        traced: bool = True) -> dict[str, Any]:
+    """The live view's effect on the real-time loop, and its update rate (see the module);
+    ``rounds`` and ``duration`` [s] override the defaults of ``quick`` (for a shorter look by
+    hand), ``traced=False`` skips the traced pair."""
     import numpy as np
 
     from ..runtime.stalls import rate_ratio_interval
 
-    duration = 3.0 if quick else 10.0
-    rounds = 2 if quick else 12
+    duration = duration or (3.0 if quick else 10.0)
+    rounds = rounds or (2 if quick else 12)
     base: list[dict[str, Any]] = []
     viewed: list[dict[str, Any]] = []
     busy: list[dict[str, Any]] = []
@@ -452,7 +457,8 @@ def run(quick: bool = False) -> dict[str, Any]:
     out.update(_busy_keys(base, viewed, busy))
     out["view_incidents_needed"] = incidents_needed(1.2)
     out.update(_hook_cost())
-    out.update(_traced_pair(duration))
+    if traced:
+        out.update(_traced_pair(duration))
     return out
 
 
