@@ -56,3 +56,27 @@ def test_a_spinning_child_shows_as_cpu_use_of_its_role():
     before = {child.pid: (role, seconds - 0.25)}
     use = _cpu_use(before, {**got, 99999999: ("gpu-process", 0.25)}, 0.5)
     assert abs(use["playwright"] - 0.5) < 1e-9 and abs(use["gpu-process"] - 0.5) < 1e-12
+
+
+def test_the_pooled_rate_is_every_period_of_every_run_with_exact_intervals():
+    from scipy.stats import chi2
+
+    from cablehaptics.bench.runtime import pooled_rate
+
+    runs = [{"steps": 60000, "overruns": 9, "overrun_incidents": 4, "overruns_machine": 7},
+            {"steps": 10000, "overruns": 0, "overrun_incidents": 0, "overruns_machine": 0},
+            {"steps": 10000, "overruns": 5, "overrun_incidents": 2, "overruns_machine": 1}]
+    got = pooled_rate(runs)
+    n = 80000
+    assert got["steps"] == n and got["overruns"] == 14 and got["incidents"] == 6
+    assert got["overrun_fraction"] == 14 / n and got["runs"] == 3
+    assert got["overruns_machine"] == 8
+    # Garwood's exact interval from the chi-square quantiles
+    assert abs(got["overrun_fraction_low95"] - chi2.ppf(0.025, 28) / 2 / n) < 1e-12
+    assert abs(got["overrun_fraction_high95"] - chi2.ppf(0.975, 30) / 2 / n) < 1e-12
+    assert abs(got["incident_rate_high95"] - chi2.ppf(0.975, 14) / 2 / n) < 1e-12
+    none = pooled_rate([{"steps": 1000, "overruns": 0, "overrun_incidents": 0,
+                         "overruns_machine": 0}])
+    assert none["overrun_fraction_low95"] == 0.0
+    assert abs(none["overrun_fraction_high95"] - chi2.ppf(0.975, 2) / 2 / 1000) < 1e-12
+    assert math.isnan(pooled_rate([])["overrun_fraction"])

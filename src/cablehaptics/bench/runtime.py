@@ -343,7 +343,7 @@ def irq_rounds(rounds: int, duration: float, first: dict[str, Any] | None = None
     (the main run's own figure stays ``loop_overrun_fraction``)."""
     import statistics
 
-    from ..runtime.stalls import poisson_interval, rate_ratio_interval
+    from ..runtime.stalls import rate_ratio_interval
 
     rows: dict[str, list[dict[str, Any]]] = {a: [] for a in IRQ_ARMS}
     for i in range(rounds):
@@ -383,23 +383,34 @@ def irq_rounds(rounds: int, duration: float, first: dict[str, Any] | None = None
             out[f"{key}_moved"] = [c[1] for c in steering["changed"]]
             out[f"{key}_refused"] = [f"{r[1]}: {r[2]}" for r in steering["refused"]]
             out[f"{key}_note"] = steering["note"]
-    pooled = list(rows["defaults"]) + ([first] if first else [])
-    n = sum(r["steps"] for r in pooled)
-    over = sum(r["overruns"] for r in pooled)
-    inc = sum(r["overrun_incidents"] for r in pooled)
+    out.update({f"loop_pooled_{k}": v for k, v in
+                pooled_rate(list(rows["defaults"]) + ([first] if first else [])).items()})
+    return out
+
+
+def pooled_rate(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The overrun rate of several runs of the same settings (each a :func:`realtime_run`
+    row): ``steps``, ``overruns``, ``overrun_fraction`` (overruns over every period) with its
+    exact 95 % Poisson interval (``_low95``, ``_high95``, Garwood), the same for ``incidents``
+    (``incident_rate``: runs of consecutive overruns, the independent events, whose interval
+    is the honest one, since one stall costs several overruns), ``overruns_machine`` and
+    ``runs``."""
+    from ..runtime.stalls import poisson_interval
+
+    n = sum(r["steps"] for r in runs)
+    over = sum(r["overruns"] for r in runs)
+    inc = sum(r["overrun_incidents"] for r in runs)
     lo, hi = poisson_interval(over)
     ilo, ihi = poisson_interval(inc)
-    out.update({"loop_pooled_steps": n, "loop_pooled_overruns": over,
-                "loop_pooled_overrun_fraction": over / n if n else math.nan,
-                "loop_pooled_overrun_fraction_low95": lo / n if n else math.nan,
-                "loop_pooled_overrun_fraction_high95": hi / n if n else math.nan,
-                "loop_pooled_incidents": inc,
-                "loop_pooled_incident_rate": inc / n if n else math.nan,
-                "loop_pooled_incident_rate_low95": ilo / n if n else math.nan,
-                "loop_pooled_incident_rate_high95": ihi / n if n else math.nan,
-                "loop_pooled_overruns_machine": sum(r["overruns_machine"] for r in pooled),
-                "loop_pooled_runs": len(pooled)})
-    return out
+
+    def per(x: float) -> float:
+        return x / n if n else math.nan
+
+    return {"steps": n, "overruns": over, "overrun_fraction": per(over),
+            "overrun_fraction_low95": per(lo), "overrun_fraction_high95": per(hi),
+            "incidents": inc, "incident_rate": per(inc), "incident_rate_low95": per(ilo),
+            "incident_rate_high95": per(ihi),
+            "overruns_machine": sum(r["overruns_machine"] for r in runs), "runs": len(runs)}
 
 
 def sleep_overshoot(n: int, sleep_s: float = 800e-6, **options: Any) -> dict[str, float]:
