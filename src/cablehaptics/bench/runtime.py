@@ -21,6 +21,20 @@ Keys (``run(quick)``):
   deadlines paced by plain ``time.sleep`` (no spin, no SCHED_FIFO, no CPU of its own, no idle
   latency); ``loop_drift_ms_relative_sleep``: how far naive ``time.sleep(dt - elapsed)`` pacing
   drifts from the schedule in 10 s.
+- ``loop_interrupts_by_cpu``: what each CPU took during the main run (TLB shootdowns, function
+  call and reschedule IPIs, local timer, IRQ work, device interrupts; ``/proc/interrupts``
+  before and after, :func:`cablehaptics.runtime.irqs.interrupt_deltas`).
+- ``loop_irq_*`` (:func:`irq_rounds`): interleaved rounds of the defaults, the defaults with the
+  movable device interrupts steered off the loop's CPU (``steer_irqs=True``, root only;
+  ``_steered_moved`` / ``_refused`` / ``_note`` say what it did) and pinned to the CPU with the
+  fewest unmovable device interrupts (``cpu="quiet"``), 4 of 10 s (2 of 3 s quick): per arm
+  overruns, incidents, the incident ratio against the defaults with its exact interval, and
+  the interrupts per second on each CPU.
+- ``loop_pooled_*``: the overrun rate of the defaults over every run of them (the main run and
+  the defaults' rounds of ``loop_irq_*``), overruns and incidents, each with its exact 95 %
+  Poisson interval (``_low95`` / ``_high95``): the target is a rate, and pooling the runs of
+  the same settings is its honest figure; ``loop_overrun_fraction`` (the main run alone, the
+  figure of earlier rounds) stays beside it.
 - ``loop_unisolated_*``: the 1 kHz run again with SCHED_FIFO and mlockall but without the idle
   latency held (the defaults before it); ``loop_pinned_*``: again pinned to a CPU of its own
   (``cpu="auto"``, not the default).
@@ -31,7 +45,9 @@ Keys (``run(quick)``):
   (``realtime_run(trace=True)``, root only): ``loop_traced_trace_causes`` (incidents by cause:
   ``vm_stall``, ``cpu_stall``, ``wake_latency``, ``preempted``, ``own``),
   ``_trace_holders``, ``_trace_sources`` (what the loop's CPU ran before each period: idle, a
-  companion, another process, or the loop stayed), ``_trace_error``.
+  companion, another process, or the loop stayed), ``_trace_ipis`` (the inter-processor
+  interrupts of the run by kind, sent by this process or by others, and those that reached the
+  loop while it ran, :func:`cablehaptics.runtime.stalls.ipi_census`), ``_trace_error``.
 - ``loop_sleep_overshoot_us_{median,p99,p999,max}``: how late ``time.sleep(800 us)`` wakes under
   the same settings, against ``loop_spin_window_us``, the spin window's floor at 1 kHz.
 - ``loop_4khz_*``: the same real-time closed loop at 4 kHz for half the duration (the same keys),
@@ -249,7 +265,7 @@ def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
         import os
         from collections import Counter
 
-        from ..runtime.stalls import explain_overruns, switch_in_sources
+        from ..runtime.stalls import explain_overruns, ipi_census, switch_in_sources
 
         causes = explain_overruns(windows, log["lateness"], events, os.getpid()) if events \
             else []
@@ -260,6 +276,8 @@ def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
                    t.clock_start + np.asarray(log["wall_time"]), log["lateness"],
                    log["compute_time"], 1.0 / rate, events, os.getpid(), threads)
                if events else {},
+               "trace_ipis": ipi_census(events, os.getpid(),
+                                        (t.clock_start, t.clock_start + t.wall_time)),
                "trace_lost_events": tracer.lost, "trace_error": tracer.error}
     if seen_local is not None:
         remote = coincident(windows, seen.gaps)
@@ -290,6 +308,8 @@ def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
         "minor_faults": t.minor_faults,
         "major_faults": t.major_faults,
         "steal_s": t.steal_s_loop_cpu,
+        "interrupts_by_cpu": t.interrupts_by_cpu,
+        "irq_steering": t.irq_steering,
         "overruns_machine": split.machine,
         "overruns_machine_by_chance": split.machine_by_chance,
         "overruns_other": split.other,
@@ -301,6 +321,96 @@ def realtime_run(rate: float, duration: float, *, local_witness: bool = False,
         "witness_sched_fifo": seen.sched_fifo,
         "witness_error": seen.error,
     }
+
+
+#: The arms of :func:`irq_rounds`: the defaults, the defaults with the movable device
+#: interrupts steered off the loop's CPU, and pinned to the CPU with the fewest unmovable ones.
+IRQ_ARMS: dict[str, dict[str, Any]] = {"defaults": {}, "steered": {"steer_irqs": True},
+                                       "quiet_cpu": {"cpu": "quiet"}}
+
+
+def irq_rounds(rounds: int, duration: float, first: dict[str, Any] | None = None
+               ) -> dict[str, Any]:
+    """``rounds`` rounds of :data:`IRQ_ARMS`, each a :func:`realtime_run` at 1 kHz of
+    ``duration`` [s], in A B C / C B A order; per arm (``loop_irq_<arm>_*``) the overruns,
+    incidents, periods, the overruns coinciding with a witness gap, the median of the runs'
+    p99 lateness, the interrupts each CPU took per second (median over the rounds), the
+    incident ratio against the defaults (exact 95 % interval), and what the first steered run
+    moved and could not move; and the pooled overrun rate of the defaults
+    (``loop_pooled_*``): every defaults round plus ``first`` (the main run, same settings),
+    overruns and incidents over all their periods, each with its exact 95 % Poisson interval.
+    The target is a rate: more periods of the same settings pin it down better than one run
+    (the main run's own figure stays ``loop_overrun_fraction``)."""
+    import statistics
+
+    from ..runtime.stalls import rate_ratio_interval
+
+    rows: dict[str, list[dict[str, Any]]] = {a: [] for a in IRQ_ARMS}
+    for i in range(rounds):
+        order = list(IRQ_ARMS) if i % 2 == 0 else list(IRQ_ARMS)[::-1]
+        for arm in order:
+            rows[arm].append(realtime_run(1000.0, duration, **IRQ_ARMS[arm]))
+    out: dict[str, Any] = {"loop_irq_rounds": rounds, "loop_irq_duration_s": duration}
+    base_inc = sum(r["overrun_incidents"] for r in rows["defaults"])
+    base_steps = sum(r["steps"] for r in rows["defaults"])
+    for arm, runs in rows.items():
+        key = f"loop_irq_{arm}"
+        steps = sum(r["steps"] for r in runs)
+        inc = sum(r["overrun_incidents"] for r in runs)
+        out[f"{key}_overruns"] = sum(r["overruns"] for r in runs)
+        out[f"{key}_overrun_incidents"] = inc
+        out[f"{key}_overruns_machine"] = sum(r["overruns_machine"] for r in runs)
+        out[f"{key}_steps"] = steps
+        out[f"{key}_lateness_us_p99_median"] = float(statistics.median(
+            r["lateness_us_p99"] for r in runs))
+        out[f"{key}_cpu"] = [r["cpu"] for r in runs]
+        rates: dict[str, dict[str, list[float]]] = {}
+        for r in runs:
+            per_s = 1000.0 / r["steps"]
+            for cpu, kinds in r.get("interrupts_by_cpu", {}).items():
+                for kind, count in kinds.items():
+                    rates.setdefault(cpu, {}).setdefault(kind, []).append(count * per_s)
+        out[f"{key}_interrupts_per_s"] = {
+            cpu: {k: float(statistics.median(v)) for k, v in kinds.items()}
+            for cpu, kinds in rates.items()}
+        if arm != "defaults":
+            ratio, lo, hi = rate_ratio_interval(inc, steps, base_inc, base_steps)
+            out[f"{key}_incident_ratio"] = ratio
+            out[f"{key}_incident_ratio_low"] = lo
+            out[f"{key}_incident_ratio_high"] = hi
+        steering = next((r["irq_steering"] for r in runs if r.get("irq_steering")), None)
+        if steering is not None:
+            out[f"{key}_moved"] = [c[1] for c in steering["changed"]]
+            out[f"{key}_refused"] = [f"{r[1]}: {r[2]}" for r in steering["refused"]]
+            out[f"{key}_note"] = steering["note"]
+    out.update({f"loop_pooled_{k}": v for k, v in
+                pooled_rate(list(rows["defaults"]) + ([first] if first else [])).items()})
+    return out
+
+
+def pooled_rate(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The overrun rate of several runs of the same settings (each a :func:`realtime_run`
+    row): ``steps``, ``overruns``, ``overrun_fraction`` (overruns over every period) with its
+    exact 95 % Poisson interval (``_low95``, ``_high95``, Garwood), the same for ``incidents``
+    (``incident_rate``: runs of consecutive overruns, the independent events, whose interval
+    is the honest one, since one stall costs several overruns), ``overruns_machine`` and
+    ``runs``."""
+    from ..runtime.stalls import poisson_interval
+
+    n = sum(r["steps"] for r in runs)
+    over = sum(r["overruns"] for r in runs)
+    inc = sum(r["overrun_incidents"] for r in runs)
+    lo, hi = poisson_interval(over)
+    ilo, ihi = poisson_interval(inc)
+
+    def per(x: float) -> float:
+        return x / n if n else math.nan
+
+    return {"steps": n, "overruns": over, "overrun_fraction": per(over),
+            "overrun_fraction_low95": per(lo), "overrun_fraction_high95": per(hi),
+            "incidents": inc, "incident_rate": per(inc), "incident_rate_low95": per(ilo),
+            "incident_rate_high95": per(ihi),
+            "overruns_machine": sum(r["overruns_machine"] for r in runs), "runs": len(runs)}
 
 
 def sleep_overshoot(n: int, sleep_s: float = 800e-6, **options: Any) -> dict[str, float]:
@@ -350,6 +460,10 @@ def run(quick: bool) -> dict[str, Any]:
     main = realtime_run(1000.0, rt_duration)
     results.update({f"loop_{k}": v for k, v in main.items()})
     results["loop_duration_s"] = rt_duration
+    # The machine's interrupts on the loop's CPU: steered off it, and the CPU that takes the
+    # fewest unmovable ones, against the defaults, in interleaved rounds; the defaults' rounds
+    # pooled with the run above for the overrun rate
+    results.update(irq_rounds(2 if quick else 4, 3.0 if quick else 10.0, main))
     # The same closed loop at 4 kHz, reported beside it (no target)
     fast = realtime_run(4000.0, rt_duration / 2)
     results.update({f"loop_4khz_{k}": v for k, v in fast.items()})
