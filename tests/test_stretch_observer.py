@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cablehaptics.control import AdmittanceController, DrumTensionObserver, linearised_loop
+from cablehaptics.control import _kernels as K
 from cablehaptics.control.stretch_observer import stable_share
 from cablehaptics.device.spec import paper_device
 from cablehaptics.environment import Plane, Scene, builtin_scene
@@ -248,3 +249,62 @@ def test_one_non_finite_length_does_not_stop_the_compensated_controller():
     out = ctrl.step(lengths, [0.0] * 4, (0.0, 0.0, -5.0))
     assert np.all(np.isfinite(out.position))
     assert np.linalg.norm(np.array(out.position) - spec.home_position()) < 1e-3
+
+
+@pytest.mark.parametrize("zeta", [0.35, 0.5, 0.7])
+def test_the_damped_two_stage_filter_is_the_second_order_low_pass_it_names(zeta):
+    """The kernel with ``stretch_filter_damping`` zeta < 1 (the controller's coefficients)
+    against scipy's zero-order-hold discretisation of the continuous filter
+    w_n^2 / (s^2 + 2 zeta w_n s + w_n^2), and against its analytic step and ramp: the overshoot
+    exp(-pi zeta / sqrt(1 - zeta^2)), the peak time pi / (w_n sqrt(1 - zeta^2)), a ramp's steady
+    lag 2 zeta / w_n. zeta = 1 is the cascade (the
+    test above)."""
+    from scipy.signal import cont2discrete, dlsim
+
+    from cablehaptics.control._observer_kernels import cascade_update
+
+    spec = paper_device()
+    ctrl = AdmittanceController(spec, builtin_scene("free"), stretch_compensation=True,
+                                stretch_filter_damping=zeta)
+    t0 = K.stretch_base(4)[0]
+    alpha = ctrl._prm[t0 + 2]
+    coeffs = [ctrl._prm[t0 + 11 + 4 + i] for i in range(5)]
+    assert coeffs[0] == 1.0
+    dt, w_n = 1e-3, 2.0 * np.pi * ctrl._stretch_hz
+
+    def response(signal):
+        state = np.zeros(6)  # m = 1: the estimate, the filter's 4 floats, the target
+        out = []
+        for x in signal:
+            state[5] = x  # the target; the no-force share t*_0 stays 0
+            cascade_update(state, 0, 1, 5, 1, alpha, alpha, 2.0, 1.0, *coeffs)
+            out.append(state[0])
+        return np.array(out)
+
+    n = 3000
+    rng = np.random.default_rng(2)
+    noise = np.cumsum(rng.normal(size=n))
+    # a second-order low-pass as the two coupled first-order stages, ZOH-discretised by scipy
+    a = np.array([[-2.0 * zeta * w_n, -w_n**2], [1.0, 0.0]])
+    b = np.array([[w_n**2], [0.0]])
+    ad, bd, cd, dd, _ = cont2discrete((a, b, np.array([[0.0, 1.0]]), np.zeros((1, 1))), dt,
+                                      method="zoh")
+    truth = dlsim((ad, bd, cd, dd, dt), noise, x0=np.zeros(2))[1][:, 0]
+    np.testing.assert_allclose(response(noise)[:-1], truth[1:], atol=1e-8 * np.abs(noise).max())
+    step = response(np.ones(n))
+    wd = w_n * np.sqrt(1.0 - zeta**2)
+    assert step.max() - 1.0 == pytest.approx(np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2)),
+                                             abs=0.002)
+    assert (np.argmax(step) + 1) * dt == pytest.approx(np.pi / wd, abs=1.5 * dt)
+    assert step[-1] == pytest.approx(1.0, abs=1e-3)
+    t = np.arange(n) * dt
+    # the estimate is the end of the period (t + dt) of a sample held over it (lag dt / 2)
+    assert t[-1] - response(t)[-1] == pytest.approx(2.0 * zeta / w_n - 0.5 * dt, rel=0.002)
+
+
+def test_the_damped_filter_is_refused_out_of_range():
+    spec = paper_device()
+    for bad in (0.0, 1.5, -0.2, float("nan"), "half"):
+        with pytest.raises(ConfigurationError, match="stretch_filter_damping"):
+            AdmittanceController(spec, builtin_scene("free"), stretch_compensation=True,
+                                 stretch_filter_damping=bad)

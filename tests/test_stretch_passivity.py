@@ -128,3 +128,67 @@ def test_fused_and_per_period_paths_agree_bit_for_bit_with_the_guard():
     for name in ("position", "true_position", "model_velocity", "sensor_force", "torques",
                  "tensions", "hand_force"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+@pytest.mark.parametrize("order, zeta", [(2, 1.0), (1, 1.0), (2, 0.5)])
+def test_lag_damping_is_the_quadrature_part_the_filter_lag_gives_the_wall(order, zeta):
+    """The kernel's c_l against its formula evaluated independently: numpy's structure
+    stiffness (taut cables: the elastic term) for C_n, scipy's frequency response of the
+    continuous filter for H, times the period's delay; scaled by the user's share of the wall's
+    force; zero without a push, out of contact and with the option off."""
+    from scipy.signal import freqs
+
+    from cablehaptics.control import _kernels as K
+
+    spec = paper_device()
+    opts = {"stretch_compensation": True, "stretch_filter_order": order,
+            "stretch_filter_damping": zeta}
+    ctrl = AdmittanceController(spec, builtin_scene("free"), **opts)
+    prm = np.asarray(ctrl._prm).copy()
+    p = spec.home_position() + np.array([0.02, -0.01, 0.03])
+    k_s = structure_stiffness(spec.mechanism, p, np.full(4, 1e-9), ctrl.stretch_ea,
+                              geometric=False)
+    n = np.array([0.3, -0.2, 0.9])
+    n /= np.linalg.norm(n)
+    c_n = n @ np.linalg.solve(k_s, n)
+    tau = 1.0 / (2.0 * np.pi * 5.0)
+    den = [tau**2, 2.0 * zeta * tau, 1.0] if order == 2 else [tau, 1.0]
+    for k_w, m_p in [(1.0e4, 0.5), (2.0e4, 2.0), (5.0e4, 2.0), (2.0e5, 0.5)]:
+        prm[K.P_MASS] = m_p
+        depth = 2e-3
+        f_c = k_w * depth * n
+        w = np.sqrt(k_w / m_p)
+        h = freqs([1.0], den, worN=[w])[1][0] * np.exp(-1j * w * 1e-3)
+        expected = max(0.0, -k_w**2 * c_n * h.imag / w)
+        push = -(k_w * depth + 2.0) * n  # the user carries the whole wall force (+ dead band)
+        got = K.lag_damping(prm, *p, *f_c, depth, 1.0, *push)
+        assert got == pytest.approx(expected, rel=1e-9, abs=1e-12)
+        half = -(0.5 * k_w * depth + 2.0) * n
+        assert K.lag_damping(prm, *p, *f_c, depth, 1.0, *half) == pytest.approx(0.5 * expected)
+        assert K.lag_damping(prm, *p, *f_c, depth, 1.0, 0.0, 0.0, 0.0) == 0.0
+        assert K.lag_damping(prm, *p, *f_c, 0.0, 0.0, *push) == 0.0
+    prm[K.P_MASS] = 2.0
+    assert K.lag_damping(prm, *p, *(2e4 * depth * n), depth, 1.0, *(-50.0 * n)) > 3.0
+    off = AdmittanceController(spec, builtin_scene("free"), stretch_lag_damping=False, **opts)
+    prm_off = np.asarray(off._prm).copy()
+    prm_off[K.P_MASS] = 2.0
+    assert K.lag_damping(prm_off, *p, *(2e4 * depth * n), depth, 1.0, *(-50.0 * n)) == 0.0
+
+
+def test_the_lag_damping_turns_the_ringing_heavy_model_strike_into_a_decaying_one():
+    """The Z-width cell that rang with the compensation (m_p = 2 kg, 20 kN/m, c_w = 0): a limit
+    cycle without the lag damping, a decaying ring with it (the verdict from the plant's true
+    penetration and the true port energy)."""
+    from cablehaptics.experiments.stability import _strike
+
+    runs = {}
+    for on in (True, False):
+        runs[on] = _strike({
+            "plant": "lumped", "stiffness": 2.0e4, "damping": 0.0, "mass": 2.0,
+            "duration": 1.5, "window": 0.25, "seed": 0, "energy_tolerance": 0.01,
+            "oscillation_tolerance": 2e-5, "model_damping": 4.0,
+            "controller_options": {"stretch_compensation": True, "stretch_lag_damping": on}})
+    assert runs[False]["reason"] == "limit cycle", runs[False]
+    assert runs[True]["reason"] == "stable", runs[True]
+    assert runs[True]["oscillation_rms"] < 0.65 * runs[True]["oscillation_previous_rms"]
+    assert runs[True]["felt_ratio"] >= 0.95  # the press still felt as asked

@@ -364,7 +364,9 @@ def stretch_update(prm, state, out, fsx, fsy, fsz, ax, ay, az, vx, vy, vz):
     if prm[t0 + 9 + m] >= 2.0:
         static_tensions(prm, state, S_UNITS, state, S_INV, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, state,
                         c0 + 2 * m)
-    cascade_update(state, u0, c0, scratch, m, alpha, beta, prm[t0 + 9 + m], prm[t0 + 10 + m])
+    cascade_update(state, u0, c0, scratch, m, alpha, beta, prm[t0 + 9 + m], prm[t0 + 10 + m],
+                   prm[t0 + 11 + m], prm[t0 + 12 + m], prm[t0 + 13 + m], prm[t0 + 14 + m],
+                   prm[t0 + 15 + m])
 
 
 @maybe_jit
@@ -474,6 +476,91 @@ def ffwd_base(prm, state):
 
 
 @maybe_jit
+def structure_adjugate(prm, m, x, y, z, ea):
+    """The elastic structure stiffness K = sum_i (EA / rho_i) u_i u_i^T at (x, y, z) [m] (base
+    frame, anchors from ``prm``), as its adjugate (c11, c12, c13, c22, c23, c33) and determinant:
+    K^-1 = adj / det [m/N]."""
+    kxx = kxy = kxz = kyy = kyz = kzz = 0.0
+    for i in range(m):
+        b = P_ANCHORS + 3 * i
+        dx = x - prm[b]
+        dy = y - prm[b + 1]
+        dz = z - prm[b + 2]
+        rho2 = dx * dx + dy * dy + dz * dz
+        k = ea / (rho2 * math.sqrt(rho2))  # (EA / rho) u u^T = EA d d^T / rho^3
+        kxx += k * dx * dx
+        kxy += k * dx * dy
+        kxz += k * dx * dz
+        kyy += k * dy * dy
+        kyz += k * dy * dz
+        kzz += k * dz * dz
+    c11 = kyy * kzz - kyz * kyz
+    c12 = kxz * kyz - kxy * kzz
+    c13 = kxy * kyz - kxz * kyy
+    c22 = kxx * kzz - kxz * kxz
+    c23 = kxy * kxz - kxx * kyz
+    c33 = kxx * kyy - kxy * kxy
+    det = kxx * c11 + kxy * c12 + kxz * c13
+    return c11, c12, c13, c22, c23, c33, det
+
+
+@maybe_jit
+def lag_damping(prm, x, y, z, fcx, fcy, fcz, depth, count, hx, hy, hz):
+    """The wall damping c_l [N s/m] that gives back what the compensation's filter lag takes.
+
+    The compensation renders the wall on x + H F C_n, with F the user's force, H the tension
+    estimate's low-pass (one period late) and C_n = n^T K^-1 n [m/N] the compliance it
+    compensates along the contact's normal n (K of :func:`structure_adjugate` with the
+    compensation's EA_c). Pressing the wall, F ~ K_w x, so the wall's force holds
+    K_w^2 C_n H(j w) x: its quadrature part is a damping K_w^2 C_n Im H(j w) / w, negative for
+    a lagging H. At the contact's own frequency w = sqrt(K_w / m_p) (K_w = |f_c| / depth of
+    this step's contact, m_p the model's mass) c_l = max(0, -K_w^2 C_n Im H_d(j w) / w), with
+    H_d = H exp(-j w dt): the first-order stage 1 / (1 + j w tau), or the second-order
+    1 / (1 - (w tau)^2 + 2 j zeta w tau) of the two stages (tau = 1 / (2 pi f_c)), with
+    ``prm[T0 + 16 + m:]`` = (on, tau, zeta). Only the user's force feeds the filter, so c_l is
+    scaled by the share of the wall's force that the user's push carries, min(1, max(0,
+    -h . n - f_0) / |f_c|) with h = (hx, hy, hz) [N] the estimate's input (the sensor less the
+    handle's inertia, f_s + m_h a, of the last step: :func:`compliance_rate` keeps it) and f_0
+    the estimate's dead band: all of it in a press, next to nothing when a ball the hand does
+    not hold bounces. 0 out of contact, with it off, or with the compensation off.
+    """
+    m = int(prm[P_M])
+    t0 = stretch_base(m)[0]
+    if prm[t0] == 0.0 or prm[t0 + 16 + m] == 0.0 or count == 0.0 or not depth > 0.0:
+        return 0.0
+    f = math.sqrt(fcx * fcx + fcy * fcy + fcz * fcz)
+    if not f > 0.0:
+        return 0.0
+    kw = f / depth
+    c11, c12, c13, c22, c23, c33, det = structure_adjugate(prm, m, x, y, z, 1.0 / prm[t0 + 1])
+    if not det > 0.0:
+        return 0.0
+    nx = fcx / f
+    ny = fcy / f
+    nz = fcz / f
+    push = -(hx * nx + hy * ny + hz * nz) - prm[t0 + 6 + m]
+    if not push > 0.0:
+        return 0.0
+    share = push / f if push < f else 1.0
+    cn = (nx * (c11 * nx + c12 * ny + c13 * nz) + ny * (c12 * nx + c22 * ny + c23 * nz)
+          + nz * (c13 * nx + c23 * ny + c33 * nz)) / det
+    w = math.sqrt(kw / prm[P_MASS])
+    q = w * prm[t0 + 17 + m]
+    if prm[t0 + 9 + m] >= 2.0:
+        re = 1.0 - q * q
+        im = 2.0 * prm[t0 + 18 + m] * q
+    else:
+        re = 1.0
+        im = q
+    mag = re * re + im * im
+    # H = (re - j im) / mag, times exp(-j w dt)
+    wd = w * prm[P_DT]
+    im_h = (-im * math.cos(wd) - re * math.sin(wd)) / mag
+    c = -share * kw * kw * cn * im_h / w
+    return c if c > 0.0 else 0.0
+
+
+@maybe_jit
 def compliance_rate(prm, state, x, y, z, fsx, fsy, fsz, ax, ay, az):
     """The platform's velocity [m/s] that the encoders cannot see: C dh/dt, base frame.
 
@@ -527,28 +614,7 @@ def compliance_rate(prm, state, x, y, z, fsx, fsy, fsz, ax, ay, az):
     hx *= keep
     hy *= keep
     hz *= keep
-    ea = prm[f0 + 1]
-    kxx = kxy = kxz = kyy = kyz = kzz = 0.0
-    for i in range(m):
-        b = P_ANCHORS + 3 * i
-        dx = x - prm[b]
-        dy = y - prm[b + 1]
-        dz = z - prm[b + 2]
-        rho2 = dx * dx + dy * dy + dz * dz
-        k = ea / (rho2 * math.sqrt(rho2))  # (EA / rho) u u^T = EA d d^T / rho^3
-        kxx += k * dx * dx
-        kxy += k * dx * dy
-        kxz += k * dx * dz
-        kyy += k * dy * dy
-        kyz += k * dy * dz
-        kzz += k * dz * dz
-    c11 = kyy * kzz - kyz * kyz
-    c12 = kxz * kyz - kxy * kzz
-    c13 = kxy * kyz - kxz * kyy
-    c22 = kxx * kzz - kxz * kxz
-    c23 = kxy * kxz - kxx * kyz
-    c33 = kxx * kyy - kxy * kxy
-    det = kxx * c11 + kxy * c12 + kxz * c13
+    c11, c12, c13, c22, c23, c33, det = structure_adjugate(prm, m, x, y, z, prm[f0 + 1])
     if not det > 0.0:
         return 0.0, 0.0, 0.0
     g = prm[f0] / (det * prm[P_DT])
@@ -765,7 +831,20 @@ def finish_stage(rates, fsx, fsy, fsz, vx0, vy0, vz0, prm, state, out, contact):
     y = out[O_POS + 1]
     z = out[O_POS + 2]
     fcx, fcy, fcz, sxx, sxy, sxz, syy, syz, szz, depth, count = contact
-    # 2. environment, eq. (24)
+    # 2. environment, eq. (24); with the compensation, the damping its lag takes, given back
+    # along the contact's normal (lag_damping), never pulling the handle into the wall
+    s0 = ffwd_base(prm, state)[1]  # the last step's user's force h (compliance_rate)
+    cl = lag_damping(prm, x, y, z, fcx, fcy, fcz, depth, count, state[s0], state[s0 + 1],
+                     state[s0 + 2])
+    if cl > 0.0:
+        f = math.sqrt(fcx * fcx + fcy * fcy + fcz * fcz)
+        nx = fcx / f
+        ny = fcy / f
+        nz = fcz / f
+        extra = max(-cl * (nx * vx0 + ny * vy0 + nz * vz0), -f)
+        fcx += extra * nx
+        fcy += extra * ny
+        fcz += extra * nz
     fx = fsx + prm[P_GRAVITY] + fcx
     fy = fsy + prm[P_GRAVITY + 1] + fcy
     fz = fsz + prm[P_GRAVITY + 2] + fcz

@@ -136,6 +136,9 @@ _O_ITER = K.O_ITER
 STRETCH_FILTER_HZ = 5.0
 #: Default number of first-order stages of that low-pass (:mod:`._observer_kernels`).
 STRETCH_FILTER_ORDER = 2
+#: Default damping ratio of the two-stage filter (``stretch_filter_damping``; 1: the critically
+#: damped cascade of two equal stages).
+STRETCH_FILTER_DAMPING = 1.0
 #: Cut-off [Hz] of the first-order low-pass of the two-stage filter's no-force share (the
 #: weight and the pretension's distribution at the measured pose), which the user's force does
 #: not drive.
@@ -363,6 +366,19 @@ class AdmittanceController:
             ``stretch_filter_hz``) or 2 (two such stages in cascade, critically damped; far
             less gain at the hand-on-wall and platform-on-cable modes for the same settling
             time; ``control._observer_kernels``, docs/transparency.md).
+        stretch_filter_damping: With two stages, their damping ratio zeta in (0, 1]: 1 (the
+            default) is the critically damped cascade; below 1 the user's share goes through
+            the second-order low-pass of natural frequency ``stretch_filter_hz`` and damping
+            zeta (the same attenuation far above it, a lag 2 zeta / w_n instead of 2 / w_n).
+            Measured (docs/transparency.md): 0.5 cuts forward kinematics' error in a 20 N force
+            reversal from 1.15 to 0.90 mm, but the bounce's apexes fall 7-11 % below the ideal
+            ball, so the default stays 1.
+        stretch_lag_damping: With the compensation, give a contact the damping that the tension
+            filter's lag takes from it (:func:`._kernels.lag_damping`: K_w^2 C_n |Im H| / w at
+            the contact's frequency w = sqrt(K_w / m_p), scaled by the user's share of the
+            wall's force), added to the contact force along its normal. It is what keeps a
+            2 kg model on an undamped 20 kN/m wall from ringing in a limit cycle (7 N s/m
+            there; under 0.5 N s/m in every cell with m_p = 0.5 kg).
 
     Raises:
         ConfigurationError: If a parameter is out of range.
@@ -389,6 +405,8 @@ class AdmittanceController:
         stretch_guard: bool = False,
         stretch_guard_tolerance: float = 0.005,
         stretch_filter_order: int = STRETCH_FILTER_ORDER,
+        stretch_filter_damping: float = STRETCH_FILTER_DAMPING,
+        stretch_lag_damping: bool = True,
     ) -> None:
         if not isinstance(spec, DeviceSpec):
             raise ConfigurationError("spec", spec, "a DeviceSpec")
@@ -441,6 +459,12 @@ class AdmittanceController:
         stretch += self._guard_parameters(stretch_guard, stretch_guard_tolerance)
         stretch.append(float(self._filter_order(stretch_filter_order)))
         stretch.append(-math.expm1(-2.0 * math.pi * STRETCH_POSE_FILTER_HZ * self._dt))
+        stretch += self._damping_parameters(stretch_filter_damping)
+        if not isinstance(stretch_lag_damping, bool):
+            raise ConfigurationError("stretch_lag_damping", stretch_lag_damping, "True or False")
+        self._stretch_lag_damping = stretch_lag_damping
+        stretch += [1.0 if stretch_lag_damping else 0.0,
+                    1.0 / (2.0 * math.pi * self._stretch_hz), self._stretch_zeta]
         # The stretch block (and its guard) from T0, the floor's block the last FF_PARAMS.
         self._prm = float_buffer(self._parameters(terms, t_lo, t_hi) + stretch
                                  + self._floor_parameters(tracking_floor))
@@ -615,6 +639,26 @@ class AdmittanceController:
             raise ConfigurationError("stretch_filter_order", order, "1 or 2")
         self._stretch_order = int(order)
         return self._stretch_order
+
+    def _damping_parameters(self, zeta) -> list[float]:
+        """The two-stage filter's damping ratio zeta (``stretch_filter_damping``): a flag and
+        the transition matrix over one period of its two coupled stages
+        (:func:`._observer_kernels.cascade_update`): with tau = 1 / (zeta w_n), k = 1 / zeta^2
+        - 1 and w = sqrt(k) / tau, A = exp(-dt / tau) ((c, -k q), (q, c)), c = cos(w dt),
+        q = sin(w dt) / (w tau); zeta = 1 is the cascade of two equal stages (flag 0)."""
+        zeta = _scalar("stretch_filter_damping", zeta, "", positive=True)
+        if zeta > 1.0:
+            raise ConfigurationError("stretch_filter_damping", zeta, "a damping ratio in (0, 1]")
+        self._stretch_zeta = zeta
+        if self._stretch_order != 2 or zeta == 1.0:
+            return [0.0] * 5
+        tau = 1.0 / (2.0 * math.pi * self._stretch_hz * zeta)
+        k = 1.0 / (zeta * zeta) - 1.0
+        w = math.sqrt(k) / tau
+        e = math.exp(-self._dt / tau)
+        c = math.cos(w * self._dt)
+        q = math.sin(w * self._dt) / (w * tau)
+        return [1.0, e * c, -e * k * q, e * q, e * c]
 
     def _reset_stretch(self) -> None:
         """Start the tension estimate at the encoder-initialisation tensions."""

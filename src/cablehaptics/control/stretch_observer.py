@@ -207,6 +207,7 @@ def linearised_loop(
     share: float = 1.0,
     filter_hz: float = 10.0,
     filter_order: int = 1,
+    filter_damping: float = 1.0,
     ea_factor: float = 1.0,
     ea_margin: float = 1.02,
     hand: str = "force",
@@ -239,6 +240,9 @@ def linearised_loop(
         share: The share of the estimated stretch applied (0: none, 1: all).
         filter_hz: The low-pass of ``"filter"`` [Hz].
         filter_order: 1, or 2 for two such first-order stages in cascade (critically damped).
+        filter_damping: With two stages, the damping ratio zeta of the second-order low-pass
+            of natural frequency ``filter_hz`` (1: the cascade; the controller's
+            ``stretch_filter_damping``, :func:`._observer_kernels.cascade_update`).
         ea_factor: True EA / the spec's.
         ea_margin: The controller's EA_c / the spec's EA.
         hand: ``"force"`` (the press test's force source) or ``"impedance"`` (the strike's).
@@ -298,7 +302,19 @@ def linearised_loop(
         sh_next = sh + alpha * (fs / k_zc - sh)
         stretch = share * sh
         if filter_order == 2:
-            sh2_next = sh2 + alpha * (sh - sh2)
+            zeta = float(filter_damping)
+            x = fs / k_zc
+            if zeta < 1.0:  # the controller's exact discretisation (cascade_update)
+                tau = 1.0 / (2.0 * math.pi * filter_hz * zeta)
+                k = 1.0 / (zeta * zeta) - 1.0
+                w = math.sqrt(k) / tau
+                e, c = math.exp(-dt / tau), math.cos(w * dt)
+                q = math.sin(w * dt) / (w * tau)
+                a11, a12, a21, a22 = e * c, -e * k * q, e * q, e * c
+                sh_next = a11 * sh + a12 * sh2 + (1.0 - a11 - a12) * x
+                sh2_next = a21 * sh + a22 * sh2 + (1.0 - a21 - a22) * x
+            else:
+                sh2_next = sh2 + alpha * (sh - sh2)
             stretch = share * sh2
     else:
         stretch, sh_next = 0.0 * p, 0.0 * sh
