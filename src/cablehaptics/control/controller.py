@@ -332,9 +332,10 @@ class AdmittanceController:
             Needs the ``static`` feed-forward and ``spec.initial_lengths``; ``None`` turns it on
             wherever it can run. Off by default: with the default filter (two stages at 5 Hz)
             walls are felt as stiff as asked (0.92 of 100 kN/m instead of 0.19) and the
-            Z-width strikes at 20-200 kN/m, c_w 20-100 stay passive, but a 2 kg model on a
-            20 kN/m wall without damping rings in a limit cycle, and a free push drifts
-            sideways more (docs/transparency.md).
+            Z-width strikes at 20-200 kN/m, c_w 20-100 stay passive (with
+            ``stretch_lag_damping`` also a 2 kg model on an undamped 20 kN/m wall), but a
+            free push drifts more, a fast force reversal leaves forward kinematics over 1 mm
+            off, and an EA 30 % low makes stiff walls yield (docs/transparency.md, "Round 4").
         stretch_filter_hz: Cut-off of each stage of the tension estimate's low-pass [Hz].
         stretch_ea: EA_c [N] the compensation uses; ``None`` for ``spec.cable_stiffness_ea``
             times :data:`STRETCH_EA_MARGIN`. Under-estimating EA over-compensates, which is not
