@@ -252,14 +252,16 @@ class CableMajorNormalEquations:
         return np.concatenate([np.diag(self.V), self.u[[0, 3, 5]].T.ravel()])
 
     # ------------------------------------------------------------------ elimination
-    def _factorise(self, damping: float) -> None:
-        if self._factor is not None and self._factor_damping == damping:
+    def _factorise(self, damping: float, pose_damping: NDArray[np.float64] | None = None) -> None:
+        key = (damping, None if pose_damping is None else pose_damping.tobytes())
+        if self._factor is not None and self._factor_damping == key:
             return
         u = self.u
         V = self.V
         floor = 0.0
-        if damping > 0.0:
+        if damping > 0.0 or pose_damping is not None:
             floor = 1e-12 * max(float(u[[0, 3, 5]].max()), 1e-300)
+        if damping > 0.0:
             dv = np.diag(V)
             V = V + np.diag(damping * np.maximum(dv, 1e-12 * max(float(dv.max()), 1e-300)))
         m, n = self.n_cables, self.n_poses
@@ -269,10 +271,11 @@ class CableMajorNormalEquations:
         elimination = np.zeros((len(sel), len(sel)))
         for s in self.chunks:
             a11, a12, a13, a22, a23, a33 = u[:, s]
-            if damping > 0.0:
-                a11 = a11 + damping * np.maximum(a11, floor)
-                a22 = a22 + damping * np.maximum(a22, floor)
-                a33 = a33 + damping * np.maximum(a33, floor)
+            dj = damping if pose_damping is None else pose_damping[s]
+            if pose_damping is not None or damping > 0.0:
+                a11 = a11 + dj * np.maximum(a11, floor)
+                a22 = a22 + dj * np.maximum(a22, floor)
+                a33 = a33 + dj * np.maximum(a33, floor)
             c11 = a22 * a33 - a23 * a23
             c12 = a13 * a23 - a12 * a33
             c13 = a12 * a23 - a13 * a22
@@ -322,7 +325,7 @@ class CableMajorNormalEquations:
                 "geometry (too few or too close together, or a wrong gauge)"
             ) from exc
         self._factor = (inverse, chol, s_matrix)
-        self._factor_damping = damping
+        self._factor_damping = key
 
     def _scatter(self, xg: NDArray[np.float64]) -> NDArray[np.float64]:
         """Free geometry parameters (G,) into the per-cable layout (m, 1, 4), zeros elsewhere."""
@@ -349,6 +352,7 @@ class CableMajorNormalEquations:
         rhs_geometry: NDArray[np.float64],
         rhs_poses: NDArray[np.float64],
         damping: float = 0.0,
+        pose_damping: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Solve (H^T Q H + damping diag(H^T Q H)) [xg; xp] = [rg; rp] by pose elimination.
 
@@ -356,11 +360,14 @@ class CableMajorNormalEquations:
             rhs_geometry: Right-hand side of the geometry rows, shape (G,).
             rhs_poses: Right-hand side of the pose rows, shape (n, 3).
             damping: Marquardt damping factor (0 for the plain normal equations).
+            pose_damping: Per-pose Marquardt factors, shape (n,), for the pose blocks U_j
+                (``damping`` then damps only the geometry block V); ``None``: ``damping``
+                for all.
 
         Returns:
             ``(xg (G,), xp (n, 3))``.
         """
-        self._factorise(damping)
+        self._factorise(damping, pose_damping)
         inverse, chol, _s = self._factor
         rp = np.asarray(rhs_poses, dtype=float).T  # (3, n)
         reduced = np.zeros((self.n_cables, 4))

@@ -149,6 +149,34 @@ def loss_cost(e: NDArray[np.float64], loss: str, f_scale: float) -> float:
     return 0.5 * f_scale * f_scale * float(rho.sum())
 
 
+def loss_terms(
+    e: NDArray[np.float64], loss: str, f_scale: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Per-residual ``(cost, slope, curvature)`` of a robust loss, with z = (e / f_scale)^2.
+
+    ``cost`` is 0.5 f_scale^2 rho(z) (its sum is :func:`loss_cost`), ``slope`` is rho'(z) (the
+    cost's derivative with respect to e is rho'(z) e, so the IRLS weight) and ``curvature`` is
+    its second derivative with respect to e, rho'(z) + 2 z rho''(z) (the weight of the exact
+    second-order model, Triggs et al.'s correction; negative for ``"cauchy"`` beyond
+    |e| = f_scale, zero for ``"huber"`` there).
+    """
+    z = (e / f_scale) ** 2
+    half = 0.5 * f_scale * f_scale
+    if loss == "soft_l1":
+        root = np.sqrt(1.0 + z)
+        slope = 1.0 / root
+        return half * 2.0 * (root - 1.0), slope, slope / (1.0 + z)
+    if loss == "huber":
+        inside = z <= 1.0
+        root = np.sqrt(np.maximum(z, 1.0))
+        return (half * np.where(inside, z, 2.0 * root - 1.0), np.where(inside, 1.0, 1.0 / root),
+                np.where(inside, 1.0, 0.0))
+    if loss == "cauchy":
+        slope = 1.0 / (1.0 + z)
+        return half * np.log1p(z), slope, (1.0 - z) * slope * slope
+    raise ConfigurationError("loss", loss, f"one of {list(LOSSES[1:])}")
+
+
 def loss_weights(e: NDArray[np.float64], loss: str, f_scale: float) -> NDArray[np.float64] | None:
     """IRLS weights rho'(z), z = (e / f_scale)^2; ``None`` for the linear loss (all ones)."""
     if loss == "linear":
@@ -238,19 +266,24 @@ class ReducedNormalEquations:
         """diag(H^T Q H) in the order of the parameter vector (geometry, then x, y, z per pose)."""
         return np.concatenate([np.diag(self.V), np.diagonal(self.U, axis1=1, axis2=2).ravel()])
 
-    def _factorise(self, damping: float) -> None:
-        if self._factor is not None and self._factor_damping == damping:
+    def _factorise(self, damping: float, pose_damping: NDArray[np.float64] | None = None) -> None:
+        key = (damping, None if pose_damping is None else pose_damping.tobytes())
+        if self._factor is not None and self._factor_damping == key:
             return
         if self._compiled:
-            self._factorise_compiled(damping)
+            self._factorise_compiled(damping, pose_damping)
+            self._factor_damping = key
             return
         U = self.U
         V = self.V
+        if pose_damping is not None:
+            U = _damped_pose_blocks(U, pose_damping)
         if damping > 0.0:
-            du = np.diagonal(U, axis1=1, axis2=2)
-            U = U.copy()
-            idx = np.arange(3)
-            U[:, idx, idx] += damping * np.maximum(du, 1e-12 * max(float(du.max()), 1e-300))
+            if pose_damping is None:
+                du = np.diagonal(U, axis1=1, axis2=2)
+                U = U.copy()
+                idx = np.arange(3)
+                U[:, idx, idx] += damping * np.maximum(du, 1e-12 * max(float(du.max()), 1e-300))
             dv = np.diag(V)
             V = V + np.diag(damping * np.maximum(dv, 1e-12 * max(float(dv.max()), 1e-300)))
         u_inv, det = inverse_3x3(U)
@@ -278,20 +311,26 @@ class ReducedNormalEquations:
                 "geometry (too few or too close together, or a wrong gauge)"
             ) from exc
         self._factor = (u_inv, y_flat, chol, s)
-        self._factor_damping = damping
+        self._factor_damping = key
 
-    def _factorise_compiled(self, damping: float) -> None:
+    def _factorise_compiled(self, damping: float,
+                            pose_damping: NDArray[np.float64] | None = None) -> None:
         V = self.V
+        U = self.U
         floor = 0.0
+        u_damping = damping
+        if pose_damping is not None:  # damped here; the kernel then adds nothing
+            U = _damped_pose_blocks(U, pose_damping)
+            u_damping = 0.0
         if damping > 0.0:
             du = np.diagonal(self.U, axis1=1, axis2=2)
             floor = 1e-12 * max(float(du.max()), 1e-300)
             dv = np.diag(V)
             V = V + np.diag(damping * np.maximum(dv, 1e-12 * max(float(dv.max()), 1e-300)))
         s = np.array(V)
-        u_inv = np.empty_like(self.U)
+        u_inv = np.empty_like(U)
         y = np.empty_like(self.W)
-        bad = _kernels().schur_eliminate(self.U, self.W, damping, floor, u_inv, y, s)
+        bad = _kernels().schur_eliminate(U, self.W, u_damping, floor, u_inv, y, s)
         if bad >= 0:
             raise CalibrationError(
                 f"pose {bad} is not determined by its cable lengths (singular 3 x 3 block "
@@ -305,13 +344,13 @@ class ReducedNormalEquations:
                 "geometry (too few or too close together, or a wrong gauge)"
             ) from exc
         self._factor = (u_inv, y.reshape(self.n_geometry, -1), chol, s)
-        self._factor_damping = damping
 
     def solve(
         self,
         rhs_geometry: NDArray[np.float64],
         rhs_poses: NDArray[np.float64],
         damping: float = 0.0,
+        pose_damping: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Solve (H^T Q H + damping diag(H^T Q H)) [xg; xp] = [rg; rp] by pose elimination.
 
@@ -319,11 +358,14 @@ class ReducedNormalEquations:
             rhs_geometry: Right-hand side of the geometry rows, shape (G,).
             rhs_poses: Right-hand side of the pose rows, shape (n, 3).
             damping: Marquardt damping factor (0 for the plain normal equations).
+            pose_damping: Per-pose Marquardt factors, shape (n,), for the pose blocks U_j
+                (``damping`` then damps only the geometry block V); ``None``: ``damping``
+                for all.
 
         Returns:
             ``(xg (G,), xp (n, 3))``.
         """
-        self._factorise(damping)
+        self._factorise(damping, pose_damping)
         u_inv, y_flat, chol, _s = self._factor
         G = self.n_geometry
         if self._compiled:
@@ -370,6 +412,17 @@ class ReducedNormalEquations:
         # diag(Y^T S^-1 Y), column by column (no (G, 3n) temporary for the product).
         quad = np.einsum("gk,gk->k", y_flat, geometry_covariance @ y_flat)
         return diag_u + quad.reshape(-1, 3)
+
+
+def _damped_pose_blocks(U: NDArray[np.float64], pose_damping: NDArray[np.float64]):
+    """U_j + pose_damping_j diag(max(U_j[k, k], floor)), floor = 1e-12 of the largest diagonal
+    entry (the damping of :meth:`ReducedNormalEquations.solve`, per pose), a new (n, 3, 3)."""
+    du = np.diagonal(U, axis1=1, axis2=2)
+    floor = 1e-12 * max(float(du.max()), 1e-300)
+    out = U.copy()
+    idx = np.arange(3)
+    out[:, idx, idx] += np.asarray(pose_damping, dtype=float)[:, None] * np.maximum(du, floor)
+    return out
 
 
 def vector_dot(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
@@ -502,6 +555,10 @@ def solve_schur(
         kernels: The implementation of the per-pose algebra, one of :data:`KERNELS` (the same
             iterates to rounding).
     """
+    if loss != "linear":
+        return _solve_robust(problem, x0, loss=loss, f_scale=f_scale, ftol=ftol, xtol=xtol,
+                             gtol=gtol, max_iterations=max_iterations, progress=progress,
+                             kernels=kernels)
     blocks = block_terms(problem, kernels)
     x = np.array(x0, dtype=float)
     e, g, c = blocks.terms(x)
@@ -557,10 +614,178 @@ def solve_schur(
             nu *= 2.0
         if status or not accepted:
             break
-    messages = {
-        0: f"the iteration limit ({max_iterations}) was reached",
-        1: "the gradient tolerance was satisfied",
-        2: "the relative cost reduction fell below ftol",
-        3: "the step fell below xtol",
-    }
-    return BlockSolveResult(x, cost, status, messages[status], iterations, nfev)
+    return BlockSolveResult(x, cost, status, _MESSAGES[status].format(max_iterations),
+                            iterations, nfev)
+
+
+_MESSAGES = {
+    0: "the iteration limit ({}) was reached",
+    1: "the gradient tolerance was satisfied",
+    2: "the relative cost reduction fell below ftol",
+    3: "the step fell below xtol",
+}
+
+
+#: Floor of the curvature weights of the robust model, as a fraction of the IRLS weight rho'.
+#: Where the loss's own curvature vanishes (Huber beyond f_scale) or is negative (Cauchy), the
+#: model keeps this much of the IRLS curvature, so a pose block stays as well determined as in
+#: IRLS; the per-pose damping does the rest.
+ROBUST_CURVATURE_FLOOR = 1e-3
+#: Bounds of the per-pose damping factors of the robust solve.
+_POSE_DAMPING_BOUNDS = (1e-12, 1e12)
+
+
+def _solve_robust(problem, x0, *, loss, f_scale, ftol, xtol, gtol, max_iterations, progress,
+                  kernels) -> BlockSolveResult:
+    """Levenberg-Marquardt on a robust cost with second-order weights and per-pose damping.
+
+    See :func:`solve_schur`. The model of each residual is the loss's second-order Taylor
+    expansion in e (slope rho'(z) e, curvature rho' + 2 z rho'', floored at
+    :data:`ROBUST_CURVATURE_FLOOR` rho'), composed with the linearised residual: near the
+    minimum this is Newton's model of the robust cost in the Gauss-Newton approximation, not
+    IRLS's majoriser (whose steps shrink geometrically where the loss is flat, so it needs
+    hundreds of iterations to settle a pose whose residual sits in a loss's tail).
+
+    The poses are independent given the geometry, so each pose j has its own damping factor
+    lambda_j, updated from the ratio of its own actual to predicted cost reduction, and the
+    geometry has one, updated from the whole step's. A pose whose model is poor (a residual
+    crossing a loss's kink) is damped alone, instead of every pose with it: with one damping
+    factor, at thousands of poses some pose is always crossing, and the shared damping never
+    comes down.
+    """
+    blocks = block_terms(problem, kernels)
+    n = problem.n_poses
+    x = np.array(x0, dtype=float)
+    e, g, c = blocks.terms(x)
+    per_residual, slope, curvature = loss_terms(e, loss, f_scale)
+    pose_cost = _pose_sums(blocks, per_residual)
+    cost = float(pose_cost.sum())
+    nfev = 1
+    damping = 1e-4
+    pose_damping = np.full(n, 1e-4)
+    # Per pose, the share of the IRLS weight in the model's curvature: 1 is IRLS's majoriser
+    # (safe far from the minimum), 0 the second-order model (fast near it).
+    irls_share = np.ones(n)
+    hi = _POSE_DAMPING_BOUNDS[1]
+    status = 0
+    iterations = 0
+    while iterations < max_iterations:
+        floor = np.maximum(curvature, ROBUST_CURVATURE_FLOOR * slope)
+        weights = floor + _per_residual(blocks, irls_share) * (slope - floor)
+        # H^T Q e' with e' = rho' e / q is the gradient H^T rho' e of the robust cost.
+        ne = blocks.normal_equations(slope * e / weights, g, c, weights)
+        if ne.gradient_norm <= gtol * max(1.0, 2.0 * cost):
+            status = 1
+            break
+        accepted = False
+        anchors, rho0, _ = problem.unpack(x)
+        while iterations < max_iterations:
+            iterations += 1
+            try:
+                dg, dp = ne.solve(-ne.b_geometry, -ne.b_poses, damping, pose_damping)
+            except CalibrationError:
+                damping *= 2.0
+                pose_damping = np.minimum(pose_damping * 4.0, hi)
+                continue
+            step = np.concatenate([dg, dp.ravel()])
+            x_new = x + step
+            anchors_new, rho0_new, _ = problem.unpack(x_new)
+            de = _linearised_change(blocks, g, c, anchors_new - anchors, rho0_new - rho0, dp)
+            # The model's reduction, per pose: -(rho' e de + 0.5 q de^2) summed over the cables.
+            predicted_pose = -_pose_sums(blocks, de * (slope * e + 0.5 * weights * de))
+            e_new, g_new, c_new = blocks.terms(x_new)
+            nfev += 1
+            terms_new = loss_terms(e_new, loss, f_scale)
+            pose_cost_new = _pose_sums(blocks, terms_new[0])
+            cost_new = float(pose_cost_new.sum())
+            actual_pose = pose_cost - pose_cost_new
+            actual = cost - cost_new
+            predicted = float(predicted_pose.sum())
+            ratio_pose = _pose_ratios(actual_pose, predicted_pose, pose_cost)
+            if np.isfinite(cost_new) and actual > 0.0:
+                ratio = actual / predicted if predicted > 0.0 else 1.0
+                damping *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+                irls_share, pose_damping = _update_poses(ratio_pose, irls_share, pose_damping)
+                small_step = vector_norm(step) <= xtol * (xtol + vector_norm(x))
+                small_cost = actual <= ftol * cost and ratio > 0.25
+                x, e, g, c, cost = x_new, e_new, g_new, c_new, cost_new
+                per_residual, slope, curvature = terms_new
+                pose_cost = pose_cost_new
+                accepted = True
+                if progress is not None:
+                    progress(iterations, cost)
+                if small_cost:
+                    status = 2
+                elif small_step:
+                    status = 3
+                break
+            if vector_norm(step) <= xtol * (xtol + vector_norm(x)):
+                status = 3
+                break
+            if not np.any(ratio_pose < 0.25):  # no pose to blame: the geometry's step
+                damping *= 2.0
+            irls_share, pose_damping = _update_poses(
+                np.where(ratio_pose < 0.25, ratio_pose, 0.5), irls_share, pose_damping)
+        if status or not accepted:
+            break
+    return BlockSolveResult(x, cost, status, _MESSAGES[status].format(max_iterations),
+                            iterations, nfev)
+
+
+def _update_poses(ratio, irls_share, pose_damping):
+    """The per-pose model after a step, from the poses' gain ratios.
+
+    A good ratio (above 0.5) moves the pose's curvature a factor 4 towards the second-order
+    model and lowers its damping as Nielsen's rule does; a poor one (below 0.25) moves it back
+    towards IRLS, and once there raises its damping fourfold.
+    """
+    lo, hi = _POSE_DAMPING_BOUNDS
+    good = ratio > 0.5
+    poor = ratio < 0.25
+    share = np.where(good, irls_share * 0.25, np.where(poor, 1.0, irls_share))
+    share = np.where(share < 1e-6, 0.0, share)
+    at_irls = irls_share >= 1.0
+    with np.errstate(invalid="ignore"):
+        nielsen = np.maximum(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+    factor = np.where(ratio > 0.0, nielsen, 1.0)
+    factor = np.where(poor & at_irls, 4.0, np.where(poor, 1.0, factor))
+    return share, np.clip(pose_damping * factor, lo, hi)
+
+
+def _per_residual(blocks, per_pose: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A per-pose value (n,) broadcast over the cables in ``blocks``' layout."""
+    return per_pose[:, None] if isinstance(blocks, CompiledTerms) else per_pose[None, :]
+
+
+def _pose_ratios(actual, predicted, pose_cost) -> NDArray[np.float64]:
+    """How well each pose's model predicted its cost reduction, as a gain ratio (1: exactly).
+
+    A pose's cost can rise in a good step (the geometry moves for the others' sake), and the
+    model says so with a negative prediction: then the ratio is predicted / actual (below 1 when
+    it rose more than predicted, negative when it fell). A prediction at rounding level counts
+    as good unless the pose's cost rose beyond rounding.
+    """
+    tiny = 1e-13 * np.maximum(pose_cost, 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rising = np.where(actual < 0.0, predicted / actual, 1.0)
+        flat = np.where(actual >= -tiny, 1.0, -1.0)
+        return np.where(predicted > tiny, actual / predicted,
+                        np.where(predicted < -tiny, rising, flat))
+
+
+def _pose_sums(blocks, values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Per-pose sums over the cables of per-residual ``values`` in ``blocks``' layout, (n,)."""
+    return values.sum(axis=1) if isinstance(blocks, CompiledTerms) else values.sum(axis=0)
+
+
+def _linearised_change(blocks, g, c, d_anchors, d_rho0, dp) -> NDArray[np.float64]:
+    """The linearised change of every residual, in ``blocks``' layout: g_ij . (dp_j - da_i)
+    + c_ij drho_i0 (g_ij = de_ij/dp_j = -de_ij/da_i, c_ij = de_ij/drho_i0)."""
+    if isinstance(blocks, CompiledTerms):  # pose-major: g (n, m, 3), c (n, m)
+        rel = dp[:, None, :] - d_anchors[None, :, :]
+        return np.einsum("nmk,nmk->nm", g, rel) + c * d_rho0[None, :]
+    # cable-major: g (3, m, n), c (m, n)
+    out = c * d_rho0[:, None]
+    for k in range(3):
+        out += g[k] * (dp[:, k][None, :] - d_anchors[:, k : k + 1])
+    return out
