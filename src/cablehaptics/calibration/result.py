@@ -58,6 +58,8 @@ class CalibrationResult:
         n_poses: Number of calibration poses n.
         fixed_components: The gauge's prescribed components as (anchor, axis) pairs; empty for a
             result aligned to reference anchors.
+        iterations: Solver iterations, accepted plus rejected steps (``"schur"``); for
+            ``"trf"``, scipy's count of Jacobian evaluations is not reported, so ``nfev``.
         alignment: ``None`` for a result in the gauge's frame; for a result moved into the frame
             of reference anchors (a device file's), the
             :class:`~cablehaptics.calibration.alignment.RigidAlignment` that did it. Such a result
@@ -90,6 +92,7 @@ class CalibrationResult:
     n_poses: int
     fixed_components: tuple[tuple[int, int], ...] = field(default=())
     alignment: Any = None
+    iterations: int = 0
 
     @property
     def n_cables(self) -> int:
@@ -123,6 +126,7 @@ class CalibrationResult:
             "message": self.message,
             "cost": self.cost,
             "nfev": self.nfev,
+            "iterations": self.iterations,
             "residual": self.residual,
             "method": self.method,
             "loss": self.loss,

@@ -20,6 +20,7 @@ tests check that both methods reach the same minimum.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Literal
 
@@ -33,7 +34,15 @@ from .gauge import Gauge
 from .initial_estimate import initial_estimate, initial_positions
 from .problem import RESIDUALS, CalibrationProblem, minimum_poses
 from .result import CalibrationResult
-from .schur import KERNELS, LOSSES, block_terms, loss_weights, resolve_kernels, solve_schur
+from .schur import (
+    KERNELS,
+    LOSSES,
+    block_terms,
+    loss_terms,
+    loss_weights,
+    resolve_kernels,
+    solve_schur,
+)
 from .uncertainty import covariance_from_blocks, geometry_std
 
 __all__ = ["KERNELS", "METHODS", "calibrate"]
@@ -190,6 +199,7 @@ def calibrate(
         x, cost, status, message, nfev = _solve_trf(
             problem, x0, loss, f_scale, tolerance, max_iterations, progress
         )
+        iterations = nfev
         converged = status > 0
     else:
         sol = solve_schur(
@@ -197,13 +207,14 @@ def calibrate(
             max_iterations=max_iterations, progress=progress, kernels=kernels,
         )
         x, cost, status, message, nfev = sol.x, sol.cost, sol.status, sol.message, sol.nfev
+        iterations = sol.iterations
         converged = sol.success
     if not np.all(np.isfinite(x)):
         converged = False
     if not converged and raise_on_failure:
         raise CalibrationError(
-            f"the calibration solve did not converge: status {status} ({message}); "
-            f"last cost {cost:.6g}",
+            f"the calibration solve did not converge in {iterations} iterations: status "
+            f"{status} ({message}); last cost {cost:.6g}",
             status=status,
             cost=float(cost),
         )
@@ -211,6 +222,7 @@ def calibrate(
         problem, x, cost, status, message, nfev, converged, chosen, loss, f_scale, noise_std,
         condition_number, outlier_probability, kernels,
     )
+    result = dataclasses.replace(result, iterations=int(iterations))
     if frame_anchors is not None:
         result = align_result(result, _reference(frame_anchors, m), r)
     return result
@@ -280,6 +292,17 @@ def _result(problem, x, cost, status, message, nfev, converged, method, loss, f_
     else:
         sigma = float(noise_std)
     weights = loss_weights(terms[0], loss, f_scale)
+    if loss != "linear" and noise_std is None and dof > 0:
+        # An M-estimator's covariance (Huber 1981, eq. 7.6.5 without the small-sample factor):
+        # sigma_M^2 (H^T H)^-1, sigma_M^2 = [sum psi^2 / dof] / mean(psi')^2 with psi = rho' e
+        # the influence and psi' its derivative, so that the outliers' residuals, which the
+        # loss down-weights, do not inflate the reported uncertainty.
+        _cost, slope, curvature = loss_terms(terms[0], loss, f_scale)
+        psi = slope * terms[0]
+        mean_curvature = float(np.mean(curvature))
+        if mean_curvature > 0.0:
+            sigma = float(np.sqrt(np.einsum("ij,ij->", psi, psi) / dof)) / mean_curvature
+            weights = None
     ne = blocks.normal_equations(*terms, weights)
     if np.isfinite(sigma):
         cov, pose_std = covariance_from_blocks(problem, x, sigma, blocks, ne, terms,

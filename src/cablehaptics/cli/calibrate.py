@@ -82,6 +82,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--loss", choices=("linear", "soft_l1", "huber", "cauchy"), default="linear")
     p.add_argument("--f-scale", type=float, default=None,
                    help="robust-loss soft margin [m] (length residual) or [m^2] (squared)")
+    p.add_argument("--max-iterations", type=int, default=200,
+                   help="limit on solver iterations; a solve that reaches it is refused in "
+                   "one line, with nothing written (default: %(default)s)")
     p.add_argument("--gauge", default=None, metavar="O,A,P",
                    help="1-based anchors at the origin, on +y, and in x=0 (default: 2,1,4, "
                    "the paper's frame)")
@@ -112,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
     from ..device import load_device, paper_device
 
     check_limits(args.max_residual, args.max_std)
+    if args.max_iterations < 1:
+        raise ConfigurationError("--max-iterations", args.max_iterations, "a positive integer")
     spec = load_device(args.device) if args.device else paper_device()
     m = spec.n_cables
     frame = args.frame or ("device" if args.device and args.gauge is None else "gauge")
@@ -140,23 +145,26 @@ def run(args: argparse.Namespace) -> int:
             print(f"\rcalibrate: iteration {iteration}, cost {cost:.6e}", end="",
                   file=sys.stderr, flush=True)
 
-    result = calibrate(
-        measurements,
-        spec.mechanism.attachments,
-        visits=visits,
-        gauge=gauge,
-        frame_anchors=spec.mechanism.anchors if frame == "device" else None,
-        visit_point=args.visit_point,
-        residual=args.residual,
-        method=args.method,
-        loss=args.loss,
-        f_scale=args.f_scale,
-        progress=progress,
-        kernels=args.kernels,
-        **nominal,
-    )
-    if show and time.perf_counter() - start > 0.5:
-        print(file=sys.stderr)
+    try:
+        result = calibrate(
+            measurements,
+            spec.mechanism.attachments,
+            visits=visits,
+            gauge=gauge,
+            frame_anchors=spec.mechanism.anchors if frame == "device" else None,
+            visit_point=args.visit_point,
+            residual=args.residual,
+            method=args.method,
+            loss=args.loss,
+            f_scale=args.f_scale,
+            progress=progress,
+            kernels=args.kernels,
+            max_iterations=args.max_iterations,
+            **nominal,
+        )
+    finally:  # end the progress line, so that an error is a line of its own
+        if show and time.perf_counter() - start > 0.5:
+            print(file=sys.stderr)
     check_plausible(result, units=args.units, max_rms_residual=args.max_residual,
                     max_anchor_std=args.max_std)
     text = result.to_json(include_poses=args.poses) + "\n"
@@ -171,9 +179,11 @@ def run(args: argparse.Namespace) -> int:
                  f"{float((a.translation ** 2).sum()) ** 0.5:.3g} m from the solver's gauge; "
                  f"anchors {a.rms_misfit:.3g} m RMS from the file's)")
     print(
-        f"calibrated {m} cables from {result.n_poses} poses in {where}: RMS residual "
+        f"calibrated {m} cables from {result.n_poses} poses in {where} ({result.iterations} "
+        f"iterations): RMS residual "
         f"{result.rms_residual:.3e}, condition number {result.condition_number:.3g}, "
         f"largest anchor std {result.anchor_std.max():.3e} m, "
         f"{len(result.outlier_poses)} outlier poses -> {args.out}"
     )
     return 0
+
