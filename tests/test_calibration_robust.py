@@ -123,7 +123,7 @@ def test_non_convergence_is_reported(paper, tmp_path, capsys):
     assert not r.converged and r.status == 0 and r.iterations == 3
     assert "iteration limit (3)" in r.message
     assert r.to_dict()["iterations"] == 3 and r.to_dict()["converged"] is False
-    with pytest.raises(CalibrationError, match="did not converge in 3 iterations"):
+    with pytest.raises(CalibrationError, match=r"did not converge.*after 3 iterations"):
         calibrate(meas, data.attachments, visits=data.visits, loss="huber", max_iterations=3)
     # The command: one line, exit 2, nothing written.
     m = tmp_path / "m.csv"
@@ -136,7 +136,7 @@ def test_non_convergence_is_reported(paper, tmp_path, capsys):
                  "--max-iterations", "3", "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert len(err) == 1 and "did not converge in 3 iterations" in err[0]
+    assert len(err) == 1 and "did not converge" in err[0] and "after 3 iterations" in err[0]
     assert not out.exists()
     assert main(["calibrate", str(m), "--visits", str(v), "--max-iterations", "0",
                  "--out", str(out)]) == 2

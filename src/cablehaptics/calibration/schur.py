@@ -707,7 +707,10 @@ def _solve_robust(problem, x0, *, loss, f_scale, ftol, xtol, gtol, max_iteration
                 damping *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
                 irls_share, pose_damping = _update_poses(ratio_pose, irls_share, pose_damping)
                 small_step = vector_norm(step) <= xtol * (xtol + vector_norm(x))
-                small_cost = actual <= ftol * cost and ratio > 0.25
+                # A small reduction means convergence only if the model's own undamped step
+                # would not reduce the cost much more: a heavily damped step is short anyway.
+                small_cost = (actual <= ftol * cost and ratio > 0.25
+                              and _undamped_decrement(ne) <= ftol * cost)
                 x, e, g, c, cost = x_new, e_new, g_new, c_new, cost_new
                 per_residual, slope, curvature = terms_new
                 pose_cost = pose_cost_new
@@ -722,14 +725,23 @@ def _solve_robust(problem, x0, *, loss, f_scale, ftol, xtol, gtol, max_iteration
             if vector_norm(step) <= xtol * (xtol + vector_norm(x)):
                 status = 3
                 break
-            if not np.any(ratio_pose < 0.25):  # no pose to blame: the geometry's step
-                damping *= 2.0
+            damping *= 2.0  # doubling, not Nielsen's growing nu: the poses share the blame
             irls_share, pose_damping = _update_poses(
                 np.where(ratio_pose < 0.25, ratio_pose, 0.5), irls_share, pose_damping)
         if status or not accepted:
             break
     return BlockSolveResult(x, cost, status, _MESSAGES[status].format(max_iterations),
                             iterations, nfev)
+
+
+def _undamped_decrement(ne) -> float:
+    """The reduction 0.5 b^T A^-1 b that the undamped model of ``ne`` predicts for its own
+    minimiser (infinite if A is singular)."""
+    try:
+        dg, dp = ne.solve(-ne.b_geometry, -ne.b_poses, 0.0, np.zeros(ne.n_poses))
+    except CalibrationError:
+        return math.inf
+    return -0.5 * (vector_dot(ne.b_geometry, dg) + vector_dot(ne.b_poses.ravel(), dp.ravel()))
 
 
 def _update_poses(ratio, irls_share, pose_damping):
@@ -748,8 +760,9 @@ def _update_poses(ratio, irls_share, pose_damping):
     with np.errstate(invalid="ignore"):
         nielsen = np.maximum(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
     factor = np.where(ratio > 0.0, nielsen, 1.0)
-    factor = np.where(poor & at_irls, 4.0, np.where(poor, 1.0, factor))
-    return share, np.clip(pose_damping * factor, lo, hi)
+    factor = np.where(poor, 1.0, factor)
+    damped = np.where(poor & at_irls, np.maximum(4.0 * pose_damping, 1e-3), pose_damping * factor)
+    return share, np.clip(damped, lo, hi)
 
 
 def _per_residual(blocks, per_pose: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -213,8 +213,8 @@ def calibrate(
         converged = False
     if not converged and raise_on_failure:
         raise CalibrationError(
-            f"the calibration solve did not converge in {iterations} iterations: status "
-            f"{status} ({message}); last cost {cost:.6g}",
+            f"the calibration solve did not converge: status {status} ({message}) after "
+            f"{iterations} iterations; last cost {cost:.6g}",
             status=status,
             cost=float(cost),
         )
