@@ -31,6 +31,19 @@ Measured on synthetic data of the paper's device (0.5 mm noise, quantisation, st
   baseline pays only numba's import and start-up, as a user's second run would).
   ``calibrate_cli_same_result``: whether both wrote the same anchors and initial lengths (to
   1e-12 m). (The ``startup`` topic times the default command alone, for the target row.)
+- ``robust_*``: robust losses on the same data with gross errors (one cable of every 20th pose
+  off by 5-20 mm), at n = 30 and 1,500 (and 100,000 without ``quick``), for ``soft_l1``,
+  ``huber`` and ``cauchy``, keyed ``"<loss>/<n>"``: ``robust_iterations_<route>`` and
+  ``robust_s_<route>`` (the whole ``calibrate`` call, median; routes ``numpy`` and
+  ``compiled``), ``robust_converged_<route>``, ``robust_cost`` and
+  ``robust_routes_max_anchor_diff`` [m]. Baselines in the same run: ``robust_s_linear`` (the
+  plain loss on the same data) and, at n = 1,500, ``robust_trf_s`` / ``robust_trf_nfev`` /
+  ``robust_trf_converged`` / ``robust_trf_cost`` (scipy's ``least_squares`` with the same loss
+  and f_scale, ``method="trf"``, up to 1,000 evaluations).
+- ``robust_cli_s`` (keyed by loss, and ``linear`` as the baseline): the whole command
+  ``cablehaptics calibrate M.csv --visits V.csv --loss LOSS`` on n = 10,000 poses with gross
+  errors (the numpy route, a fresh interpreter per run, median of the repeats after a warm-up);
+  ``robust_cli_iterations`` from the written JSON.
 """
 
 from __future__ import annotations
@@ -181,7 +194,87 @@ def run(quick: bool) -> dict[str, Any]:
         out["calibration_peak_mb_100000"] = _peak_memory_mb(100000)
         out["calibration_note"] = f"repeats per n: {repeats}"
     out.update(_whole_command(10_000 if quick else 100_000, 3 if quick else 5))
+    out.update(_robust(spec, quick))
     out["calibration_bench_process_maxrss_mb"] = (
         resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     )
     return out
+
+
+_ROBUST = ("soft_l1", "huber", "cauchy")
+
+
+def _with_gross_errors(spec, n: int):
+    """Synthetic data (0.5 mm noise) with one cable of every 20th pose off by 5-20 mm."""
+    d = synthesize(spec, n, seed=1, noise_std=5e-4)
+    meas = d.measurements.copy()
+    rng = np.random.default_rng(3)
+    k = max(1, n // 20)
+    rows = rng.choice(n, k, replace=False)
+    meas[rows, rng.integers(0, meas.shape[1], k)] += rng.choice([-1, 1], k) * rng.uniform(
+        5e-3, 2e-2, k)
+    return d, meas
+
+
+def _robust(spec, quick: bool) -> dict[str, Any]:
+    """The robust-loss rows (see the module docstring)."""
+    sizes = (30, 1500) if quick else (30, 1500, 100000)
+    repeats = {30: 5, 1500: 3, 100000: 1}
+    keys = ("robust_iterations_numpy", "robust_iterations_compiled", "robust_s_numpy",
+            "robust_s_compiled", "robust_converged_numpy", "robust_converged_compiled",
+            "robust_cost", "robust_routes_max_anchor_diff", "robust_s_linear", "robust_trf_s",
+            "robust_trf_nfev", "robust_trf_converged", "robust_trf_cost")
+    out: dict[str, Any] = {k: {} for k in keys}
+    for n in sizes:
+        d, meas = _with_gross_errors(spec, n)
+
+        def call(loss, kernels="auto", method="schur", d=d, meas=meas):
+            return calibrate(meas, d.attachments, visits=d.visits, loss=loss, kernels=kernels,
+                             method=method, raise_on_failure=False,
+                             max_iterations=1000 if method == "trf" else 200)
+
+        out["robust_s_linear"][str(n)] = _median_time(lambda: call("linear"), repeats[n])
+        for loss in _ROBUST:
+            key = f"{loss}/{n}"
+            results = {}
+            for kernels in ("numpy", "compiled"):
+                r = results[kernels] = call(loss, kernels)
+                out[f"robust_iterations_{kernels}"][key] = r.iterations
+                out[f"robust_converged_{kernels}"][key] = r.converged
+                out[f"robust_s_{kernels}"][key] = _median_time(
+                    lambda loss=loss, k=kernels: call(loss, k), repeats[n])
+            out["robust_cost"][key] = results["numpy"].cost
+            out["robust_routes_max_anchor_diff"][key] = float(
+                np.abs(results["numpy"].anchors - results["compiled"].anchors).max())
+            if n == 1500:
+                t = time.perf_counter()
+                ref = call(loss, method="trf")
+                out["robust_trf_s"][key] = time.perf_counter() - t
+                out["robust_trf_nfev"][key] = ref.nfev
+                out["robust_trf_converged"][key] = ref.converged
+                out["robust_trf_cost"][key] = ref.cost
+    out.update(_robust_command(spec, 3 if quick else 5))
+    return out
+
+
+def _robust_command(spec, repeats: int) -> dict[str, Any]:
+    from .startup import _timed
+
+    n = 10_000
+    d, meas = _with_gross_errors(spec, n)
+    header = ",".join(f"d_rho_{i + 1}" for i in range(meas.shape[1]))
+    times: dict[str, float] = {}
+    iterations: dict[str, int] = {}
+    with tempfile.TemporaryDirectory(prefix="cablehaptics-bench-robust-") as tmp:
+        m_csv, v_csv = Path(tmp) / "m.csv", Path(tmp) / "v.csv"
+        np.savetxt(m_csv, meas, delimiter=",", header=header, comments="", fmt="%.9e")
+        np.savetxt(v_csv, d.visits, delimiter=",", header=header, comments="", fmt="%.9e")
+        for loss in ("linear", *_ROBUST):
+            result = Path(tmp) / f"{loss}.json"
+            argv = ["calibrate", str(m_csv), "--visits", str(v_csv), "--quiet", "--loss", loss,
+                    "--max-residual", "1.0", "--out", str(result)]
+            _timed(argv)  # warm-up
+            times[loss] = statistics.median(_timed(argv)[0] for _ in range(repeats))
+            iterations[loss] = json.loads(result.read_text())["iterations"]
+    return {"robust_cli_s": times, "robust_cli_iterations": iterations,
+            "robust_cli_poses": n, "robust_cli_repeats": repeats}
