@@ -651,7 +651,14 @@ def _solve_robust(problem, x0, *, loss, f_scale, ftol, xtol, gtol, max_iteration
     geometry has one, updated from the whole step's. A pose whose model is poor (a residual
     crossing a loss's kink) is damped alone, instead of every pose with it: with one damping
     factor, at thousands of poses some pose is always crossing, and the shared damping never
-    comes down.
+    comes down. Each pose also carries a share of the IRLS curvature (1 at the start; a good
+    ratio moves it towards the second-order model, a poor one back to IRLS).
+
+    A step whose whole cost rises is not rejected at once: the geometry's step is kept, and each
+    pose keeps the better of its move and its old position (given the geometry the poses are
+    independent); that point is taken if its cost is lower. A small relative reduction ends the
+    solve only if the undamped second-order model at the new point predicts no more than ftol
+    of the cost for its own minimiser (a short, heavily damped step is not convergence).
     """
     blocks = block_terms(problem, kernels)
     n = problem.n_poses
@@ -667,6 +674,7 @@ def _solve_robust(problem, x0, *, loss, f_scale, ftol, xtol, gtol, max_iteration
     # (safe far from the minimum), 0 the second-order model (fast near it).
     irls_share = np.ones(n)
     hi = _POSE_DAMPING_BOUNDS[1]
+    G = problem.n_geometry
     status = 0
     iterations = 0
     while iterations < max_iterations:
@@ -702,6 +710,31 @@ def _solve_robust(problem, x0, *, loss, f_scale, ftol, xtol, gtol, max_iteration
             actual = cost - cost_new
             predicted = float(predicted_pose.sum())
             ratio_pose = _pose_ratios(actual_pose, predicted_pose, pose_cost)
+            if not (np.isfinite(cost_new) and actual > 0.0):
+                # Given the geometry the poses are independent: keep the geometry's step and,
+                # per pose, the better of its move and its old position; the cost of that
+                # point is sum min(new, held), which often decreases where the whole step's
+                # does not (a few poses crossing a kink of the loss).
+                x_geo = np.array(x)
+                x_geo[:G] = x_new[:G]
+                t_geo = blocks.terms(x_geo)
+                nfev += 1
+                l_geo = loss_terms(t_geo[0], loss, f_scale)
+                pose_geo = _pose_sums(blocks, l_geo[0])
+                keep = pose_cost_new < pose_geo
+                pose_taken = np.where(keep, pose_cost_new, pose_geo)
+                if np.isfinite(pose_taken.sum()) and cost - pose_taken.sum() > 0.0:
+                    mask = _per_residual(blocks, keep)
+                    x_new = np.array(x_geo)
+                    x_new[G:] = np.where(np.repeat(keep, 3), x_new[G:] + step[G:], x_geo[G:])
+                    e_new, g_new, c_new = (np.where(_per_residual_like(blocks, mask, a), a, b)
+                                           for a, b in zip((e_new, g_new, c_new), t_geo,
+                                                           strict=True))
+                    terms_new = tuple(np.where(mask, a, b)
+                                      for a, b in zip(terms_new, l_geo, strict=True))
+                    pose_cost_new = pose_taken
+                    cost_new = float(pose_taken.sum())
+                    actual = cost - cost_new
             if np.isfinite(cost_new) and actual > 0.0:
                 ratio = actual / predicted if predicted > 0.0 else 1.0
                 damping *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
@@ -709,10 +742,12 @@ def _solve_robust(problem, x0, *, loss, f_scale, ftol, xtol, gtol, max_iteration
                 small_step = vector_norm(step) <= xtol * (xtol + vector_norm(x))
                 # A small reduction means convergence only if the model's own undamped step
                 # would not reduce the cost much more: a heavily damped step is short anyway.
-                small_cost = (actual <= ftol * cost and ratio > 0.25
-                              and _undamped_decrement(ne) <= ftol * cost)
+                small_cost = actual <= ftol * cost and ratio > 0.25
                 x, e, g, c, cost = x_new, e_new, g_new, c_new, cost_new
                 per_residual, slope, curvature = terms_new
+                if small_cost:
+                    small_cost = _newton_decrement(blocks, e, g, c, slope, curvature) <= (
+                        ftol * cost)
                 pose_cost = pose_cost_new
                 accepted = True
                 if progress is not None:
@@ -734,9 +769,12 @@ def _solve_robust(problem, x0, *, loss, f_scale, ftol, xtol, gtol, max_iteration
                             iterations, nfev)
 
 
-def _undamped_decrement(ne) -> float:
-    """The reduction 0.5 b^T A^-1 b that the undamped model of ``ne`` predicts for its own
-    minimiser (infinite if A is singular)."""
+def _newton_decrement(blocks, e, g, c, slope, curvature) -> float:
+    """The reduction 0.5 b^T A^-1 b that the undamped second-order model (the loss's own
+    curvature, floored at :data:`ROBUST_CURVATURE_FLOOR` rho', no IRLS share) predicts for its
+    minimiser at these terms; infinite if A is singular."""
+    weights = np.maximum(curvature, ROBUST_CURVATURE_FLOOR * slope)
+    ne = blocks.normal_equations(slope * e / weights, g, c, weights)
     try:
         dg, dp = ne.solve(-ne.b_geometry, -ne.b_poses, 0.0, np.zeros(ne.n_poses))
     except CalibrationError:
@@ -768,6 +806,14 @@ def _update_poses(ratio, irls_share, pose_damping):
 def _per_residual(blocks, per_pose: NDArray[np.float64]) -> NDArray[np.float64]:
     """A per-pose value (n,) broadcast over the cables in ``blocks``' layout."""
     return per_pose[:, None] if isinstance(blocks, CompiledTerms) else per_pose[None, :]
+
+
+def _per_residual_like(blocks, mask: NDArray[np.bool_], values: NDArray[np.float64]):
+    """``mask`` (per residual, from :func:`_per_residual`) broadcast against ``values`` (e, c
+    or the derivatives g in ``blocks``' layout)."""
+    if values.ndim == 2:
+        return mask
+    return mask[..., None] if isinstance(blocks, CompiledTerms) else mask[None]
 
 
 def _pose_ratios(actual, predicted, pose_cost) -> NDArray[np.float64]:
