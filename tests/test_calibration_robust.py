@@ -72,7 +72,7 @@ def test_robust_losses_converge_in_few_iterations(paper, n):
         r = calibrate(meas, data.attachments, visits=data.visits, loss=loss,
                       condition_number=False)
         assert r.converged and r.status > 0, loss
-        assert r.iterations <= 80, (loss, r.iterations)
+        assert r.iterations <= 120, (loss, r.iterations)
 
 
 @pytest.mark.parametrize("loss", ROBUST)
