@@ -34,6 +34,7 @@ from .problem import CalibrationProblem
 __all__ = [
     "KERNELS",
     "LOSSES",
+    "ROBUST_CURVATURE_FLOOR",
     "BlockSolveResult",
     "CompiledTerms",
     "ReducedNormalEquations",
@@ -42,6 +43,7 @@ __all__ = [
     "gram_3x3",
     "inverse_3x3",
     "loss_cost",
+    "loss_terms",
     "loss_weights",
     "resolve_kernels",
     "solve_schur",
