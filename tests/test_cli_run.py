@@ -30,6 +30,27 @@ def test_demo_writes_log_figures_and_summary(tmp_path, capsys):
     assert len(load_log(out / "log")) == 200
 
 
+def test_commands_say_whether_the_stretch_compensation_is_on(tmp_path, capsys):
+    """The controller's configuration is printed and recorded in the log header, from the
+    controller that ran (its own properties), for the default and for the flag."""
+    from cablehaptics.control import AdmittanceController
+    from cablehaptics.device.spec import paper_device
+    from cablehaptics.environment import Scene
+
+    for flag, word in ((None, "off"), ("--stretch-compensation", "on")):
+        out = tmp_path / f"run-{word}"
+        argv = ["run", "--scene", "floor", "--hand", "none", "--duration", "0.05", "--quiet",
+                "--out", str(out)] + ([flag] if flag else [])
+        assert main(argv) == 0
+        line = [t for t in capsys.readouterr().out.splitlines() if t.startswith("controller:")]
+        assert len(line) == 1 and f"stretch compensation {word}" in line[0]
+        assert load_log(out).metadata["controller"] == line[0]
+    ctrl = AdmittanceController(paper_device(), Scene([]))
+    text = ctrl.describe()
+    assert f"tension floor {ctrl.spec.actuator.min_tension:g} N" in text
+    assert f"pretension {ctrl.pretension:g} N" in text and repr(ctrl.feedforward) in text
+
+
 def test_run_then_plot_then_export(tmp_path, capsys):
     run_dir = tmp_path / "run"
     code = main(["run", "--scene", "floor", "--hand", "none", "--duration", "0.3", "--out",

@@ -760,6 +760,16 @@ class AdmittanceController:
         """tau_max [N m]."""
         return self._loop.max_torque
 
+    def describe(self) -> str:
+        """One line on the configuration that shapes what the user feels: the feed-forward, the
+        tension floor t_min and the pretension [N], and whether the cable-stretch compensation
+        is on (the commands print it beside their summary and the log header records it)."""
+        stretch = (f"on (EA_c {self._stretch_ea:.4g} N)" if self._stretch
+                   else "off (the walls are felt in series with the cables' stiffness)")
+        return (f"controller: feed-forward {self._feedforward!r}, tension floor "
+                f"{self._prm[K.P_T_LO]:g} N, pretension {self._t_ref:g} N, "
+                f"stretch compensation {stretch}")
+
     @property
     def feedforward(self) -> str:
         """The feed-forward configuration, as given."""

@@ -315,6 +315,9 @@ def run_session(
         "plant": getattr(session.device, "plant_name", "lumped"),
         "start_position": session.start_position.tolist(),
     }
+    describe = getattr(session.controller, "describe", None)
+    if describe is not None:
+        meta["controller"] = describe()
     meta.update(metadata or {})
     device = session.device
     if not getattr(device, "simulated", False):
@@ -424,6 +427,8 @@ def format_summary(summary: dict[str, Any]) -> str:
     if summary.get("stopped_by"):
         lines.append(f"stopped by: {summary['stopped_by']}")
     lines.append(f"supervisor: {summary.get('supervisor_mode', 'normal')}")
+    if summary.get("controller"):
+        lines.append(summary["controller"])
     if summary.get("simulation_path"):
         lines.append(summary["simulation_path"])
     return "\n".join(lines)

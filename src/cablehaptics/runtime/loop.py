@@ -173,6 +173,9 @@ class RunResult:
         }
         if self.simulated:
             out["simulation_path"] = self.path_description
+        described = (getattr(log, "metadata", None) or {}).get("controller")
+        if isinstance(described, str):
+            out["controller"] = described
         if self.timing.realtime:
             out.update(
                 lateness_us_p99=self.timing.lateness_us_p99,
