@@ -19,7 +19,7 @@ import cablehaptics
 
 
 class CanEmulator:
-    def __init__(self, *args: str, timeout: float = 60.0) -> None:
+    def __init__(self, *args: str, timeout: float = 600.0) -> None:
         env = dict(os.environ)
         src = str(Path(cablehaptics.__file__).resolve().parents[1])
         env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")

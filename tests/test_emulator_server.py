@@ -10,7 +10,7 @@ import textwrap
 import time
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cablehaptics.device import paper_device
@@ -32,6 +32,7 @@ def test_bad_faults_are_configuration_errors(text):
         parse_fault(text)
 
 
+@settings(deadline=None)  # no timing assertion: a loaded machine stalls any one example
 @given(st.text(max_size=40))
 def test_parse_fault_raises_only_configuration_errors(text):
     try:

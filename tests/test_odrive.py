@@ -70,7 +70,10 @@ def _child_env() -> dict[str, str]:
 
 
 class Emulator:
-    def __init__(self, heartbeat_ms=20.0, watchdog_ms=300.0, estimate_ms=0.0) -> None:
+    # watchdog 2 s: a loaded machine stalls the controller between two frames for hundreds of
+    # ms, which must not latch WATCHDOG_TIMER_EXPIRED in tests of something else; the watchdog
+    # is tested on an injected clock and with a killed controller (below)
+    def __init__(self, heartbeat_ms=20.0, watchdog_ms=2000.0, estimate_ms=0.0) -> None:
         env = _child_env()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "cablehaptics.emulator.odrive_node", "--port", "0",
@@ -459,7 +462,7 @@ while True:
 
 
 def test_drives_stop_by_themselves_when_the_controller_is_killed():
-    emu = Emulator(watchdog_ms=100.0)
+    emu = Emulator(watchdog_ms=1000.0)  # long enough that a stalled (living) controller keeps it
     try:
         ctrl = subprocess.Popen([sys.executable, "-c", _CONTROLLER, str(emu.port)],
                                 stdout=subprocess.PIPE, text=True, env=_child_env())
@@ -508,16 +511,18 @@ def test_lost_heartbeat_and_an_axis_idled_behind_the_drivers_back(emulator):
 
     for nid in NODES:
         emulator(f"inject {nid} clear")
-    d = OdriveDrives(_config(emulator.port, heartbeat_timeout=0.3), reel_radius=RADIUS)
+    # 1 s: a heartbeat every 20 ms, so only a lost one (or a stall of the emulator for 1 s)
+    # is older
+    d = OdriveDrives(_config(emulator.port, heartbeat_timeout=1.0), reel_radius=RADIUS)
     with d:
         d.enable()
         assert d.cycle([0.0] * 4).fault is None
         emulator(f"drop {arbitration_id(5, 0x01):#x} -1")  # node 5's heartbeats are lost
         try:
-            # cycle until the 0.3 s heartbeat timeout has surely passed (however fast a cycle
+            # cycle until the 1 s heartbeat timeout has surely passed (however fast a cycle
             # is: a fixed count of cycles could end before it)
             fault = None
-            give_up = time.monotonic() + 5.0
+            give_up = time.monotonic() + 20.0
             while not fault and time.monotonic() < give_up:
                 fault = d.cycle([0.0] * 4).fault
             assert fault and "node 5: heartbeat lost" in fault

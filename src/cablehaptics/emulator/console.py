@@ -21,7 +21,13 @@ def common_command(words: list[str], nodes: dict[int, Any], hub: Any, rig: Any) 
     cmd = words[0]
     if cmd == "inject":
         params = dict(w.split("=", 1) for w in words[3:])
-        nodes[int(words[1])].inject(words[2], **{k: int(v, 0) for k, v in params.items()})
+        node = nodes[int(words[1])]
+        node.inject(words[2], **{k: int(v, 0) for k, v in params.items()})
+        # what the fault sends at once (EMCY, heartbeat) is on the bus before the answer, as
+        # the full emulator's inject does, not only at the node's next frame or timer tick
+        frames = node._take_pending()
+        if frames:
+            hub.broadcast(frames)
         return "ok"
     if cmd == "drop":
         hub.drop(int(words[1], 0), int(words[2]))

@@ -101,6 +101,7 @@ class EmulatedRig:
         self._offset = off
         self.resets = 0
         self.reset()
+        self.warm_up()
         self.resets = 0
 
     # ------------------------------------------------------------------ lifecycle
@@ -127,6 +128,19 @@ class EmulatedRig:
         self._rates = [float(v) * self._radius for v in plant.reel_rates]
         self._force = dev.read_force()
         self.resets += 1
+
+    def warm_up(self) -> None:
+        """Run one period and the ground truth, then :meth:`reset` (called at construction).
+
+        The first period of a process loads or compiles the plant's kernels (seconds, a minute
+        on a cold kernel cache under load): done here, before the emulator listens, it never
+        delays a controller's first SYNC past the drivers' timeouts. The rig is left exactly as
+        a fresh one (a new simulated device at home, the hand script at t = 0, the noise
+        generator at its seed).
+        """
+        self.step()
+        self.truth()
+        self.reset()
 
     @property
     def initial_lengths(self) -> list[float]:

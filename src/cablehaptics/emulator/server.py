@@ -273,10 +273,13 @@ class Emulator:
             if config.drive_type == "odrive":
                 from .odrive_node import OdriveNode, OdriveNodeConfig
 
+                # the watchdog at 1 s: neither process is real time (a loaded machine stalls
+                # either for hundreds of ms); a real ODrive's is about 0.1 s. It is tested
+                # deterministically in tests/test_odrive.py (the node on an injected clock).
                 ocfg = OdriveNodeConfig.for_drive(
                     config.drives, i, reel_radius=radius,
                     counts_per_turn=config.counts_per_turn[i],
-                    torque_limit=float(rig.spec.actuator.max_torque), watchdog_ms=250.0)
+                    torque_limit=float(rig.spec.actuator.max_torque), watchdog_ms=1000.0)
                 node = OdriveNode(nid, rig, i, ocfg)
             else:
                 cfg = Cia402NodeConfig(config.counts_per_turn[i], radius, config.direction[i],
@@ -574,6 +577,9 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
             # tens, at times a hundred and more, of ms; a real rig uses about 50 ms
             # (docs/hardware.md)
             "heartbeat_ms": 500, "sync_timeout": 0.5,
+            # an SDO answer crosses both processes: 2 s (the driver's default, 0.3 s, is a
+            # real drive's) keeps a stall at bring-up from reading as a dead drive
+            "sdo_timeout": 2.0,
         },
     }}
     if cfg.drive_type == "odrive":
@@ -583,6 +589,9 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
             "port": emulator.hub.port, "channel": cfg.channel, "bitrate": 1_000_000,
             "node_ids": list(cfg.node_ids), "direction": list(cfg.direction), "sync": True,
             "sync_timeout": 0.5, "heartbeat_ms": float(d.heartbeat_ms),
+            # not real time (above): a heartbeat older than 2 s is lost (the default, three
+            # periods, is a real bus's); enabling waits up to 10 s
+            "heartbeat_timeout": 2.0, "enable_timeout": 10.0,
             # 4 ODrives at 1 kHz need 98 % of a real 1 Mbit/s bus (worst case): over the
             # driver's 90 % default, accepted here for the emulated bus only
             "max_bus_load": 0.99,
@@ -693,7 +702,9 @@ class EmulatorProcess:
     Args:
         directory: Where to write the hardware file (``hardware.toml``).
         args: Extra command-line arguments (``--hand none``, ``--fault ...``, ``--plant``).
-        timeout: Longest wait for the emulator to listen [s].
+        timeout: Longest wait for the emulator to listen [s]. Generous: a start-up on a cold
+            kernel cache compiles the plant (about a minute on a loaded 2-core machine); a
+            wait for it checks nothing but that the emulator starts at all.
 
     Attributes:
         hardware: The hardware file that connects ``run --hardware`` to it.
@@ -705,7 +716,7 @@ class EmulatorProcess:
     """
 
     def __init__(self, directory: str | Path, args: Sequence[str] = (), *,
-                 timeout: float = 60.0) -> None:
+                 timeout: float = 600.0) -> None:
         import subprocess
 
         from ..errors import DeviceError
