@@ -28,7 +28,7 @@ from cablehaptics.cli.main import main
 from cablehaptics.device import paper_device
 from cablehaptics.device.backends import open_device
 from cablehaptics.device.conformance import run_conformance
-from cablehaptics.emulator.server import EmulatorProcess
+from cablehaptics.emulator.server import EMULATED_WAIT, EmulatorProcess
 from cablehaptics.runtime import load_log
 from cablehaptics.simulation import SimulatedDevice
 
@@ -127,7 +127,7 @@ def test_drives_quick_stop_when_the_controller_is_killed(free):
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 5.0:
+        while time.monotonic() - t0 < 20.0:  # the consumer time (EMULATED_HEARTBEAT_MS) and more
             st = free.status()
             if set(st["states"]) == {"QUICK STOP ACTIVE"}:
                 break
@@ -200,8 +200,10 @@ def test_a_motor_that_ignores_torque_is_cut_when_the_session_ends(explore):
 def test_a_silent_sensor_is_stale(explore, tmp_path):
     """No datagram at all: the driver's stale time (0.02 s here) makes the force NaN."""
     text = explore.hardware.read_text()
-    text = text.replace("stale_time = 0.5", "stale_time = 0.02").replace(
-        "sensor_timeout = 0.5", "sensor_timeout = 0.005")
+    assert text.count(f"stale_time = {EMULATED_WAIT!r}") == 1
+    assert text.count(f"sensor_timeout = {EMULATED_WAIT!r}") == 1
+    text = text.replace(f"stale_time = {EMULATED_WAIT!r}", "stale_time = 0.02").replace(
+        f"sensor_timeout = {EMULATED_WAIT!r}", "sensor_timeout = 0.005")
     hw = tmp_path / "h.toml"
     hw.write_text(text)
     result, _st = _session_with(explore, "sensor_silence", 1.0, hardware=hw, duration=1.1,

@@ -51,13 +51,23 @@ from .._lifecycle import die_with_parent
 from ..config import Table
 from ..errors import ConfigurationError
 
-__all__ = ["DEFAULT_CAN_PORT", "DEFAULT_CONTROL_PORT", "DEFAULT_FT_PORT", "FAULTS", "Emulator",
+__all__ = ["DEFAULT_CAN_PORT", "DEFAULT_CONTROL_PORT", "DEFAULT_FT_PORT", "EMULATED_HEARTBEAT_MS",
+           "EMULATED_WAIT", "FAULTS", "Emulator",
            "EmulatorConfig", "EmulatorProcess", "ScheduledFault", "die_with_parent", "parse_fault",
            "run_emulator", "write_hardware_config"]
 
 DEFAULT_CAN_PORT = 29536
 DEFAULT_FT_PORT = 49152
 DEFAULT_CONTROL_PORT = 29537
+#: The written hardware file's longest waits on the emulator [s]: ``sync_timeout`` (the drives'
+#: answers to a SYNC), ``sensor_timeout`` (the record of that step) and the sensor's
+#: ``stale_time``. Neither process is real time and the physics waits for the SYNC, so they
+#: only decide how long a stall may last before it reads as a fault (a lost frame is found
+#: after it); a real rig's are milliseconds.
+EMULATED_WAIT = 5.0
+#: The written file's heartbeat period [ms] (CiA 402: the drives' consumer time, after which a
+#: silent controller is quick-stopped) and the emulated ODrives' watchdog [ms].
+EMULATED_HEARTBEAT_MS = 2000
 
 #: Fault names by where they act: the rig (plant), a drive node, the CAN hub, the sensor server.
 FAULTS: dict[str, str] = {
@@ -273,13 +283,14 @@ class Emulator:
             if config.drive_type == "odrive":
                 from .odrive_node import OdriveNode, OdriveNodeConfig
 
-                # the watchdog at 1 s: neither process is real time (a loaded machine stalls
+                # the watchdog at 2 s: neither process is real time (a loaded machine stalls
                 # either for hundreds of ms); a real ODrive's is about 0.1 s. It is tested
                 # deterministically in tests/test_odrive.py (the node on an injected clock).
                 ocfg = OdriveNodeConfig.for_drive(
                     config.drives, i, reel_radius=radius,
                     counts_per_turn=config.counts_per_turn[i],
-                    torque_limit=float(rig.spec.actuator.max_torque), watchdog_ms=1000.0)
+                    torque_limit=float(rig.spec.actuator.max_torque),
+                    watchdog_ms=float(EMULATED_HEARTBEAT_MS))
                 node = OdriveNode(nid, rig, i, ocfg)
             else:
                 cfg = Cia402NodeConfig(config.counts_per_turn[i], radius, config.direction[i],
@@ -557,26 +568,26 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
         "backend": "hardware",
         "realtime": False,
         "sensor_lockstep": True,
-        # not paced: a loaded machine may stall either process for a while, and the physics
-        # waits for the SYNC; long timeouts keep such stalls from reading as faults
-        "sensor_timeout": 0.5,
+        # not paced: a loaded machine may stall either process for a while (measured: over
+        # 0.5 s on a 2-core machine running 14 processes), and the physics waits for the
+        # SYNC; long timeouts keep such stalls from reading as faults
+        "sensor_timeout": EMULATED_WAIT,
         "velocity": "encoder",
         "initial_lengths": emulator.rig.initial_lengths,
         "sensor": {
             "type": "netft", "host": cfg.host, "port": emulator.ft.port,
             "counts_per_force": s.counts_per_force, "counts_per_torque": s.counts_per_torque,
             "rotation": [list(r) for r in s.rotation], "handle_mass": s.handle_mass,
-            "stale_time": 0.5, "force_limit": s.force_limit,
+            "stale_time": EMULATED_WAIT, "force_limit": s.force_limit,
         },
         "drives": {
             "type": cfg.drive_type, "interface": "socketcand", "host": cfg.host,
             "port": emulator.hub.port, "channel": cfg.channel, "bitrate": 1_000_000,
             "node_ids": list(cfg.node_ids), "counts_per_turn": list(cfg.counts_per_turn),
             "direction": list(cfg.direction), "rated_torque": cfg.rated_torque,
-            # 500 ms: the emulator is not real time and a loaded machine stalls processes for
-            # tens, at times a hundred and more, of ms; a real rig uses about 50 ms
-            # (docs/hardware.md)
-            "heartbeat_ms": 500, "sync_timeout": 0.5,
+            # 2 s: the emulator is not real time and a loaded machine stalls processes for
+            # tens, at times hundreds, of ms; a real rig uses about 50 ms (docs/hardware.md)
+            "heartbeat_ms": EMULATED_HEARTBEAT_MS, "sync_timeout": EMULATED_WAIT,
             # an SDO answer crosses both processes: 2 s (the driver's default, 0.3 s, is a
             # real drive's) keeps a stall at bring-up from reading as a dead drive
             "sdo_timeout": 2.0,
@@ -588,10 +599,10 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
             "type": "odrive", "interface": "socketcand", "host": cfg.host,
             "port": emulator.hub.port, "channel": cfg.channel, "bitrate": 1_000_000,
             "node_ids": list(cfg.node_ids), "direction": list(cfg.direction), "sync": True,
-            "sync_timeout": 0.5, "heartbeat_ms": float(d.heartbeat_ms),
+            "sync_timeout": EMULATED_WAIT, "heartbeat_ms": float(d.heartbeat_ms),
             # not real time (above): a heartbeat older than 2 s is lost (the default, three
             # periods, is a real bus's); enabling waits up to 10 s
-            "heartbeat_timeout": 2.0, "enable_timeout": 10.0,
+            "heartbeat_timeout": EMULATED_HEARTBEAT_MS * 1e-3, "enable_timeout": 10.0,
             # 4 ODrives at 1 kHz need 98 % of a real 1 Mbit/s bus (worst case): over the
             # driver's 90 % default, accepted here for the emulated bus only
             "max_bus_load": 0.99,
