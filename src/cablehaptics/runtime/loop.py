@@ -56,7 +56,7 @@ import numpy as np
 from ..device.interface import Device
 from ..errors import CableHapticsError, ConfigurationError, DeviceError
 from .controller import Controller
-from .fused_loop import run_hybrid
+from .fused_loop import PeriodCalls, run_hybrid
 from .interrupt import SigintStop
 from .log import LogWriter, RunLog
 from .pacing import RealtimeOptions, enter_realtime
@@ -498,9 +498,10 @@ def run_loop(
         deadline = t_start
         last_flush = t_start
         if runner is not None:
+            calls = PeriodCalls(sample, write_diag, pack_into, size, diag_at, _Unsupervised)
             k, stopped_by = run_hybrid(
                 runner, device, controller, supervisor, writer, n_steps, dt, duration, clock,
-                diag, computes, nan_output, layout, sigint, progress, events_local, t_start,
+                calls, computes, nan_output, layout, sigint, progress, events_local, t_start,
             )
         for k in range(n_steps if runner is None else 0):
             if realtime:
