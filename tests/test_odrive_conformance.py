@@ -49,12 +49,12 @@ def _emulator_main(conn) -> None:
     hub.start()
     ft.start()
     radius = float(spec.reel.radius)
-    # the watchdog at 1 s, not the node's 50 ms default: neither process is real time (a loaded
+    # the watchdog at 5 s, not the node's 50 ms default: neither process is real time (a loaded
     # machine stalls the controller between two checks for longer); the watchdog itself is
     # tested in test_odrive.py (on an injected clock, and with a killed controller)
     attach_odrive_nodes(hub, rig, _drives_config(hub.port, rig.n_cables, radius),
                         counts_per_turn=int(spec.reel.encoder_counts_per_turn),
-                        watchdog_ms=1000.0)
+                        watchdog_ms=5000.0)
     conn.send((hub.port, ft.port))
     while True:
         try:

@@ -46,7 +46,7 @@ def _rig_main(conn) -> None:
     hub.start()
     cfg = _config(hub.port, rig.n_cables)
     attach_odrive_nodes(hub, rig, cfg, float(rig.spec.reel.radius), counts_per_turn=CPT,
-                        watchdog_ms=1000.0)
+                        watchdog_ms=5000.0)  # a stalled controller is not a dead one
     conn.send((hub.port, rig.n_cables, float(rig.spec.reel.radius)))
     while True:
         try:

@@ -65,7 +65,7 @@ def _emulator_main(conn) -> None:
     drives = OdriveConfig(node_ids=tuple(range(1, m + 1)),
                           direction=tuple((1, 1, -1, 1)[i % 4] for i in range(m)),
                           reel_radius=float(spec.reel.radius))
-    nodes.extend(attach_odrive_nodes(hub, rig, drives, watchdog_ms=1000.0,
+    nodes.extend(attach_odrive_nodes(hub, rig, drives, watchdog_ms=5000.0,  # not under test
                                      counts_per_turn=int(spec.reel.encoder_counts_per_turn)))
     conn.send({"can": hub.port, "ft": ft.port, "direction": list(drives.direction),
                "initial_lengths": rig.initial_lengths, "handle_mass": sensor_cfg.handle_mass,
