@@ -60,10 +60,10 @@ DEFAULT_CAN_PORT = 29536
 DEFAULT_FT_PORT = 49152
 DEFAULT_CONTROL_PORT = 29537
 #: The written hardware file's longest waits on the emulator [s]: ``sync_timeout`` (the drives'
-#: answers to a SYNC), ``sensor_timeout`` (the record of that step) and the sensor's
-#: ``stale_time``. Neither process is real time and the physics waits for the SYNC, so they
-#: only decide how long a stall may last before it reads as a fault (a lost frame is found
-#: after it); a real rig's are milliseconds.
+#: answers to a SYNC), ``sensor_timeout`` (the record of that step), the sensor's ``stale_time``
+#: and ``connect_timeout`` (its first records and the tare's). Neither process is real time and
+#: the physics waits for the SYNC, so they only decide how long a stall may last before it
+#: reads as a fault (a lost frame is found after it); a real rig's are milliseconds.
 EMULATED_WAIT = 5.0
 #: The written file's heartbeat period [ms] (CiA 402: the drives' consumer time, after which a
 #: silent controller is quick-stopped) and the emulated ODrives' watchdog [ms].
@@ -579,6 +579,9 @@ def write_hardware_config(path: str | Path, emulator: Emulator) -> Path:
             "counts_per_force": s.counts_per_force, "counts_per_torque": s.counts_per_torque,
             "rotation": [list(r) for r in s.rotation], "handle_mass": s.handle_mass,
             "stale_time": EMULATED_WAIT, "force_limit": s.force_limit,
+            # the first record and the tare's records (a condition wait: measured under load,
+            # 51 of the tare's 100 records in the driver's default 1 s)
+            "connect_timeout": EMULATED_WAIT,
         },
         "drives": {
             "type": cfg.drive_type, "interface": "socketcand", "host": cfg.host,
