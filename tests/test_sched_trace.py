@@ -343,49 +343,60 @@ def test_the_ipi_census_counts_senders_kinds_and_hits_on_the_running_loop():
 @pytest.mark.skipif(_tracefs() is None or len(os.sched_getaffinity(0)) < 2,
                     reason="needs root, a mounted tracefs and two CPUs")
 def test_the_kernel_shows_an_unmap_as_this_process_s_tlb_shootdown():
-    """A thread of this process spins on another CPU while the main thread maps, touches and
-    unmaps memory: the kernel must shoot down the other CPU's TLB, an IPI this process sent."""
-    import ctypes
+    """A thread of this process runs on another CPU while the main thread maps, touches and
+    unmaps memory: the kernel must shoot down the other CPU's TLB, an IPI this process sent.
+
+    The other thread must be on its CPU at each unmap (a CPU waiting for the GIL is idle and
+    needs no shootdown), so it runs one long call that releases the GIL (zlib's compress of
+    incompressible bytes, some 0.2-1 s) across the whole unmap loop. Another process on that
+    CPU may still displace it for a while, so the experiment is tried up to three times."""
     import mmap
     import threading
+    import zlib
 
     from cablehaptics.runtime.stalls import ipi_census
 
     cpus = sorted(os.sched_getaffinity(0))
-    stop = threading.Event()
-    block = ctypes.create_string_buffer(8 << 20)
+    if len(cpus) < 2:
+        pytest.skip("needs two CPUs")
+    payload = os.urandom(16 << 20)
+    started = threading.Event()
 
-    def spin() -> None:
-        # busy in C without the GIL (a ctypes call releases it), so this thread keeps the
-        # other CPU in this process's address space while the main thread unmaps
+    def busy() -> None:
         os.sched_setaffinity(0, {cpus[1]})
         try:  # this thread only; the machine's other work would otherwise take the CPU
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
         except OSError:
             pass
-        while not stop.is_set():
-            ctypes.memset(block, 0, len(block))
+        started.set()
+        zlib.compress(payload, 9)  # in C, without the GIL, in this process's address space
 
     old = os.sched_getaffinity(0)
-    with SchedTrace(buffer_kb=4096) as trace:
-        if trace.error:
-            pytest.skip(trace.error)
-        spinner = threading.Thread(target=spin, daemon=True)
-        spinner.start()
-        os.sched_setaffinity(0, {cpus[0]})
-        try:
-            time.sleep(0.05)
-            trace.start()
-            for _ in range(200):
-                m = mmap.mmap(-1, 1 << 16)
-                m.write(b"x" * (1 << 16))
-                m.close()
-            events = trace.stop()
-        finally:
-            stop.set()
-            spinner.join()
-            os.sched_setaffinity(0, old)
-    if not any(e[4].startswith("ipi_send") for e in events):
-        pytest.skip("this kernel has no IPI events")
-    got = ipi_census(events, os.getpid())
-    assert got["own"].get("tlb", 0) >= 10
+    seen = []
+    for _attempt in range(3):
+        with SchedTrace(buffer_kb=4096) as trace:
+            if trace.error:
+                pytest.skip(trace.error)
+            worker = threading.Thread(target=busy, daemon=True)
+            os.sched_setaffinity(0, {cpus[0]})
+            try:
+                worker.start()
+                started.wait(5.0)
+                time.sleep(0.02)  # the worker is inside compress (the GIL is free)
+                trace.start()
+                for _ in range(200):
+                    m = mmap.mmap(-1, 1 << 16)
+                    m.write(b"x" * (1 << 16))
+                    m.close()
+                events = trace.stop()
+            finally:
+                worker.join()
+                started.clear()
+                os.sched_setaffinity(0, old)
+        if not any(e[4].startswith("ipi_send") for e in events):
+            pytest.skip("this kernel has no IPI events")
+        got = ipi_census(events, os.getpid())
+        seen.append(got["own"].get("tlb", 0))
+        if seen[-1] >= 10:
+            break
+    assert max(seen) >= 10, seen
