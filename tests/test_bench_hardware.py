@@ -79,3 +79,18 @@ def test_overrun_episodes_and_the_code_s_share_against_brute_force():
     assert not (free & ~over).any()  # removing work removes overruns, never adds one
     code_only = [r for r in runs if not free[r[0]:r[1]].any()]
     assert 0 < len(code_only) < len(runs)
+
+
+def test_the_socket_ab_row_runs_against_the_emulator_file_as_written():
+    """The A/B of the socket routes starts its sessions from the emulator's own hardware file
+    (a duplicate key there once made the row an error) and times both routes."""
+    import math
+
+    from cablehaptics.bench.hardware import socket_steps
+
+    out = socket_steps(0.2, 1)
+    for route in ("fast", "former"):
+        for step in ("tcp_send", "tcp_receive", "udp_receive"):
+            value = out[f"socket_{route}_{step}_us_median"]
+            assert math.isfinite(value) and value > 0.0
+        assert len(out[f"socket_{route}_loop_overruns_runs"]) == 1

@@ -426,17 +426,14 @@ def socket_steps(duration: float, runs: int) -> dict[str, Any]:
     alternating which route goes first; per route the median over its runs of each run's
     median and p99 [us], of the drivers' code per period, of the overrun periods and of the
     overrun episodes from the drivers' code, and every run's values (the spread)."""
-    from pathlib import Path
 
     from ..emulator.server import EmulatorProcess
 
     per: dict[str, list[dict[str, Any]]] = {"fast": [], "former": []}
     with tempfile.TemporaryDirectory() as tmp, EmulatorProcess(tmp) as emu:
-        # a longer SDO timeout for the many session starts on a loaded machine (configuration
-        # only: the cyclic exchange is the same)
-        hardware = Path(tmp) / "hardware_ab.toml"
-        hardware.write_text(emu.hardware.read_text().replace(
-            "[hardware.drives]\n", "[hardware.drives]\nsdo_timeout = 2.0\n", 1))
+        # the emulator's own file (its SDO timeout of 2 s already suits the many session
+        # starts on a loaded machine)
+        hardware = emu.hardware
         _loop(hardware, 0.2)  # start-up (imports, caches) excluded
         for r in range(runs):
             for fast in ((True, False) if r % 2 == 0 else (False, True)):
