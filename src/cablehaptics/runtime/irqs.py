@@ -82,25 +82,15 @@ def read_interrupts(proc: str = "/proc") -> dict[str, tuple[int, ...]]:
     such as ``"TLB"``) -> its count on each CPU, in the order of the header's CPUs. Rows with
     fewer counts than CPUs (``ERR``, ``MIS``) are padded with zeros. ``{}`` when the file
     cannot be read."""
-    try:
-        with open(os.path.join(proc, "interrupts")) as f:
-            lines = f.read().splitlines()
-    except OSError:
-        return {}
-    if not lines:
-        return {}
-    n = len(lines[0].split())
+    n, table = _rows(proc)
     rows: dict[str, tuple[int, ...]] = {}
-    for line in lines[1:]:
-        label, sep, rest = line.partition(":")
-        if not sep:
-            continue
+    for label, toks in table:
         counts: list[int] = []
-        for tok in rest.split()[:n]:
+        for tok in toks[:n]:
             if not tok.isdigit():
                 break
             counts.append(int(tok))
-        rows[label.strip()] = tuple(counts + [0] * (n - len(counts)))
+        rows[label] = tuple(counts + [0] * (n - len(counts)))
     return rows
 
 
@@ -155,22 +145,27 @@ def _read(path: str) -> str | None:
         return None
 
 
-def _names(proc: str) -> dict[str, str]:
+def _rows(proc: str) -> tuple[int, list[tuple[str, list[str]]]]:
+    """``<proc>/interrupts`` split: the number of CPUs in its header, and each row's label
+    (stripped) and the tokens after its colon; ``(0, [])`` when it cannot be read."""
     try:
         with open(os.path.join(proc, "interrupts")) as f:
             lines = f.read().splitlines()
     except OSError:
-        return {}
+        return 0, []
     if not lines:
-        return {}
-    n = len(lines[0].split())
-    out: dict[str, str] = {}
+        return 0, []
+    rows = []
     for line in lines[1:]:
         label, sep, rest = line.partition(":")
-        toks = rest.split()
-        if sep and label.strip().isdigit() and len(toks) > n:
-            out[label.strip()] = toks[-1]
-    return out
+        if sep:
+            rows.append((label.strip(), rest.split()))
+    return len(lines[0].split()), rows
+
+
+def _names(proc: str) -> dict[str, str]:
+    n, rows = _rows(proc)
+    return {label: toks[-1] for label, toks in rows if label.isdigit() and len(toks) > n}
 
 
 def device_irqs(proc: str = "/proc") -> list[IrqInfo]:
