@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from ..device.interface import Device
@@ -541,22 +541,32 @@ class HardwareDevice(Device):
             return
         if self._drive_fault is None:
             self._sent = cmd
-            try:
-                fb = self.drives.cycle(cmd)
-            except DriverError as exc:
-                self._stop_on_drive_fault(exc)
-            else:
-                self._take(fb)
-                if self._drive_fault is not None:
-                    self._stop_on_drive_fault()
+            self._take_or_stop(self.drives.cycle, cmd)
+        self._wait = self._read_sensor_timed() - t0
+        self._steps += 1
+
+    def _take_or_stop(self, exchange: Callable[..., Any], *args: Any) -> None:
+        """Take the drives' feedback from ``exchange(*args)``; a driver error, or a fault the
+        feedback reports, is latched and stops every drive (:meth:`_stop_on_drive_fault`)."""
+        try:
+            fb = exchange(*args)
+        except DriverError as exc:
+            self._stop_on_drive_fault(exc)
+        else:
+            self._take(fb)
+            if self._drive_fault is not None:
+                self._stop_on_drive_fault()
+
+    def _read_sensor_timed(self) -> float:
+        """Take the sensor's record, timing it into :attr:`sensor_time`; returns the
+        ``time.perf_counter()`` after it."""
         t1 = time.perf_counter()
         self._read_sensor()
         t2 = time.perf_counter()
-        self._wait = t2 - t0
         #: The last period's wall time taking the sensor's record [s] (with
         #: ``sensor_lockstep``, mostly the wait for the record sent after the SYNC).
         self.sensor_time = t2 - t1
-        self._steps += 1
+        return t2
 
     def _stop_on_drive_fault(self, exc: DriverError | None = None) -> None:
         """Latch a drive fault and stop: ``exc``'s, unless a fault is latched already (the
@@ -575,19 +585,8 @@ class HardwareDevice(Device):
             return
         self._pending = False
         t0 = time.perf_counter()
-        try:
-            fb = self.drives.finish_cycle()  # type: ignore[attr-defined]
-        except DriverError as exc:
-            self._stop_on_drive_fault(exc)
-        else:
-            self._take(fb)
-            if self._drive_fault is not None:
-                self._stop_on_drive_fault()
-        t1 = time.perf_counter()
-        self._read_sensor()
-        t2 = time.perf_counter()
-        self._wait += t2 - t0
-        self.sensor_time = t2 - t1
+        self._take_or_stop(self.drives.finish_cycle)  # type: ignore[attr-defined]
+        self._wait += self._read_sensor_timed() - t0
 
     def time(self) -> float:
         """Periods since activation times dt [s] (activates a device opened by
