@@ -140,4 +140,6 @@ def test_non_convergence_is_reported(paper, tmp_path, capsys):
     assert not out.exists()
     assert main(["calibrate", str(m), "--visits", str(v), "--max-iterations", "0",
                  "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "max-iterations" in err[0] and "0" in err[0]
     assert not out.exists()
