@@ -506,6 +506,16 @@ def test_property_device_file_any_value_loads_or_one_configuration_error(tmp_pat
     _check_loader(tmp_path, device_dict, path, value, ch.load_device)
 
 
+def test_a_key_with_a_newline_is_named_on_one_line(tmp_path):
+    """Found by the property above in CI: an unknown key holding a newline printed it raw."""
+    f = tmp_path / "newline.toml"
+    f.write_bytes(toml(edit(device_dict, ["platform"], {"bad\nkey": 0})))
+    with pytest.raises(ConfigurationError) as info:
+        ch.load_device(f)
+    msg = str(info.value)
+    assert "\n" not in msg and str(f) in msg and "platform.bad\\nkey = 0" in msg
+
+
 @settings(max_examples=80, deadline=None, suppress_health_check=_FIXTURES_OK)
 @given(path=st.sampled_from(_SCENE_PATHS), value=_LEAF)
 def test_property_scene_file_any_value_loads_or_one_configuration_error(tmp_path, path, value):

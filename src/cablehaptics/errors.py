@@ -53,8 +53,8 @@ class ConfigurationError(CableHapticsError, ValueError):
         self.expected = expected
         self.source = source
         shown = _abbreviate(value)
-        where = f"{source}: " if source else ""
-        super().__init__(f"{where}{field} = {shown}: expected {expected}")
+        where = f"{_one_line(source)}: " if source else ""
+        super().__init__(f"{where}{_one_line(field)} = {shown}: expected {_one_line(expected)}")
 
 
 class KinematicsError(CableHapticsError):
@@ -172,6 +172,13 @@ class OutputError(CableHapticsError, OSError):
 
     def __str__(self) -> str:
         return f"{self.path}: cannot write: {self.reason}"
+
+
+def _one_line(text: Any) -> str:
+    """``text`` as given when it is printable, else with its control characters escaped (a
+    field named by a file's key may hold a newline): the message stays one line."""
+    text = str(text)
+    return text if text.isprintable() else text.encode("unicode_escape").decode("ascii")
 
 
 def _abbreviate(value: Any, limit: int = 120) -> str:
